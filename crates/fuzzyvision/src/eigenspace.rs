@@ -1,0 +1,1 @@
+//! PCA eigenspace over energy-normalised image vectors (Murase & Nayar).

@@ -1,0 +1,1 @@
+//! Fuzzy sets, if-then rules and their inference (min over antecedents, max over subrules), with a crisp-interval baseline.

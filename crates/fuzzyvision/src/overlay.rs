@@ -1,0 +1,1 @@
+//! Drawing of overlays (edges, fitted features, detections, labels) onto RGB images.

@@ -1,0 +1,1 @@
+//! Calibration-free fine-positioning: training pose planner, preprocessing, angle encoding, servo loop.

@@ -1,0 +1,1 @@
+//! Fuzzy Invariant Indexing: configurations, acquisition from views, model base, indexing, verification.
