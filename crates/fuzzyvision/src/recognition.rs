@@ -1,1 +1,0 @@
-//! Fuzzy Invariant Indexing: configurations, acquisition from views, model base, indexing, verification.

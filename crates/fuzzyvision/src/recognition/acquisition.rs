@@ -1,0 +1,489 @@
+//! Acquisition (offline learning): a part model and its fuzzy rules from views of the part alone, without pose labels.
+//!
+//! 1. Every view: edges, features, configurations and invariants.
+//! 2. **Registration without pose labels.** A reference view is chosen
+//!    (of up to three candidates — the views at the quartiles of the feature
+//!    count — the one the other views register to best). Each other view is
+//!    registered to it by the recogniser's own machinery: the reference
+//!    view's configurations become provisional subrules with wide bells
+//!    (`β = max(8 %·|α|, 0.05)`), the view's configurations are indexed
+//!    against them, and the best verified hypothesis gives
+//!    `view_from_reference`. Views that do not register are left out.
+//! 3. **Correspondence.** Through each registration the reference features
+//!    are matched to the view's features (3 px, 5°). Features matched in at
+//!    least half of the registered views are *stable*; the model keeps only
+//!    those (clutter of the backgrounds falls away), in the reference
+//!    view's image frame.
+//! 4. **Rules.** The stable features are grouped into configurations
+//!    (canonical order, see [`super::configurations`]); each configuration is
+//!    measured in every view where all its features were matched, in the
+//!    corresponding order. Configurations seen in fewer than
+//!    `max(min_views, min_view_fraction · views)` views are dropped. Samples
+//!    further than 3 MADs from the median are discarded; then α = mean,
+//!    β = standard deviation with the floor `max(0.01, 2 %·|α|)`
+//!    ([`crate::fuzzy::BetaFloor`]). The colour antecedent is learned the
+//!    same way on the hue (circular mean and deviation, floor 6°) when the
+//!    mean saturation is at least [`super::colour::SATURATED`], otherwise on
+//!    the intensity (floor 8 grey levels).
+
+use image::RgbImage;
+use rayon::prelude::*;
+
+use super::colour;
+use super::configurations::{group, Configuration, Primitives};
+use super::model_base::{valid_name, ModelConfiguration, ModelLine, PartModel};
+use super::verification::{default_canny, match_model, ImageEvidence, Recognizer};
+use super::{check_image, GroupingParams, ModelBase, RecognitionError, RecognitionParams, Result};
+use crate::edges::Edges;
+use crate::features::Features;
+use crate::fuzzy::{circular_mean_std_deg, Antecedent, BetaFloor, FuzzySet, Rule};
+use crate::geometry::Homography;
+
+/// Parameters of learning.
+#[derive(Debug, Clone)]
+pub struct LearnParams {
+    /// Grouping of features into configurations.
+    pub grouping: GroupingParams,
+    /// A configuration must be seen in at least this fraction of the registered views.
+    pub min_view_fraction: f64,
+    /// … and in at least this many views (capped at the number of views).
+    pub min_views: usize,
+    /// A feature is stable when matched in at least this fraction of the registered views.
+    pub stable_fraction: f64,
+    /// Floor of the learned β of invariants.
+    pub beta_floor: BetaFloor,
+    /// A view registers when its best verification score reaches this.
+    pub registration_score: f64,
+    /// Learn colour antecedents.
+    pub colour: bool,
+}
+
+impl Default for LearnParams {
+    fn default() -> Self {
+        LearnParams {
+            grouping: GroupingParams::default(),
+            min_view_fraction: 0.4,
+            min_views: 2,
+            stable_fraction: 0.5,
+            beta_floor: BetaFloor::default(),
+            registration_score: 0.2,
+            colour: true,
+        }
+    }
+}
+
+/// One learning view after edge and feature extraction.
+#[derive(Debug, Clone)]
+pub struct ViewFeatures {
+    /// The image (for colour attributes), if available.
+    pub image: Option<RgbImage>,
+    /// Its edges.
+    pub edges: Edges,
+    /// Its features.
+    pub features: Features,
+}
+
+/// Extracts edges and features of one image with the recogniser's parameters.
+pub fn extract_view(image: &RgbImage) -> Result<ViewFeatures> {
+    check_image(image)?;
+    let edges = crate::edges::canny_rgb(image, &default_canny())
+        .map_err(|e| RecognitionError::Stage(format!("edge detection: {e}")))?;
+    let features = crate::features::extract(&edges, &crate::features::FeatureParams::default())
+        .map_err(|e| RecognitionError::Stage(format!("feature extraction: {e}")))?;
+    Ok(ViewFeatures {
+        image: Some(image.clone()),
+        edges,
+        features,
+    })
+}
+
+/// Learns a part from views of it alone (see the module docs).
+pub fn learn_part(name: &str, views: &[RgbImage], params: &LearnParams) -> Result<PartModel> {
+    if views.is_empty() {
+        return Err(RecognitionError::NoViews(name.to_string()));
+    }
+    if !valid_name(name) {
+        return Err(RecognitionError::InvalidName(name.to_string()));
+    }
+    let vf: Vec<ViewFeatures> = views
+        .par_iter()
+        .map(extract_view)
+        .collect::<Result<Vec<_>>>()?;
+    learn_part_from_features(name, &vf, params)
+}
+
+/// Learns a part from views whose features are already extracted.
+pub fn learn_part_from_features(
+    name: &str,
+    views: &[ViewFeatures],
+    params: &LearnParams,
+) -> Result<PartModel> {
+    if views.is_empty() {
+        return Err(RecognitionError::NoViews(name.to_string()));
+    }
+    if !valid_name(name) {
+        return Err(RecognitionError::InvalidName(name.to_string()));
+    }
+    let evs: Vec<ImageEvidence<'_>> = views
+        .par_iter()
+        .map(|v| ImageEvidence::new(v.image.as_ref(), &v.edges, &v.features, &params.grouping))
+        .collect();
+    let mut usable: Vec<usize> = (0..evs.len()).filter(|&i| !evs[i].measured.is_empty()).collect();
+    if usable.is_empty() {
+        return Err(RecognitionError::NoConfigurations(name.to_string()));
+    }
+    usable.sort_by_key(|&i| evs[i].prims.lines.len() + evs[i].prims.conics.len());
+    let mut cands: Vec<usize> = [1, 2, 3]
+        .iter()
+        .map(|q| usable[(q * usable.len() / 4).min(usable.len() - 1)])
+        .collect();
+    cands.dedup();
+    // Register every view to each candidate reference; keep the best reference.
+    let regs: Vec<(usize, Vec<(usize, Homography)>, f64)> = cands
+        .par_iter()
+        .map(|&r| {
+            let (regs, total) = register_all(name, r, &evs, params);
+            (r, regs, total)
+        })
+        .collect();
+    let (r, regs, _) = regs
+        .into_iter()
+        .max_by(|a, b| a.2.total_cmp(&b.2).then(b.0.cmp(&a.0)))
+        .ok_or_else(|| RecognitionError::NoConfigurations(name.to_string()))?;
+    let ref_ev = &evs[r];
+    let n_reg = regs.len();
+    // Feature stability through the registrations.
+    let matches: Vec<(usize, Vec<Option<usize>>, Vec<Option<usize>>)> = regs
+        .iter()
+        .map(|(v, h)| {
+            if *v == r {
+                let c = (0..ref_ev.prims.conics.len()).map(Some).collect();
+                let l = (0..ref_ev.prims.lines.len()).map(Some).collect();
+                (*v, c, l)
+            } else {
+                let (c, l) = match_model(h, &ref_ev.prims, &evs[*v], 3.0, 5.0);
+                (*v, c, l)
+            }
+        })
+        .collect();
+    let need_stable = ((params.stable_fraction * n_reg as f64).ceil() as usize).max(1);
+    let stable_conics: Vec<usize> = (0..ref_ev.prims.conics.len())
+        .filter(|&k| matches.iter().filter(|m| m.1[k].is_some()).count() >= need_stable)
+        .collect();
+    let stable_lines: Vec<usize> = (0..ref_ev.prims.lines.len())
+        .filter(|&k| matches.iter().filter(|m| m.2[k].is_some()).count() >= need_stable)
+        .collect();
+    let stable = Primitives {
+        lines: stable_lines.iter().map(|&k| ref_ev.prims.lines[k]).collect(),
+        conics: stable_conics.iter().map(|&k| ref_ev.prims.conics[k]).collect(),
+    };
+    let configs = group(&stable, &params.grouping);
+    let need_views = ((params.min_view_fraction * n_reg as f64).ceil() as usize)
+        .max(params.min_views.min(n_reg))
+        .max(1);
+    let mut learned = Vec::new();
+    for m in &configs {
+        // the configuration in each registered view, in corresponding order
+        let mut inv_samples: Vec<Vec<f64>> = Vec::new();
+        let mut col_samples: Vec<colour::ColourSample> = Vec::new();
+        for (v, cm, lm) in &matches {
+            let mapped = match m.configuration {
+                Configuration::ConicThreeLines { conic, lines } => {
+                    let c = cm[stable_conics[conic]];
+                    let l: Option<Vec<usize>> =
+                        lines.iter().map(|&li| lm[stable_lines[li]]).collect();
+                    match (c, l) {
+                        (Some(c), Some(l)) if l[0] != l[1] && l[1] != l[2] && l[0] != l[2] => {
+                            Some(Configuration::ConicThreeLines {
+                                conic: c,
+                                lines: [l[0], l[1], l[2]],
+                            })
+                        }
+                        _ => None,
+                    }
+                }
+                Configuration::ConicPair { conics } => {
+                    match (cm[stable_conics[conics[0]]], cm[stable_conics[conics[1]]]) {
+                        (Some(a), Some(b)) if a != b => Some(Configuration::ConicPair { conics: [a, b] }),
+                        _ => None,
+                    }
+                }
+            };
+            let Some(cfg) = mapped else { continue };
+            let Some(inv) = cfg.invariants(&evs[*v].prims) else { continue };
+            inv_samples.push(inv);
+            if let Some(img) = views[*v].image.as_ref() {
+                if let Some(c) = colour::measure(img, &colour::sample_points(&cfg, &evs[*v].prims)) {
+                    col_samples.push(c);
+                }
+            }
+        }
+        if inv_samples.len() < need_views {
+            continue;
+        }
+        let n = m.configuration.kind().invariant_count();
+        let mut ants = Vec::with_capacity(n + 1);
+        let mut ok = true;
+        for d in 0..n {
+            let xs: Vec<f64> = inv_samples.iter().map(|s| s[d]).collect();
+            let xs = without_outliers(&xs);
+            match FuzzySet::from_samples(&xs, params.beta_floor) {
+                Ok(s) => ants.push(Antecedent::linear(format!("inv{}", d + 1), s)),
+                Err(_) => ok = false,
+            }
+        }
+        if !ok {
+            continue;
+        }
+        if params.colour && col_samples.len() * 2 >= inv_samples.len() && !col_samples.is_empty() {
+            if let Some(a) = colour_antecedent(&col_samples) {
+                ants.push(a);
+            }
+        }
+        learned.push(ModelConfiguration {
+            configuration: m.configuration,
+            views_seen: inv_samples.len(),
+            rule: Rule::new(ants, name),
+        });
+    }
+    if learned.is_empty() {
+        return Err(RecognitionError::NoConfigurations(name.to_string()));
+    }
+    Ok(build_model(name, views.len(), r, &stable, learned))
+}
+
+fn colour_antecedent(samples: &[colour::ColourSample]) -> Option<Antecedent> {
+    let n = samples.len() as f64;
+    let sat = samples.iter().map(|c| c.saturation).sum::<f64>() / n;
+    if sat >= colour::SATURATED {
+        let hues: Vec<f64> = samples.iter().map(|c| c.hue_deg).collect();
+        let (m, s) = circular_mean_std_deg(&hues, None)?;
+        Some(Antecedent::circular_deg("hue", FuzzySet::bell(m, s.max(6.0)).ok()?))
+    } else {
+        let xs: Vec<f64> = samples.iter().map(|c| c.intensity).collect();
+        let s = FuzzySet::from_samples(&xs, BetaFloor { abs: 8.0, rel: 0.0 }).ok()?;
+        Some(Antecedent::linear("intensity", s))
+    }
+}
+
+/// Drops samples further than 3 median absolute deviations from the median
+/// (only with at least 5 samples and a non-zero MAD).
+fn without_outliers(xs: &[f64]) -> Vec<f64> {
+    if xs.len() < 5 {
+        return xs.to_vec();
+    }
+    let med = median(xs);
+    let dev: Vec<f64> = xs.iter().map(|x| (x - med).abs()).collect();
+    let mad = median(&dev) * 1.4826;
+    if !(mad > 0.0) {
+        return xs.to_vec();
+    }
+    xs.iter().copied().filter(|x| (x - med).abs() <= 3.0 * mad).collect()
+}
+
+fn median(xs: &[f64]) -> f64 {
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Registers every view to reference view `r`; returns the registered views
+/// (with `view_from_reference`, the reference itself with the identity) and
+/// the sum of their scores.
+fn register_all(
+    name: &str,
+    r: usize,
+    evs: &[ImageEvidence<'_>],
+    params: &LearnParams,
+) -> (Vec<(usize, Homography)>, f64) {
+    let ref_ev = &evs[r];
+    let Some(pseudo) = pseudo_part(name, &ref_ev.prims, &params.grouping) else {
+        return (vec![(r, Homography::identity())], 0.0);
+    };
+    let mut mb = ModelBase::new();
+    mb.upsert(pseudo);
+    let rec = Recognizer::new(mb);
+    let rp = RecognitionParams {
+        use_colour: false,
+        accept_score: params.registration_score,
+        contradiction_weight: 0.0,
+        grouping: params.grouping.clone(),
+        ..RecognitionParams::default()
+    };
+    let mut out = vec![(r, Homography::identity())];
+    let mut total = 1.0;
+    for (v, ev) in evs.iter().enumerate() {
+        if v == r || ev.measured.is_empty() {
+            continue;
+        }
+        let (hyps, _) = rec.hypotheses(ev, &rp);
+        let (cands, _) = rec.verify(ev, &hyps, &rp);
+        if let Some(best) = cands.iter().max_by(|a, b| a.score.total_cmp(&b.score)) {
+            out.push((v, best.h));
+            total += best.score;
+        }
+    }
+    (out, total)
+}
+
+/// A provisional part made of all the features of one view, with wide bells.
+fn pseudo_part(name: &str, prims: &Primitives, grouping: &GroupingParams) -> Option<PartModel> {
+    let configs = group(prims, grouping);
+    let learned: Vec<ModelConfiguration> = configs
+        .iter()
+        .filter_map(|m| {
+            let ants: Option<Vec<Antecedent>> = m
+                .invariants
+                .iter()
+                .enumerate()
+                .map(|(d, &a)| {
+                    FuzzySet::bell(a, (0.08 * a.abs()).max(0.05))
+                        .ok()
+                        .map(|s| Antecedent::linear(format!("inv{}", d + 1), s))
+                })
+                .collect();
+            Some(ModelConfiguration {
+                configuration: m.configuration,
+                views_seen: 1,
+                rule: Rule::new(ants?, name),
+            })
+        })
+        .collect();
+    if learned.is_empty() {
+        return None;
+    }
+    Some(build_model(name, 1, 0, prims, learned))
+}
+
+fn build_model(
+    name: &str,
+    views: usize,
+    reference_view: usize,
+    prims: &Primitives,
+    configurations: Vec<ModelConfiguration>,
+) -> PartModel {
+    let mut pts: Vec<[f64; 2]> = Vec::new();
+    for l in &prims.lines {
+        pts.push(l.p0);
+        pts.push(l.p1);
+    }
+    for c in &prims.conics {
+        for k in 0..16 {
+            pts.push(c.ellipse.point_at(k as f64 * std::f64::consts::TAU / 16.0));
+        }
+    }
+    let mut outline = convex_hull(&pts);
+    if outline.len() < 3 {
+        // degenerate (e.g. one line): a thin box around the points
+        let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+        for p in &pts {
+            x0 = x0.min(p[0]);
+            y0 = y0.min(p[1]);
+            x1 = x1.max(p[0]);
+            y1 = y1.max(p[1]);
+        }
+        outline = vec![[x0 - 1.0, y0 - 1.0], [x1 + 1.0, y0 - 1.0], [x1 + 1.0, y1 + 1.0], [x0 - 1.0, y1 + 1.0]];
+    }
+    let center = polygon_centroid(&outline);
+    let axis_deg = prims
+        .lines
+        .iter()
+        .max_by(|a, b| a.length.total_cmp(&b.length))
+        .map(|l| l.angle_rad())
+        .or_else(|| {
+            prims
+                .conics
+                .iter()
+                .max_by(|a, b| a.size().total_cmp(&b.size()))
+                .map(|c| c.ellipse.angle_rad)
+        })
+        .unwrap_or(0.0)
+        .to_degrees();
+    PartModel {
+        name: name.to_string(),
+        views,
+        reference_view,
+        lines: prims
+            .lines
+            .iter()
+            .map(|l| ModelLine { p0: l.p0, p1: l.p1 })
+            .collect(),
+        ellipses: prims.conics.iter().map(|c| c.ellipse).collect(),
+        outline,
+        center,
+        axis_deg,
+        configurations,
+    }
+}
+
+/// Convex hull (counter-clockwise on screen with y down means clockwise in
+/// maths orientation; the order is consistent, the direction irrelevant).
+pub(crate) fn convex_hull(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    let mut p: Vec<[f64; 2]> = points.iter().copied().filter(|q| q[0].is_finite() && q[1].is_finite()).collect();
+    p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    p.dedup();
+    if p.len() < 3 {
+        return p;
+    }
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(2 * p.len());
+    for &q in &p {
+        while hull.len() >= 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0 {
+            hull.pop();
+        }
+        hull.push(q);
+    }
+    let lower = hull.len() + 1;
+    for &q in p.iter().rev().skip(1) {
+        while hull.len() >= lower && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0 {
+            hull.pop();
+        }
+        hull.push(q);
+    }
+    hull.pop();
+    hull
+}
+
+fn polygon_centroid(p: &[[f64; 2]]) -> [f64; 2] {
+    let n = p.len();
+    let (mut a, mut cx, mut cy) = (0.0, 0.0, 0.0);
+    for i in 0..n {
+        let (u, v) = (p[i], p[(i + 1) % n]);
+        let c = u[0] * v[1] - v[0] * u[1];
+        a += c;
+        cx += (u[0] + v[0]) * c;
+        cy += (u[1] + v[1]) * c;
+    }
+    if a.abs() < 1e-12 {
+        let m = p.iter().fold([0.0, 0.0], |s, q| [s[0] + q[0], s[1] + q[1]]);
+        return [m[0] / n.max(1) as f64, m[1] / n.max(1) as f64];
+    }
+    [cx / (3.0 * a), cy / (3.0 * a)]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hull_and_centroid_of_a_square() {
+        let pts = [[0.0, 0.0], [2.0, 0.0], [1.0, 1.0], [2.0, 2.0], [0.0, 2.0], [1.0, 0.0]];
+        let h = convex_hull(&pts);
+        assert_eq!(h.len(), 4);
+        let c = polygon_centroid(&h);
+        assert!((c[0] - 1.0).abs() < 1e-12 && (c[1] - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn outliers_are_dropped_before_mean_and_std() {
+        let xs = [1.0, 1.01, 0.99, 1.02, 0.98, 1.0, 7.0];
+        let kept = without_outliers(&xs);
+        assert_eq!(kept.len(), 6);
+        assert_eq!(without_outliers(&[1.0, 9.0]).len(), 2);
+    }
+}

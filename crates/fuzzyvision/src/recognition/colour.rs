@@ -1,0 +1,243 @@
+//! Colour attributes of configurations (paper Eq. 10): HSV measured on the part's material along the configuration's structures.
+//!
+//! Where the samples are taken: on the material the configuration's
+//! structures enclose — for a conic with three lines, between the conic and
+//! each line (at 35 %, 50 % and 65 % of the way from the conic's boundary
+//! to the line's nearest point); for two separate conics, between their
+//! boundaries on the line of centres; for nested conics (a rim, a tyre), on
+//! the ring half-way between the two boundaries. Edges themselves are avoided
+//! since their colour mixes both sides.
+//!
+//! What is measured: the saturation-weighted circular mean of the hue, the
+//! mean saturation and the mean value (intensity). A subrule uses the hue
+//! when the learned mean saturation is at least [`SATURATED`], the intensity
+//! (0–255) otherwise.
+
+use image::RgbImage;
+use serde::{Deserialize, Serialize};
+
+use super::configurations::{dist, Configuration, Primitives};
+use crate::fuzzy::circular_mean_std_deg;
+
+/// Mean saturation above which the hue is used rather than the intensity.
+pub const SATURATED: f64 = 0.25;
+
+/// Colour measured along a configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ColourSample {
+    /// Saturation-weighted circular mean hue, degrees in [0, 360).
+    pub hue_deg: f64,
+    /// Mean saturation, [0, 1].
+    pub saturation: f64,
+    /// Mean value (max of R, G, B), 0–255.
+    pub intensity: f64,
+}
+
+/// HSV of an RGB pixel: hue in degrees [0, 360), saturation and value in [0, 1].
+pub fn rgb_to_hsv(rgb: [u8; 3]) -> (f64, f64, f64) {
+    let r = rgb[0] as f64 / 255.0;
+    let g = rgb[1] as f64 / 255.0;
+    let b = rgb[2] as f64 / 255.0;
+    let max = r.max(g).max(b);
+    let min = r.min(g).min(b);
+    let d = max - min;
+    let h = if d <= 0.0 {
+        0.0
+    } else if max == r {
+        60.0 * ((g - b) / d).rem_euclid(6.0)
+    } else if max == g {
+        60.0 * ((b - r) / d + 2.0)
+    } else {
+        60.0 * ((r - g) / d + 4.0)
+    };
+    let s = if max <= 0.0 { 0.0 } else { d / max };
+    (h.rem_euclid(360.0), s, max)
+}
+
+/// Measures the colour at the given points (nearest pixel; points outside
+/// the image are skipped). `None` when no point is inside.
+pub fn measure(image: &RgbImage, points: &[[f64; 2]]) -> Option<ColourSample> {
+    let (w, h) = (image.width() as i64, image.height() as i64);
+    let mut hues = Vec::with_capacity(points.len());
+    let mut sats = Vec::with_capacity(points.len());
+    let mut v_sum = 0.0;
+    for p in points {
+        let (x, y) = (p[0].round() as i64, p[1].round() as i64);
+        if !(p[0].is_finite() && p[1].is_finite()) || x < 0 || y < 0 || x >= w || y >= h {
+            continue;
+        }
+        let px = image.get_pixel(x as u32, y as u32).0;
+        let (hu, s, v) = rgb_to_hsv(px);
+        hues.push(hu);
+        sats.push(s);
+        v_sum += v;
+    }
+    if hues.is_empty() {
+        return None;
+    }
+    let n = hues.len() as f64;
+    let saturation = sats.iter().sum::<f64>() / n;
+    let hue_deg = circular_mean_std_deg(&hues, Some(&sats)).map_or(0.0, |(m, _)| m);
+    Some(ColourSample {
+        hue_deg,
+        saturation,
+        intensity: 255.0 * v_sum / n,
+    })
+}
+
+/// The sample points of a configuration (see the module docs), pixels.
+pub fn sample_points(cfg: &Configuration, prims: &Primitives) -> Vec<[f64; 2]> {
+    let mut pts = Vec::new();
+    match *cfg {
+        Configuration::ConicThreeLines { conic, lines } => {
+            let Some(c) = prims.conics.get(conic) else {
+                return pts;
+            };
+            let o = c.ellipse.center;
+            for &li in &lines {
+                let Some(l) = prims.lines.get(li) else {
+                    continue;
+                };
+                let q = l.nearest_point(o);
+                let d = dist(o, q);
+                if d <= 1e-9 {
+                    continue;
+                }
+                let u = [(q[0] - o[0]) / d, (q[1] - o[1]) / d];
+                let rb = c.radius_along(u).min(d);
+                for t in [0.35, 0.5, 0.65] {
+                    let r = rb + t * (d - rb);
+                    pts.push([o[0] + r * u[0], o[1] + r * u[1]]);
+                }
+            }
+        }
+        Configuration::ConicPair { conics } => {
+            let (Some(c1), Some(c2)) = (prims.conics.get(conics[0]), prims.conics.get(conics[1]))
+            else {
+                return pts;
+            };
+            let (o1, o2) = (c1.ellipse.center, c2.ellipse.center);
+            let d = dist(o1, o2);
+            let (small, large) = if c1.size() <= c2.size() {
+                (c1, c2)
+            } else {
+                (c2, c1)
+            };
+            let nested = d < large.radius_along(unit_or_x(o1, o2)) - small.ellipse.semi_axes[0]
+                || d < 0.5 * small.ellipse.semi_axes[1];
+            if nested {
+                let o = small.ellipse.center;
+                for k in 0..12 {
+                    let a = k as f64 * std::f64::consts::TAU / 12.0;
+                    let u = [a.cos(), a.sin()];
+                    let r1 = small.radius_along(u);
+                    let r2 = ray_exit(large, o, u).unwrap_or(r1);
+                    let r = 0.5 * (r1 + r2);
+                    pts.push([o[0] + r * u[0], o[1] + r * u[1]]);
+                }
+            } else {
+                let u = unit_or_x(o1, o2);
+                let r1 = c1.radius_along(u);
+                let r2 = c2.radius_along(u);
+                let (s, e) = (r1, d - r2);
+                if e > s {
+                    for t in [0.3, 0.5, 0.7] {
+                        let r = s + t * (e - s);
+                        pts.push([o1[0] + r * u[0], o1[1] + r * u[1]]);
+                    }
+                }
+            }
+        }
+    }
+    pts
+}
+
+fn unit_or_x(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    let d = dist(a, b);
+    if d <= 1e-9 {
+        [1.0, 0.0]
+    } else {
+        [(b[0] - a[0]) / d, (b[1] - a[1]) / d]
+    }
+}
+
+/// Distance from `o` (inside the conic) along unit `u` to where the ray leaves it.
+fn ray_exit(c: &super::configurations::Conic, o: [f64; 2], u: [f64; 2]) -> Option<f64> {
+    let m = &c.conic;
+    let p = nalgebra::Vector3::new(o[0], o[1], 1.0);
+    let d = nalgebra::Vector3::new(u[0], u[1], 0.0);
+    let qa = d.dot(&(m * d));
+    let qb = 2.0 * p.dot(&(m * d));
+    let qc = p.dot(&(m * p));
+    let disc = qb * qb - 4.0 * qa * qc;
+    if qa.abs() < 1e-300 || disc < 0.0 {
+        return None;
+    }
+    let s = disc.sqrt();
+    let t = ((-qb + s) / (2.0 * qa)).max((-qb - s) / (2.0 * qa));
+    (t.is_finite() && t > 0.0).then_some(t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::configurations::{tests::slat_prims, Conic};
+    use super::*;
+    use crate::geometry::Ellipse;
+
+    #[test]
+    fn hsv_of_primaries() {
+        assert_eq!(rgb_to_hsv([255, 0, 0]), (0.0, 1.0, 1.0));
+        let (h, s, v) = rgb_to_hsv([0, 255, 0]);
+        assert!((h - 120.0).abs() < 1e-9 && s == 1.0 && v == 1.0);
+        let (h, _, _) = rgb_to_hsv([0, 0, 255]);
+        assert!((h - 240.0).abs() < 1e-9);
+        let (_, s, v) = rgb_to_hsv([128, 128, 128]);
+        assert!(s == 0.0 && (v - 128.0 / 255.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn samples_lie_on_the_material() {
+        // slat occupying y in [180, 220], holes of radius 7.5
+        let prims = slat_prims(3, 7.5, 50.0, 40.0, [300.0, 200.0]);
+        let cfg = Configuration::ConicThreeLines {
+            conic: 0,
+            lines: [0, 2, 3],
+        };
+        let pts = sample_points(&cfg, &prims);
+        assert_eq!(pts.len(), 9);
+        for p in &pts {
+            assert!(p[1] >= 180.0 && p[1] <= 220.0 && p[0] >= 225.0, "{p:?}");
+            assert!(dist(*p, prims.conics[0].ellipse.center) > 7.5);
+        }
+        let pair = Configuration::ConicPair { conics: [0, 1] };
+        let pts = sample_points(&pair, &prims);
+        assert_eq!(pts.len(), 3);
+        assert!(pts.iter().all(|p| (p[1] - 200.0).abs() < 1e-9 && p[0] > 257.5 && p[0] < 292.5));
+        // nested (a rim): ring between radius 8 and 44 around (100, 100)
+        let rim = Primitives {
+            lines: vec![],
+            conics: vec![
+                Conic::new(Ellipse::new([100.0, 100.0], 44.0, 44.0, 0.0).unwrap()),
+                Conic::new(Ellipse::new([100.5, 100.0], 8.0, 8.0, 0.0).unwrap()),
+            ],
+        };
+        let pts = sample_points(&Configuration::ConicPair { conics: [0, 1] }, &rim);
+        assert_eq!(pts.len(), 12);
+        for p in pts {
+            let r = dist(p, [100.0, 100.0]);
+            assert!(r > 20.0 && r < 32.0, "{r}");
+        }
+    }
+
+    #[test]
+    fn measure_uses_saturation_weighted_hue() {
+        let mut img = RgbImage::new(4, 1);
+        img.put_pixel(0, 0, image::Rgb([255, 0, 10]));
+        img.put_pixel(1, 0, image::Rgb([255, 10, 0]));
+        img.put_pixel(2, 0, image::Rgb([100, 100, 100]));
+        let m = measure(&img, &[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [9.0, 0.0]]).unwrap();
+        assert!(m.hue_deg < 2.0 || m.hue_deg > 358.0, "{m:?}");
+        assert!((m.saturation - (1.0 + 1.0 + 0.0) / 3.0).abs() < 1e-9);
+        assert!(measure(&img, &[[-5.0, 0.0]]).is_none());
+    }
+}

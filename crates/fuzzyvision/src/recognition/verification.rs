@@ -1,0 +1,964 @@
+//! Hypothesis generation and verification: homography from the configuration correspondence, refinement on matched features, edge support of the projected model, conflict resolution.
+//!
+//! For one hypothesis (a measured configuration, the order it was queried
+//! in, and the subrule it fired):
+//!
+//! 1. **Initial homography** `image_from_model`: for a conic with three lines,
+//!    [`Homography::from_conic_and_lines`] (lines, their intersections and
+//!    their poles); for a conic pair, an affine map fixed by the two centres
+//!    (translation, rotation, scale along the line of centres) and by the
+//!    conics' conjugate diameters (scale across it) — or, for nested conics,
+//!    by the larger conic's axes.
+//! 2. **Refinement** (two rounds, tolerances 6 px/10° then 3 px/5°): every
+//!    model ellipse and line is projected and matched to a nearby image
+//!    feature of similar size or direction; the homography is re-estimated
+//!    from all matches by the mixed point/line DLT.
+//! 3. **Score**: the model's contours are sampled every 2 reference pixels
+//!    and projected; a sample is supported when an edge pixel within one
+//!    pixel has a gradient direction within ±22.5° of the projected normal.
+//!    score = supported length / model length − w · (supported length of
+//!    the *extensions* of the model's long lines beyond their ends) / model
+//!    length. Edges continuing straight past where the model says a part
+//!    ends contradict the hypothesis (this is what separates a 5-hole slat
+//!    from the 7-hole slat it is a sub-shape of).
+//! 4. **Conflict resolution**: candidates above threshold are taken in order
+//!    of the number of edge pixels they explain; each is re-scored without
+//!    the pixels already claimed by accepted detections and accepted if it
+//!    still passes. Duplicates of one instance and sub-shapes of a larger
+//!    accepted part thus fall away.
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use image::RgbImage;
+use nalgebra::{Matrix3, Vector3};
+
+use super::colour;
+use super::configurations::{dist, group, reorder_invariants, Conic, Configuration, Measured, Primitives};
+use super::index::RuleIndex;
+use super::model_base::{ModelBase, PartModel};
+use super::{check_image, ms_since, Detection, Recognition, RecognitionError, RecognitionParams, Result};
+use crate::edges::{CannyParams, Edges};
+use crate::features::Features;
+use crate::fuzzy::Inference;
+use crate::geometry::Homography;
+
+/// Orientation bins over 180° in the edge orientation map.
+const BINS: i32 = 16;
+/// Sample spacing along model contours, reference pixels.
+const SAMPLE_STEP: f64 = 2.0;
+
+/// Per-pixel edge presence and gradient orientation (one of 16 bins mod 180°).
+#[derive(Debug, Clone)]
+pub struct OrientationMap {
+    width: usize,
+    height: usize,
+    bins: Vec<u8>,
+}
+
+fn orientation_bin(angle_rad: f64) -> u8 {
+    let a = angle_rad.rem_euclid(std::f64::consts::PI);
+    let b = (a / std::f64::consts::PI * BINS as f64).floor() as i32;
+    (b.clamp(0, BINS - 1) + 1) as u8
+}
+
+impl OrientationMap {
+    /// From edge points `(x, y, gx, gy)`.
+    pub fn from_points(
+        width: u32,
+        height: u32,
+        points: impl IntoIterator<Item = (f32, f32, f32, f32)>,
+    ) -> OrientationMap {
+        let (w, h) = (width as usize, height as usize);
+        let mut bins = vec![0u8; w * h];
+        for (x, y, gx, gy) in points {
+            let (xi, yi) = (x.round() as i64, y.round() as i64);
+            if xi < 0 || yi < 0 || xi >= w as i64 || yi >= h as i64 {
+                continue;
+            }
+            if gx == 0.0 && gy == 0.0 {
+                continue;
+            }
+            bins[yi as usize * w + xi as usize] = orientation_bin((gy as f64).atan2(gx as f64));
+        }
+        OrientationMap {
+            width: w,
+            height: h,
+            bins,
+        }
+    }
+
+    /// From Canny chains.
+    pub fn from_edges(edges: &Edges) -> OrientationMap {
+        OrientationMap::from_points(
+            edges.width,
+            edges.height,
+            edges
+                .chains
+                .iter()
+                .flat_map(|c| c.points.iter().map(|p| (p.x, p.y, p.gx, p.gy))),
+        )
+    }
+
+    /// Number of edge pixels.
+    pub fn count(&self) -> usize {
+        self.bins.iter().filter(|&&b| b != 0).count()
+    }
+
+    /// An unclaimed edge pixel within one pixel of `(x, y)` whose orientation
+    /// is within one bin of `bin`; its index.
+    fn support(&self, x: f64, y: f64, bin: u8, claimed: Option<&[bool]>) -> Option<u32> {
+        let (xi, yi) = (x.round() as i64, y.round() as i64);
+        if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
+            return None;
+        }
+        let b = bin as i32;
+        for dy in [0i64, -1, 1] {
+            for dx in [0i64, -1, 1] {
+                let i = (yi + dy) as usize * self.width + (xi + dx) as usize;
+                let e = self.bins[i] as i32;
+                if e == 0 {
+                    continue;
+                }
+                let d = (e - b).rem_euclid(BINS);
+                if d <= 1 || d >= BINS - 1 {
+                    if claimed.is_some_and(|c| c[i]) {
+                        continue;
+                    }
+                    return Some(i as u32);
+                }
+            }
+        }
+        None
+    }
+}
+
+/// A sample of a model contour: position and unit tangent, reference frame.
+#[derive(Debug, Clone, Copy)]
+struct Sample {
+    p: [f64; 2],
+    t: [f64; 2],
+}
+
+/// A part prepared for verification.
+#[derive(Debug, Clone)]
+struct Prepared {
+    prims: Primitives,
+    samples: Vec<Sample>,
+    extensions: Vec<Sample>,
+    outline_area: f64,
+}
+
+fn polygon_area(p: &[[f64; 2]]) -> f64 {
+    let n = p.len();
+    let mut a = 0.0;
+    for i in 0..n {
+        let (u, v) = (p[i], p[(i + 1) % n]);
+        a += u[0] * v[1] - v[0] * u[1];
+    }
+    0.5 * a
+}
+
+fn prepare(part: &PartModel) -> Prepared {
+    let prims = part.primitives();
+    let mut samples = Vec::new();
+    let mut extensions = Vec::new();
+    let longest = prims.lines.iter().map(|l| l.length).fold(0.0, f64::max);
+    for l in &prims.lines {
+        let n = (l.length / SAMPLE_STEP).ceil().max(1.0) as usize;
+        let t = [
+            (l.p1[0] - l.p0[0]) / l.length,
+            (l.p1[1] - l.p0[1]) / l.length,
+        ];
+        for i in 0..n {
+            let s = (i as f64 + 0.5) / n as f64 * l.length;
+            samples.push(Sample {
+                p: [l.p0[0] + s * t[0], l.p0[1] + s * t[1]],
+                t,
+            });
+        }
+        if l.length >= 0.4 * longest {
+            let gap = (0.06 * l.length).max(3.0);
+            let len = 0.3 * l.length;
+            let m = (len / SAMPLE_STEP).ceil().max(1.0) as usize;
+            for i in 0..m {
+                let s = gap + (i as f64 + 0.5) / m as f64 * len;
+                extensions.push(Sample {
+                    p: [l.p1[0] + s * t[0], l.p1[1] + s * t[1]],
+                    t,
+                });
+                extensions.push(Sample {
+                    p: [l.p0[0] - s * t[0], l.p0[1] - s * t[1]],
+                    t,
+                });
+            }
+        }
+    }
+    for c in &prims.conics {
+        let e = &c.ellipse;
+        let (a, b) = (e.semi_axes[0], e.semi_axes[1]);
+        let h = ((a - b) / (a + b)).powi(2);
+        let perim = std::f64::consts::PI * (a + b) * (1.0 + 3.0 * h / (10.0 + (4.0 - 3.0 * h).sqrt()));
+        let n = ((perim / SAMPLE_STEP).ceil() as usize).max(12);
+        let (s, co) = e.angle_rad.sin_cos();
+        for i in 0..n {
+            let t = i as f64 / n as f64 * std::f64::consts::TAU;
+            let p = e.point_at(t);
+            // derivative of point_at
+            let (du, dv) = (-a * t.sin(), b * t.cos());
+            let (tx, ty) = (co * du - s * dv, s * du + co * dv);
+            let tn = (tx * tx + ty * ty).sqrt().max(1e-12);
+            samples.push(Sample {
+                p,
+                t: [tx / tn, ty / tn],
+            });
+        }
+    }
+    Prepared {
+        prims,
+        samples,
+        extensions,
+        outline_area: polygon_area(&part.outline).abs().max(1e-9),
+    }
+}
+
+/// Spatial buckets of an image's features, for matching projected model features.
+struct FeatureGrid {
+    cell: f64,
+    lines: HashMap<(i32, i32), Vec<u32>>,
+    conics: HashMap<(i32, i32), Vec<u32>>,
+}
+
+impl FeatureGrid {
+    fn new(prims: &Primitives) -> FeatureGrid {
+        let cell = 32.0;
+        let key = |p: [f64; 2]| ((p[0] / cell).floor() as i32, (p[1] / cell).floor() as i32);
+        let mut lines: HashMap<(i32, i32), Vec<u32>> = HashMap::new();
+        for (i, l) in prims.lines.iter().enumerate() {
+            let n = (l.length / (cell * 0.5)).ceil().max(1.0) as usize;
+            let mut last = None;
+            for k in 0..=n {
+                let t = k as f64 / n as f64;
+                let p = [
+                    l.p0[0] + t * (l.p1[0] - l.p0[0]),
+                    l.p0[1] + t * (l.p1[1] - l.p0[1]),
+                ];
+                let kk = key(p);
+                if last != Some(kk) {
+                    let v = lines.entry(kk).or_default();
+                    if v.last() != Some(&(i as u32)) {
+                        v.push(i as u32);
+                    }
+                    last = Some(kk);
+                }
+            }
+        }
+        let mut conics: HashMap<(i32, i32), Vec<u32>> = HashMap::new();
+        for (i, c) in prims.conics.iter().enumerate() {
+            conics.entry(key(c.ellipse.center)).or_default().push(i as u32);
+        }
+        FeatureGrid {
+            cell,
+            lines,
+            conics,
+        }
+    }
+
+    fn key(&self, p: [f64; 2]) -> (i32, i32) {
+        (
+            (p[0] / self.cell).floor() as i32,
+            (p[1] / self.cell).floor() as i32,
+        )
+    }
+
+    fn conics_near(&self, p: [f64; 2], out: &mut Vec<u32>) {
+        out.clear();
+        let (kx, ky) = self.key(p);
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                if let Some(v) = self.conics.get(&(kx + dx, ky + dy)) {
+                    out.extend_from_slice(v);
+                }
+            }
+        }
+    }
+
+    fn lines_along(&self, p0: [f64; 2], p1: [f64; 2], out: &mut Vec<u32>) {
+        out.clear();
+        let len = dist(p0, p1);
+        let n = (len / (self.cell * 0.5)).ceil().clamp(1.0, 512.0) as usize;
+        let mut last = None;
+        for k in 0..=n {
+            let t = k as f64 / n as f64;
+            let p = [p0[0] + t * (p1[0] - p0[0]), p0[1] + t * (p1[1] - p0[1])];
+            let kk = self.key(p);
+            if last == Some(kk) {
+                continue;
+            }
+            last = Some(kk);
+            if let Some(v) = self.lines.get(&kk) {
+                out.extend_from_slice(v);
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+    }
+}
+
+/// Everything measured once per image.
+pub(crate) struct ImageEvidence<'a> {
+    pub(crate) prims: Primitives,
+    pub(crate) measured: Vec<Measured>,
+    omap: OrientationMap,
+    grid: FeatureGrid,
+    image: Option<&'a RgbImage>,
+}
+
+impl<'a> ImageEvidence<'a> {
+    pub(crate) fn new(
+        image: Option<&'a RgbImage>,
+        edges: &Edges,
+        features: &Features,
+        grouping: &super::GroupingParams,
+    ) -> ImageEvidence<'a> {
+        let prims = Primitives::from_features(features);
+        let measured = group(&prims, grouping);
+        let grid = FeatureGrid::new(&prims);
+        ImageEvidence {
+            omap: OrientationMap::from_edges(edges),
+            prims,
+            measured,
+            grid,
+            image,
+        }
+    }
+}
+
+/// A hypothesis: measured configuration `measured` queried in `order`
+/// fired subrule `config` of part `part` with `credibility`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Hypothesis {
+    pub(crate) part: usize,
+    pub(crate) config: usize,
+    pub(crate) measured: usize,
+    pub(crate) order: usize,
+    pub(crate) credibility: f64,
+}
+
+/// A verified candidate.
+#[derive(Debug, Clone)]
+pub(crate) struct Candidate {
+    pub(crate) part: usize,
+    pub(crate) h: Homography,
+    pub(crate) score: f64,
+    pub(crate) credibility: f64,
+    pub(crate) pixels: usize,
+    pub(crate) center: [f64; 2],
+}
+
+/// A model base prepared for recognition: the invariant index and the
+/// sampled contours of every part.
+#[derive(Debug, Clone)]
+pub struct Recognizer {
+    model: ModelBase,
+    index: RuleIndex,
+    parts: Vec<Prepared>,
+}
+
+/// Edge detection parameters used by [`Recognizer::recognize`] and by learning.
+pub fn default_canny() -> CannyParams {
+    CannyParams::default()
+}
+
+impl Recognizer {
+    /// Prepares a model base (validated on load) for recognition.
+    pub fn new(model: ModelBase) -> Recognizer {
+        let index = RuleIndex::new(&model);
+        let parts = model.parts.iter().map(prepare).collect();
+        Recognizer {
+            model,
+            index,
+            parts,
+        }
+    }
+
+    /// The model base.
+    pub fn model(&self) -> &ModelBase {
+        &self.model
+    }
+
+    /// Recognises the known parts in an RGB image: edges, features,
+    /// configurations, hypotheses, verification.
+    pub fn recognize(&self, image: &RgbImage, params: &RecognitionParams) -> Result<Recognition> {
+        check_image(image)?;
+        let t0 = Instant::now();
+        let edges = crate::edges::canny_rgb(image, &default_canny())
+            .map_err(|e| RecognitionError::Stage(format!("edge detection: {e}")))?;
+        let edges_ms = ms_since(t0);
+        let t1 = Instant::now();
+        let features = crate::features::extract(&edges, &crate::features::FeatureParams::default())
+            .map_err(|e| RecognitionError::Stage(format!("feature extraction: {e}")))?;
+        let features_ms = ms_since(t1);
+        let mut r = self.recognize_features(Some(image), &edges, &features, params);
+        r.timings.edges_ms = edges_ms;
+        r.timings.features_ms = features_ms;
+        if params.keep_intermediate {
+            r.edges = Some(edges);
+            r.features = Some(features);
+        }
+        Ok(r)
+    }
+
+    /// Recognition from already extracted edges and features (the image, if
+    /// given, is used for colour attributes).
+    pub fn recognize_features(
+        &self,
+        image: Option<&RgbImage>,
+        edges: &Edges,
+        features: &Features,
+        params: &RecognitionParams,
+    ) -> Recognition {
+        let t0 = Instant::now();
+        let ev = ImageEvidence::new(image, edges, features, &params.grouping);
+        let (hyps, evals) = self.hypotheses(&ev, params);
+        let indexing_ms = ms_since(t0);
+        let t1 = Instant::now();
+        let (cands, verified) = self.verify(&ev, &hyps, params);
+        let accepted = self.resolve(&ev, cands, params);
+        let detections = accepted.iter().map(|c| self.detection(c)).collect();
+        let verification_ms = ms_since(t1);
+        Recognition {
+            detections,
+            hypotheses: hyps.len(),
+            rule_evaluations: evals,
+            configurations: ev.measured.len(),
+            verified,
+            timings: super::StageTimings {
+                edges_ms: 0.0,
+                features_ms: 0.0,
+                indexing_ms,
+                verification_ms,
+            },
+            edges: None,
+            features: None,
+        }
+    }
+
+    /// Evaluates the rule base on every measured configuration in every
+    /// query order (Eqs. 8–9 through the index). Returns the hypotheses
+    /// (best first) and the number of subrule evaluations.
+    pub(crate) fn hypotheses(
+        &self,
+        ev: &ImageEvidence<'_>,
+        params: &RecognitionParams,
+    ) -> (Vec<Hypothesis>, usize) {
+        let mut hyps = Vec::new();
+        let mut evals = 0usize;
+        for (mi, m) in ev.measured.iter().enumerate() {
+            let kind = m.configuration.kind();
+            let n = kind.invariant_count();
+            let mut colour_cache: Option<Option<colour::ColourSample>> = None;
+            for o in 0..kind.orders() {
+                let inv = reorder_invariants(kind, &m.invariants, o);
+                for e in self.index.query(kind, &inv) {
+                    evals += 1;
+                    let mc = &self.model.parts[e.part].configurations[e.config];
+                    let mut mu = mc.rule.evaluate_prefix(&inv[..n], params.inference);
+                    if mu < params.credibility_threshold {
+                        continue;
+                    }
+                    if params.use_colour && mc.has_colour() {
+                        if let Some(img) = ev.image {
+                            let c = colour_cache.get_or_insert_with(|| {
+                                colour::measure(
+                                    img,
+                                    &colour::sample_points(&m.configuration, &ev.prims),
+                                )
+                            });
+                            if let Some(c) = c {
+                                let a = &mc.rule.antecedents[n];
+                                let v = if a.variable == "hue" {
+                                    c.hue_deg
+                                } else {
+                                    c.intensity
+                                };
+                                mu = mu.min(a.membership(v, params.inference));
+                            }
+                        }
+                    }
+                    if mu >= params.credibility_threshold {
+                        hyps.push(Hypothesis {
+                            part: e.part,
+                            config: e.config,
+                            measured: mi,
+                            order: o,
+                            credibility: mu,
+                        });
+                    }
+                }
+            }
+        }
+        hyps.sort_by(|a, b| b.credibility.total_cmp(&a.credibility));
+        (hyps, evals)
+    }
+
+    /// Verifies hypotheses (skipping duplicates of an instance already
+    /// verified); returns the candidates at or above the acceptance score
+    /// and how many hypotheses were verified.
+    pub(crate) fn verify(
+        &self,
+        ev: &ImageEvidence<'_>,
+        hyps: &[Hypothesis],
+        params: &RecognitionParams,
+    ) -> (Vec<Candidate>, usize) {
+        let mut cands: Vec<Candidate> = Vec::new();
+        let mut rejected: Vec<(usize, [f64; 2], f64)> = Vec::new();
+        let mut verified = 0usize;
+        let mut scratch = Scratch::default();
+        for hy in hyps {
+            let part = &self.model.parts[hy.part];
+            let prep = &self.parts[hy.part];
+            let mc = &part.configurations[hy.config];
+            let measured = ev.measured[hy.measured].configuration.reordered(hy.order);
+            let Some(h0) = initial_homography(&prep.prims, &mc.configuration, &ev.prims, &measured)
+            else {
+                continue;
+            };
+            if !h0.keeps_front(&part.outline) {
+                continue;
+            }
+            let Some(c0) = h0.apply_xy(part.center) else {
+                continue;
+            };
+            let scale0 = projected_scale(&h0, part, prep);
+            if !(scale0.is_finite() && scale0 > 0.05 && scale0 < 20.0) {
+                continue;
+            }
+            let size0 = scale0 * prep.outline_area.sqrt();
+            let near_accepted = cands
+                .iter()
+                .any(|c| c.part == hy.part && dist(c.center, c0) < 0.2 * size0);
+            let near_rejected = rejected
+                .iter()
+                .filter(|r| r.0 == hy.part && dist(r.1, c0) < 0.1 * r.2.max(size0))
+                .count();
+            if near_accepted || near_rejected >= 2 {
+                continue;
+            }
+            verified += 1;
+            let h = refine(h0, prep, ev, &mut scratch);
+            let (score, pixels) = self.score(&h, hy.part, ev, None, params, &mut scratch);
+            let center = h.apply_xy(part.center).unwrap_or(c0);
+            if score >= params.accept_score {
+                // another hypothesis may land on an instance already found after refinement
+                if let Some(c) = cands
+                    .iter_mut()
+                    .find(|c| c.part == hy.part && dist(c.center, center) < 0.2 * size0)
+                {
+                    if score > c.score {
+                        c.h = h;
+                        c.score = score;
+                        c.pixels = pixels;
+                        c.center = center;
+                    }
+                    c.credibility = c.credibility.max(hy.credibility);
+                    continue;
+                }
+                cands.push(Candidate {
+                    part: hy.part,
+                    h,
+                    score,
+                    credibility: hy.credibility,
+                    pixels,
+                    center,
+                });
+            } else {
+                rejected.push((hy.part, c0, size0));
+            }
+        }
+        (cands, verified)
+    }
+
+    /// Greedy conflict resolution over shared edge evidence.
+    pub(crate) fn resolve(
+        &self,
+        ev: &ImageEvidence<'_>,
+        mut cands: Vec<Candidate>,
+        params: &RecognitionParams,
+    ) -> Vec<Candidate> {
+        cands.sort_by(|a, b| {
+            b.pixels
+                .cmp(&a.pixels)
+                .then(b.credibility.total_cmp(&a.credibility))
+        });
+        let mut claimed = vec![false; ev.omap.width * ev.omap.height];
+        let mut out = Vec::new();
+        let mut scratch = Scratch::default();
+        for mut c in cands {
+            let (score, _) = self.score(&c.h, c.part, ev, Some(&claimed), params, &mut scratch);
+            if score >= params.accept_score {
+                for &p in &scratch.hits {
+                    claimed[p as usize] = true;
+                }
+                c.score = score;
+                out.push(c);
+            }
+        }
+        out.sort_by(|a, b| b.score.total_cmp(&a.score));
+        out
+    }
+
+    /// Verification score of part `pi` under `h`; also the number of
+    /// distinct supporting edge pixels (left in `scratch.hits`).
+    fn score(
+        &self,
+        h: &Homography,
+        pi: usize,
+        ev: &ImageEvidence<'_>,
+        claimed: Option<&[bool]>,
+        params: &RecognitionParams,
+        scratch: &mut Scratch,
+    ) -> (f64, usize) {
+        score_samples(h, &self.parts[pi], &ev.omap, claimed, params.contradiction_weight, scratch)
+    }
+
+    fn detection(&self, c: &Candidate) -> Detection {
+        let part = &self.model.parts[c.part];
+        detection_of(part, &c.h, c.credibility, c.score)
+    }
+}
+
+/// Builds the detection record of `part` under `h`.
+pub(crate) fn detection_of(part: &PartModel, h: &Homography, credibility: f64, score: f64) -> Detection {
+    let center = h.apply_xy(part.center).unwrap_or(part.center);
+    let a = part.axis_deg.to_radians();
+    let tip = [part.center[0] + 10.0 * a.cos(), part.center[1] + 10.0 * a.sin()];
+    let angle_deg = h
+        .apply_xy(tip)
+        .map(|t| (t[1] - center[1]).atan2(t[0] - center[0]).to_degrees())
+        .unwrap_or(0.0);
+    let m = h.matrix();
+    let s = if m[(2, 2)].abs() > 1e-12 { m[(2, 2)] } else { 1.0 };
+    let mut hm = [0.0; 9];
+    for r in 0..3 {
+        for k in 0..3 {
+            hm[3 * r + k] = m[(r, k)] / s;
+        }
+    }
+    let outline = part
+        .outline
+        .iter()
+        .filter_map(|&p| h.apply_xy(p))
+        .collect();
+    Detection {
+        part: part.name.clone(),
+        credibility,
+        score,
+        center,
+        angle_deg: if angle_deg <= -180.0 { angle_deg + 360.0 } else { angle_deg },
+        homography: hm,
+        outline,
+    }
+}
+
+#[derive(Default)]
+struct Scratch {
+    hits: Vec<u32>,
+    ids: Vec<u32>,
+}
+
+fn score_samples(
+    h: &Homography,
+    prep: &Prepared,
+    omap: &OrientationMap,
+    claimed: Option<&[bool]>,
+    contradiction_weight: f64,
+    scratch: &mut Scratch,
+) -> (f64, usize) {
+    let m = h.matrix();
+    let proj = |p: [f64; 2]| -> Option<[f64; 2]> {
+        let w = m[(2, 0)] * p[0] + m[(2, 1)] * p[1] + m[(2, 2)];
+        if w.abs() < 1e-12 {
+            return None;
+        }
+        Some([
+            (m[(0, 0)] * p[0] + m[(0, 1)] * p[1] + m[(0, 2)]) / w,
+            (m[(1, 0)] * p[0] + m[(1, 1)] * p[1] + m[(1, 2)]) / w,
+        ])
+    };
+    let mut check = |s: &Sample| -> Option<u32> {
+        let a = proj(s.p)?;
+        let b = proj([s.p[0] + s.t[0], s.p[1] + s.t[1]])?;
+        let normal = (b[1] - a[1]).atan2(b[0] - a[0]) + std::f64::consts::FRAC_PI_2;
+        omap.support(a[0], a[1], orientation_bin(normal), claimed)
+    };
+    scratch.hits.clear();
+    let mut supported = 0usize;
+    for s in &prep.samples {
+        if let Some(i) = check(s) {
+            supported += 1;
+            scratch.hits.push(i);
+        }
+    }
+    let mut contradicted = 0usize;
+    if contradiction_weight > 0.0 {
+        for s in &prep.extensions {
+            if check(s).is_some() {
+                contradicted += 1;
+            }
+        }
+    }
+    let n = prep.samples.len().max(1) as f64;
+    scratch.hits.sort_unstable();
+    scratch.hits.dedup();
+    let score = (supported as f64 - contradiction_weight * contradicted as f64) / n;
+    (score, scratch.hits.len())
+}
+
+/// Area scale of `h` over the part's outline (projected area / model area), square-rooted.
+fn projected_scale(h: &Homography, part: &PartModel, prep: &Prepared) -> f64 {
+    let pts: Vec<[f64; 2]> = part.outline.iter().filter_map(|&p| h.apply_xy(p)).collect();
+    if pts.len() != part.outline.len() {
+        return f64::NAN;
+    }
+    (polygon_area(&pts).abs() / prep.outline_area).sqrt()
+}
+
+/// `image_from_model` from a configuration correspondence.
+pub(crate) fn initial_homography(
+    model: &Primitives,
+    model_cfg: &Configuration,
+    image: &Primitives,
+    image_cfg: &Configuration,
+) -> Option<Homography> {
+    match (model_cfg, image_cfg) {
+        (
+            Configuration::ConicThreeLines { conic: mc, lines: ml },
+            Configuration::ConicThreeLines { conic: ic, lines: il },
+        ) => {
+            let ms = [model.lines[ml[0]].line, model.lines[ml[1]].line, model.lines[ml[2]].line];
+            let is = [image.lines[il[0]].line, image.lines[il[1]].line, image.lines[il[2]].line];
+            Homography::from_conic_and_lines(&model.conics[*mc].conic, &ms, &image.conics[*ic].conic, &is).ok()
+        }
+        (Configuration::ConicPair { conics: mcs }, Configuration::ConicPair { conics: ics }) => {
+            affine_from_conic_pair(
+                (&model.conics[mcs[0]], &model.conics[mcs[1]]),
+                (&image.conics[ics[0]], &image.conics[ics[1]]),
+            )
+        }
+        _ => None,
+    }
+}
+
+/// Shape matrix `S` of an ellipse: `(x − c)ᵀ S (x − c) = 1`.
+fn shape(c: &Conic) -> nalgebra::Matrix2<f64> {
+    let e = &c.ellipse;
+    let (s, co) = e.angle_rad.sin_cos();
+    let r = nalgebra::Matrix2::new(co, -s, s, co);
+    let d = nalgebra::Matrix2::new(
+        1.0 / (e.semi_axes[0] * e.semi_axes[0]),
+        0.0,
+        0.0,
+        1.0 / (e.semi_axes[1] * e.semi_axes[1]),
+    );
+    r * d * r.transpose()
+}
+
+fn conjugate(s: &nalgebra::Matrix2<f64>, u: nalgebra::Vector2<f64>) -> nalgebra::Vector2<f64> {
+    let su = s * u;
+    let v = nalgebra::Vector2::new(-su[1], su[0]);
+    v / v.norm()
+}
+
+fn rho(s: &nalgebra::Matrix2<f64>, u: nalgebra::Vector2<f64>) -> f64 {
+    1.0 / u.dot(&(s * u)).sqrt()
+}
+
+/// Affine `image_from_model` from a conic pair correspondence (see module docs).
+fn affine_from_conic_pair(model: (&Conic, &Conic), image: (&Conic, &Conic)) -> Option<Homography> {
+    use nalgebra::{Matrix2, Vector2};
+    let v2 = |p: [f64; 2]| Vector2::new(p[0], p[1]);
+    let (m1, m2) = (v2(model.0.ellipse.center), v2(model.1.ellipse.center));
+    let (i1, i2) = (v2(image.0.ellipse.center), v2(image.1.ellipse.center));
+    let (dm, di) = (m2 - m1, i2 - i1);
+    let nested_m = dm.norm() < 0.5 * model.0.ellipse.semi_axes[1].min(model.1.ellipse.semi_axes[1]);
+    let nested_i = di.norm() < 0.5 * image.0.ellipse.semi_axes[1].min(image.1.ellipse.semi_axes[1]);
+    // the larger conic of the pair gives the shape
+    let big = usize::from(model.1.size() > model.0.size());
+    let (mb, ib) = if big == 0 { (model.0, image.0) } else { (model.1, image.1) };
+    let (sm, si) = (shape(mb), shape(ib));
+    let (um, ui, su) = if nested_m || nested_i {
+        if nested_m != nested_i {
+            return None;
+        }
+        let am = mb.ellipse.angle_rad;
+        let ai = ib.ellipse.angle_rad;
+        let um = Vector2::new(am.cos(), am.sin());
+        let ui = Vector2::new(ai.cos(), ai.sin());
+        (um, ui, rho(&si, ui) / rho(&sm, um))
+    } else {
+        (dm / dm.norm(), di / di.norm(), di.norm() / dm.norm())
+    };
+    let vm = conjugate(&sm, um);
+    let mut vi = conjugate(&si, ui);
+    let cross = |a: Vector2<f64>, b: Vector2<f64>| a[0] * b[1] - a[1] * b[0];
+    if cross(um, vm).signum() != cross(ui, vi).signum() {
+        vi = -vi;
+    }
+    let sv = rho(&si, vi) / rho(&sm, vm);
+    let src = Matrix2::from_columns(&[um, vm]);
+    let dst = Matrix2::from_columns(&[ui * su, vi * sv]);
+    let a = dst * src.try_inverse()?;
+    let t = 0.5 * (i1 + i2) - a * (0.5 * (m1 + m2));
+    let h = Matrix3::new(a[(0, 0)], a[(0, 1)], t[0], a[(1, 0)], a[(1, 1)], t[1], 0.0, 0.0, 1.0);
+    Homography::new(h).ok()
+}
+
+/// Re-estimates `h` from model features matched to nearby image features.
+fn refine(h0: Homography, prep: &Prepared, ev: &ImageEvidence<'_>, scratch: &mut Scratch) -> Homography {
+    let mut h = h0;
+    for (tol_px, tol_deg) in [(6.0, 10.0), (3.0, 5.0)] {
+        let Some(next) = refine_once(&h, prep, ev, tol_px, tol_deg, scratch) else {
+            break;
+        };
+        h = next;
+    }
+    h
+}
+
+fn refine_once(
+    h: &Homography,
+    prep: &Prepared,
+    ev: &ImageEvidence<'_>,
+    tol_px: f64,
+    tol_deg: f64,
+    scratch: &mut Scratch,
+) -> Option<Homography> {
+    let (cm, lm) = match_model_with(h, &prep.prims, ev, tol_px, tol_deg, scratch);
+    let mut points: Vec<(Vector3<f64>, Vector3<f64>)> = Vec::new();
+    let mut lines: Vec<(Vector3<f64>, Vector3<f64>)> = Vec::new();
+    for (k, m) in cm.iter().enumerate() {
+        if let Some(i) = m {
+            let p = prep.prims.conics[k].ellipse.center;
+            let q = ev.prims.conics[*i].ellipse.center;
+            points.push((Vector3::new(p[0], p[1], 1.0), Vector3::new(q[0], q[1], 1.0)));
+        }
+    }
+    for (k, m) in lm.iter().enumerate() {
+        if let Some(i) = m {
+            lines.push((prep.prims.lines[k].line, ev.prims.lines[*i].line));
+        }
+    }
+    if points.len() + lines.len() < 5 {
+        return None;
+    }
+    Homography::from_points_and_lines(&points, &lines).ok()
+}
+
+/// Matches every model feature projected by `h` to a nearby image feature:
+/// an ellipse whose centre is within `max(tol_px, 0.4·size)` and whose size
+/// is within 0.7–1.45 of the projected one (the nearest), a segment within
+/// `tol_deg` of the projected direction, within `tol_px` of the projected
+/// line and overlapping the projected segment (the longest). Returns the
+/// image index per model conic and per model line.
+pub(crate) fn match_model(
+    h: &Homography,
+    model: &Primitives,
+    ev: &ImageEvidence<'_>,
+    tol_px: f64,
+    tol_deg: f64,
+) -> (Vec<Option<usize>>, Vec<Option<usize>>) {
+    let mut scratch = Scratch::default();
+    match_model_with(h, model, ev, tol_px, tol_deg, &mut scratch)
+}
+
+fn match_model_with(
+    h: &Homography,
+    model: &Primitives,
+    ev: &ImageEvidence<'_>,
+    tol_px: f64,
+    tol_deg: f64,
+    scratch: &mut Scratch,
+) -> (Vec<Option<usize>>, Vec<Option<usize>>) {
+    let img = &ev.prims;
+    let mut cm = vec![None; model.conics.len()];
+    let mut lm = vec![None; model.lines.len()];
+    for (ci, c) in model.conics.iter().enumerate() {
+        let e = &c.ellipse;
+        let Some(pc) = h.apply_xy(e.center) else { continue };
+        let Some(pa) = h.apply_xy(e.point_at(0.0)) else { continue };
+        let Some(pb) = h.apply_xy(e.point_at(std::f64::consts::FRAC_PI_2)) else { continue };
+        let size = (dist(pc, pa) * dist(pc, pb)).sqrt();
+        let reach = tol_px.max(0.4 * size);
+        ev.grid.conics_near(pc, &mut scratch.ids);
+        let mut best: Option<(f64, usize)> = None;
+        for &k in &scratch.ids {
+            let ic = &img.conics[k as usize];
+            let d = dist(ic.ellipse.center, pc);
+            let ratio = ic.size() / size.max(1e-9);
+            if d <= reach && (0.7..=1.45).contains(&ratio) && best.is_none_or(|b| d < b.0) {
+                best = Some((d, k as usize));
+            }
+        }
+        cm[ci] = best.map(|b| b.1);
+    }
+    let tol_rad = tol_deg.to_radians();
+    for (li, l) in model.lines.iter().enumerate() {
+        let (Some(a), Some(b)) = (h.apply_xy(l.p0), h.apply_xy(l.p1)) else { continue };
+        let Some(pl) = super::configurations::Segment::new(a, b) else { continue };
+        ev.grid.lines_along(a, b, &mut scratch.ids);
+        let mut best: Option<(f64, usize)> = None;
+        for &k in &scratch.ids {
+            let il = &img.lines[k as usize];
+            let mut da = (il.angle_rad() - pl.angle_rad()).abs();
+            if da > std::f64::consts::FRAC_PI_2 {
+                da = std::f64::consts::PI - da;
+            }
+            if da > tol_rad {
+                continue;
+            }
+            let d0 = (pl.line[0] * il.p0[0] + pl.line[1] * il.p0[1] + pl.line[2]).abs();
+            let d1 = (pl.line[0] * il.p1[0] + pl.line[1] * il.p1[1] + pl.line[2]).abs();
+            if d0.max(d1) > tol_px + 0.02 * il.length {
+                continue;
+            }
+            let mid = il.midpoint();
+            let t = ((mid[0] - a[0]) * (b[0] - a[0]) + (mid[1] - a[1]) * (b[1] - a[1]))
+                / (pl.length * pl.length);
+            if !(-0.1..=1.1).contains(&t) {
+                continue;
+            }
+            if best.is_none_or(|bb| il.length > bb.0) {
+                best = Some((il.length, k as usize));
+            }
+        }
+        lm[li] = best.map(|b| b.1);
+    }
+    (cm, lm)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::configurations::tests::slat_prims;
+    use super::super::configurations::Segment;
+    use super::*;
+    use crate::geometry::Ellipse;
+
+    #[test]
+    fn affine_from_a_conic_pair_recovers_a_similarity() {
+        let m = slat_prims(2, 7.5, 50.0, 40.0, [100.0, 100.0]);
+        let ang: f64 = 0.6;
+        let (s, c) = ang.sin_cos();
+        let k = 1.3;
+        let h = Homography::new(Matrix3::new(k * c, -k * s, 40.0, k * s, k * c, -20.0, 0.0, 0.0, 1.0)).unwrap();
+        let map = |cn: &Conic| Conic::new(Ellipse::from_conic(&h.apply_conic(&cn.conic)).unwrap());
+        let i = (map(&m.conics[0]), map(&m.conics[1]));
+        let est = affine_from_conic_pair((&m.conics[0], &m.conics[1]), (&i.0, &i.1)).unwrap();
+        for p in [[100.0, 100.0], [130.0, 80.0], [60.0, 120.0]] {
+            let a = h.apply_xy(p).unwrap();
+            let b = est.apply_xy(p).unwrap();
+            assert!(dist(a, b) < 1e-6, "{a:?} vs {b:?}");
+        }
+        let _ = Segment::new([0.0, 0.0], [1.0, 0.0]);
+    }
+}
