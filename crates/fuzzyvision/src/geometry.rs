@@ -1,1 +1,1023 @@
 //! Homogeneous points, lines, conics and homographies (`x' = Hx`, `l' = H⁻ᵀl`, `C' = H⁻ᵀCH⁻¹`).
+//!
+//! Conventions:
+//!
+//! * A point is a homogeneous 3-vector `(x, y, w)`; `(x/w, y/w)` in pixels (or
+//!   model millimetres). `w = 0` is a point at infinity (a direction).
+//! * A line is a homogeneous 3-vector `l = (a, b, c)` with `ax + by + cw = 0`
+//!   for the points on it.
+//! * A conic is a symmetric 3×3 matrix `C` with `xᵀCx = 0` for the points on it.
+//! * A [`Homography`] maps points as `x' = Hx`, lines as `l' = H⁻ᵀl` and conics
+//!   as `C' = H⁻ᵀCH⁻¹`. It is named for what it maps, e.g. `image_from_model`.
+//!
+//! Estimation: [`Homography::from_points`] (normalised DLT from ≥ 4 point
+//! pairs), [`Homography::from_points_and_lines`] (the same DLT, mixing point
+//! and line correspondences, points at infinity allowed), and the two
+//! configuration helpers the recogniser uses,
+//! [`Homography::from_conic_and_lines`] and [`Homography::from_conic_pair`].
+//! See their docs for what they derive and why it is robust.
+
+use nalgebra::{DMatrix, Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// Errors of the geometry and invariant computations: every degenerate or
+/// ill-conditioned input is reported here rather than as NaN or infinity.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GeometryError {
+    /// A matrix that must be invertible is singular or too ill-conditioned.
+    #[error("singular or ill-conditioned matrix: {0}")]
+    Singular(&'static str),
+    /// A conic is degenerate (`det C ≈ 0`: a line pair or a double line).
+    #[error("degenerate conic (det C ≈ 0)")]
+    DegenerateConic,
+    /// A line is (numerically) tangent to the conic: `lᵀC⁻¹l ≈ 0`.
+    #[error("line tangent to the conic")]
+    TangentLine,
+    /// Two lines are the same line: their invariant is trivially 1.
+    #[error("two lines coincide")]
+    CoincidentLines,
+    /// Three lines pass through one point: their three invariants are not independent.
+    #[error("three lines are concurrent")]
+    ConcurrentLines,
+    /// Two conics coincide: their pair invariants are trivially (3, 3).
+    #[error("the two conics coincide")]
+    CoincidentConics,
+    /// A vector is zero (or a line is the line at infinity where a finite line is needed).
+    #[error("zero or invalid homogeneous vector: {0}")]
+    InvalidVector(&'static str),
+    /// Input contains NaN or infinity.
+    #[error("non-finite input: {0}")]
+    NonFinite(&'static str),
+    /// Too few or degenerate correspondences to determine a homography.
+    #[error("cannot estimate a homography: {0}")]
+    Underdetermined(&'static str),
+    /// A conic is not an ellipse (hyperbola, parabola, or imaginary).
+    #[error("conic is not a real ellipse")]
+    NotAnEllipse,
+    /// A configuration has no real solution (e.g. a conic pair whose common
+    /// self-polar triangle is complex).
+    #[error("no real solution: {0}")]
+    NoRealSolution(&'static str),
+}
+
+/// Result of geometry and invariant computations.
+pub type Result<T> = std::result::Result<T, GeometryError>;
+
+/// Relative tolerance below which a quantity is treated as zero (degenerate).
+///
+/// Quantities are compared after scale normalisation (unit vectors, unit
+/// Frobenius norm, conditioned coordinates), so the tolerance is scale-free.
+pub const DEGENERACY_EPS: f64 = 1e-9;
+
+/// Smallest ratio `σ_min / σ_max` accepted for a matrix that must be inverted.
+pub const CONDITION_EPS: f64 = 1e-12;
+
+/// Homogeneous point `(x, y, 1)` from pixel (or model) coordinates.
+pub fn point(x: f64, y: f64) -> Vector3<f64> {
+    Vector3::new(x, y, 1.0)
+}
+
+/// Euclidean coordinates of a homogeneous point; `None` at (or numerically at) infinity.
+pub fn to_euclidean(p: &Vector3<f64>) -> Option<[f64; 2]> {
+    let n = p.norm();
+    if !n.is_finite() || n == 0.0 || p.z.abs() <= DEGENERACY_EPS * n {
+        return None;
+    }
+    let e = [p.x / p.z, p.y / p.z];
+    (e[0].is_finite() && e[1].is_finite()).then_some(e)
+}
+
+/// The line through two points (`p × q`), scaled to `a² + b² = 1` when finite.
+pub fn line_through(p: &Vector3<f64>, q: &Vector3<f64>) -> Result<Vector3<f64>> {
+    let l = p.cross(q);
+    normalize_line(&l)
+}
+
+/// The intersection point of two lines (`l × m`), unit norm; a point at
+/// infinity for parallel lines. Errors when the lines coincide.
+pub fn intersect(l: &Vector3<f64>, m: &Vector3<f64>) -> Result<Vector3<f64>> {
+    let (ln, mn) = (unit(l, "line")?, unit(m, "line")?);
+    let p = ln.cross(&mn);
+    let n = p.norm();
+    if n <= DEGENERACY_EPS {
+        return Err(GeometryError::CoincidentLines);
+    }
+    Ok(p / n)
+}
+
+/// Scales a line to `a² + b² = 1` (so `ax + by + c` is a signed distance).
+/// Errors for the zero vector and the line at infinity.
+pub fn normalize_line(l: &Vector3<f64>) -> Result<Vector3<f64>> {
+    check_finite_v(l, "line")?;
+    let n = l.norm();
+    let ab = l.x.hypot(l.y);
+    if n == 0.0 || ab <= DEGENERACY_EPS * n {
+        return Err(GeometryError::InvalidVector("line is zero or at infinity"));
+    }
+    Ok(l / ab)
+}
+
+/// Signed distance of a Euclidean point from a line (positive on the side `l` points to).
+pub fn signed_distance(l: &Vector3<f64>, p: [f64; 2]) -> Result<f64> {
+    let l = normalize_line(l)?;
+    Ok(l.x * p[0] + l.y * p[1] + l.z)
+}
+
+/// Pole of a line with respect to a non-degenerate conic: `p = C⁻¹ l` (unit norm).
+/// The pole of a line maps like a point under homographies.
+pub fn pole(c: &Matrix3<f64>, l: &Vector3<f64>) -> Result<Vector3<f64>> {
+    let ci = conic_inverse(c)?;
+    unit(&(ci * unit(l, "line")?), "pole")
+}
+
+/// Polar line of a point with respect to a conic: `l = C p` (unit norm).
+pub fn polar(c: &Matrix3<f64>, p: &Vector3<f64>) -> Result<Vector3<f64>> {
+    let cn = normalize_conic(c)?;
+    unit(&(cn * unit(p, "point")?), "polar")
+}
+
+/// Scales a conic to unit Frobenius norm (sign kept). Errors on zero or non-finite input.
+pub fn normalize_conic(c: &Matrix3<f64>) -> Result<Matrix3<f64>> {
+    check_finite_m(c, "conic")?;
+    let n = c.norm();
+    if n == 0.0 {
+        return Err(GeometryError::InvalidVector("zero conic"));
+    }
+    let s = c / n;
+    Ok((s + s.transpose()) * 0.5)
+}
+
+/// Inverse of a conic matrix after normalisation, or
+/// [`GeometryError::DegenerateConic`] when it is (numerically) singular.
+pub fn conic_inverse(c: &Matrix3<f64>) -> Result<Matrix3<f64>> {
+    let cn = normalize_conic(c)?;
+    if !well_conditioned(&cn) {
+        return Err(GeometryError::DegenerateConic);
+    }
+    let ci = cn.try_inverse().ok_or(GeometryError::DegenerateConic)?;
+    check_finite_m(&ci, "conic inverse")?;
+    Ok((ci + ci.transpose()) * 0.5)
+}
+
+/// Algebraic value `xᵀCx` for a Euclidean point, with `C` normalised to unit Frobenius norm.
+pub fn conic_value(c: &Matrix3<f64>, p: [f64; 2]) -> Result<f64> {
+    let cn = normalize_conic(c)?;
+    let x = point(p[0], p[1]);
+    Ok((x.transpose() * cn * x)[0])
+}
+
+/// Approximate orthogonal (Sampson) distance of a Euclidean point from a conic, in
+/// the units of the point: `|xᵀCx| / (2 ‖(Cx)₁,₂‖)`.
+pub fn conic_sampson_distance(c: &Matrix3<f64>, p: [f64; 2]) -> Result<f64> {
+    let cn = normalize_conic(c)?;
+    let x = point(p[0], p[1]);
+    let cx = cn * x;
+    let v = x.dot(&cx);
+    let g = 2.0 * cx.x.hypot(cx.y);
+    if g <= f64::MIN_POSITIVE {
+        return Err(GeometryError::Singular(
+            "conic gradient vanishes at the point",
+        ));
+    }
+    Ok(v.abs() / g)
+}
+
+/// Real intersection points of a line with a conic (0, 1 or 2 homogeneous unit points).
+pub fn conic_line_intersections(c: &Matrix3<f64>, l: &Vector3<f64>) -> Result<Vec<Vector3<f64>>> {
+    let cn = normalize_conic(c)?;
+    let l = unit(l, "line")?;
+    // Parametrise the line by two points p, q on it: x = p + t q (plus the point q at t = ∞).
+    let (p, q) = two_points_on_line(&l);
+    let a = q.dot(&(cn * q));
+    let b = 2.0 * p.dot(&(cn * q));
+    let cc = p.dot(&(cn * p));
+    let mut out = Vec::new();
+    if a.abs() <= DEGENERACY_EPS {
+        if b.abs() > DEGENERACY_EPS {
+            out.push(unit(&(p - q * (cc / b)), "intersection")?);
+        }
+        out.push(q);
+        return Ok(out);
+    }
+    let disc = b * b - 4.0 * a * cc;
+    if disc < -DEGENERACY_EPS {
+        return Ok(out);
+    }
+    let s = disc.max(0.0).sqrt();
+    // Numerically stable roots.
+    let qq = -0.5 * (b + b.signum() * s);
+    let t1 = qq / a;
+    let pts = if qq.abs() > f64::MIN_POSITIVE {
+        vec![t1, cc / qq]
+    } else {
+        vec![t1]
+    };
+    for t in pts {
+        let x = p + q * t;
+        out.push(unit(&x, "intersection")?);
+    }
+    if s == 0.0 {
+        out.truncate(1);
+    }
+    Ok(out)
+}
+
+fn two_points_on_line(l: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    // Direction point at infinity and the foot point closest to the origin (or any point).
+    let dir = Vector3::new(-l.y, l.x, 0.0);
+    let ab2 = l.x * l.x + l.y * l.y;
+    let foot = if ab2 > DEGENERACY_EPS {
+        Vector3::new(-l.x * l.z, -l.y * l.z, ab2)
+    } else {
+        // Line at infinity: pick two directions on it.
+        Vector3::new(1.0, 0.0, 0.0)
+    };
+    let dir = if dir.norm() > DEGENERACY_EPS {
+        dir
+    } else {
+        Vector3::new(0.0, 1.0, 0.0)
+    };
+    (foot / foot.norm(), dir / dir.norm())
+}
+
+/// An ellipse in centre–axes–angle form.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Ellipse {
+    /// Centre `(x, y)`.
+    pub center: [f64; 2],
+    /// Semi-axes `(major, minor)`, major ≥ minor > 0.
+    pub semi_axes: [f64; 2],
+    /// Angle of the major axis from the x axis, radians, in (−π/2, π/2].
+    pub angle_rad: f64,
+}
+
+impl Ellipse {
+    /// Builds an ellipse; swaps the axes (and turns the angle by 90°) if `a < b`.
+    /// Errors when an axis is not positive or a value is not finite.
+    pub fn new(center: [f64; 2], a: f64, b: f64, angle_rad: f64) -> Result<Ellipse> {
+        if ![center[0], center[1], a, b, angle_rad]
+            .iter()
+            .all(|v| v.is_finite())
+        {
+            return Err(GeometryError::NonFinite("ellipse"));
+        }
+        if a <= 0.0 || b <= 0.0 {
+            return Err(GeometryError::NotAnEllipse);
+        }
+        let (a, b, ang) = if a >= b {
+            (a, b, angle_rad)
+        } else {
+            (b, a, angle_rad + std::f64::consts::FRAC_PI_2)
+        };
+        Ok(Ellipse {
+            center,
+            semi_axes: [a, b],
+            angle_rad: wrap_half_pi(ang),
+        })
+    }
+
+    /// The conic matrix of the ellipse, scaled to unit Frobenius norm.
+    pub fn to_conic(&self) -> Matrix3<f64> {
+        let (a, b) = (self.semi_axes[0], self.semi_axes[1]);
+        let (s, c) = self.angle_rad.sin_cos();
+        // Conic in the ellipse frame: diag(1/a², 1/b², -1); frame_from_world = R⁻¹ T⁻¹.
+        let d = Matrix3::new(
+            1.0 / (a * a),
+            0.0,
+            0.0,
+            0.0,
+            1.0 / (b * b),
+            0.0,
+            0.0,
+            0.0,
+            -1.0,
+        );
+        // ellipse-frame coordinates u = M x, with M = [Rᵀ, -Rᵀ t].
+        let (cx, cy) = (self.center[0], self.center[1]);
+        let m = Matrix3::new(
+            c,
+            s,
+            -(c * cx + s * cy),
+            -s,
+            c,
+            -(-s * cx + c * cy),
+            0.0,
+            0.0,
+            1.0,
+        );
+        let k = m.transpose() * d * m;
+        let k = (k + k.transpose()) * 0.5;
+        k / k.norm()
+    }
+
+    /// Recovers the ellipse from a conic matrix (any scale or sign).
+    /// Errors with [`GeometryError::NotAnEllipse`] for hyperbolas, parabolas,
+    /// degenerate and imaginary conics.
+    pub fn from_conic(c: &Matrix3<f64>) -> Result<Ellipse> {
+        let c = normalize_conic(c)?;
+        let (a, b, cc) = (c[(0, 0)], c[(0, 1)], c[(1, 1)]);
+        let (d, e, f) = (c[(0, 2)], c[(1, 2)], c[(2, 2)]);
+        let det2 = a * cc - b * b;
+        if det2 <= DEGENERACY_EPS * (a * a + cc * cc + 2.0 * b * b) {
+            return Err(GeometryError::NotAnEllipse);
+        }
+        // Centre: solve [a b; b c] x = -[d e].
+        let x0 = (b * e - cc * d) / det2;
+        let y0 = (b * d - a * e) / det2;
+        // Value at the centre: f' = xᵀCx at centre.
+        let fc = d * x0 + e * y0 + f;
+        // Eigen of the 2×2 part.
+        let tr = a + cc;
+        let disc = ((a - cc) * (a - cc) + 4.0 * b * b).sqrt();
+        let l1 = 0.5 * (tr + disc);
+        let l2 = 0.5 * (tr - disc);
+        // For a real ellipse: l1, l2 same sign, and -fc / l > 0.
+        let (l1, l2, fc, sign_ok) = if l2 > 0.0 {
+            (l1, l2, fc, true)
+        } else if l1 < 0.0 {
+            (-l2, -l1, -fc, true)
+        } else {
+            (l1, l2, fc, false)
+        };
+        if !sign_ok || fc >= 0.0 {
+            return Err(GeometryError::NotAnEllipse);
+        }
+        // Smaller eigenvalue ↔ major axis.
+        let major = (-fc / l2).sqrt();
+        let minor = (-fc / l1).sqrt();
+        // Eigenvector for the smaller eigenvalue of the (possibly negated) matrix.
+        let (aa, bb, c2) = if a + cc > 0.0 {
+            (a, b, cc)
+        } else {
+            (-a, -b, -cc)
+        };
+        let angle = 0.5 * (2.0 * bb).atan2(aa - c2) + std::f64::consts::FRAC_PI_2;
+        Ellipse::new([x0, y0], major, minor, angle)
+    }
+
+    /// Point on the ellipse at parameter `t` (radians, from the major axis).
+    pub fn point_at(&self, t: f64) -> [f64; 2] {
+        let (s, c) = self.angle_rad.sin_cos();
+        let (u, v) = (self.semi_axes[0] * t.cos(), self.semi_axes[1] * t.sin());
+        [
+            self.center[0] + c * u - s * v,
+            self.center[1] + s * u + c * v,
+        ]
+    }
+}
+
+fn wrap_half_pi(a: f64) -> f64 {
+    let pi = std::f64::consts::PI;
+    let mut a = a.rem_euclid(pi); // [0, π)
+    if a > std::f64::consts::FRAC_PI_2 {
+        a -= pi;
+    }
+    a
+}
+
+/// A plane projective transformation, `x' = Hx` on homogeneous points.
+///
+/// Stored scaled to unit Frobenius norm; `H` and `sH` are the same homography.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Homography {
+    m: Matrix3<f64>,
+}
+
+impl Homography {
+    /// The identity.
+    pub fn identity() -> Homography {
+        Homography {
+            m: Matrix3::identity() / 3f64.sqrt(),
+        }
+    }
+
+    /// Wraps a matrix; errors when it is non-finite, singular or ill-conditioned.
+    pub fn new(m: Matrix3<f64>) -> Result<Homography> {
+        check_finite_m(&m, "homography")?;
+        let n = m.norm();
+        if n == 0.0 {
+            return Err(GeometryError::Singular("zero homography"));
+        }
+        let m = m / n;
+        if !well_conditioned(&m) {
+            return Err(GeometryError::Singular("homography"));
+        }
+        Ok(Homography { m })
+    }
+
+    /// The matrix `H` (unit Frobenius norm).
+    pub fn matrix(&self) -> &Matrix3<f64> {
+        &self.m
+    }
+
+    /// The inverse homography.
+    pub fn inverse(&self) -> Homography {
+        // `new` guarantees invertibility.
+        let inv = self.m.try_inverse().unwrap_or_else(Matrix3::identity);
+        Homography {
+            m: inv / inv.norm(),
+        }
+    }
+
+    /// Composition `self ∘ other` (apply `other` first): `H = H_self H_other`.
+    pub fn compose(&self, other: &Homography) -> Homography {
+        let m = self.m * other.m;
+        Homography { m: m / m.norm() }
+    }
+
+    /// Maps a homogeneous point: `x' = Hx`.
+    pub fn apply_point(&self, x: &Vector3<f64>) -> Vector3<f64> {
+        self.m * x
+    }
+
+    /// Maps a Euclidean point; `None` when it goes to infinity.
+    pub fn apply_xy(&self, p: [f64; 2]) -> Option<[f64; 2]> {
+        to_euclidean(&self.apply_point(&point(p[0], p[1])))
+    }
+
+    /// Maps a line: `l' = H⁻ᵀ l`.
+    pub fn apply_line(&self, l: &Vector3<f64>) -> Vector3<f64> {
+        self.inverse().m.transpose() * l
+    }
+
+    /// Maps a conic: `C' = H⁻ᵀ C H⁻¹` (symmetrised).
+    pub fn apply_conic(&self, c: &Matrix3<f64>) -> Matrix3<f64> {
+        let hi = self.inverse().m;
+        let k = hi.transpose() * c * hi;
+        (k + k.transpose()) * 0.5
+    }
+
+    /// Normalised DLT from ≥ 4 Euclidean point pairs `dst ≈ H src`.
+    pub fn from_points(src: &[[f64; 2]], dst: &[[f64; 2]]) -> Result<Homography> {
+        if src.len() != dst.len() {
+            return Err(GeometryError::Underdetermined(
+                "point lists differ in length",
+            ));
+        }
+        let s: Vec<_> = src.iter().map(|p| point(p[0], p[1])).collect();
+        let d: Vec<_> = dst.iter().map(|p| point(p[0], p[1])).collect();
+        let pairs: Vec<_> = s.into_iter().zip(d).collect();
+        Homography::from_points_and_lines(&pairs, &[])
+    }
+
+    /// Normalised DLT from homogeneous point pairs `(x, x')` with `x' ≈ Hx` and
+    /// line pairs `(l, l')` with `l' ≈ H⁻ᵀ l`. Points at infinity are allowed.
+    ///
+    /// Each correspondence contributes two independent equations; at least 4
+    /// in total (in general position) are needed. Both sides are first
+    /// conditioned by a similarity (Hartley: centroid of the finite points and
+    /// of the lines' feet at the origin, mean distance √2), which makes the
+    /// estimate independent of the coordinate scale.
+    pub fn from_points_and_lines(
+        points: &[(Vector3<f64>, Vector3<f64>)],
+        lines: &[(Vector3<f64>, Vector3<f64>)],
+    ) -> Result<Homography> {
+        if 2 * (points.len() + lines.len()) < 8 {
+            return Err(GeometryError::Underdetermined(
+                "need at least 4 correspondences",
+            ));
+        }
+        for (a, b) in points.iter().chain(lines) {
+            check_finite_v(a, "correspondence")?;
+            check_finite_v(b, "correspondence")?;
+        }
+        let ts = conditioning(points.iter().map(|p| &p.0), lines.iter().map(|l| &l.0));
+        let td = conditioning(points.iter().map(|p| &p.1), lines.iter().map(|l| &l.1));
+        let ts_inv_t = ts
+            .try_inverse()
+            .ok_or(GeometryError::Singular("conditioning"))?
+            .transpose();
+        let td_inv_t = td
+            .try_inverse()
+            .ok_or(GeometryError::Singular("conditioning"))?
+            .transpose();
+        let n = points.len() + lines.len();
+        let mut a = DMatrix::<f64>::zeros((3 * n).max(9), 9);
+        let mut row = 0;
+        for (x, xp) in points {
+            let x = unit(&(ts * x), "point")?;
+            let xp = unit(&(td * xp), "point")?;
+            // xp × (H x) = 0. (Hx)_i = Σ_j h[3i+j] x_j.
+            // Row k of cross: xp_{k+1} (Hx)_{k+2} − xp_{k+2} (Hx)_{k+1}.
+            for k in 0..3 {
+                let (i1, i2) = ((k + 1) % 3, (k + 2) % 3);
+                for j in 0..3 {
+                    a[(row, 3 * i2 + j)] += xp[i1] * x[j];
+                    a[(row, 3 * i1 + j)] -= xp[i2] * x[j];
+                }
+                row += 1;
+            }
+        }
+        for (l, lp) in lines {
+            let l = unit(&(ts_inv_t * l), "line")?;
+            let lp = unit(&(td_inv_t * lp), "line")?;
+            // l × (Hᵀ lp) = 0. (Hᵀ lp)_i = Σ_j h[3j+i] lp_j.
+            for k in 0..3 {
+                let (i1, i2) = ((k + 1) % 3, (k + 2) % 3);
+                for j in 0..3 {
+                    a[(row, 3 * j + i2)] += l[i1] * lp[j];
+                    a[(row, 3 * j + i1)] -= l[i2] * lp[j];
+                }
+                row += 1;
+            }
+        }
+        let svd = a.svd(false, true);
+        let vt = svd
+            .v_t
+            .ok_or(GeometryError::Underdetermined("SVD failed"))?;
+        let sv = &svd.singular_values;
+        let mut idx: Vec<usize> = (0..sv.len()).collect();
+        idx.sort_by(|&i, &j| sv[i].total_cmp(&sv[j]));
+        let (s2, smax) = (sv[idx[1]], sv[idx[sv.len() - 1]]);
+        if smax.is_nan() || smax <= 0.0 || s2 <= 1e-8 * smax {
+            return Err(GeometryError::Underdetermined(
+                "correspondences are degenerate (not in general position)",
+            ));
+        }
+        let h = vt.row(idx[0]);
+        let hn = Matrix3::new(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], h[8]);
+        let td_inv = td
+            .try_inverse()
+            .ok_or(GeometryError::Singular("conditioning"))?;
+        Homography::new(td_inv * hn * ts)
+    }
+
+    /// Estimates `dst_from_src` from a conic and three lines on each side
+    /// (`src_conic`, `src_lines[i]` correspond to `dst_conic`, `dst_lines[i]`).
+    ///
+    /// What is used (all projectively covariant, so exact in the noise-free
+    /// case): the three lines themselves, the three pairwise intersection
+    /// points of the lines (points at infinity allowed), and the three poles
+    /// `C⁻¹lᵢ` of the lines with respect to the conic. That is 9
+    /// correspondences (18 equations for 8 unknowns) in one normalised DLT:
+    /// no correspondence depends on complex intersections or on tangency, and
+    /// the conic enters only through poles, which vary smoothly with noise.
+    /// Returns the homography and the RMS transfer residual of the conic,
+    /// see [`conic_transfer_residual`].
+    pub fn from_conic_and_lines(
+        src_conic: &Matrix3<f64>,
+        src_lines: &[Vector3<f64>; 3],
+        dst_conic: &Matrix3<f64>,
+        dst_lines: &[Vector3<f64>; 3],
+    ) -> Result<Homography> {
+        let mut points = Vec::with_capacity(6);
+        let mut lines = Vec::with_capacity(3);
+        for i in 0..3 {
+            lines.push((unit(&src_lines[i], "line")?, unit(&dst_lines[i], "line")?));
+            points.push((
+                pole(src_conic, &src_lines[i])?,
+                pole(dst_conic, &dst_lines[i])?,
+            ));
+        }
+        for (i, j) in [(0, 1), (0, 2), (1, 2)] {
+            if let (Ok(a), Ok(b)) = (
+                intersect(&src_lines[i], &src_lines[j]),
+                intersect(&dst_lines[i], &dst_lines[j]),
+            ) {
+                points.push((a, b));
+            }
+        }
+        Homography::from_points_and_lines(&points, &lines)
+    }
+
+    /// Candidate homographies `dst_from_src` mapping a pair of conics onto
+    /// another (`src.0 ↦ dst.0`, `src.1 ↦ dst.1`).
+    ///
+    /// Two conics do not determine a homography uniquely: a generic pair is
+    /// preserved by four projective maps (two circles by identity, the
+    /// reflection in the line of centres and two non-affine involutions). This
+    /// returns all real candidates, found from the common self-polar triangle:
+    /// the eigenvectors of `C₁⁻¹C₂` (which map like points) paired by their
+    /// eigenvalues (invariant after scaling each conic to det 1), with the
+    /// remaining diagonal scale fixed by `C₁`. Use
+    /// [`Homography::keeps_front`] with the model's points, and further
+    /// features (verification), to choose among them.
+    ///
+    /// Errors: degenerate conics, coincident conics, complex or repeated
+    /// eigenvalues (e.g. concentric circles, whose pair leaves a rotation
+    /// free), and sign patterns with no real solution.
+    pub fn from_conic_pair(
+        src: (&Matrix3<f64>, &Matrix3<f64>),
+        dst: (&Matrix3<f64>, &Matrix3<f64>),
+    ) -> Result<Vec<Homography>> {
+        // Condition both sides (centre and scale the pair), solve, undo.
+        let ts = pair_conditioning(src.0, src.1);
+        let td = pair_conditioning(dst.0, dst.1);
+        let conj = |t: &Matrix3<f64>, c: &Matrix3<f64>| -> Result<Matrix3<f64>> {
+            let ti = t
+                .try_inverse()
+                .ok_or(GeometryError::Singular("conditioning"))?;
+            normalize_conic(&(ti.transpose() * c * ti))
+        };
+        let (s0, s1) = (conj(&ts, src.0)?, conj(&ts, src.1)?);
+        let (d0, d1) = (conj(&td, dst.0)?, conj(&td, dst.1)?);
+        let td_inv = td
+            .try_inverse()
+            .ok_or(GeometryError::Singular("conditioning"))?;
+        let (sv, se, sd) = self_polar_triangle(&s0, &s1)?;
+        let (dv, de, dd) = self_polar_triangle(&d0, &d1)?;
+        // Pair eigenvectors by eigenvalue: both sets are sorted ascending.
+        let rel = (0..3)
+            .map(|i| (se[i] - de[i]).abs() / (1.0 + se[i].abs()))
+            .fold(0.0, f64::max);
+        if rel > 0.5 {
+            return Err(GeometryError::NoRealSolution(
+                "conic pairs have different invariants",
+            ));
+        }
+        // d_i² ∝ sd_i / dd_i with one common sign s.
+        let mut out = Vec::new();
+        for s in [1.0, -1.0] {
+            let r: Vec<f64> = (0..3).map(|i| s * sd[i] / dd[i]).collect();
+            if r.iter().any(|&v| v <= 0.0) {
+                continue;
+            }
+            let d: Vec<f64> = r.iter().map(|v| v.sqrt()).collect();
+            let sv_inv = sv
+                .try_inverse()
+                .ok_or(GeometryError::Singular("self-polar triangle"))?;
+            for (s1, s2) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
+                let dm = Matrix3::from_diagonal(&Vector3::new(d[0] * s1, d[1] * s2, d[2]));
+                if let Ok(h) = Homography::new(td_inv * dv * dm * sv_inv * ts) {
+                    out.push(h);
+                }
+            }
+        }
+        if out.is_empty() {
+            return Err(GeometryError::NoRealSolution("conic pair sign pattern"));
+        }
+        Ok(out)
+    }
+
+    /// True when all the given Euclidean points stay on one side of the line
+    /// the homography sends to infinity (the mapped `w` has one sign), i.e. the
+    /// mapped figure is not torn apart — a necessary condition for a camera view.
+    pub fn keeps_front(&self, pts: &[[f64; 2]]) -> bool {
+        let mut sign = 0.0;
+        for p in pts {
+            let w = self.apply_point(&point(p[0], p[1])).z;
+            if w == 0.0 || !w.is_finite() {
+                return false;
+            }
+            if sign == 0.0 {
+                sign = w.signum();
+            } else if w.signum() != sign {
+                return false;
+            }
+        }
+        true
+    }
+}
+
+/// RMS Sampson distance of sample points of `src` ellipse, mapped by `h`, from
+/// the `dst` conic, in dst units. A quality measure for a homography estimated
+/// from conic configurations.
+pub fn conic_transfer_residual(
+    h: &Homography,
+    src: &Ellipse,
+    dst_conic: &Matrix3<f64>,
+) -> Result<f64> {
+    let mut s = 0.0;
+    let n = 36;
+    for k in 0..n {
+        let t = k as f64 * std::f64::consts::TAU / n as f64;
+        let p = h
+            .apply_xy(src.point_at(t))
+            .ok_or(GeometryError::NonFinite("mapped point at infinity"))?;
+        let d = conic_sampson_distance(dst_conic, p)?;
+        s += d * d;
+    }
+    Ok((s / n as f64).sqrt())
+}
+
+/// Similarity `T` (new = T · old) centring a pair of conics (their centres'
+/// midpoint at the origin) and scaling their extent to about 1; identity when
+/// either is not an ellipse.
+fn pair_conditioning(c1: &Matrix3<f64>, c2: &Matrix3<f64>) -> Matrix3<f64> {
+    match (Ellipse::from_conic(c1), Ellipse::from_conic(c2)) {
+        (Ok(a), Ok(b)) => {
+            let cx = 0.5 * (a.center[0] + b.center[0]);
+            let cy = 0.5 * (a.center[1] + b.center[1]);
+            let half = 0.5 * (a.center[0] - b.center[0]).hypot(a.center[1] - b.center[1]);
+            let extent = half + 0.5 * (a.semi_axes[0] + b.semi_axes[0]);
+            let s = if extent > 1e-12 && extent.is_finite() {
+                1.0 / extent
+            } else {
+                1.0
+            };
+            Matrix3::new(s, 0.0, -s * cx, 0.0, s, -s * cy, 0.0, 0.0, 1.0)
+        }
+        _ => Matrix3::identity(),
+    }
+}
+
+/// Common self-polar triangle of two conics: (vertices as columns, eigenvalues
+/// ascending, `vᵢᵀ C₁ vᵢ`), with each conic scaled to det 1.
+#[allow(clippy::type_complexity)]
+fn self_polar_triangle(
+    c1: &Matrix3<f64>,
+    c2: &Matrix3<f64>,
+) -> Result<(Matrix3<f64>, [f64; 3], [f64; 3])> {
+    let c1 = det_normalize(c1)?;
+    let c2 = det_normalize(c2)?;
+    if (c1 - c2).norm() <= 1e-9 * c1.norm() {
+        return Err(GeometryError::CoincidentConics);
+    }
+    let m = c1.try_inverse().ok_or(GeometryError::DegenerateConic)? * c2;
+    let ev = m.complex_eigenvalues();
+    let scale = ev.iter().map(|e| e.norm()).fold(0.0, f64::max);
+    if ev.iter().any(|e| e.im.abs() > 1e-9 * scale) {
+        return Err(GeometryError::NoRealSolution(
+            "complex common self-polar triangle",
+        ));
+    }
+    let mut lam = [ev[0].re, ev[1].re, ev[2].re];
+    lam.sort_by(f64::total_cmp);
+    for i in 0..2 {
+        if (lam[i + 1] - lam[i]).abs() <= 1e-6 * scale {
+            return Err(GeometryError::NoRealSolution(
+                "repeated eigenvalue (e.g. concentric circles)",
+            ));
+        }
+    }
+    let mut v = Matrix3::zeros();
+    let mut q = [0.0; 3];
+    for i in 0..3 {
+        // Null vector of (C2 − λ C1), symmetric: smallest |eigenvalue| eigenvector.
+        let k = c2 - c1 * lam[i];
+        let k = (k + k.transpose()) * 0.5;
+        let se = k.symmetric_eigen();
+        let j = (0..3)
+            .min_by(|&a, &b| se.eigenvalues[a].abs().total_cmp(&se.eigenvalues[b].abs()))
+            .unwrap_or(0);
+        let vi = se.eigenvectors.column(j).into_owned();
+        q[i] = vi.dot(&(c1 * vi));
+        if q[i].abs() <= 1e-12 {
+            return Err(GeometryError::NoRealSolution("vertex on conic"));
+        }
+        v.set_column(i, &vi);
+    }
+    Ok((v, lam, q))
+}
+
+/// `C / cbrt(det C)` (real cube root, so det becomes +1 and the sign of C drops out).
+pub fn det_normalize(c: &Matrix3<f64>) -> Result<Matrix3<f64>> {
+    let cn = normalize_conic(c)?;
+    if !well_conditioned(&cn) {
+        return Err(GeometryError::DegenerateConic);
+    }
+    let d = cn.determinant();
+    if d == 0.0 || !d.is_finite() {
+        return Err(GeometryError::DegenerateConic);
+    }
+    Ok(cn / d.cbrt())
+}
+
+/// True when the matrix is finite and `σ_min / σ_max > CONDITION_EPS`.
+pub fn well_conditioned(m: &Matrix3<f64>) -> bool {
+    if !m.iter().all(|v| v.is_finite()) {
+        return false;
+    }
+    let sv = m.singular_values();
+    let smax = sv.max();
+    smax > 0.0 && sv.min() > CONDITION_EPS * smax
+}
+
+/// Hartley conditioning similarity `T` (new = T · old) for a set of points
+/// and lines: finite points and the feet of the lines from the origin are
+/// moved to zero mean and mean distance √2.
+fn conditioning<'a>(
+    points: impl Iterator<Item = &'a Vector3<f64>>,
+    lines: impl Iterator<Item = &'a Vector3<f64>>,
+) -> Matrix3<f64> {
+    let mut pts: Vec<[f64; 2]> = points.filter_map(to_euclidean).collect();
+    for l in lines {
+        let ab2 = l.x * l.x + l.y * l.y;
+        if ab2 > DEGENERACY_EPS * l.norm_squared() {
+            pts.push([-l.x * l.z / ab2, -l.y * l.z / ab2]);
+        }
+    }
+    if pts.is_empty() {
+        return Matrix3::identity();
+    }
+    let n = pts.len() as f64;
+    let cx = pts.iter().map(|p| p[0]).sum::<f64>() / n;
+    let cy = pts.iter().map(|p| p[1]).sum::<f64>() / n;
+    let md = pts
+        .iter()
+        .map(|p| (p[0] - cx).hypot(p[1] - cy))
+        .sum::<f64>()
+        / n;
+    let s = if md > 1e-12 && md.is_finite() {
+        std::f64::consts::SQRT_2 / md
+    } else {
+        1.0
+    };
+    Matrix3::new(s, 0.0, -s * cx, 0.0, s, -s * cy, 0.0, 0.0, 1.0)
+}
+
+pub(crate) fn unit(v: &Vector3<f64>, what: &'static str) -> Result<Vector3<f64>> {
+    check_finite_v(v, what)?;
+    let n = v.norm();
+    if n == 0.0 || !n.is_finite() {
+        return Err(GeometryError::InvalidVector(what));
+    }
+    Ok(v / n)
+}
+
+fn check_finite_v(v: &Vector3<f64>, what: &'static str) -> Result<()> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(GeometryError::NonFinite(what))
+    }
+}
+
+fn check_finite_m(m: &Matrix3<f64>, what: &'static str) -> Result<()> {
+    if m.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(GeometryError::NonFinite(what))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use proptest::test_runner::{Config, RngAlgorithm, RngSeed};
+
+    fn cfg() -> Config {
+        Config {
+            cases: 128,
+            rng_algorithm: RngAlgorithm::ChaCha,
+            rng_seed: RngSeed::Fixed(0x0006_e0e7),
+            failure_persistence: None,
+            ..Config::default()
+        }
+    }
+
+    fn homography() -> impl Strategy<Value = Homography> {
+        (
+            -3.1f64..3.1,
+            1.0f64..5.0,
+            0.5f64..1.0,
+            -0.4f64..0.4,
+            -300.0f64..300.0,
+            -300.0f64..300.0,
+            -3e-3f64..3e-3,
+            -3e-3f64..3e-3,
+        )
+            .prop_map(|(rot, s, aspect, shear, tx, ty, p1, p2)| {
+                let (sn, cs) = rot.sin_cos();
+                Homography::new(Matrix3::new(
+                    s * cs,
+                    s * (-sn + shear),
+                    tx + 384.0,
+                    s * aspect * sn,
+                    s * aspect * cs,
+                    ty + 288.0,
+                    p1,
+                    p2,
+                    1.0,
+                ))
+                .unwrap()
+            })
+    }
+
+    fn same_h(a: &Homography, b: &Homography) -> f64 {
+        // Distance between unit-norm matrices up to sign.
+        let (x, y) = (a.matrix(), b.matrix());
+        (x - y).norm().min((x + y).norm())
+    }
+
+    fn ellipse() -> impl Strategy<Value = Ellipse> {
+        (
+            -50.0f64..50.0,
+            -50.0f64..50.0,
+            8.0f64..40.0,
+            0.4f64..1.0,
+            -1.6f64..1.6,
+        )
+            .prop_map(|(x, y, a, r, t)| Ellipse::new([x, y], a, a * r, t).unwrap())
+    }
+
+    proptest! {
+        #![proptest_config(cfg())]
+
+        #[test]
+        fn dlt_recovers_homography(h in homography(), pts in proptest::collection::vec((-100.0f64..100.0, -100.0f64..100.0), 4..12)) {
+            let src: Vec<[f64; 2]> = pts.iter().map(|&(x, y)| [x, y]).collect();
+            // General position: the 4 first points span a real quadrilateral.
+            let area = |a: [f64; 2], b: [f64; 2], c: [f64; 2]| ((b[0]-a[0])*(c[1]-a[1]) - (b[1]-a[1])*(c[0]-a[0])).abs();
+            for i in 0..src.len() { for j in i+1..src.len() { for k in j+1..src.len() {
+                prop_assume!(area(src[i], src[j], src[k]) > 50.0);
+            }}}
+            let dst: Vec<[f64; 2]> = src.iter().map(|&p| h.apply_xy(p).unwrap()).collect();
+            let est = Homography::from_points(&src, &dst).unwrap();
+            prop_assert!(same_h(&est, &h) < 1e-7, "{}", same_h(&est, &h));
+            // Inverse round trip.
+            let back = est.inverse().apply_xy(dst[0]).unwrap();
+            prop_assert!((back[0]-src[0][0]).abs() < 1e-6 && (back[1]-src[0][1]).abs() < 1e-6);
+        }
+
+        #[test]
+        fn conic_and_lines_recover_homography(e in ellipse(), h in homography(),
+            t in proptest::collection::vec((-3.2f64..3.2, -80.0f64..80.0), 3)) {
+            let c = e.to_conic();
+            let lines = [
+                Vector3::new(t[0].0.cos(), t[0].0.sin(), t[0].1),
+                Vector3::new(t[1].0.cos(), t[1].0.sin(), t[1].1),
+                Vector3::new(t[2].0.cos(), t[2].0.sin(), t[2].1),
+            ];
+            for l in &lines {
+                prop_assume!(crate::invariants::tangency(&c, l).unwrap() > 1e-3);
+            }
+            prop_assume!(crate::invariants::conic_three_lines(&c, &lines).is_ok());
+            let img_lines = [h.apply_line(&lines[0]), h.apply_line(&lines[1]), h.apply_line(&lines[2])];
+            let est = Homography::from_conic_and_lines(&c, &lines, &h.apply_conic(&c), &img_lines);
+            prop_assume!(est.is_ok());
+            let est = est.unwrap();
+            prop_assert!(same_h(&est, &h) < 1e-6, "{}", same_h(&est, &h));
+        }
+
+        #[test]
+        fn conic_pair_candidates_contain_truth(e1 in ellipse(), e2 in ellipse(), h in homography()) {
+            let (c1, c2) = (e1.to_conic(), e2.to_conic());
+            let cands = Homography::from_conic_pair((&c1, &c2), (&h.apply_conic(&c1), &h.apply_conic(&c2)));
+            prop_assume!(cands.is_ok());
+            let cands = cands.unwrap();
+            let best = cands.iter().map(|c| same_h(c, &h)).fold(f64::INFINITY, f64::min);
+            prop_assert!(best < 1e-5, "best {best} of {}", cands.len());
+            // Every candidate maps both conics onto their images.
+            for k in &cands {
+                let m1 = normalize_conic(&k.apply_conic(&c1)).unwrap();
+                let t1 = normalize_conic(&h.apply_conic(&c1)).unwrap();
+                prop_assert!((m1 - t1).norm().min((m1 + t1).norm()) < 1e-5);
+            }
+        }
+
+        #[test]
+        fn ellipse_conic_round_trip(e in ellipse()) {
+            let back = Ellipse::from_conic(&(e.to_conic() * -3.0)).unwrap();
+            prop_assert!((back.center[0]-e.center[0]).abs() < 1e-8);
+            prop_assert!((back.center[1]-e.center[1]).abs() < 1e-8);
+            prop_assert!((back.semi_axes[0]-e.semi_axes[0]).abs() < 1e-8);
+            prop_assert!((back.semi_axes[1]-e.semi_axes[1]).abs() < 1e-8);
+            if e.semi_axes[0] - e.semi_axes[1] > 1e-3 {
+                let d = (back.angle_rad - e.angle_rad).rem_euclid(std::f64::consts::PI);
+                prop_assert!(d.min(std::f64::consts::PI - d) < 1e-6);
+            }
+            // Points of the ellipse lie on the conic.
+            for k in 0..8 {
+                let p = e.point_at(k as f64);
+                prop_assert!(conic_sampson_distance(&e.to_conic(), p).unwrap() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn points_and_lines_helpers() {
+        let p = point(1.0, 2.0);
+        let q = point(3.0, 2.0);
+        let l = line_through(&p, &q).unwrap();
+        assert!(signed_distance(&l, [0.0, 5.0]).unwrap().abs() - 3.0 < 1e-12);
+        let m = line_through(&point(2.0, 0.0), &point(2.0, 9.0)).unwrap();
+        let x = to_euclidean(&intersect(&l, &m).unwrap()).unwrap();
+        assert!((x[0] - 2.0).abs() < 1e-12 && (x[1] - 2.0).abs() < 1e-12);
+        // Parallel lines meet at infinity.
+        let par = line_through(&point(0.0, 7.0), &point(1.0, 7.0)).unwrap();
+        assert!(to_euclidean(&intersect(&l, &par).unwrap()).is_none());
+        assert_eq!(
+            intersect(&l, &(l * 2.0)),
+            Err(GeometryError::CoincidentLines)
+        );
+        // Circle x² + y² = 4 cut by y = 0 at ±2; missed by y = 3.
+        let c = Ellipse::new([0.0, 0.0], 2.0, 2.0, 0.0).unwrap().to_conic();
+        let pts = conic_line_intersections(&c, &Vector3::new(0.0, 1.0, 0.0)).unwrap();
+        let mut xs: Vec<f64> = pts.iter().map(|p| to_euclidean(p).unwrap()[0]).collect();
+        xs.sort_by(f64::total_cmp);
+        assert!(
+            (xs[0] + 2.0).abs() < 1e-9 && (xs[1] - 2.0).abs() < 1e-9,
+            "{xs:?}"
+        );
+        assert!(conic_line_intersections(&c, &Vector3::new(0.0, 1.0, -3.0))
+            .unwrap()
+            .is_empty());
+        // Pole of the line x = 4 w.r.t. the circle of radius 2 is (1, 0).
+        let pl = to_euclidean(&pole(&c, &Vector3::new(1.0, 0.0, -4.0)).unwrap()).unwrap();
+        assert!((pl[0] - 1.0).abs() < 1e-9 && pl[1].abs() < 1e-9);
+        // Degenerate inputs are errors.
+        assert!(Homography::new(Matrix3::zeros()).is_err());
+        assert!(Homography::new(Matrix3::from_element(f64::NAN)).is_err());
+        assert!(
+            Ellipse::from_conic(&Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, -1.0))).is_err()
+        );
+        assert!(
+            Ellipse::from_conic(&Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 1.0))).is_err()
+        );
+        let collinear = [[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [3.0, 3.0]];
+        assert!(Homography::from_points(&collinear, &collinear).is_err());
+        assert!(Homography::from_points(&collinear[..3], &collinear[..3]).is_err());
+    }
+}
