@@ -32,10 +32,10 @@ use rayon::prelude::*;
 use super::colour;
 use super::configurations::{group, Configuration, Primitives};
 use super::model_base::{valid_name, ModelConfiguration, ModelLine, PartModel};
-use super::verification::{default_canny, match_model, ImageEvidence, Recognizer};
+use super::verification::{match_model, ImageEvidence, Recognizer};
 use super::{check_image, GroupingParams, ModelBase, RecognitionError, RecognitionParams, Result};
 use crate::edges::Edges;
-use crate::features::Features;
+use crate::features::{FeatureParams, Features};
 use crate::fuzzy::{circular_mean_std_deg, Antecedent, BetaFloor, FuzzySet, Rule};
 use crate::geometry::Homography;
 
@@ -56,6 +56,8 @@ pub struct LearnParams {
     pub registration_score: f64,
     /// Learn colour antecedents.
     pub colour: bool,
+    /// Edge and feature extraction.
+    pub features: FeatureParams,
 }
 
 impl Default for LearnParams {
@@ -68,6 +70,7 @@ impl Default for LearnParams {
             beta_floor: BetaFloor::default(),
             registration_score: 0.2,
             colour: true,
+            features: FeatureParams::default(),
         }
     }
 }
@@ -84,11 +87,9 @@ pub struct ViewFeatures {
 }
 
 /// Extracts edges and features of one image with the recogniser's parameters.
-pub fn extract_view(image: &RgbImage) -> Result<ViewFeatures> {
+pub fn extract_view(image: &RgbImage, params: &FeatureParams) -> Result<ViewFeatures> {
     check_image(image)?;
-    let edges = crate::edges::canny_rgb(image, &default_canny())
-        .map_err(|e| RecognitionError::Stage(format!("edge detection: {e}")))?;
-    let features = crate::features::extract(&edges, &crate::features::FeatureParams::default())
+    let (edges, features) = crate::features::extract(image, params)
         .map_err(|e| RecognitionError::Stage(format!("feature extraction: {e}")))?;
     Ok(ViewFeatures {
         image: Some(image.clone()),
@@ -107,7 +108,7 @@ pub fn learn_part(name: &str, views: &[RgbImage], params: &LearnParams) -> Resul
     }
     let vf: Vec<ViewFeatures> = views
         .par_iter()
-        .map(extract_view)
+        .map(|v| extract_view(v, &params.features))
         .collect::<Result<Vec<_>>>()?;
     learn_part_from_features(name, &vf, params)
 }

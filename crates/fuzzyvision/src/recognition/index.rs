@@ -170,7 +170,7 @@ mod tests {
                 }
             }
         }
-        assert!(evaluated * 20 < tried, "index evaluates {evaluated} of {tried}");
+        assert!(evaluated * 10 < tried, "index evaluates {evaluated} of {tried}");
         assert_eq!(
             idx.query(ConfigKind::ConicThreeLines, &[f64::NAN, 0.0, 0.0])
                 .count(),

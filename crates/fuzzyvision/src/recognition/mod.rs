@@ -33,10 +33,10 @@ use image::RgbImage;
 use serde::{Deserialize, Serialize};
 
 use crate::edges::Edges;
-use crate::features::Features;
+use crate::features::{FeatureParams, Features};
 use crate::fuzzy::Inference;
 
-pub use acquisition::{learn_part, learn_part_from_features, LearnParams, ViewFeatures};
+pub use acquisition::{extract_view, learn_part, learn_part_from_features, LearnParams, ViewFeatures};
 pub use configurations::{Configuration, GroupingParams, Primitives};
 pub use model_base::{ModelBase, PartModel, MODEL_BASE_FORMAT, MODEL_BASE_VERSION};
 pub use verification::Recognizer;
@@ -172,6 +172,8 @@ pub struct RecognitionParams {
     pub grouping: GroupingParams,
     /// Keep edges and features in the result (for overlays).
     pub keep_intermediate: bool,
+    /// Edge and feature extraction.
+    pub features: FeatureParams,
 }
 
 /// Default credibility threshold (`μ ≥ 0.1`: within ±2.15β on every antecedent).
@@ -189,6 +191,7 @@ impl Default for RecognitionParams {
             contradiction_weight: 1.0,
             grouping: GroupingParams::default(),
             keep_intermediate: false,
+            features: FeatureParams::default(),
         }
     }
 }

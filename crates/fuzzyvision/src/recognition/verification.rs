@@ -38,9 +38,8 @@ use super::configurations::{dist, group, reorder_invariants, Conic, Configuratio
 use super::index::RuleIndex;
 use super::model_base::{ModelBase, PartModel};
 use super::{check_image, ms_since, Detection, Recognition, RecognitionError, RecognitionParams, Result};
-use crate::edges::{CannyParams, Edges};
+use crate::edges::Edges;
 use crate::features::Features;
-use crate::fuzzy::Inference;
 use crate::geometry::Homography;
 
 /// Orientation bins over 180° in the edge orientation map.
@@ -98,6 +97,28 @@ impl OrientationMap {
                 .iter()
                 .flat_map(|c| c.points.iter().map(|p| (p.x, p.y, p.gx, p.gy))),
         )
+    }
+
+    /// Every compatible edge pixel within one pixel of `(x, y)` (for claiming).
+    fn support_all(&self, x: f64, y: f64, bin: u8, out: &mut Vec<u32>) {
+        let (xi, yi) = (x.round() as i64, y.round() as i64);
+        if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
+            return;
+        }
+        let b = bin as i32;
+        for dy in [-1i64, 0, 1] {
+            for dx in [-1i64, 0, 1] {
+                let i = (yi + dy) as usize * self.width + (xi + dx) as usize;
+                let e = self.bins[i] as i32;
+                if e == 0 {
+                    continue;
+                }
+                let d = (e - b).rem_euclid(BINS);
+                if d <= 1 || d >= BINS - 1 {
+                    out.push(i as u32);
+                }
+            }
+        }
     }
 
     /// Number of edge pixels.
@@ -365,11 +386,6 @@ pub struct Recognizer {
     parts: Vec<Prepared>,
 }
 
-/// Edge detection parameters used by [`Recognizer::recognize`] and by learning.
-pub fn default_canny() -> CannyParams {
-    CannyParams::default()
-}
-
 impl Recognizer {
     /// Prepares a model base (validated on load) for recognition.
     pub fn new(model: ModelBase) -> Recognizer {
@@ -392,11 +408,11 @@ impl Recognizer {
     pub fn recognize(&self, image: &RgbImage, params: &RecognitionParams) -> Result<Recognition> {
         check_image(image)?;
         let t0 = Instant::now();
-        let edges = crate::edges::canny_rgb(image, &default_canny())
+        let edges = crate::edges::canny_rgb(image, &params.features.canny)
             .map_err(|e| RecognitionError::Stage(format!("edge detection: {e}")))?;
         let edges_ms = ms_since(t0);
         let t1 = Instant::now();
-        let features = crate::features::extract(&edges, &crate::features::FeatureParams::default())
+        let features = crate::features::extract_from_edges(&edges, &params.features)
             .map_err(|e| RecognitionError::Stage(format!("feature extraction: {e}")))?;
         let features_ms = ms_since(t1);
         let mut r = self.recognize_features(Some(image), &edges, &features, params);
@@ -589,6 +605,7 @@ impl Recognizer {
         cands.sort_by(|a, b| {
             b.pixels
                 .cmp(&a.pixels)
+                .then(b.score.total_cmp(&a.score))
                 .then(b.credibility.total_cmp(&a.credibility))
         });
         let mut claimed = vec![false; ev.omap.width * ev.omap.height];
@@ -686,18 +703,25 @@ fn score_samples(
             (m[(1, 0)] * p[0] + m[(1, 1)] * p[1] + m[(1, 2)]) / w,
         ])
     };
-    let mut check = |s: &Sample| -> Option<u32> {
+    let at = |s: &Sample| -> Option<([f64; 2], u8)> {
         let a = proj(s.p)?;
         let b = proj([s.p[0] + s.t[0], s.p[1] + s.t[1]])?;
         let normal = (b[1] - a[1]).atan2(b[0] - a[0]) + std::f64::consts::FRAC_PI_2;
-        omap.support(a[0], a[1], orientation_bin(normal), claimed)
+        Some((a, orientation_bin(normal)))
+    };
+    let check = |s: &Sample| -> Option<u32> {
+        let (a, bin) = at(s)?;
+        omap.support(a[0], a[1], bin, claimed)
     };
     scratch.hits.clear();
     let mut supported = 0usize;
     for s in &prep.samples {
-        if let Some(i) = check(s) {
+        if check(s).is_some() {
             supported += 1;
-            scratch.hits.push(i);
+            // claim every compatible pixel around the sample
+            if let Some((a, bin)) = at(s) {
+                omap.support_all(a[0], a[1], bin, &mut scratch.hits);
+            }
         }
     }
     let mut contradicted = 0usize;
@@ -960,5 +984,158 @@ mod tests {
             assert!(dist(a, b) < 1e-6, "{a:?} vs {b:?}");
         }
         let _ = Segment::new([0.0, 0.0], [1.0, 0.0]);
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod synthetic {
+    //! Synthetic views: features and edges drawn exactly from primitives.
+    use super::*;
+    use crate::edges::{EdgeChain, EdgePoint};
+    use crate::features::{EllipseFeature, LineFeature};
+    use crate::geometry::Ellipse;
+
+    /// Maps primitives by a homography.
+    pub(crate) fn map_prims(p: &Primitives, h: &Homography) -> Primitives {
+        Primitives {
+            lines: p
+                .lines
+                .iter()
+                .filter_map(|l| {
+                    super::super::configurations::Segment::new(h.apply_xy(l.p0)?, h.apply_xy(l.p1)?)
+                })
+                .collect(),
+            conics: p
+                .conics
+                .iter()
+                .filter_map(|c| Ellipse::from_conic(&h.apply_conic(&c.conic)).ok().map(Conic::new))
+                .collect(),
+        }
+    }
+
+    /// Features and edges of primitives in a `w × h` image.
+    pub(crate) fn view_of(p: &Primitives, w: u32, h: u32) -> (Edges, Features) {
+        let mut chains = Vec::new();
+        let mut features = Features::default();
+        for l in &p.lines {
+            let n = (l.length.ceil() as usize).max(2);
+            let pts = (0..=n)
+                .map(|i| {
+                    let t = i as f64 / n as f64;
+                    EdgePoint {
+                        x: (l.p0[0] + t * (l.p1[0] - l.p0[0])) as f32,
+                        y: (l.p0[1] + t * (l.p1[1] - l.p0[1])) as f32,
+                        gx: l.line[0] as f32,
+                        gy: l.line[1] as f32,
+                    }
+                })
+                .collect();
+            chains.push(EdgeChain { points: pts, closed: false });
+            features.lines.push(LineFeature {
+                p0: l.p0,
+                p1: l.p1,
+                line: l.line,
+                residual_px: 0.1,
+                support: vec![],
+            });
+        }
+        for c in &p.conics {
+            let e = &c.ellipse;
+            let n = 200;
+            let pts = (0..n)
+                .map(|i| {
+                    let t = i as f64 / n as f64 * std::f64::consts::TAU;
+                    let q = e.point_at(t);
+                    let g = c.conic * Vector3::new(q[0], q[1], 1.0);
+                    EdgePoint {
+                        x: q[0] as f32,
+                        y: q[1] as f32,
+                        gx: g[0] as f32,
+                        gy: g[1] as f32,
+                    }
+                })
+                .collect();
+            chains.push(EdgeChain { points: pts, closed: true });
+            features.ellipses.push(EllipseFeature {
+                center: e.center,
+                semi_axes: e.semi_axes,
+                angle_rad: e.angle_rad,
+                conic: c.conic,
+                residual_px: 0.1,
+                coverage_deg: 360.0,
+                support: vec![],
+            });
+        }
+        let edges = Edges {
+            width: w,
+            height: h,
+            chains,
+            ..Edges::default()
+        };
+        (edges, features)
+    }
+
+    pub(crate) fn similarity(angle_deg: f64, scale: f64, tx: f64, ty: f64) -> Homography {
+        let (s, c) = angle_deg.to_radians().sin_cos();
+        Homography::new(Matrix3::new(scale * c, -scale * s, tx, scale * s, scale * c, ty, 0.0, 0.0, 1.0))
+            .unwrap()
+    }
+}
+
+#[cfg(test)]
+mod end_to_end {
+    use super::super::acquisition::{learn_part_from_features, LearnParams, ViewFeatures};
+    use super::super::configurations::tests::slat_prims;
+    use super::synthetic::*;
+    use super::*;
+
+    fn views_of(p: &Primitives, hs: &[Homography]) -> Vec<ViewFeatures> {
+        hs.iter()
+            .map(|h| {
+                let (edges, features) = view_of(&map_prims(p, h), 640, 480);
+                ViewFeatures { image: None, edges, features }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn learns_from_unlabelled_views_and_finds_two_parts_apart() {
+        let slat3 = slat_prims(3, 7.5, 50.0, 40.0, [0.0, 0.0]);
+        let slat5 = slat_prims(5, 7.5, 50.0, 40.0, [0.0, 0.0]);
+        let persp = Homography::new(Matrix3::new(1.0, 0.1, 320.0, 0.05, 0.9, 240.0, 0.0003, 0.0005, 1.0)).unwrap();
+        let hs: Vec<Homography> = (0..4)
+            .map(|k| similarity(20.0 * k as f64, 1.0 + 0.05 * k as f64, 320.0 + 10.0 * k as f64, 240.0))
+            .chain([persp])
+            .collect();
+        let lp = LearnParams::default();
+        let m3 = learn_part_from_features("slat3", &views_of(&slat3, &hs), &lp).unwrap();
+        let m5 = learn_part_from_features("slat5", &views_of(&slat5, &hs), &lp).unwrap();
+        assert_eq!(m3.ellipses.len(), 3);
+        assert_eq!(m5.ellipses.len(), 5);
+        assert!(m5.configurations.len() >= 6, "{}", m5.configurations.len());
+        let mut mb = ModelBase::new();
+        mb.upsert(m3);
+        mb.upsert(m5);
+        let rec = Recognizer::new(mb);
+        // scene: a slat5 and a slat3, in new poses
+        let h5 = similarity(-35.0, 1.1, 300.0, 150.0);
+        let h3 = similarity(80.0, 0.9, 180.0, 330.0);
+        let mut scene = map_prims(&slat5, &h5);
+        let s3 = map_prims(&slat3, &h3);
+        scene.lines.extend(s3.lines);
+        scene.conics.extend(s3.conics);
+        let (edges, features) = view_of(&scene, 640, 480);
+        let r = rec.recognize_features(None, &edges, &features, &RecognitionParams::default());
+        let names: Vec<&str> = r.detections.iter().map(|d| d.part.as_str()).collect();
+        assert_eq!(r.detections.len(), 2, "{names:?} {:?}", r.detections);
+        let d5 = r.detections.iter().find(|d| d.part == "slat5").expect("slat5");
+        let d3 = r.detections.iter().find(|d| d.part == "slat3").expect("slat3");
+        assert!(dist(d5.center, [300.0, 150.0]) < 3.0, "{:?}", d5.center);
+        assert!(dist(d3.center, [180.0, 330.0]) < 3.0, "{:?}", d3.center);
+        assert!(r.hypotheses > 0 && r.rule_evaluations >= r.hypotheses);
+        // an empty scene gives nothing
+        let (e0, f0) = view_of(&Primitives::default(), 640, 480);
+        let r0 = rec.recognize_features(None, &e0, &f0, &RecognitionParams::default());
+        assert!(r0.detections.is_empty());
     }
 }
