@@ -1,0 +1,390 @@
+//! Least-squares fitting: lines by total least squares, ellipses by the
+//! Halír–Flusser form of Fitzgibbon's direct fit with Hartley normalisation.
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::geometry::{conic_sampson_distance, Ellipse};
+
+/// A line fitted by total least squares.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LineFit {
+    /// Homogeneous line `(a, b, c)`, `a² + b² = 1`.
+    pub line: Vector3<f64>,
+    /// Centroid of the points, pixels.
+    pub centroid: [f64; 2],
+    /// Unit direction along the line.
+    pub direction: [f64; 2],
+    /// RMS orthogonal distance of the points from the line, pixels.
+    pub rms_px: f64,
+    /// Largest orthogonal distance, pixels.
+    pub max_px: f64,
+    /// Extent of the points along the direction, relative to the centroid: (min, max), pixels.
+    pub extent: [f64; 2],
+}
+
+impl LineFit {
+    /// Endpoints: the centroid moved to both ends of the extent.
+    pub fn endpoints(&self) -> [[f64; 2]; 2] {
+        let p = |t: f64| {
+            [
+                self.centroid[0] + t * self.direction[0],
+                self.centroid[1] + t * self.direction[1],
+            ]
+        };
+        [p(self.extent[0]), p(self.extent[1])]
+    }
+
+    /// Length between the endpoints, pixels.
+    pub fn length_px(&self) -> f64 {
+        self.extent[1] - self.extent[0]
+    }
+}
+
+/// Total-least-squares line through ≥ 2 distinct points; `None` when the
+/// points coincide or a value is not finite. The direction is oriented from
+/// the first point towards the last.
+pub fn fit_line(pts: &[[f64; 2]]) -> Option<LineFit> {
+    let n = pts.len();
+    if n < 2 {
+        return None;
+    }
+    let nf = n as f64;
+    let (mut mx, mut my) = (0.0, 0.0);
+    for p in pts {
+        mx += p[0];
+        my += p[1];
+    }
+    mx /= nf;
+    my /= nf;
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in pts {
+        let (dx, dy) = (p[0] - mx, p[1] - my);
+        sxx += dx * dx;
+        sxy += dx * dy;
+        syy += dy * dy;
+    }
+    if (sxx + syy).is_nan() || sxx + syy <= 1e-18 || !(sxx + syy).is_finite() {
+        return None;
+    }
+    let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    let (s, c) = theta.sin_cos();
+    let mut dir = [c, s];
+    let (first, last) = (pts[0], pts[n - 1]);
+    if (last[0] - first[0]) * dir[0] + (last[1] - first[1]) * dir[1] < 0.0 {
+        dir = [-dir[0], -dir[1]];
+    }
+    let normal = [-dir[1], dir[0]];
+    let cc = -(normal[0] * mx + normal[1] * my);
+    let (mut ss, mut mxd, mut tmin, mut tmax) = (0.0, 0.0f64, f64::INFINITY, f64::NEG_INFINITY);
+    for p in pts {
+        let d = normal[0] * p[0] + normal[1] * p[1] + cc;
+        ss += d * d;
+        mxd = mxd.max(d.abs());
+        let t = (p[0] - mx) * dir[0] + (p[1] - my) * dir[1];
+        tmin = tmin.min(t);
+        tmax = tmax.max(t);
+    }
+    Some(LineFit {
+        line: Vector3::new(normal[0], normal[1], cc),
+        centroid: [mx, my],
+        direction: dir,
+        rms_px: (ss / nf).sqrt(),
+        max_px: mxd,
+        extent: [tmin, tmax],
+    })
+}
+
+/// An ellipse fitted to points.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EllipseFit {
+    /// The ellipse.
+    pub ellipse: Ellipse,
+    /// Conic matrix, unit Frobenius norm, positive trace of the 2×2 block.
+    pub conic: Matrix3<f64>,
+    /// RMS Sampson (approximate orthogonal) distance of the points, pixels.
+    pub rms_px: f64,
+    /// Largest Sampson distance, pixels.
+    pub max_px: f64,
+}
+
+/// Direct least-squares ellipse fit (Fitzgibbon, Pilu & Fisher 1999, in the
+/// numerically stable form of Halír & Flusser 1998), on points first moved to
+/// zero mean and RMS distance √2 (Hartley). Needs ≥ 5 points not on one line;
+/// `None` when no real ellipse results or a value is not finite.
+///
+/// The fit minimises the algebraic distance subject to `4ac − b² = 1`, so it
+/// always returns an ellipse (never a hyperbola) for non-degenerate input,
+/// and recovers an exact ellipse from noise-free points on any arc.
+pub fn fit_ellipse(pts: &[[f64; 2]]) -> Option<EllipseFit> {
+    let n = pts.len();
+    if n < 5 {
+        return None;
+    }
+    let nf = n as f64;
+    let (mut mx, mut my) = (0.0, 0.0);
+    for p in pts {
+        mx += p[0];
+        my += p[1];
+    }
+    mx /= nf;
+    my /= nf;
+    let mut r2 = 0.0;
+    for p in pts {
+        r2 += (p[0] - mx).powi(2) + (p[1] - my).powi(2);
+    }
+    let rms = (r2 / nf).sqrt();
+    if rms.is_nan() || rms <= 1e-12 || !rms.is_finite() {
+        return None;
+    }
+    let s = std::f64::consts::SQRT_2 / rms;
+    // Scatter matrices S1 = D1ᵀD1, S2 = D1ᵀD2, S3 = D2ᵀD2 with
+    // D1 = [u², uv, v²], D2 = [u, v, 1].
+    let mut s1 = Matrix3::<f64>::zeros();
+    let mut s2 = Matrix3::<f64>::zeros();
+    let mut s3 = Matrix3::<f64>::zeros();
+    for p in pts {
+        let u = (p[0] - mx) * s;
+        let v = (p[1] - my) * s;
+        let d1 = Vector3::new(u * u, u * v, v * v);
+        let d2 = Vector3::new(u, v, 1.0);
+        s1 += d1 * d1.transpose();
+        s2 += d1 * d2.transpose();
+        s3 += d2 * d2.transpose();
+    }
+    let s3i = s3.try_inverse()?;
+    let t = -(s3i * s2.transpose());
+    let m = s1 + s2 * t;
+    // M ← C1⁻¹ M with C1 = [[0,0,2],[0,-1,0],[2,0,0]].
+    let m = Matrix3::new(
+        m[(2, 0)] / 2.0,
+        m[(2, 1)] / 2.0,
+        m[(2, 2)] / 2.0,
+        -m[(1, 0)],
+        -m[(1, 1)],
+        -m[(1, 2)],
+        m[(0, 0)] / 2.0,
+        m[(0, 1)] / 2.0,
+        m[(0, 2)] / 2.0,
+    );
+    let ev = m.complex_eigenvalues();
+    let mut best: Option<(f64, Vector3<f64>)> = None;
+    for e in ev.iter() {
+        let scale = ev.iter().map(|z| z.norm()).fold(1e-300, f64::max);
+        if e.im.abs() > 1e-9 * scale {
+            continue;
+        }
+        let Some(a1) = null_vector(&(m - Matrix3::identity() * e.re)) else {
+            continue;
+        };
+        let cond = 4.0 * a1[0] * a1[2] - a1[1] * a1[1];
+        if cond > 0.0 {
+            // Among admissible eigenvectors prefer the smallest eigenvalue
+            // (smallest algebraic error); theory gives exactly one.
+            let key = e.re.abs();
+            if best.as_ref().is_none_or(|(k, _)| key < *k) {
+                best = Some((key, a1));
+            }
+        }
+    }
+    let (_, a1) = best?;
+    let a2 = t * a1;
+    let (a, b, c) = (a1[0], a1[1], a1[2]);
+    let (d, e, f) = (a2[0], a2[1], a2[2]);
+    let cn = Matrix3::new(
+        a,
+        b / 2.0,
+        d / 2.0,
+        b / 2.0,
+        c,
+        e / 2.0,
+        d / 2.0,
+        e / 2.0,
+        f,
+    );
+    // De-normalise: u = N x, C = Nᵀ Cn N.
+    let nmat = Matrix3::new(s, 0.0, -s * mx, 0.0, s, -s * my, 0.0, 0.0, 1.0);
+    let mut conic = nmat.transpose() * cn * nmat;
+    conic = (conic + conic.transpose()) * 0.5;
+    let norm = conic.norm();
+    if norm.is_nan() || norm <= 0.0 || !norm.is_finite() {
+        return None;
+    }
+    conic /= norm;
+    if conic[(0, 0)] + conic[(1, 1)] < 0.0 {
+        conic = -conic;
+    }
+    let ellipse = Ellipse::from_conic(&conic).ok()?;
+    let (rms_px, max_px) = sampson_stats(&conic, pts)?;
+    Some(EllipseFit {
+        ellipse,
+        conic,
+        rms_px,
+        max_px,
+    })
+}
+
+/// RMS and max Sampson distance of points from a conic.
+pub fn sampson_stats(conic: &Matrix3<f64>, pts: &[[f64; 2]]) -> Option<(f64, f64)> {
+    let (mut ss, mut mx) = (0.0, 0.0f64);
+    for p in pts {
+        let d = conic_sampson_distance(conic, *p).ok()?;
+        ss += d * d;
+        mx = mx.max(d);
+    }
+    let rms = (ss / pts.len().max(1) as f64).sqrt();
+    (rms.is_finite() && mx.is_finite()).then_some((rms, mx))
+}
+
+/// Angular coverage of points around an ellipse, degrees (0–360]: the
+/// circle of eccentric anomalies minus the gaps wider than `max_gap_deg`.
+pub fn coverage_deg(e: &Ellipse, pts: &[[f64; 2]], max_gap_deg: f64) -> f64 {
+    if pts.is_empty() {
+        return 0.0;
+    }
+    let (s, c) = e.angle_rad.sin_cos();
+    let mut ang: Vec<f64> = pts
+        .iter()
+        .map(|p| {
+            let (dx, dy) = (p[0] - e.center[0], p[1] - e.center[1]);
+            let u = (c * dx + s * dy) / e.semi_axes[0];
+            let v = (-s * dx + c * dy) / e.semi_axes[1];
+            v.atan2(u).to_degrees()
+        })
+        .collect();
+    ang.sort_by(f64::total_cmp);
+    let mut covered = 0.0;
+    for w in ang.windows(2) {
+        let g = w[1] - w[0];
+        if g <= max_gap_deg {
+            covered += g;
+        }
+    }
+    let wrap = ang[0] + 360.0 - ang[ang.len() - 1];
+    if wrap <= max_gap_deg {
+        covered += wrap;
+    }
+    covered.clamp(0.0, 360.0)
+}
+
+/// Unit null vector of a (numerically) rank-2 3×3 matrix: the largest cross
+/// product of two of its rows.
+fn null_vector(m: &Matrix3<f64>) -> Option<Vector3<f64>> {
+    let r0 = m.row(0).transpose();
+    let r1 = m.row(1).transpose();
+    let r2 = m.row(2).transpose();
+    let cands = [r0.cross(&r1), r0.cross(&r2), r1.cross(&r2)];
+    let best = cands.iter().max_by(|a, b| a.norm().total_cmp(&b.norm()))?;
+    let n = best.norm();
+    if n > 1e-300 && n.is_finite() {
+        Some(best / n)
+    } else {
+        // Rank ≤ 1: fall back to SVD.
+        let svd = m.svd(false, true);
+        let vt = svd.v_t?;
+        let i = svd.singular_values.imin();
+        Some(vt.row(i).transpose())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn arc(e: &Ellipse, t0: f64, span_deg: f64, n: usize) -> Vec<[f64; 2]> {
+        (0..n)
+            .map(|k| e.point_at(t0 + span_deg.to_radians() * k as f64 / (n - 1) as f64))
+            .collect()
+    }
+
+    #[test]
+    fn exact_ellipse_recovered_from_arcs_down_to_60_degrees() {
+        let cases = [
+            Ellipse::new([384.0, 288.0], 40.0, 25.0, 0.4).unwrap(),
+            Ellipse::new([10.0, 500.0], 6.0, 4.5, -1.2).unwrap(),
+            Ellipse::new([700.0, 30.0], 120.0, 30.0, 1.5).unwrap(),
+        ];
+        for e in &cases {
+            for (t0, span) in [(0.0, 360.0), (1.0, 180.0), (2.5, 120.0), (-0.7, 60.0)] {
+                let pts = arc(e, t0, span, 40);
+                let f = fit_ellipse(&pts).expect("fit");
+                let g = f.ellipse;
+                let tol = 1e-6 * e.semi_axes[0];
+                assert!(
+                    (g.center[0] - e.center[0]).abs() < tol
+                        && (g.center[1] - e.center[1]).abs() < tol,
+                    "{e:?} span {span}: {g:?}"
+                );
+                assert!((g.semi_axes[0] - e.semi_axes[0]).abs() < tol, "{g:?}");
+                assert!((g.semi_axes[1] - e.semi_axes[1]).abs() < tol, "{g:?}");
+                let da = (g.angle_rad - e.angle_rad).rem_euclid(std::f64::consts::PI);
+                assert!(da.min(std::f64::consts::PI - da) < 1e-6, "{g:?}");
+                assert!(f.rms_px < 1e-6, "{}", f.rms_px);
+                let cov = coverage_deg(&g, &pts, 20.0);
+                assert!(
+                    (cov - span).abs() < 1e-3 || span == 360.0,
+                    "{cov} vs {span}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn exact_circle_recovered() {
+        let e = Ellipse::new([50.0, 60.0], 10.0, 10.0, 0.0).unwrap();
+        let f = fit_ellipse(&arc(&e, 0.3, 90.0, 30)).unwrap();
+        assert!((f.ellipse.center[0] - 50.0).abs() < 1e-7);
+        assert!((f.ellipse.semi_axes[1] - 10.0).abs() < 1e-7);
+    }
+
+    #[test]
+    fn degenerate_point_sets_give_none() {
+        let line: Vec<[f64; 2]> = (0..20).map(|i| [i as f64, 2.0 * i as f64 + 1.0]).collect();
+        assert!(fit_ellipse(&line).is_none());
+        assert!(fit_ellipse(&line[..4]).is_none());
+        assert!(fit_ellipse(&[[1.0, 1.0]; 10]).is_none());
+        assert!(fit_ellipse(&[[f64::NAN, 1.0]; 10]).is_none());
+        assert!(fit_line(&[[1.0, 1.0]; 3]).is_none());
+        assert!(fit_line(&[[1.0, 1.0]]).is_none());
+    }
+
+    #[test]
+    fn exact_line_recovered() {
+        // 3x - 4y + 12 = 0 → normalised (0.6, -0.8, 2.4).
+        let pts: Vec<[f64; 2]> = (0..30)
+            .map(|i| {
+                let x = -5.0 + i as f64 * 1.7;
+                [x, (3.0 * x + 12.0) / 4.0]
+            })
+            .collect();
+        let f = fit_line(&pts).unwrap();
+        let l = f.line * f.line.z.signum() / 2.4 * 2.4;
+        let expect = Vector3::new(0.6, -0.8, 2.4);
+        assert!(
+            (l - expect).norm() < 1e-9 || (l + expect).norm() < 1e-9,
+            "{l}"
+        );
+        assert!(f.rms_px < 1e-9);
+        let [p0, p1] = f.endpoints();
+        assert!((p0[0] - pts[0][0]).abs() < 1e-9 && (p1[0] - pts[29][0]).abs() < 1e-9);
+        assert!((f.length_px() - 29.0 * 1.7 * 1.25).abs() < 1e-9);
+    }
+
+    #[test]
+    fn noisy_fit_residual_tracks_noise() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let e = Ellipse::new([100.0, 80.0], 30.0, 20.0, 0.3).unwrap();
+        let pts: Vec<[f64; 2]> = arc(&e, 0.0, 360.0, 200)
+            .into_iter()
+            .map(|p| {
+                [
+                    p[0] + rng.random_range(-0.2..0.2),
+                    p[1] + rng.random_range(-0.2..0.2),
+                ]
+            })
+            .collect();
+        let f = fit_ellipse(&pts).unwrap();
+        assert!(f.rms_px > 0.03 && f.rms_px < 0.2, "{}", f.rms_px);
+        assert!((f.ellipse.center[0] - 100.0).abs() < 0.1);
+    }
+}
