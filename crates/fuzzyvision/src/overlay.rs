@@ -20,7 +20,8 @@ pub fn draw_segment(img: &mut RgbImage, a: [f64; 2], b: [f64; 2], c: Rgb<u8>, th
         return;
     }
     let n = ((b[0] - a[0]).abs().max((b[1] - a[1]).abs()).ceil() as usize).max(1);
-    let r = i64::from(thick.saturating_sub(1)).div_euclid(2) + i64::from(thick > 1 && thick % 2 == 0);
+    let r =
+        i64::from(thick.saturating_sub(1)).div_euclid(2) + i64::from(thick > 1 && thick % 2 == 0);
     for i in 0..=n {
         let t = i as f64 / n as f64;
         let x = (a[0] + t * (b[0] - a[0])).round() as i64;
@@ -38,7 +39,12 @@ pub fn panel_edges(width: u32, height: u32, edges: &Edges) -> RgbImage {
     let mut img = RgbImage::from_pixel(width, height, Rgb([255, 255, 255]));
     for ch in &edges.chains {
         for p in &ch.points {
-            put(&mut img, p.x.round() as i64, p.y.round() as i64, Rgb([0, 0, 0]));
+            put(
+                &mut img,
+                p.x.round() as i64,
+                p.y.round() as i64,
+                Rgb([0, 0, 0]),
+            );
         }
     }
     img
@@ -163,7 +169,9 @@ fn part_colour(name: &str) -> Rgb<u8> {
         [240, 50, 230],
         [128, 128, 0],
     ];
-    let h = name.bytes().fold(7u32, |h, b| h.wrapping_mul(31).wrapping_add(b as u32));
+    let h = name
+        .bytes()
+        .fold(7u32, |h, b| h.wrapping_mul(31).wrapping_add(b as u32));
     Rgb(PALETTE[h as usize % PALETTE.len()])
 }
 
@@ -177,6 +185,13 @@ pub fn draw_detections(img: &mut RgbImage, detections: &[Detection]) {
             draw_segment(img, d.outline[i], d.outline[(i + 1) % n], c, 2);
         }
         let (x, y) = (d.center[0].round() as i64, d.center[1].round() as i64);
-        draw_label(img, x - 2 * 4 * d.part.len() as i64 / 2, y - 7, &d.part, c, 2);
+        draw_label(
+            img,
+            x - 2 * 4 * d.part.len() as i64 / 2,
+            y - 7,
+            &d.part,
+            c,
+            2,
+        );
     }
 }

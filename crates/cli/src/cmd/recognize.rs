@@ -7,10 +7,12 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use anyhow::{bail, Context};
 use clap::Args;
 use fuzzyvision::recognition::{
-    learn_part, Detection, LearnParams, ModelBase, RecognitionError, RecognitionParams,
-    Recognizer, StageTimings,
+    learn_part, Detection, LearnParams, ModelBase, RecognitionError, RecognitionParams, Recognizer,
+    StageTimings,
 };
-use fuzzyvision_sim::{render_scene, Background, Camera, Colour, Instance, Light, Scene, TablePose};
+use fuzzyvision_sim::{
+    render_scene, Background, Camera, Colour, Instance, Light, Scene, TablePose,
+};
 use image::RgbImage;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -131,7 +133,8 @@ pub fn learning_views(part: &str, count: usize, seed: u64) -> anyhow::Result<Vec
     (0..count)
         .into_par_iter()
         .map(|i| {
-            let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9).wrapping_add(i as u64));
+            let mut rng =
+                ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9).wrapping_add(i as u64));
             let pose = TablePose::new(
                 rng.random_range(-40.0..40.0),
                 rng.random_range(-30.0..30.0),
@@ -154,8 +157,8 @@ pub fn learning_views(part: &str, count: usize, seed: u64) -> anyhow::Result<Vec
                 Light::Poor
             };
             if rng.random_bool(0.3) {
-                scene.background =
-                    [Background::Wood, Background::Cloth, Background::Clutter][rng.random_range(0..3)];
+                scene.background = [Background::Wood, Background::Cloth, Background::Clutter]
+                    [rng.random_range(0..3)];
             }
             scene.texture_seed = rng.random();
             scene.noise_seed = rng.random();
@@ -174,7 +177,9 @@ pub fn learn_catalogue(args: LearnCatalogueArgs) -> anyhow::Result<()> {
     }
     let mut mb = ModelBase::load_or_new(&args.model)?;
     let names: Vec<String> = if args.parts.is_empty() {
-        fuzzyvision_sim::known_parts().map(|p| p.name.to_string()).collect()
+        fuzzyvision_sim::known_parts()
+            .map(|p| p.name.to_string())
+            .collect()
     } else {
         args.parts.clone()
     };
@@ -232,7 +237,10 @@ pub fn recognize(args: RecognizeArgs) -> anyhow::Result<()> {
     }
     let mb = ModelBase::load(&args.model)?;
     if mb.parts.is_empty() {
-        bail!("model base {} holds no parts; learn some first", args.model.display());
+        bail!(
+            "model base {} holds no parts; learn some first",
+            args.model.display()
+        );
     }
     let images: Vec<RgbImage> = args
         .images

@@ -113,6 +113,11 @@ pub fn learn_part(name: &str, views: &[RgbImage], params: &LearnParams) -> Resul
     learn_part_from_features(name, &vf, params)
 }
 
+/// A candidate reference view, the views registered to it, their total score.
+type Registration = (usize, Vec<(usize, Homography)>, f64);
+/// A view and, per reference conic and line, its matched feature.
+type ViewMatches = (usize, Vec<Option<usize>>, Vec<Option<usize>>);
+
 /// Learns a part from views whose features are already extracted.
 pub fn learn_part_from_features(
     name: &str,
@@ -129,7 +134,9 @@ pub fn learn_part_from_features(
         .par_iter()
         .map(|v| ImageEvidence::new(v.image.as_ref(), &v.edges, &v.features, &params.grouping))
         .collect();
-    let mut usable: Vec<usize> = (0..evs.len()).filter(|&i| !evs[i].measured.is_empty()).collect();
+    let mut usable: Vec<usize> = (0..evs.len())
+        .filter(|&i| !evs[i].measured.is_empty())
+        .collect();
     if usable.is_empty() {
         return Err(RecognitionError::NoConfigurations(name.to_string()));
     }
@@ -140,7 +147,7 @@ pub fn learn_part_from_features(
         .collect();
     cands.dedup();
     // Register every view to each candidate reference; keep the best reference.
-    let regs: Vec<(usize, Vec<(usize, Homography)>, f64)> = cands
+    let regs: Vec<Registration> = cands
         .par_iter()
         .map(|&r| {
             let (regs, total) = register_all(name, r, &evs, params);
@@ -154,7 +161,7 @@ pub fn learn_part_from_features(
     let ref_ev = &evs[r];
     let n_reg = regs.len();
     // Feature stability through the registrations.
-    let matches: Vec<(usize, Vec<Option<usize>>, Vec<Option<usize>>)> = regs
+    let matches: Vec<ViewMatches> = regs
         .iter()
         .map(|(v, h)| {
             if *v == r {
@@ -175,8 +182,14 @@ pub fn learn_part_from_features(
         .filter(|&k| matches.iter().filter(|m| m.2[k].is_some()).count() >= need_stable)
         .collect();
     let stable = Primitives {
-        lines: stable_lines.iter().map(|&k| ref_ev.prims.lines[k]).collect(),
-        conics: stable_conics.iter().map(|&k| ref_ev.prims.conics[k]).collect(),
+        lines: stable_lines
+            .iter()
+            .map(|&k| ref_ev.prims.lines[k])
+            .collect(),
+        conics: stable_conics
+            .iter()
+            .map(|&k| ref_ev.prims.conics[k])
+            .collect(),
     };
     let configs = group(&stable, &params.grouping);
     let need_views = ((params.min_view_fraction * n_reg as f64).ceil() as usize)
@@ -205,16 +218,21 @@ pub fn learn_part_from_features(
                 }
                 Configuration::ConicPair { conics } => {
                     match (cm[stable_conics[conics[0]]], cm[stable_conics[conics[1]]]) {
-                        (Some(a), Some(b)) if a != b => Some(Configuration::ConicPair { conics: [a, b] }),
+                        (Some(a), Some(b)) if a != b => {
+                            Some(Configuration::ConicPair { conics: [a, b] })
+                        }
                         _ => None,
                     }
                 }
             };
             let Some(cfg) = mapped else { continue };
-            let Some(inv) = cfg.invariants(&evs[*v].prims) else { continue };
+            let Some(inv) = cfg.invariants(&evs[*v].prims) else {
+                continue;
+            };
             inv_samples.push(inv);
             if let Some(img) = views[*v].image.as_ref() {
-                if let Some(c) = colour::measure(img, &colour::sample_points(&cfg, &evs[*v].prims)) {
+                if let Some(c) = colour::measure(img, &colour::sample_points(&cfg, &evs[*v].prims))
+                {
                     col_samples.push(c);
                 }
             }
@@ -259,7 +277,10 @@ fn colour_antecedent(samples: &[colour::ColourSample]) -> Option<Antecedent> {
     if sat >= colour::SATURATED {
         let hues: Vec<f64> = samples.iter().map(|c| c.hue_deg).collect();
         let (m, s) = circular_mean_std_deg(&hues, None)?;
-        Some(Antecedent::circular_deg("hue", FuzzySet::bell(m, s.max(6.0)).ok()?))
+        Some(Antecedent::circular_deg(
+            "hue",
+            FuzzySet::bell(m, s.max(6.0)).ok()?,
+        ))
     } else {
         let xs: Vec<f64> = samples.iter().map(|c| c.intensity).collect();
         let s = FuzzySet::from_samples(&xs, BetaFloor { abs: 8.0, rel: 0.0 }).ok()?;
@@ -276,10 +297,13 @@ fn without_outliers(xs: &[f64]) -> Vec<f64> {
     let med = median(xs);
     let dev: Vec<f64> = xs.iter().map(|x| (x - med).abs()).collect();
     let mad = median(&dev) * 1.4826;
-    if !(mad > 0.0) {
+    if mad.is_nan() || mad <= 0.0 {
         return xs.to_vec();
     }
-    xs.iter().copied().filter(|x| (x - med).abs() <= 3.0 * mad).collect()
+    xs.iter()
+        .copied()
+        .filter(|x| (x - med).abs() <= 3.0 * mad)
+        .collect()
 }
 
 fn median(xs: &[f64]) -> f64 {
@@ -388,7 +412,12 @@ fn build_model(
             x1 = x1.max(p[0]);
             y1 = y1.max(p[1]);
         }
-        outline = vec![[x0 - 1.0, y0 - 1.0], [x1 + 1.0, y0 - 1.0], [x1 + 1.0, y1 + 1.0], [x0 - 1.0, y1 + 1.0]];
+        outline = vec![
+            [x0 - 1.0, y0 - 1.0],
+            [x1 + 1.0, y0 - 1.0],
+            [x1 + 1.0, y1 + 1.0],
+            [x0 - 1.0, y1 + 1.0],
+        ];
     }
     let center = polygon_centroid(&outline);
     let axis_deg = prims
@@ -425,13 +454,19 @@ fn build_model(
 /// Convex hull (counter-clockwise on screen with y down means clockwise in
 /// maths orientation; the order is consistent, the direction irrelevant).
 pub(crate) fn convex_hull(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
-    let mut p: Vec<[f64; 2]> = points.iter().copied().filter(|q| q[0].is_finite() && q[1].is_finite()).collect();
+    let mut p: Vec<[f64; 2]> = points
+        .iter()
+        .copied()
+        .filter(|q| q[0].is_finite() && q[1].is_finite())
+        .collect();
     p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
     p.dedup();
     if p.len() < 3 {
         return p;
     }
-    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
     let mut hull: Vec<[f64; 2]> = Vec::with_capacity(2 * p.len());
     for &q in &p {
         while hull.len() >= 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0 {
@@ -473,7 +508,14 @@ mod tests {
 
     #[test]
     fn hull_and_centroid_of_a_square() {
-        let pts = [[0.0, 0.0], [2.0, 0.0], [1.0, 1.0], [2.0, 2.0], [0.0, 2.0], [1.0, 0.0]];
+        let pts = [
+            [0.0, 0.0],
+            [2.0, 0.0],
+            [1.0, 1.0],
+            [2.0, 2.0],
+            [0.0, 2.0],
+            [1.0, 0.0],
+        ];
         let h = convex_hull(&pts);
         assert_eq!(h.len(), 4);
         let c = polygon_centroid(&h);

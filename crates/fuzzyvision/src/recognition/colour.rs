@@ -212,7 +212,9 @@ mod tests {
         let pair = Configuration::ConicPair { conics: [0, 1] };
         let pts = sample_points(&pair, &prims);
         assert_eq!(pts.len(), 3);
-        assert!(pts.iter().all(|p| (p[1] - 200.0).abs() < 1e-9 && p[0] > 257.5 && p[0] < 292.5));
+        assert!(pts
+            .iter()
+            .all(|p| (p[1] - 200.0).abs() < 1e-9 && p[0] > 257.5 && p[0] < 292.5));
         // nested (a rim): ring between radius 8 and 44 around (100, 100)
         let rim = Primitives {
             lines: vec![],

@@ -379,8 +379,7 @@ pub fn group(prims: &Primitives, params: &GroupingParams) -> Vec<Measured> {
             .filter_map(|&cj| {
                 let o = &prims.conics[cj];
                 let d = dist(c.ellipse.center, o.ellipse.center);
-                let reach =
-                    params.pair_radius * (c.ellipse.semi_axes[0] + o.ellipse.semi_axes[0]);
+                let reach = params.pair_radius * (c.ellipse.semi_axes[0] + o.ellipse.semi_axes[0]);
                 (d <= reach).then_some((d, cj))
             })
             .collect();
@@ -407,9 +406,9 @@ pub fn group(prims: &Primitives, params: &GroupingParams) -> Vec<Measured> {
 fn tangency_ok(prims: &Primitives, cfg: &Configuration, min: f64) -> bool {
     if let Configuration::ConicThreeLines { conic, lines } = cfg {
         let c = &prims.conics[*conic].conic;
-        lines.iter().all(|&l| {
-            invariants::tangency(c, &prims.lines[l].line).is_ok_and(|t| t >= min)
-        })
+        lines
+            .iter()
+            .all(|&l| invariants::tangency(c, &prims.lines[l].line).is_ok_and(|t| t >= min))
     } else {
         true
     }
@@ -482,7 +481,9 @@ pub(crate) mod tests {
             lines: prims
                 .lines
                 .iter()
-                .map(|l| Segment::new(h.apply_xy(l.p0).unwrap(), h.apply_xy(l.p1).unwrap()).unwrap())
+                .map(|l| {
+                    Segment::new(h.apply_xy(l.p0).unwrap(), h.apply_xy(l.p1).unwrap()).unwrap()
+                })
                 .collect(),
             conics: prims
                 .conics
@@ -508,7 +509,9 @@ pub(crate) mod tests {
             let found = tb.iter().any(|y| {
                 (0..3).any(|o| {
                     let r = reorder_invariants(ConfigKind::ConicThreeLines, &y.invariants, o);
-                    (0..3).all(|i| (r[i] - x.invariants[i]).abs() < 1e-6 * (1.0 + x.invariants[i].abs()))
+                    (0..3).all(|i| {
+                        (r[i] - x.invariants[i]).abs() < 1e-6 * (1.0 + x.invariants[i].abs())
+                    })
                 })
             });
             assert!(found, "{x:?} not among {tb:?}");
@@ -525,7 +528,10 @@ pub(crate) mod tests {
                 7.5,
                 50.0,
                 40.0,
-                [150.0 + 300.0 * (k % 20) as f64, 100.0 + 100.0 * (k / 20) as f64],
+                [
+                    150.0 + 300.0 * (k % 20) as f64,
+                    100.0 + 100.0 * (k / 20) as f64,
+                ],
             );
             let (nl, nc) = (prims.lines.len(), prims.conics.len());
             let _ = (nl, nc);

@@ -170,7 +170,10 @@ mod tests {
                 }
             }
         }
-        assert!(evaluated * 10 < tried, "index evaluates {evaluated} of {tried}");
+        assert!(
+            evaluated * 10 < tried,
+            "index evaluates {evaluated} of {tried}"
+        );
         assert_eq!(
             idx.query(ConfigKind::ConicThreeLines, &[f64::NAN, 0.0, 0.0])
                 .count(),

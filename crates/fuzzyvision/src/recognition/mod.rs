@@ -36,7 +36,9 @@ use crate::edges::Edges;
 use crate::features::{FeatureParams, Features};
 use crate::fuzzy::Inference;
 
-pub use acquisition::{extract_view, learn_part, learn_part_from_features, LearnParams, ViewFeatures};
+pub use acquisition::{
+    extract_view, learn_part, learn_part_from_features, LearnParams, ViewFeatures,
+};
 pub use configurations::{Configuration, GroupingParams, Primitives};
 pub use model_base::{ModelBase, PartModel, MODEL_BASE_FORMAT, MODEL_BASE_VERSION};
 pub use verification::Recognizer;
@@ -70,7 +72,9 @@ pub enum RecognitionError {
         reason: String,
     },
     /// A model base of another format version.
-    #[error("model base {path} has format version {found}, this build reads version {expected} only")]
+    #[error(
+        "model base {path} has format version {found}, this build reads version {expected} only"
+    )]
     WrongVersion {
         /// The file.
         path: String,

@@ -22,7 +22,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::configurations::{Conic, Configuration, Primitives, Segment};
+use super::configurations::{Configuration, Conic, Primitives, Segment};
 use super::{RecognitionError, Result};
 use crate::fuzzy::{Domain, Rule};
 use crate::geometry::Ellipse;
@@ -110,7 +110,8 @@ impl PartModel {
         }
         let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
         for l in &self.lines {
-            if !finite(&[l.p0[0], l.p0[1], l.p1[0], l.p1[1]]) || Segment::new(l.p0, l.p1).is_none() {
+            if !finite(&[l.p0[0], l.p0[1], l.p1[0], l.p1[1]]) || Segment::new(l.p0, l.p1).is_none()
+            {
                 return Err(format!("part `{}`: degenerate line", self.name));
             }
         }
@@ -123,7 +124,10 @@ impl PartModel {
             return Err(format!("part `{}`: non-finite centre or axis", self.name));
         }
         if self.outline.len() < 3 || !self.outline.iter().all(|p| finite(p)) {
-            return Err(format!("part `{}`: outline needs at least 3 finite points", self.name));
+            return Err(format!(
+                "part `{}`: outline needs at least 3 finite points",
+                self.name
+            ));
         }
         if self.configurations.is_empty() {
             return Err(format!("part `{}` has no configurations", self.name));
@@ -331,7 +335,8 @@ impl ModelBase {
             _ => std::path::PathBuf::from("."),
         };
         let mut tmp = tempfile::NamedTempFile::new_in(&dir).map_err(io)?;
-        tmp.write_all(self.to_json_string().as_bytes()).map_err(io)?;
+        tmp.write_all(self.to_json_string().as_bytes())
+            .map_err(io)?;
         tmp.as_file().sync_all().map_err(io)?;
         tmp.persist(path).map_err(|e| io(e.error))?;
         Ok(())
@@ -415,13 +420,20 @@ pub(crate) mod tests {
         };
         let e = ModelBase::from_json_str("", "m").unwrap_err().to_string();
         assert!(e.contains("empty"), "{e}");
-        let e = ModelBase::from_json_str("{not json", "m").unwrap_err().to_string();
+        let e = ModelBase::from_json_str("{not json", "m")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("not JSON"), "{e}");
         let other = good.replace("\"version\": 1", "\"version\": 2");
         let e = ModelBase::from_json_str(&other, "m").unwrap_err();
-        assert!(matches!(e, RecognitionError::WrongVersion { found: 2, .. }), "{e}");
+        assert!(
+            matches!(e, RecognitionError::WrongVersion { found: 2, .. }),
+            "{e}"
+        );
         let bad_idx = good.replace("\"conic\": 0", "\"conic\": 7");
-        let e = ModelBase::from_json_str(&bad_idx, "m").unwrap_err().to_string();
+        let e = ModelBase::from_json_str(&bad_idx, "m")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("out of range"), "{e}");
         let bad_beta = good.replacen("\"beta\": 0.086", "\"beta\": -1.0", 1);
         assert!(ModelBase::from_json_str(&bad_beta, "m").is_err());

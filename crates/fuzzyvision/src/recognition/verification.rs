@@ -34,10 +34,14 @@ use image::RgbImage;
 use nalgebra::{Matrix3, Vector3};
 
 use super::colour;
-use super::configurations::{dist, group, reorder_invariants, Conic, Configuration, Measured, Primitives};
+use super::configurations::{
+    dist, group, reorder_invariants, Configuration, Conic, Measured, Primitives,
+};
 use super::index::RuleIndex;
 use super::model_base::{ModelBase, PartModel};
-use super::{check_image, ms_since, Detection, Recognition, RecognitionError, RecognitionParams, Result};
+use super::{
+    check_image, ms_since, Detection, Recognition, RecognitionError, RecognitionParams, Result,
+};
 use crate::edges::Edges;
 use crate::features::Features;
 use crate::geometry::Homography;
@@ -219,7 +223,8 @@ fn prepare(part: &PartModel) -> Prepared {
         let e = &c.ellipse;
         let (a, b) = (e.semi_axes[0], e.semi_axes[1]);
         let h = ((a - b) / (a + b)).powi(2);
-        let perim = std::f64::consts::PI * (a + b) * (1.0 + 3.0 * h / (10.0 + (4.0 - 3.0 * h).sqrt()));
+        let perim =
+            std::f64::consts::PI * (a + b) * (1.0 + 3.0 * h / (10.0 + (4.0 - 3.0 * h).sqrt()));
         let n = ((perim / SAMPLE_STEP).ceil() as usize).max(12);
         let (s, co) = e.angle_rad.sin_cos();
         for i in 0..n {
@@ -276,7 +281,10 @@ impl FeatureGrid {
         }
         let mut conics: HashMap<(i32, i32), Vec<u32>> = HashMap::new();
         for (i, c) in prims.conics.iter().enumerate() {
-            conics.entry(key(c.ellipse.center)).or_default().push(i as u32);
+            conics
+                .entry(key(c.ellipse.center))
+                .or_default()
+                .push(i as u32);
         }
         FeatureGrid {
             cell,
@@ -636,7 +644,14 @@ impl Recognizer {
         params: &RecognitionParams,
         scratch: &mut Scratch,
     ) -> (f64, usize) {
-        score_samples(h, &self.parts[pi], &ev.omap, claimed, params.contradiction_weight, scratch)
+        score_samples(
+            h,
+            &self.parts[pi],
+            &ev.omap,
+            claimed,
+            params.contradiction_weight,
+            scratch,
+        )
     }
 
     fn detection(&self, c: &Candidate) -> Detection {
@@ -646,33 +661,45 @@ impl Recognizer {
 }
 
 /// Builds the detection record of `part` under `h`.
-pub(crate) fn detection_of(part: &PartModel, h: &Homography, credibility: f64, score: f64) -> Detection {
+pub(crate) fn detection_of(
+    part: &PartModel,
+    h: &Homography,
+    credibility: f64,
+    score: f64,
+) -> Detection {
     let center = h.apply_xy(part.center).unwrap_or(part.center);
     let a = part.axis_deg.to_radians();
-    let tip = [part.center[0] + 10.0 * a.cos(), part.center[1] + 10.0 * a.sin()];
+    let tip = [
+        part.center[0] + 10.0 * a.cos(),
+        part.center[1] + 10.0 * a.sin(),
+    ];
     let angle_deg = h
         .apply_xy(tip)
         .map(|t| (t[1] - center[1]).atan2(t[0] - center[0]).to_degrees())
         .unwrap_or(0.0);
     let m = h.matrix();
-    let s = if m[(2, 2)].abs() > 1e-12 { m[(2, 2)] } else { 1.0 };
+    let s = if m[(2, 2)].abs() > 1e-12 {
+        m[(2, 2)]
+    } else {
+        1.0
+    };
     let mut hm = [0.0; 9];
     for r in 0..3 {
         for k in 0..3 {
             hm[3 * r + k] = m[(r, k)] / s;
         }
     }
-    let outline = part
-        .outline
-        .iter()
-        .filter_map(|&p| h.apply_xy(p))
-        .collect();
+    let outline = part.outline.iter().filter_map(|&p| h.apply_xy(p)).collect();
     Detection {
         part: part.name.clone(),
         credibility,
         score,
         center,
-        angle_deg: if angle_deg <= -180.0 { angle_deg + 360.0 } else { angle_deg },
+        angle_deg: if angle_deg <= -180.0 {
+            angle_deg + 360.0
+        } else {
+            angle_deg
+        },
         homography: hm,
         outline,
     }
@@ -757,12 +784,32 @@ pub(crate) fn initial_homography(
 ) -> Option<Homography> {
     match (model_cfg, image_cfg) {
         (
-            Configuration::ConicThreeLines { conic: mc, lines: ml },
-            Configuration::ConicThreeLines { conic: ic, lines: il },
+            Configuration::ConicThreeLines {
+                conic: mc,
+                lines: ml,
+            },
+            Configuration::ConicThreeLines {
+                conic: ic,
+                lines: il,
+            },
         ) => {
-            let ms = [model.lines[ml[0]].line, model.lines[ml[1]].line, model.lines[ml[2]].line];
-            let is = [image.lines[il[0]].line, image.lines[il[1]].line, image.lines[il[2]].line];
-            Homography::from_conic_and_lines(&model.conics[*mc].conic, &ms, &image.conics[*ic].conic, &is).ok()
+            let ms = [
+                model.lines[ml[0]].line,
+                model.lines[ml[1]].line,
+                model.lines[ml[2]].line,
+            ];
+            let is = [
+                image.lines[il[0]].line,
+                image.lines[il[1]].line,
+                image.lines[il[2]].line,
+            ];
+            Homography::from_conic_and_lines(
+                &model.conics[*mc].conic,
+                &ms,
+                &image.conics[*ic].conic,
+                &is,
+            )
+            .ok()
         }
         (Configuration::ConicPair { conics: mcs }, Configuration::ConicPair { conics: ics }) => {
             affine_from_conic_pair(
@@ -809,7 +856,11 @@ fn affine_from_conic_pair(model: (&Conic, &Conic), image: (&Conic, &Conic)) -> O
     let nested_i = di.norm() < 0.5 * image.0.ellipse.semi_axes[1].min(image.1.ellipse.semi_axes[1]);
     // the larger conic of the pair gives the shape
     let big = usize::from(model.1.size() > model.0.size());
-    let (mb, ib) = if big == 0 { (model.0, image.0) } else { (model.1, image.1) };
+    let (mb, ib) = if big == 0 {
+        (model.0, image.0)
+    } else {
+        (model.1, image.1)
+    };
     let (sm, si) = (shape(mb), shape(ib));
     let (um, ui, su) = if nested_m || nested_i {
         if nested_m != nested_i {
@@ -834,12 +885,27 @@ fn affine_from_conic_pair(model: (&Conic, &Conic), image: (&Conic, &Conic)) -> O
     let dst = Matrix2::from_columns(&[ui * su, vi * sv]);
     let a = dst * src.try_inverse()?;
     let t = 0.5 * (i1 + i2) - a * (0.5 * (m1 + m2));
-    let h = Matrix3::new(a[(0, 0)], a[(0, 1)], t[0], a[(1, 0)], a[(1, 1)], t[1], 0.0, 0.0, 1.0);
+    let h = Matrix3::new(
+        a[(0, 0)],
+        a[(0, 1)],
+        t[0],
+        a[(1, 0)],
+        a[(1, 1)],
+        t[1],
+        0.0,
+        0.0,
+        1.0,
+    );
     Homography::new(h).ok()
 }
 
 /// Re-estimates `h` from model features matched to nearby image features.
-fn refine(h0: Homography, prep: &Prepared, ev: &ImageEvidence<'_>, scratch: &mut Scratch) -> Homography {
+fn refine(
+    h0: Homography,
+    prep: &Prepared,
+    ev: &ImageEvidence<'_>,
+    scratch: &mut Scratch,
+) -> Homography {
     let mut h = h0;
     for (tol_px, tol_deg) in [(6.0, 10.0), (3.0, 5.0)] {
         let Some(next) = refine_once(&h, prep, ev, tol_px, tol_deg, scratch) else {
@@ -909,9 +975,15 @@ fn match_model_with(
     let mut lm = vec![None; model.lines.len()];
     for (ci, c) in model.conics.iter().enumerate() {
         let e = &c.ellipse;
-        let Some(pc) = h.apply_xy(e.center) else { continue };
-        let Some(pa) = h.apply_xy(e.point_at(0.0)) else { continue };
-        let Some(pb) = h.apply_xy(e.point_at(std::f64::consts::FRAC_PI_2)) else { continue };
+        let Some(pc) = h.apply_xy(e.center) else {
+            continue;
+        };
+        let Some(pa) = h.apply_xy(e.point_at(0.0)) else {
+            continue;
+        };
+        let Some(pb) = h.apply_xy(e.point_at(std::f64::consts::FRAC_PI_2)) else {
+            continue;
+        };
         let size = (dist(pc, pa) * dist(pc, pb)).sqrt();
         let reach = tol_px.max(0.4 * size);
         ev.grid.conics_near(pc, &mut scratch.ids);
@@ -928,8 +1000,12 @@ fn match_model_with(
     }
     let tol_rad = tol_deg.to_radians();
     for (li, l) in model.lines.iter().enumerate() {
-        let (Some(a), Some(b)) = (h.apply_xy(l.p0), h.apply_xy(l.p1)) else { continue };
-        let Some(pl) = super::configurations::Segment::new(a, b) else { continue };
+        let (Some(a), Some(b)) = (h.apply_xy(l.p0), h.apply_xy(l.p1)) else {
+            continue;
+        };
+        let Some(pl) = super::configurations::Segment::new(a, b) else {
+            continue;
+        };
         ev.grid.lines_along(a, b, &mut scratch.ids);
         let mut best: Option<(f64, usize)> = None;
         for &k in &scratch.ids {
@@ -974,7 +1050,18 @@ mod tests {
         let ang: f64 = 0.6;
         let (s, c) = ang.sin_cos();
         let k = 1.3;
-        let h = Homography::new(Matrix3::new(k * c, -k * s, 40.0, k * s, k * c, -20.0, 0.0, 0.0, 1.0)).unwrap();
+        let h = Homography::new(Matrix3::new(
+            k * c,
+            -k * s,
+            40.0,
+            k * s,
+            k * c,
+            -20.0,
+            0.0,
+            0.0,
+            1.0,
+        ))
+        .unwrap();
         let map = |cn: &Conic| Conic::new(Ellipse::from_conic(&h.apply_conic(&cn.conic)).unwrap());
         let i = (map(&m.conics[0]), map(&m.conics[1]));
         let est = affine_from_conic_pair((&m.conics[0], &m.conics[1]), (&i.0, &i.1)).unwrap();
@@ -1008,7 +1095,11 @@ pub(crate) mod synthetic {
             conics: p
                 .conics
                 .iter()
-                .filter_map(|c| Ellipse::from_conic(&h.apply_conic(&c.conic)).ok().map(Conic::new))
+                .filter_map(|c| {
+                    Ellipse::from_conic(&h.apply_conic(&c.conic))
+                        .ok()
+                        .map(Conic::new)
+                })
                 .collect(),
         }
     }
@@ -1030,7 +1121,10 @@ pub(crate) mod synthetic {
                     }
                 })
                 .collect();
-            chains.push(EdgeChain { points: pts, closed: false });
+            chains.push(EdgeChain {
+                points: pts,
+                closed: false,
+            });
             features.lines.push(LineFeature {
                 p0: l.p0,
                 p1: l.p1,
@@ -1055,7 +1149,10 @@ pub(crate) mod synthetic {
                     }
                 })
                 .collect();
-            chains.push(EdgeChain { points: pts, closed: true });
+            chains.push(EdgeChain {
+                points: pts,
+                closed: true,
+            });
             features.ellipses.push(EllipseFeature {
                 center: e.center,
                 semi_axes: e.semi_axes,
@@ -1077,8 +1174,18 @@ pub(crate) mod synthetic {
 
     pub(crate) fn similarity(angle_deg: f64, scale: f64, tx: f64, ty: f64) -> Homography {
         let (s, c) = angle_deg.to_radians().sin_cos();
-        Homography::new(Matrix3::new(scale * c, -scale * s, tx, scale * s, scale * c, ty, 0.0, 0.0, 1.0))
-            .unwrap()
+        Homography::new(Matrix3::new(
+            scale * c,
+            -scale * s,
+            tx,
+            scale * s,
+            scale * c,
+            ty,
+            0.0,
+            0.0,
+            1.0,
+        ))
+        .unwrap()
     }
 }
 
@@ -1093,7 +1200,11 @@ mod end_to_end {
         hs.iter()
             .map(|h| {
                 let (edges, features) = view_of(&map_prims(p, h), 640, 480);
-                ViewFeatures { image: None, edges, features }
+                ViewFeatures {
+                    image: None,
+                    edges,
+                    features,
+                }
             })
             .collect()
     }
@@ -1102,9 +1213,19 @@ mod end_to_end {
     fn learns_from_unlabelled_views_and_finds_two_parts_apart() {
         let slat3 = slat_prims(3, 7.5, 50.0, 40.0, [0.0, 0.0]);
         let slat5 = slat_prims(5, 7.5, 50.0, 40.0, [0.0, 0.0]);
-        let persp = Homography::new(Matrix3::new(1.0, 0.1, 320.0, 0.05, 0.9, 240.0, 0.0003, 0.0005, 1.0)).unwrap();
+        let persp = Homography::new(Matrix3::new(
+            1.0, 0.1, 320.0, 0.05, 0.9, 240.0, 0.0003, 0.0005, 1.0,
+        ))
+        .unwrap();
         let hs: Vec<Homography> = (0..4)
-            .map(|k| similarity(20.0 * k as f64, 1.0 + 0.05 * k as f64, 320.0 + 10.0 * k as f64, 240.0))
+            .map(|k| {
+                similarity(
+                    20.0 * k as f64,
+                    1.0 + 0.05 * k as f64,
+                    320.0 + 10.0 * k as f64,
+                    240.0,
+                )
+            })
             .chain([persp])
             .collect();
         let lp = LearnParams::default();
@@ -1128,8 +1249,16 @@ mod end_to_end {
         let r = rec.recognize_features(None, &edges, &features, &RecognitionParams::default());
         let names: Vec<&str> = r.detections.iter().map(|d| d.part.as_str()).collect();
         assert_eq!(r.detections.len(), 2, "{names:?} {:?}", r.detections);
-        let d5 = r.detections.iter().find(|d| d.part == "slat5").expect("slat5");
-        let d3 = r.detections.iter().find(|d| d.part == "slat3").expect("slat3");
+        let d5 = r
+            .detections
+            .iter()
+            .find(|d| d.part == "slat5")
+            .expect("slat5");
+        let d3 = r
+            .detections
+            .iter()
+            .find(|d| d.part == "slat3")
+            .expect("slat3");
         assert!(dist(d5.center, [300.0, 150.0]) < 3.0, "{:?}", d5.center);
         assert!(dist(d3.center, [180.0, 330.0]) < 3.0, "{:?}", d3.center);
         assert!(r.hypotheses > 0 && r.rule_evaluations >= r.hypotheses);

@@ -1,0 +1,198 @@
+//! Recognition benchmark: recall / precision per scene kind against the
+//! simulator's ground truth, fuzzy vs crisp, with and without colour, the
+//! slat5/slat7 confusion, unknown parts reported as known, and time per stage.
+//!
+//! ```sh
+//! cargo run --release -p fuzzyvision-cli -- learn-catalogue --model /tmp/m.json
+//! cargo run --release -p fuzzyvision --example recognition_bench -- /tmp/m.json 20
+//! ```
+//!
+//! Arguments: model base path, random scenes per kind (default 20). Each kind
+//! is its preset (scene1/2/3, seed 1) plus `random{k}` scenes with seeds
+//! 1000.. . An instance counts for recall when at least 50 % of it is
+//! visible; a detection is correct when a truth instance of the same part
+//! has its centre within 15 px.
+
+use std::time::Instant;
+
+use fuzzyvision::fuzzy::Inference;
+use fuzzyvision::recognition::{ModelBase, Recognition, RecognitionParams, Recognizer};
+use fuzzyvision_sim::{render_scene, GroundTruth, Scene};
+use rayon::prelude::*;
+
+const CENTRE_TOL_PX: f64 = 15.0;
+const MIN_VISIBLE: f64 = 0.5;
+
+#[derive(Default, Clone)]
+struct Tally {
+    relevant: usize,
+    found: usize,
+    detections: usize,
+    correct: usize,
+    unknown_as_known: usize,
+    slat5_as_slat7: usize,
+    slat7_as_slat5: usize,
+    hypotheses: usize,
+    images: usize,
+    ms: Vec<f64>,
+    edges: f64,
+    features: f64,
+    indexing: f64,
+    verification: f64,
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+fn score(t: &mut Tally, truth: &GroundTruth, r: &Recognition, ms: f64, known: &[String]) {
+    t.images += 1;
+    t.hypotheses += r.hypotheses;
+    t.ms.push(ms);
+    t.edges += r.timings.edges_ms;
+    t.features += r.timings.features_ms;
+    t.indexing += r.timings.indexing_ms;
+    t.verification += r.timings.verification_ms;
+    let mut used = vec![false; truth.instances.len()];
+    for d in &r.detections {
+        t.detections += 1;
+        let m = truth.instances.iter().enumerate().find(|(i, inst)| {
+            !used[*i] && inst.part == d.part && dist(inst.centre_px, d.center) <= CENTRE_TOL_PX
+        });
+        if let Some((i, _)) = m {
+            used[i] = true;
+            t.correct += 1;
+            continue;
+        }
+        // a false positive: on what?
+        if let Some(inst) = truth
+            .instances
+            .iter()
+            .filter(|inst| dist(inst.centre_px, d.center) <= 2.0 * CENTRE_TOL_PX)
+            .min_by(|a, b| dist(a.centre_px, d.center).total_cmp(&dist(b.centre_px, d.center)))
+        {
+            if !inst.known || !known.contains(&inst.part) {
+                t.unknown_as_known += 1;
+            }
+            if inst.part == "slat5" && d.part == "slat7" {
+                t.slat5_as_slat7 += 1;
+            }
+            if inst.part == "slat7" && d.part == "slat5" {
+                t.slat7_as_slat5 += 1;
+            }
+        }
+    }
+    for (i, inst) in truth.instances.iter().enumerate() {
+        if inst.known && known.contains(&inst.part) && inst.visible_fraction >= MIN_VISIBLE {
+            t.relevant += 1;
+            if used[i] {
+                t.found += 1;
+            }
+        }
+    }
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v[v.len() / 2]
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let model_path = args.get(1).map(String::as_str).unwrap_or("/tmp/m.json");
+    let per_kind: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(20);
+    let mb = match ModelBase::load(std::path::Path::new(model_path)) {
+        Ok(m) => m,
+        Err(e) => {
+            eprintln!("recognition_bench: {e}");
+            std::process::exit(2);
+        }
+    };
+    let known: Vec<String> = mb.parts.iter().map(|p| p.name.clone()).collect();
+    let rec = Recognizer::new(mb);
+    let configs: [(&str, Inference, bool); 4] = [
+        ("fuzzy+colour", Inference::Fuzzy, true),
+        ("fuzzy", Inference::Fuzzy, false),
+        ("crisp+colour", Inference::crisp(), true),
+        ("crisp", Inference::crisp(), false),
+    ];
+    println!(
+        "model {model_path}: {} parts, {} rules; {} random scenes per kind + preset",
+        known.len(),
+        rec.model().rule_count(),
+        per_kind
+    );
+    for (k, kind) in ["scene1", "scene2", "scene3"].iter().enumerate() {
+        let mut names: Vec<(String, u64)> = vec![(kind.to_string(), 1)];
+        for s in 0..per_kind {
+            names.push((format!("random{}", k + 1), 1000 + s));
+        }
+        let rendered: Vec<_> = names
+            .par_iter()
+            .map(|(n, s)| render_scene(&Scene::preset(n, *s).expect("preset")).expect("render"))
+            .collect();
+        for (label, inference, colour) in configs {
+            let params = RecognitionParams {
+                inference,
+                use_colour: colour,
+                ..RecognitionParams::default()
+            };
+            let mut t = Tally::default();
+            // one thread, sequentially, for the timings
+            for r in &rendered {
+                let t0 = Instant::now();
+                let out = rec.recognize(&r.image, &params).expect("recognize");
+                let ms = t0.elapsed().as_secs_f64() * 1e3;
+                score(&mut t, &r.truth, &out, ms, &known);
+            }
+            let n = t.images as f64;
+            println!(
+                "{kind:7} {label:13} recall {:.3} ({}/{})  precision {:.3} ({}/{})  unknown-as-known {}  slat5→slat7 {}  slat7→slat5 {}  hypotheses/img {:.0}  ms/img median {:.1} [edges {:.1} features {:.1} indexing {:.1} verification {:.1}]",
+                t.found as f64 / t.relevant.max(1) as f64,
+                t.found,
+                t.relevant,
+                t.correct as f64 / t.detections.max(1) as f64,
+                t.correct,
+                t.detections,
+                t.unknown_as_known,
+                t.slat5_as_slat7,
+                t.slat7_as_slat5,
+                t.hypotheses as f64 / n,
+                median(&t.ms),
+                t.edges / n,
+                t.features / n,
+                t.indexing / n,
+                t.verification / n,
+            );
+        }
+        // batch scaling: the whole kind's images, 1 thread vs all cores
+        let params = RecognitionParams::default();
+        let mut times = Vec::new();
+        for threads in [1usize, rayon::current_num_threads()] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool");
+            let t0 = Instant::now();
+            pool.install(|| {
+                rendered.par_iter().for_each(|r| {
+                    let _ = rec.recognize(&r.image, &params);
+                })
+            });
+            times.push((threads, t0.elapsed().as_secs_f64()));
+        }
+        println!(
+            "{kind:7} batch of {}: {} thread {:.2} s, {} threads {:.2} s (speed-up {:.2})",
+            rendered.len(),
+            times[0].0,
+            times[0].1,
+            times[1].0,
+            times[1].1,
+            times[0].1 / times[1].1
+        );
+    }
+}
