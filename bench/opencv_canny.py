@@ -11,7 +11,9 @@ What is compared (honestly):
   * ours: `fuzzyvision::edges::canny` with `CannyParams::default()` (sigma 1,
     low 2, high 5 grey levels/px): Gaussian smoothing + gradient + NMS +
     hysteresis + thinning + linking into ordered chains + sub-pixel positions.
-    Time = criterion's mean for `edges/canny_gray/768x576`.
+    Time = criterion's mean for `edges/canny_gray/scene1_768x576`
+    (the simulator's scene1, optimal light, converted to grey; the PNG is
+    written by the bench so OpenCV sees the very same pixels).
   * OpenCV `Canny` raw: 3x3 Sobel, L2 gradient, NMS, hysteresis -> a binary
     edge map (no smoothing, no chains, no sub-pixel). Thresholds = ours x 8,
     because a 3x3 Sobel response is 8x the per-pixel derivative we threshold.
@@ -29,9 +31,6 @@ import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PNG = os.path.join(ROOT, "target", "edges_bench", "scene.png")
-ESTIMATES = os.path.join(
-    ROOT, "target", "criterion", "edges", "canny_gray_768x576", "new", "estimates.json"
-)
 LOW, HIGH, SIGMA = 2.0, 5.0, 1.0
 
 
@@ -49,13 +48,14 @@ def run_rust():
     os.makedirs(os.path.dirname(PNG), exist_ok=True)
     env = dict(os.environ, EDGES_BENCH_PNG=PNG)
     subprocess.check_call(
-        ["cargo", "bench", "-p", "fuzzyvision", "--bench", "edges", "--", "canny_gray/768x576"],
+        ["cargo", "bench", "-p", "fuzzyvision", "--bench", "edges", "--", "scene1_768x576"],
         cwd=ROOT,
         env=env,
     )
 
 
-def median_ms(fn, runs):
+def time_ms(fn, runs):
+    """(median, min) wall time of one call, ms."""
     fn()  # warm up
     ts = []
     for _ in range(runs):
@@ -63,7 +63,21 @@ def median_ms(fn, runs):
         fn()
         ts.append((time.perf_counter() - t0) * 1e3)
     ts.sort()
-    return ts[len(ts) // 2]
+    return ts[len(ts) // 2], ts[0]
+
+
+def criterion_ms(name):
+    """(mean, best sample) per-iteration time of a criterion bench, ms."""
+    d = os.path.join(ROOT, "target", "criterion", "edges", name, "new")
+    try:
+        with open(os.path.join(d, "estimates.json")) as f:
+            mean = json.load(f)["mean"]["point_estimate"] / 1e6
+        with open(os.path.join(d, "sample.json")) as f:
+            smp = json.load(f)
+        best = min(t / n for t, n in zip(smp["times"], smp["iters"])) / 1e6
+        return mean, best
+    except (OSError, KeyError, ValueError):
+        return None
 
 
 def main():
@@ -86,29 +100,36 @@ def main():
     cv2.setNumThreads(1)
     lo, hi = LOW * 8.0, HIGH * 8.0
 
-    raw_ms = median_ms(lambda: cv2.Canny(img, lo, hi, L2gradient=True), args.runs)
+    raw = time_ms(lambda: cv2.Canny(img, lo, hi, L2gradient=True), args.runs)
 
     def blur_canny():
         b = cv2.GaussianBlur(img, (7, 7), SIGMA)
         return cv2.Canny(b, lo, hi, L2gradient=True)
 
-    blur_ms = median_ms(blur_canny, args.runs)
+    blur = time_ms(blur_canny, args.runs)
     n_raw = int(np.count_nonzero(cv2.Canny(img, lo, hi, L2gradient=True)))
     n_blur = int(np.count_nonzero(blur_canny()))
 
-    ours_ms = None
-    if os.path.exists(ESTIMATES) and args.image is None:
-        with open(ESTIMATES) as f:
-            ours_ms = json.load(f)["mean"]["point_estimate"] / 1e6
+    ours = criterion_ms("canny_gray_scene1_768x576") if args.image is None else None
+    ours_rgb = criterion_ms("canny_rgb_scene1_768x576") if args.image is None else None
 
     h, w = img.shape
-    print(f"\nimage {path} ({w}x{h}), thresholds low {LOW} high {HIGH} grey/px (OpenCV x8), one thread")
-    print(f"  OpenCV {cv2.__version__} Canny raw (Sobel 3x3, L2)    : {raw_ms:7.3f} ms  ({n_raw} edge px)")
-    print(f"  OpenCV GaussianBlur 7x7 s=1 + Canny          : {blur_ms:7.3f} ms  ({n_blur} edge px)")
-    if ours_ms is not None:
-        print(f"  fuzzyvision canny (chains + sub-pixel)       : {ours_ms:7.3f} ms")
-        print(f"  ratio ours / OpenCV raw   : {ours_ms / raw_ms:5.2f}x")
-        print(f"  ratio ours / OpenCV blur+ : {ours_ms / blur_ms:5.2f}x  (target <= 1.5x of ~1 ms)")
+    try:
+        load = "load average %.1f %.1f %.1f" % os.getloadavg()
+    except OSError:
+        load = ""
+    print(f"\nimage {path} ({w}x{h}); thresholds low {LOW} high {HIGH} grey/px (OpenCV x8); one thread; {load}")
+    print("  (typical = median of runs for OpenCV, criterion mean for ours; best = fastest run / sample)")
+    print(f"  {'stage':48} {'typical':>9} {'best':>9}")
+    print(f"  {'OpenCV ' + cv2.__version__ + ' Canny raw (Sobel 3x3, L2), edge map':48} {raw[0]:7.3f}ms {raw[1]:7.3f}ms  ({n_raw} edge px)")
+    print(f"  {'OpenCV GaussianBlur 7x7 s=1 + Canny, edge map':48} {blur[0]:7.3f}ms {blur[1]:7.3f}ms  ({n_blur} edge px)")
+    if ours is not None:
+        print(f"  {'fuzzyvision canny (grey): chains + sub-pixel':48} {ours[0]:7.3f}ms {ours[1]:7.3f}ms")
+    if ours_rgb is not None:
+        print(f"  {'fuzzyvision canny_rgb (colour, max channel)':48} {ours_rgb[0]:7.3f}ms {ours_rgb[1]:7.3f}ms")
+    if ours is not None:
+        print(f"  ratio ours(grey) / OpenCV blur+Canny: typical {ours[0] / blur[0]:4.2f}x, best {ours[1] / blur[1]:4.2f}x  (target <= 1.5x)")
+        print(f"  ratio ours(grey) / OpenCV raw Canny : typical {ours[0] / raw[0]:4.2f}x, best {ours[1] / raw[1]:4.2f}x")
 
 
 if __name__ == "__main__":

@@ -1,12 +1,15 @@
 //! Criterion benchmark of the edge stage (Canny → linked sub-pixel chains).
 //!
-//! Image: a synthetic 768×576 scene (anti-aliased disks, rings, polygons on a
-//! shaded background, Gaussian-ish noise, seeded). Set `EDGES_BENCH_PNG=path`
-//! to also write that image, so `bench/opencv_canny.py` times OpenCV on the
-//! very same pixels.
+//! Main image: the simulator's `scene1` preset (768×576, optimal light, noise
+//! seed 7), converted to grey (`edges/canny_gray/scene1_768x576`) and in colour
+//! (`edges/canny_rgb/scene1_768x576`). For scaling, a synthetic scene
+//! (anti-aliased disks, rings, rectangles, noise, seeded) at three sizes. Set
+//! `EDGES_BENCH_PNG=path` to also write the grey scene1 image, so
+//! `bench/opencv_canny.py` times OpenCV on the very same pixels.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
 use fuzzyvision::edges::{canny, canny_rgb, CannyParams};
+use fuzzyvision_sim::{render_image, Scene};
 use image::{GrayImage, Luma, RgbImage};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -65,10 +68,12 @@ fn synthetic_scene(w: u32, h: u32, seed: u64) -> GrayImage {
 
 fn bench_edges(c: &mut Criterion) {
     let params = CannyParams::default();
-    let img = synthetic_scene(768, 576, 1);
+    let scene = Scene::preset("scene1", 7).expect("scene1 preset");
+    let rgb: RgbImage = render_image(&scene).expect("render scene1");
+    let gray: GrayImage = image::DynamicImage::ImageRgb8(rgb.clone()).to_luma8();
     if let Ok(path) = std::env::var("EDGES_BENCH_PNG") {
-        img.save(&path).expect("write EDGES_BENCH_PNG");
-        let e = canny(&img, &params).expect("canny");
+        gray.save(&path).expect("write EDGES_BENCH_PNG");
+        let e = canny(&gray, &params).expect("canny");
         eprintln!(
             "wrote {path}: {} chains, {} points, thresholds {:?}, sigma {}",
             e.chains.len(),
@@ -78,22 +83,20 @@ fn bench_edges(c: &mut Criterion) {
         );
     }
     let mut group = c.benchmark_group("edges");
+    group.throughput(Throughput::Elements(768 * 576));
+    group.bench_function("canny_gray/scene1_768x576", |b| {
+        b.iter(|| canny(black_box(&gray), black_box(&params)).expect("canny"))
+    });
+    group.bench_function("canny_rgb/scene1_768x576", |b| {
+        b.iter(|| canny_rgb(black_box(&rgb), black_box(&params)).expect("canny"))
+    });
     for (w, h) in [(384u32, 288u32), (768, 576), (1536, 1152)] {
-        let img = if (w, h) == (768, 576) {
-            img.clone()
-        } else {
-            synthetic_scene(w, h, 1)
-        };
+        let img = synthetic_scene(w, h, 1);
         group.throughput(Throughput::Elements(u64::from(w) * u64::from(h)));
-        group.bench_function(format!("canny_gray/{w}x{h}"), |b| {
+        group.bench_function(format!("canny_gray/synthetic_{w}x{h}"), |b| {
             b.iter(|| canny(black_box(&img), black_box(&params)).expect("canny"))
         });
     }
-    let rgb: RgbImage = image::DynamicImage::ImageLuma8(img.clone()).to_rgb8();
-    group.throughput(Throughput::Elements(768 * 576));
-    group.bench_function("canny_rgb/768x576", |b| {
-        b.iter(|| canny_rgb(black_box(&rgb), black_box(&params)).expect("canny"))
-    });
     group.finish();
 }
 

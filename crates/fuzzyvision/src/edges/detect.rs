@@ -7,6 +7,8 @@ pub(super) const WEAK: u8 = 1;
 /// Pixel state: accepted edge pixel.
 pub(super) const EDGE: u8 = 2;
 
+use super::smooth::RowSmoother;
+
 /// One or three (colour) smoothed planes of the same size. The gradient at a
 /// pixel is the central difference of the plane with the largest magnitude
 /// there (max channel response).
@@ -36,6 +38,7 @@ impl GradRow {
 }
 
 /// Central-difference gradient of one plane for row `y` (borders replicated).
+#[inline(always)]
 fn plane_grad_row(s: &[f32], w: usize, h: usize, y: usize, out: &mut GradRow) {
     let row = &s[y * w..y * w + w];
     let up = &s[y.saturating_sub(1) * w..][..w];
@@ -56,17 +59,20 @@ fn plane_grad_row(s: &[f32], w: usize, h: usize, y: usize, out: &mut GradRow) {
 
 impl Planes {
     /// Gradient rows for row `y`; `tmp` is scratch for colour input.
+    #[inline(always)]
     pub fn grad_row(&self, y: usize, out: &mut GradRow, tmp: &mut GradRow) {
         let (w, h) = (self.w, self.h);
         plane_grad_row(&self.planes[0], w, h, y, out);
         for p in &self.planes[1..] {
             plane_grad_row(p, w, h, y, tmp);
+            let (ogx, ogy, om2) = (&mut out.gx[..w], &mut out.gy[..w], &mut out.m2[..w]);
+            let (tgx, tgy, tm2) = (&tmp.gx[..w], &tmp.gy[..w], &tmp.m2[..w]);
             for x in 0..w {
-                if tmp.m2[x] > out.m2[x] {
-                    out.gx[x] = tmp.gx[x];
-                    out.gy[x] = tmp.gy[x];
-                    out.m2[x] = tmp.m2[x];
-                }
+                // Branch-free select so that it vectorises.
+                let better = tm2[x] > om2[x];
+                ogx[x] = if better { tgx[x] } else { ogx[x] };
+                ogy[x] = if better { tgy[x] } else { ogy[x] };
+                om2[x] = if better { tm2[x] } else { om2[x] };
             }
         }
     }
@@ -107,32 +113,90 @@ impl Planes {
     }
 }
 
+/// Where the smoothed planes come from in [`nms_hysteresis`].
+pub(super) enum Source<'a> {
+    /// The planes are already complete.
+    Smoothed,
+    /// The planes start empty; rows are smoothed from these 8-bit planes on
+    /// demand (fused with the gradient and NMS, so each row is used while it
+    /// is in cache).
+    Raw(&'a [&'a [u8]], f32),
+}
+
 /// Non-maximum suppression and hysteresis. Returns the pixel state image
-/// (`EDGE` = accepted edge pixel; other values are not edges). Only pixels
-/// with `1 <= x <= w-2`, `1 <= y <= h-2` can be edges. Needs `w, h >= 3`.
+/// (`EDGE` = accepted edge pixel; other values are not edges) and the edge
+/// pixels in raster order. Only pixels with `1 <= x <= w-2`, `1 <= y <= h-2`
+/// can be edges. Needs `w, h >= 3`.
 ///
 /// A pixel is a maximum when its magnitude is greater than the neighbour
 /// before it and not less than the one after it along x (if `|gx| >= |gy|`)
 /// or along y (Devernay / von Gioi & Randall), and at least `low`; maxima of
 /// at least `high` seed edges, which grow through 8-connected maxima.
-pub(super) fn nms_hysteresis(planes: &Planes, low: f32, high: f32) -> Vec<u8> {
+pub(super) fn nms_hysteresis(
+    planes: &mut Planes,
+    source: Source<'_>,
+    low: f32,
+    high: f32,
+) -> (Vec<u8>, Vec<u32>) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            return unsafe { nms_hysteresis_avx2(planes, source, low, high) };
+        }
+    }
+    nms_hysteresis_impl(planes, source, low, high)
+}
+
+/// [`nms_hysteresis_impl`] compiled for AVX2 (same results: no reassociation
+/// or contraction, only wider vectors).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn nms_hysteresis_avx2(
+    planes: &mut Planes,
+    source: Source<'_>,
+    low: f32,
+    high: f32,
+) -> (Vec<u8>, Vec<u32>) {
+    nms_hysteresis_impl(planes, source, low, high)
+}
+
+#[inline(always)]
+fn nms_hysteresis_impl(
+    planes: &mut Planes,
+    source: Source<'_>,
+    low: f32,
+    high: f32,
+) -> (Vec<u8>, Vec<u32>) {
     let (w, h) = (planes.w, planes.h);
     let (low2, high2) = (low * low, high * high);
+    let mut smoother = match source {
+        Source::Raw(srcs, sigma) => {
+            planes.planes = srcs.iter().map(|_| Vec::with_capacity(w * h)).collect();
+            Some((srcs, RowSmoother::new(sigma, w)))
+        }
+        Source::Smoothed => None,
+    };
     let mut state = vec![NONE; w * h];
     let mut stack: Vec<u32> = Vec::new();
     let mut rows = [GradRow::new(w), GradRow::new(w), GradRow::new(w)];
     let mut tmp = GradRow::new(w);
+    ensure(planes, &mut smoother, 2);
     planes.grad_row(0, &mut rows[0], &mut tmp);
     planes.grad_row(1, &mut rows[1], &mut tmp);
     for y in 1..h - 1 {
         // rows[(y-1)%3], rows[y%3], rows[(y+1)%3] are rows y-1, y, y+1.
+        ensure(planes, &mut smoother, y + 2);
         planes.grad_row(y + 1, &mut rows[(y + 1) % 3], &mut tmp);
         let (u, c, d) = (&rows[(y - 1) % 3], &rows[y % 3], &rows[(y + 1) % 3]);
         let st = &mut state[y * w + 1..y * w + w - 1];
         nms_row(c, u, d, st, low2, high2);
         push_seeds(st, y * w + 1, &mut stack);
     }
+    ensure(planes, &mut smoother, h - 1);
 
+    // Hysteresis; every accepted pixel is recorded once.
+    let mut pixels = stack.clone();
     let w_i = w as isize;
     let offs: [isize; 8] = [-w_i - 1, -w_i, -w_i + 1, -1, 1, w_i - 1, w_i, w_i + 1];
     while let Some(i) = stack.pop() {
@@ -141,14 +205,31 @@ pub(super) fn nms_hysteresis(planes: &Planes, low: f32, high: f32) -> Vec<u8> {
             if state[j] == WEAK {
                 state[j] = EDGE;
                 stack.push(j as u32);
+                pixels.push(j as u32);
             }
         }
     }
-    state
+    pixels.sort_unstable();
+    (state, pixels)
+}
+
+/// Makes smoothed rows `0..=y` available (when smoothing on demand).
+#[inline(always)]
+fn ensure(planes: &mut Planes, smoother: &mut Option<(&[&[u8]], RowSmoother)>, y: usize) {
+    if let Some((srcs, sm)) = smoother.as_mut() {
+        let (w, h) = (planes.w, planes.h);
+        let y = y.min(h - 1);
+        for (src, plane) in srcs.iter().zip(planes.planes.iter_mut()) {
+            while plane.len() < (y + 1) * w {
+                let yy = plane.len() / w;
+                sm.row(src, w, h, yy, plane);
+            }
+        }
+    }
 }
 
 /// NMS of the interior of one row (`st` covers x = 1..w-1).
-#[inline]
+#[inline(always)]
 fn nms_row(c: &GradRow, u: &GradRow, d: &GradRow, st: &mut [u8], low2: f32, high2: f32) {
     let n = st.len();
     let m = &c.m2[1..n + 1];
@@ -192,11 +273,4 @@ fn push_seeds(st: &[u8], base: usize, stack: &mut Vec<u32>) {
             stack.push((base + x + k) as u32);
         }
     }
-}
-
-/// Indices of `EDGE` pixels in raster order.
-pub(super) fn edge_pixels(state: &[u8]) -> Vec<u32> {
-    let mut out = Vec::new();
-    push_seeds(state, 0, &mut out);
-    out
 }

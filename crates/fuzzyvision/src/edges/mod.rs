@@ -280,7 +280,7 @@ pub fn canny(image: &GrayImage, params: &CannyParams) -> Result<Edges> {
     if w < 3 || h < 3 {
         return Ok(empty(w, h, params));
     }
-    Ok(detect(&gray_planes(image, params.sigma), params))
+    Ok(detect(&[image.as_raw()], w as usize, h as usize, params))
 }
 
 /// Canny edge chains of a colour image.
@@ -296,7 +296,8 @@ pub fn canny_rgb(image: &RgbImage, params: &CannyParams) -> Result<Edges> {
     if w < 3 || h < 3 {
         return Ok(empty(w, h, params));
     }
-    Ok(detect(&rgb_planes(image, params.sigma), params))
+    let [r, g, b] = rgb_channels(image);
+    Ok(detect(&[&r, &g, &b], w as usize, h as usize, params))
 }
 
 fn empty(w: u32, h: u32, params: &CannyParams) -> Edges {
@@ -331,15 +332,23 @@ fn gray_planes(image: &GrayImage, sigma: f32) -> Planes {
     }
 }
 
+/// The three 8-bit channel planes of a colour image.
+fn rgb_channels(image: &RgbImage) -> [Vec<u8>; 3] {
+    let raw = image.as_raw();
+    let n = raw.len() / 3;
+    let (mut r, mut g, mut b) = (vec![0u8; n], vec![0u8; n], vec![0u8; n]);
+    for (((px, r), g), b) in raw.chunks_exact(3).zip(&mut r).zip(&mut g).zip(&mut b) {
+        (*r, *g, *b) = (px[0], px[1], px[2]);
+    }
+    [r, g, b]
+}
+
 /// The three smoothed channel planes of a colour image.
 fn rgb_planes(image: &RgbImage, sigma: f32) -> Planes {
     let (w, h) = (image.width() as usize, image.height() as usize);
-    let raw = image.as_raw();
-    let planes = (0..3)
-        .map(|c| {
-            let plane: Vec<u8> = raw.iter().skip(c).step_by(3).copied().collect();
-            smooth::blur_u8(&plane, w, h, sigma)
-        })
+    let planes = rgb_channels(image)
+        .iter()
+        .map(|plane| smooth::blur_u8(plane, w, h, sigma))
         .collect();
     Planes { planes, w, h }
 }
@@ -377,14 +386,33 @@ fn resolve_thresholds(planes: &Planes, params: &CannyParams) -> (f32, f32) {
     }
 }
 
-fn detect(planes: &Planes, params: &CannyParams) -> Edges {
-    let (low, high) = resolve_thresholds(planes, params);
-    let mut state = detect::nms_hysteresis(planes, low, high);
-    let pixels = detect::edge_pixels(&state);
-    let chains = link::link(planes, &mut state, &pixels, params.min_chain_points);
+/// The whole pipeline on 8-bit planes (one for grey, three for colour).
+fn detect(srcs: &[&[u8]], w: usize, h: usize, params: &CannyParams) -> Edges {
+    let mut planes = Planes {
+        planes: Vec::new(),
+        w,
+        h,
+    };
+    let (low, high, source) = match params.mode {
+        ThresholdMode::Absolute => (
+            params.low,
+            params.high,
+            detect::Source::Raw(srcs, params.sigma),
+        ),
+        ThresholdMode::Relative => {
+            planes.planes = srcs
+                .iter()
+                .map(|s| smooth::blur_u8(s, w, h, params.sigma))
+                .collect();
+            let (low, high) = resolve_thresholds(&planes, params);
+            (low, high, detect::Source::Smoothed)
+        }
+    };
+    let (mut state, pixels) = detect::nms_hysteresis(&mut planes, source, low, high);
+    let chains = link::link(&planes, &mut state, &pixels, params.min_chain_points);
     Edges {
-        width: planes.w as u32,
-        height: planes.h as u32,
+        width: w as u32,
+        height: h as u32,
         chains,
         thresholds_used: (low, high),
     }

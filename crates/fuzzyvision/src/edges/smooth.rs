@@ -14,29 +14,47 @@ pub(super) fn half_kernel(sigma: f32) -> Vec<f32> {
     k.iter().map(|v| v / sum).collect()
 }
 
-/// Gaussian-smoothed copy of an 8-bit plane (`w`×`h`, row-major), as f32.
-/// `sigma <= 0` converts without smoothing.
-pub(super) fn blur_u8(src: &[u8], w: usize, h: usize, sigma: f32) -> Vec<f32> {
-    debug_assert_eq!(src.len(), w * h);
-    let mut out = vec![0.0f32; w * h];
-    if sigma <= 0.0 {
-        for (o, &v) in out.iter_mut().zip(src) {
-            *o = f32::from(v);
+/// Row-by-row separable Gaussian smoothing of 8-bit planes (borders
+/// replicated): each call produces one output row, so the gradient and NMS
+/// can consume it while it is still in cache.
+pub(super) struct RowSmoother {
+    /// Half kernel (`k[0]` centre); empty when smoothing is off.
+    k: Vec<f32>,
+    /// One vertically smoothed row, padded by `r` replicated pixels each side.
+    vrow: Vec<f32>,
+}
+
+impl RowSmoother {
+    /// A smoother for rows of width `w` (`sigma <= 0`: plain conversion).
+    pub fn new(sigma: f32, w: usize) -> Self {
+        let k = if sigma > 0.0 {
+            half_kernel(sigma)
+        } else {
+            Vec::new()
+        };
+        let r = k.len().saturating_sub(1);
+        Self {
+            k,
+            vrow: vec![0.0; w + 2 * r],
         }
-        return out;
     }
-    let k = half_kernel(sigma);
-    let r = k.len() - 1;
-    let k0 = k[0];
-    // One vertically smoothed row, padded by `r` replicated pixels each side.
-    let mut vrow = vec![0.0f32; w + 2 * r];
-    let clamp_row = |y: isize| -> &[u8] {
-        let yy = y.clamp(0, h as isize - 1) as usize;
-        &src[yy * w..yy * w + w]
-    };
-    for y in 0..h {
+
+    /// Appends smoothed row `y` of the `w`×`h` plane `src` to `out`.
+    #[inline(always)]
+    pub fn row(&mut self, src: &[u8], w: usize, h: usize, y: usize, out: &mut Vec<f32>) {
+        let clamp_row = |y: isize| -> &[u8] {
+            let yy = y.clamp(0, h as isize - 1) as usize;
+            &src[yy * w..yy * w + w]
+        };
+        if self.k.is_empty() {
+            out.extend(clamp_row(y as isize).iter().map(|&v| f32::from(v)));
+            return;
+        }
+        let k = &self.k;
+        let r = k.len() - 1;
+        let k0 = k[0];
         {
-            let v = &mut vrow[r..r + w];
+            let v = &mut self.vrow[r..r + w];
             let c = clamp_row(y as isize);
             for (o, &a) in v.iter_mut().zip(c) {
                 *o = k0 * f32::from(a);
@@ -49,13 +67,13 @@ pub(super) fn blur_u8(src: &[u8], w: usize, h: usize, sigma: f32) -> Vec<f32> {
                 }
             }
         }
+        let vrow = &mut self.vrow;
         let (first, last) = (vrow[r], vrow[r + w - 1]);
         vrow[..r].iter_mut().for_each(|v| *v = first);
         vrow[r + w..].iter_mut().for_each(|v| *v = last);
-        let o = &mut out[y * w..y * w + w];
-        for (o, &c) in o.iter_mut().zip(&vrow[r..r + w]) {
-            *o = k0 * c;
-        }
+        let base = out.len();
+        out.extend(vrow[r..r + w].iter().map(|&c| k0 * c));
+        let o = &mut out[base..base + w];
         for (j, &kj) in k.iter().enumerate().skip(1) {
             let left = &vrow[r - j..r - j + w];
             let right = &vrow[r + j..r + j + w];
@@ -63,6 +81,17 @@ pub(super) fn blur_u8(src: &[u8], w: usize, h: usize, sigma: f32) -> Vec<f32> {
                 *o += kj * (a + b);
             }
         }
+    }
+}
+
+/// Gaussian-smoothed copy of an 8-bit plane (`w`×`h`, row-major), as f32.
+/// `sigma <= 0` converts without smoothing.
+pub(super) fn blur_u8(src: &[u8], w: usize, h: usize, sigma: f32) -> Vec<f32> {
+    debug_assert_eq!(src.len(), w * h);
+    let mut out = Vec::with_capacity(w * h);
+    let mut sm = RowSmoother::new(sigma, w);
+    for y in 0..h {
+        sm.row(src, w, h, y, &mut out);
     }
     out
 }
