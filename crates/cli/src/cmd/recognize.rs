@@ -321,10 +321,10 @@ fn write_overlays(
             .with_context(|| format!("cannot write overlay {}", p.display()))
     };
     if let Some(e) = &r.edges {
-        save("edges", &overlay::panel_edges(img.width(), img.height(), e))?;
+        save("edges", &overlay::edges_panel(img, e))?;
     }
     if let Some(f) = &r.features {
-        save("features", &overlay::panel_features(img, f))?;
+        save("features", &overlay::features_panel(img, f))?;
     }
     let mut res = img.clone();
     overlay::draw_detections(&mut res, &r.detections);
