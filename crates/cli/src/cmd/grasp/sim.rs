@@ -1,0 +1,691 @@
+//! `grasp simulate`: training and closed-loop positioning trials in the simulated world,
+//! and the paper's Table 2 (all five parts × three lights) with a trajectory plot and
+//! an export of the start images for the OpenCV ECC peer (`bench/opencv_ecc.py`).
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use clap::Args;
+use fuzzyvision::positioning::model::canonical;
+use fuzzyvision::positioning::plan::FinePlan;
+use fuzzyvision::positioning::{
+    plan, Offset, PlanParams, PositioningModel, ServoParams, TrainingSample,
+};
+use fuzzyvision_sim::{
+    find_part, offset_between, render_hand_view, Colour, HandShot, Light, Part, Scene, TablePose,
+};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::{write_atomically, ModelOptions};
+
+/// Arguments of `fuzzyvision grasp simulate`.
+#[derive(Args)]
+pub struct SimulateArgs {
+    /// Target part (catalogue name: cube, screw_head, slat3, …), or `all` for
+    /// the paper's Table 2 (yellow cube, covered yellow cube, blue cube,
+    /// screw head, 3-hole slat).
+    #[arg(long, default_value = "cube")]
+    part: String,
+    /// Colour variant of the target during the trials (training always uses
+    /// the part's own colour), e.g. blue.
+    #[arg(long)]
+    colour: Option<String>,
+    /// Light during the trials: optimal, worse, poor, or all. Training is
+    /// always under optimal light.
+    #[arg(long, default_value = "optimal")]
+    light: String,
+    /// Fraction of the target's top face covered by another part during the trials.
+    #[arg(long)]
+    cover: Option<f64>,
+    /// Positioning sequences per scenario.
+    #[arg(long, default_value_t = 50)]
+    trials: usize,
+    /// Half-width of the training translation grid, mm (trials start at its corner).
+    #[arg(long, default_value_t = 10.0)]
+    range_mm: f64,
+    /// Step of the training translation grid, mm.
+    #[arg(long, default_value_t = 2.5)]
+    step_mm: f64,
+    /// Start angle as a fraction of the part's symmetry period (0.4 → 36° for the cube).
+    #[arg(long, default_value_t = 0.4)]
+    start_angle_fraction: f64,
+    /// Add a dense near-optimum grid to the training plan (for --fine-range-mm).
+    #[arg(long)]
+    plan_fine: bool,
+    /// Add this many quasi-random mixed translation/rotation poses to the plan.
+    #[arg(long, default_value_t = 0)]
+    mixed: usize,
+    /// Robot execution noise per move (standard deviation), mm.
+    #[arg(long, default_value_t = 0.05)]
+    noise_mm: f64,
+    /// Robot execution noise per move (standard deviation), degrees.
+    #[arg(long, default_value_t = 0.1)]
+    noise_deg: f64,
+    /// Step limit of the servo loop.
+    #[arg(long, default_value_t = 10)]
+    max_steps: usize,
+    /// Seed of sensor and execution noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Use this controller instead of training one (single part only).
+    #[arg(long)]
+    controller: Option<PathBuf>,
+    /// Save the trained controller here (single part only).
+    #[arg(long)]
+    save_controller: Option<PathBuf>,
+    /// Write the table as Markdown (beside the paper's values) here.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// Write an SVG plot of a few trajectories here.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    /// Write the start images, true offsets and our estimates here for
+    /// `bench/opencv_ecc.py`.
+    #[arg(long)]
+    export_ecc: Option<PathBuf>,
+    /// Print the results as one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    model: ModelOptions,
+}
+
+/// One scenario: a target appearance under one light.
+#[derive(Debug, Clone)]
+struct Scenario {
+    name: String,
+    part: &'static Part,
+    colour: Colour,
+    cover: Option<f64>,
+    light: Light,
+    /// The paper's Table 2 values (x mm, y mm, α deg), if any.
+    paper: Option<[f64; 3]>,
+}
+
+/// The outcome of one scenario.
+#[derive(Debug, Clone, Serialize)]
+struct ScenarioResult {
+    scenario: String,
+    light: &'static str,
+    trials: usize,
+    rms_x_mm: f64,
+    rms_y_mm: f64,
+    rms_angle_deg: f64,
+    mean_steps: f64,
+    median_steps: f64,
+    converged: usize,
+    predict_ms_per_step: f64,
+    first_step_rms: [f64; 3],
+    paper: Option<[f64; 3]>,
+    #[serde(skip)]
+    trajectories: Vec<Vec<Offset>>,
+    #[serde(skip)]
+    starts: Vec<(image::RgbImage, Offset, Offset)>,
+}
+
+fn paper_value(name: &str, light: Light) -> Option<[f64; 3]> {
+    let rows: [(&str, [[f64; 3]; 3]); 5] = [
+        (
+            "yellow cube",
+            [[0.399, 0.665, 0.608], [0.595, 1.525, 2.606], [3.126, 1.038, 6.059]],
+        ),
+        (
+            "yellow cube 20% covered",
+            [[0.832, 1.093, 0.997], [0.524, 2.373, 1.141], [6.395, 4.728, 19.786]],
+        ),
+        (
+            "blue cube",
+            [[1.658, 0.946, 1.481], [0.494, 2.020, 1.979], [1.006, 0.928, 10.803]],
+        ),
+        (
+            "yellow screw head",
+            [[0.630, 0.535, 1.850], [0.323, 0.851, 1.897], [0.610, 0.751, 1.281]],
+        ),
+        (
+            "3-hole slat",
+            [[0.272, 0.728, 0.452], [0.940, 0.704, 0.386], [1.198, 0.612, 0.404]],
+        ),
+    ];
+    let l = match light {
+        Light::Optimal => 0,
+        Light::Worse => 1,
+        Light::Poor => 2,
+    };
+    rows.iter().find(|(n, _)| *n == name).map(|(_, v)| v[l])
+}
+
+/// A small deterministic PRNG (SplitMix64) with Gaussian samples, for the
+/// execution noise.
+struct Noise(u64);
+
+impl Noise {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+    fn uniform(&mut self) -> f64 {
+        ((self.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+    fn gaussian(&mut self) -> f64 {
+        let (u1, u2) = (self.uniform(), self.uniform());
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
+fn to_pose(o: &Offset) -> TablePose {
+    TablePose::new(o.x_mm, o.y_mm, o.angle_deg)
+}
+
+fn to_offset(p: &TablePose) -> Offset {
+    Offset::new(p.x_mm, p.y_mm, p.angle_deg)
+}
+
+/// The training plan used for a part in the simulator.
+pub fn plan_for(part: &Part, range_mm: f64, step_mm: f64, fine: bool, mixed: usize) -> PlanParams {
+    let mut p = PlanParams::new(part.symmetry_deg);
+    let b = part.bbox_mm();
+    p.long_part = (b[2] - b[0]).max(b[3] - b[1]) > 60.0;
+    p.translation_range_mm = range_mm;
+    p.translation_step_mm = step_mm;
+    p.fine = fine.then(FinePlan::default);
+    p.mixed = mixed;
+    p
+}
+
+/// Renders the training images of `poses` for `part` under optimal light.
+pub fn training_samples(part: &Part, poses: &[Offset], seed: u64) -> anyhow::Result<Vec<TrainingSample>> {
+    let mut shot = HandShot::new(part.name)?;
+    shot.light = Light::Optimal;
+    let (scene, _) = shot.world()?;
+    poses
+        .par_iter()
+        .enumerate()
+        .map(|(i, o)| {
+            let image = render_hand_view(
+                &scene,
+                TablePose::identity().compose(&to_pose(o)),
+                Light::Optimal,
+                seed.wrapping_mul(1_000_003).wrapping_add(i as u64),
+            )?;
+            Ok(TrainingSample {
+                image,
+                offset: *o,
+                part_px: None,
+            })
+        })
+        .collect()
+}
+
+struct TrialSetup {
+    start: Offset,
+    noise_mm: f64,
+    noise_deg: f64,
+    servo: ServoParams,
+    seed: u64,
+}
+
+fn scene_of(s: &Scenario) -> anyhow::Result<Scene> {
+    let mut shot = HandShot::new(s.part.name)?;
+    shot.colour = s.colour;
+    shot.cover = s.cover;
+    shot.light = s.light;
+    Ok(shot.world()?.0)
+}
+
+/// Runs `trials` closed-loop sequences; start signs cycle over the 8
+/// combinations of (±x, ±y, ±α) — all equally remote.
+fn run_scenario(
+    model: &PositioningModel,
+    s: &Scenario,
+    trials: usize,
+    setup: &TrialSetup,
+    keep_starts: bool,
+) -> anyhow::Result<ScenarioResult> {
+    let scene = scene_of(s)?;
+    let symmetry = s.part.symmetry_deg;
+    struct Trial {
+        final_offset: Offset,
+        steps: usize,
+        converged: bool,
+        predict_s: f64,
+        path: Vec<Offset>,
+        first_error: Offset,
+        start: Option<(image::RgbImage, Offset, Offset)>,
+    }
+    let results: Vec<Trial> = (0..trials)
+        .into_par_iter()
+        .map(|t| -> anyhow::Result<Trial> {
+            let signs = [
+                if t & 1 == 0 { 1.0 } else { -1.0 },
+                if t & 2 == 0 { 1.0 } else { -1.0 },
+                if t & 4 == 0 { 1.0 } else { -1.0 },
+            ];
+            let commanded = Offset::new(
+                setup.start.x_mm * signs[0],
+                setup.start.y_mm * signs[1],
+                setup.start.angle_deg * signs[2],
+            );
+            let mut noise = Noise(setup.seed ^ (t as u64).wrapping_mul(0x5851_f42d_4c95_7f2d));
+            let jitter = |o: Offset, noise: &mut Noise| {
+                Offset::new(
+                    o.x_mm + setup.noise_mm * noise.gaussian(),
+                    o.y_mm + setup.noise_mm * noise.gaussian(),
+                    o.angle_deg + setup.noise_deg * noise.gaussian(),
+                )
+            };
+            // `truth`: the reached gripper pose as an offset from the grasp pose.
+            let mut truth = jitter(commanded, &mut noise);
+            let mut path = vec![canonical(&truth, symmetry)];
+            let mut steps = 0;
+            let mut converged = false;
+            let mut predict_s = 0.0;
+            let mut first_error = Offset::default();
+            let mut start = None;
+            for k in 0..setup.servo.max_steps {
+                let gripper = TablePose::identity().compose(&to_pose(&truth));
+                let image = render_hand_view(
+                    &scene,
+                    gripper,
+                    s.light,
+                    setup.seed ^ ((t as u64) << 20) ^ (k as u64 + 1).wrapping_mul(0x9e37),
+                )?;
+                let started = Instant::now();
+                let estimate = model.predict(&image)?;
+                predict_s += started.elapsed().as_secs_f64();
+                let reached = to_offset(&offset_between(&TablePose::identity(), &gripper));
+                if k == 0 {
+                    let c = canonical(&reached, symmetry);
+                    first_error = Offset::new(
+                        estimate.x_mm - c.x_mm,
+                        estimate.y_mm - c.y_mm,
+                        fuzzyvision::positioning::wrap_angle(estimate.angle_deg - c.angle_deg, symmetry),
+                    );
+                    if keep_starts {
+                        start = Some((image.clone(), c, estimate));
+                    }
+                }
+                // The robot moves by the correction from where it actually is.
+                let commanded = truth.compose(&estimate.correction());
+                truth = jitter(commanded, &mut noise);
+                steps += 1;
+                path.push(canonical(&truth, symmetry));
+                if estimate.x_mm.abs() < setup.servo.tolerance_mm
+                    && estimate.y_mm.abs() < setup.servo.tolerance_mm
+                    && estimate.angle_deg.abs() < setup.servo.tolerance_deg
+                {
+                    converged = true;
+                    break;
+                }
+            }
+            Ok(Trial {
+                final_offset: canonical(&truth, symmetry),
+                steps,
+                converged,
+                predict_s,
+                path,
+                first_error,
+                start,
+            })
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let n = results.len().max(1) as f64;
+    let rms = |f: &dyn Fn(&Trial) -> f64| (results.iter().map(|r| f(r).powi(2)).sum::<f64>() / n).sqrt();
+    let mut steps: Vec<usize> = results.iter().map(|r| r.steps).collect();
+    steps.sort_unstable();
+    let median = if steps.is_empty() {
+        0.0
+    } else if steps.len() % 2 == 1 {
+        steps[steps.len() / 2] as f64
+    } else {
+        (steps[steps.len() / 2 - 1] + steps[steps.len() / 2]) as f64 / 2.0
+    };
+    let total_steps: usize = steps.iter().sum();
+    Ok(ScenarioResult {
+        scenario: s.name.clone(),
+        light: s.light.name(),
+        trials: results.len(),
+        rms_x_mm: rms(&|r| r.final_offset.x_mm),
+        rms_y_mm: rms(&|r| r.final_offset.y_mm),
+        rms_angle_deg: rms(&|r| r.final_offset.angle_deg),
+        mean_steps: total_steps as f64 / n,
+        median_steps: median,
+        converged: results.iter().filter(|r| r.converged).count(),
+        predict_ms_per_step: 1e3 * results.iter().map(|r| r.predict_s).sum::<f64>()
+            / total_steps.max(1) as f64,
+        first_step_rms: [
+            rms(&|r| r.first_error.x_mm),
+            rms(&|r| r.first_error.y_mm),
+            rms(&|r| r.first_error.angle_deg),
+        ],
+        paper: s.paper,
+        trajectories: results.iter().take(8).map(|r| r.path.clone()).collect(),
+        starts: results.into_iter().filter_map(|r| r.start).collect(),
+    })
+}
+
+fn parse_lights(s: &str) -> anyhow::Result<Vec<Light>> {
+    if s == "all" {
+        Ok(Light::ALL.to_vec())
+    } else {
+        Ok(vec![s.parse::<Light>()?])
+    }
+}
+
+/// Runs `grasp simulate`.
+pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
+    if a.trials == 0 {
+        bail!("--trials must be at least 1");
+    }
+    if !(a.start_angle_fraction.is_finite() && (0.0..=0.5).contains(&a.start_angle_fraction)) {
+        bail!("--start-angle-fraction must lie in [0, 0.5]");
+    }
+    for (n, v) in [("--noise-mm", a.noise_mm), ("--noise-deg", a.noise_deg)] {
+        if !(v.is_finite() && (0.0..=10.0).contains(&v)) {
+            bail!("{n} must lie in [0, 10]");
+        }
+    }
+    if !(a.range_mm.is_finite() && a.range_mm >= 0.0 && a.range_mm <= 40.0) {
+        bail!("--range-mm must lie in [0, 40]");
+    }
+    let lights = parse_lights(&a.light)?;
+    // Groups: one trained controller per part, several appearances.
+    let groups: Vec<(&'static Part, Vec<(String, Colour, Option<f64>)>)> = if a.part == "all" {
+        if a.controller.is_some() || a.save_controller.is_some() {
+            bail!("--controller and --save-controller need a single --part");
+        }
+        let cube = find_part("cube")?;
+        vec![
+            (
+                cube,
+                vec![
+                    ("yellow cube".into(), Colour::Yellow, None),
+                    ("yellow cube 20% covered".into(), Colour::Yellow, Some(0.2)),
+                    ("blue cube".into(), Colour::Blue, None),
+                ],
+            ),
+            (
+                find_part("screw_head")?,
+                vec![("yellow screw head".into(), Colour::Yellow, None)],
+            ),
+            (find_part("slat3")?, vec![("3-hole slat".into(), Colour::Yellow, None)]),
+        ]
+    } else {
+        let part = find_part(&a.part)?;
+        let colour = match &a.colour {
+            Some(c) => c.parse::<Colour>()?,
+            None => part.colour,
+        };
+        let mut name = format!("{} {}", colour.name(), part.name);
+        if let Some(c) = a.cover {
+            name.push_str(&format!(" {:.0}% covered", c * 100.0));
+        }
+        vec![(part, vec![(name, colour, a.cover)])]
+    };
+    let servo = ServoParams {
+        max_steps: a.max_steps.max(1),
+        ..ServoParams::default()
+    };
+    let mut all_results = Vec::new();
+    let mut training = Vec::new();
+    for (part, looks) in &groups {
+        let (model, n_images, seconds) = match &a.controller {
+            Some(path) => (super::read_model(path)?, 0, 0.0),
+            None => {
+                let params = a.model.params(part.symmetry_deg)?;
+                let poses = plan(&plan_for(part, a.range_mm, a.step_mm, a.plan_fine, a.mixed))?;
+                let samples = training_samples(part, &poses, a.seed)?;
+                let started = Instant::now();
+                let model = params.fit(&samples)?;
+                (model, samples.len(), started.elapsed().as_secs_f64())
+            }
+        };
+        if let Some(path) = &a.save_controller {
+            write_atomically(path, model.to_json().as_bytes())?;
+        }
+        training.push(serde_json::json!({
+            "part": part.name, "images": n_images, "train_seconds": seconds,
+        }));
+        let setup = TrialSetup {
+            start: Offset::new(a.range_mm, a.range_mm, a.start_angle_fraction * part.symmetry_deg),
+            noise_mm: a.noise_mm,
+            noise_deg: a.noise_deg,
+            servo,
+            seed: a.seed,
+        };
+        for (name, colour, cover) in looks {
+            for &light in &lights {
+                let s = Scenario {
+                    name: name.clone(),
+                    part,
+                    colour: *colour,
+                    cover: *cover,
+                    light,
+                    paper: paper_value(name, light),
+                };
+                let r = run_scenario(&model, &s, a.trials, &setup, a.export_ecc.is_some())
+                    .with_context(|| format!("scenario {name}, {} light", light.name()))?;
+                if !a.json {
+                    eprintln!(
+                        "{:<24} {:<8} rms x {:.3} mm  y {:.3} mm  α {:.3}°  steps mean {:.2} median {:.1}  converged {}/{}",
+                        r.scenario, r.light, r.rms_x_mm, r.rms_y_mm, r.rms_angle_deg,
+                        r.mean_steps, r.median_steps, r.converged, r.trials
+                    );
+                }
+                all_results.push((s, r));
+            }
+        }
+    }
+    let table = markdown_table(&all_results, &a);
+    if a.json {
+        let results: Vec<&ScenarioResult> = all_results.iter().map(|(_, r)| r).collect();
+        println!(
+            "{}",
+            serde_json::to_string(&serde_json::json!({ "training": training, "results": results }))?
+        );
+    } else {
+        println!("{table}");
+    }
+    if let Some(path) = &a.report {
+        let mut text = table.clone();
+        let _ = writeln!(text, "\nTraining: {}", serde_json::to_string(&training)?);
+        write_atomically(path, text.as_bytes())?;
+    }
+    if let Some(path) = &a.plot {
+        write_atomically(path, trajectory_svg(&all_results).as_bytes())?;
+    }
+    if let Some(dir) = &a.export_ecc {
+        export_ecc(dir, &all_results)?;
+    }
+    Ok(())
+}
+
+fn markdown_table(results: &[(Scenario, ScenarioResult)], a: &SimulateArgs) -> String {
+    let mut t = String::new();
+    let _ = writeln!(
+        t,
+        "| object | light | x [mm] | y [mm] | α [°] | paper x | paper y | paper α | steps mean | steps median | converged | 1st-step x/y/α | predict ms/step |"
+    );
+    let _ = writeln!(t, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for (_, r) in results {
+        let p = r
+            .paper
+            .map(|p| [format!("{:.3}", p[0]), format!("{:.3}", p[1]), format!("{:.3}", p[2])])
+            .unwrap_or_else(|| ["–".into(), "–".into(), "–".into()]);
+        let _ = writeln!(
+            t,
+            "| {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {:.2} | {:.1} | {}/{} | {:.2}/{:.2}/{:.2} | {:.3} |",
+            r.scenario,
+            r.light,
+            r.rms_x_mm,
+            r.rms_y_mm,
+            r.rms_angle_deg,
+            p[0],
+            p[1],
+            p[2],
+            r.mean_steps,
+            r.median_steps,
+            r.converged,
+            r.trials,
+            r.first_step_rms[0],
+            r.first_step_rms[1],
+            r.first_step_rms[2],
+            r.predict_ms_per_step
+        );
+    }
+    let _ = writeln!(
+        t,
+        "\nRMS over {} sequences per scenario of the final offset (x, y in the part's frame, α modulo the symmetry); start at (±{r}, ±{r}) mm and ±{f}·S, execution noise σ = {} mm / {}° per move; stop when the estimate is below 0.5 mm / 1° (that last correction is applied). Training under optimal light only.",
+        a.trials,
+        a.noise_mm,
+        a.noise_deg,
+        r = a.range_mm,
+        f = a.start_angle_fraction,
+    );
+    t
+}
+
+fn trajectory_svg(results: &[(Scenario, ScenarioResult)]) -> String {
+    let (w, h) = (900.0, 420.0);
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">"#
+    );
+    let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/>"#);
+    // Left: x–y paths (mm); right: |α| per step.
+    let (lx, ly, lw, lh) = (50.0, 30.0, 340.0, 340.0);
+    let (rx, ry, rw, rh) = (480.0, 30.0, 380.0, 340.0);
+    let _ = writeln!(s, r#"<text x="{lx}" y="20">gripper offset x–y (mm), start → grasp pose</text>"#);
+    let _ = writeln!(s, r#"<text x="{rx}" y="20">|α| (°) per step</text>"#);
+    for (x, y, ww, hh) in [(lx, ly, lw, lh), (rx, ry, rw, rh)] {
+        let _ = writeln!(s, r#"<rect x="{x}" y="{y}" width="{ww}" height="{hh}" fill="none" stroke="black"/>"#);
+    }
+    let colours = ["#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"];
+    let picked: Vec<&(Scenario, ScenarioResult)> = results.iter().filter(|(s, _)| s.light == Light::Optimal || s.light == Light::Poor).take(6).collect();
+    let max_mm = 12.0;
+    let max_deg = picked
+        .iter()
+        .flat_map(|(_, r)| r.trajectories.iter().flatten())
+        .map(|o| o.angle_deg.abs())
+        .fold(1.0, f64::max);
+    let max_steps = picked
+        .iter()
+        .flat_map(|(_, r)| r.trajectories.iter().map(|p| p.len()))
+        .max()
+        .unwrap_or(2)
+        .max(2) as f64
+        - 1.0;
+    let px = |x: f64| lx + lw / 2.0 + x / max_mm * lw / 2.0;
+    let py = |y: f64| ly + lh / 2.0 - y / max_mm * lh / 2.0;
+    let _ = writeln!(s, r#"<line x1="{}" y1="{}" x2="{}" y2="{}" stroke="grey"/>"#, px(-max_mm), py(0.0), px(max_mm), py(0.0));
+    let _ = writeln!(s, r#"<line x1="{}" y1="{}" x2="{}" y2="{}" stroke="grey"/>"#, px(0.0), py(-max_mm), px(0.0), py(max_mm));
+    for (i, (sc, r)) in picked.iter().enumerate() {
+        let c = colours[i % colours.len()];
+        for path in r.trajectories.iter().take(4) {
+            let pts: Vec<String> = path.iter().map(|o| format!("{:.1},{:.1}", px(o.x_mm), py(o.y_mm))).collect();
+            let _ = writeln!(s, r#"<polyline points="{}" fill="none" stroke="{c}" stroke-width="1.2"/>"#, pts.join(" "));
+            let pts: Vec<String> = path
+                .iter()
+                .enumerate()
+                .map(|(k, o)| format!("{:.1},{:.1}", rx + k as f64 / max_steps * rw, ry + rh - o.angle_deg.abs() / max_deg * rh))
+                .collect();
+            let _ = writeln!(s, r#"<polyline points="{}" fill="none" stroke="{c}" stroke-width="1.2"/>"#, pts.join(" "));
+        }
+        let _ = writeln!(
+            s,
+            r#"<text x="{}" y="{}" fill="{c}">{} ({})</text>"#,
+            rx + rw - 200.0,
+            ry + 20.0 + 16.0 * i as f64,
+            sc.name,
+            sc.light.name()
+        );
+    }
+    let _ = writeln!(s, r#"<text x="{}" y="{}">±{max_mm} mm</text>"#, lx, ly + lh + 18.0);
+    let _ = writeln!(s, r#"<text x="{}" y="{}">step 0 … {max_steps}; top = {max_deg:.0}°</text>"#, rx, ry + rh + 18.0);
+    let _ = writeln!(s, "</svg>");
+    s
+}
+
+#[derive(Serialize)]
+struct EccImage {
+    file: String,
+    truth: Offset,
+    ours_single_shot: Offset,
+}
+
+#[derive(Serialize)]
+struct EccScenario {
+    scenario: String,
+    light: &'static str,
+    symmetry_deg: f64,
+    reference: String,
+    px_per_mm: f64,
+    ours: ScenarioSummary,
+    images: Vec<EccImage>,
+}
+
+#[derive(Serialize)]
+struct ScenarioSummary {
+    rms_x_mm: f64,
+    rms_y_mm: f64,
+    rms_angle_deg: f64,
+    first_step_rms: [f64; 3],
+    predict_ms_per_step: f64,
+    mean_steps: f64,
+}
+
+fn save_png(path: &Path, image: &image::RgbImage) -> anyhow::Result<()> {
+    image
+        .save(path)
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Writes, per scenario, the start images with their true offsets and our
+/// single-shot estimates, plus the reference image (the part's own colour at
+/// the grasp pose, optimal light) and the image scale at the part's top face.
+fn export_ecc(dir: &Path, results: &[(Scenario, ScenarioResult)]) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let mut index = Vec::new();
+    for (k, (s, r)) in results.iter().enumerate() {
+        let sub = format!("s{k:02}");
+        std::fs::create_dir_all(dir.join(&sub))?;
+        let shot = HandShot::new(s.part.name)?;
+        let reference = shot.render()?.image;
+        save_png(&dir.join(&sub).join("reference.png"), &reference)?;
+        let mut images = Vec::new();
+        for (i, (img, truth, est)) in r.starts.iter().enumerate() {
+            let file = format!("{sub}/start{i:03}.png");
+            save_png(&dir.join(&file), img)?;
+            images.push(EccImage {
+                file,
+                truth: *truth,
+                ours_single_shot: *est,
+            });
+        }
+        let f_px = 192.0 * fuzzyvision_sim::camera::HAND_HEIGHT_MM / fuzzyvision_sim::camera::HAND_VIEW_MM;
+        index.push(EccScenario {
+            scenario: s.name.clone(),
+            light: s.light.name(),
+            symmetry_deg: s.part.symmetry_deg,
+            reference: format!("{sub}/reference.png"),
+            px_per_mm: f_px / (fuzzyvision_sim::camera::HAND_HEIGHT_MM - s.part.height_mm),
+            ours: ScenarioSummary {
+                rms_x_mm: r.rms_x_mm,
+                rms_y_mm: r.rms_y_mm,
+                rms_angle_deg: r.rms_angle_deg,
+                first_step_rms: r.first_step_rms,
+                predict_ms_per_step: r.predict_ms_per_step,
+                mean_steps: r.mean_steps,
+            },
+            images,
+        });
+    }
+    write_atomically(&dir.join("index.json"), serde_json::to_string_pretty(&index)?.as_bytes())?;
+    Ok(())
+}

@@ -1,1 +1,0 @@
-//! Calibration-free fine-positioning: training pose planner, preprocessing, angle encoding, servo loop.

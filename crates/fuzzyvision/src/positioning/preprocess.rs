@@ -1,0 +1,644 @@
+//! Image vectors for the eigenspaces: channels, clipping to the part, energy normalisation, ROI shift.
+//!
+//! For one image [`Preprocess::vectors`] produces two vectors:
+//!
+//! * the **translation vector**: the selected channels ([`Channel`]: intensity,
+//!   HSI saturation, Sobel magnitude — stackable, the paper's "boosting image
+//!   vectors"), optionally box-downsampled, clipped to a disk around the part
+//!   of interest, each channel energy-normalised (`x'_j = x_j / √Σ x_j²`,
+//!   optionally after removing the channel's mean inside the disk) and the
+//!   channels concatenated;
+//! * the **rotation vector**: the same, but with the image first shifted
+//!   (bilinear, sub-pixel) so that the part's position lands on the image
+//!   centre, which removes the translation from the vector (paper §3.3).
+//!
+//! **The part's position.** Callers that know it (the recogniser's position
+//! projected into the hand image) pass it in pixels. Otherwise the
+//! documented fallback [`Preprocess::locate`] is used: the background colour
+//! is the per-channel median of the image border; each pixel's foreground
+//! weight rises from 0 to 1 as its colour difference from the background
+//! (max over R, G, B, relative to the background's brightness) goes from
+//! `fg_low` to `fg_high`; the position is the weighted centroid of the
+//! weights, restricted to the connected region around the strongest blob
+//! nearest to the image centre if `clip_radius_px` is set (else the whole
+//! image), falling back to the image centre when no pixel stands out.
+
+use image::RgbImage;
+use serde::{Deserialize, Serialize};
+
+use super::{PositioningError, Result};
+
+/// One image channel that can go into an image vector.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Channel {
+    /// HSI intensity `(R + G + B) / 3`.
+    Intensity,
+    /// HSI saturation `1 − 3·min(R, G, B)/(R + G + B)` (0 for black).
+    Saturation,
+    /// Sobel gradient magnitude of the intensity.
+    Sobel,
+    /// Sobel gradient magnitude of the saturation.
+    SaturationSobel,
+    /// The foreground weight map ([`Preprocess::foreground`]): with the
+    /// saturation foreground, a light- and hue-independent silhouette.
+    Foreground,
+    /// Sobel gradient magnitude of the foreground weight map (its outline).
+    ForegroundSobel,
+}
+
+/// How the foreground (part-of-interest) weight of a pixel is computed.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Foreground {
+    /// Colour difference from the background colour (per-channel median of
+    /// the image border), max over R, G, B relative to the background's
+    /// brightness; weight 0 at `low`, 1 at `high`. For any background.
+    ColourDistance {
+        /// Weight 0 at or below this relative difference.
+        low: f32,
+        /// Weight 1 at or above this relative difference.
+        high: f32,
+    },
+    /// HSI saturation of the image box-smoothed over `smooth` × `smooth`
+    /// pixels; weight 0 at `low`, 1 at `high`. Independent of brightness,
+    /// shadows and hue; needs a low-saturation (grey) table and a coloured part.
+    Saturation {
+        /// Weight 0 at or below this saturation.
+        low: f32,
+        /// Weight 1 at or above this saturation.
+        high: f32,
+        /// Box-filter size (odd, ≥ 1) applied to R, G, B before.
+        smooth: u32,
+    },
+}
+
+impl Foreground {
+    /// The saturation foreground with thresholds suited to the simulator's
+    /// grey table (low 0.3, high 0.5, 3 × 3 smoothing): wood (≈ 0.3) is out,
+    /// yellow (≈ 0.85) and blue (≈ 0.7) parts are in.
+    pub fn saturation() -> Self {
+        Foreground::Saturation {
+            low: 0.3,
+            high: 0.5,
+            smooth: 3,
+        }
+    }
+}
+
+impl std::str::FromStr for Channel {
+    type Err = PositioningError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "intensity" => Ok(Self::Intensity),
+            "saturation" => Ok(Self::Saturation),
+            "sobel" => Ok(Self::Sobel),
+            "saturation_sobel" | "saturation-sobel" => Ok(Self::SaturationSobel),
+            "foreground" => Ok(Self::Foreground),
+            "foreground_sobel" | "foreground-sobel" => Ok(Self::ForegroundSobel),
+            _ => Err(PositioningError::InvalidParameter(format!(
+                "unknown channel {s:?} (intensity, saturation, sobel, saturation_sobel, foreground, foreground_sobel)"
+            ))),
+        }
+    }
+}
+
+/// The preprocessing parameters (serialised with each model).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Preprocess {
+    /// Channels stacked into each vector, in order.
+    pub channels: Vec<Channel>,
+    /// Box-downsampling factor (1 = full resolution).
+    pub downsample: u32,
+    /// Radius of the clip disk around the part, full-resolution pixels
+    /// (`None`: no clipping, the whole image).
+    pub clip_radius_px: Option<f64>,
+    /// Remove each channel's mean (inside the clip disk) before the energy
+    /// normalisation (robust to additive light changes).
+    pub subtract_mean: bool,
+    /// How the part's pixels are told from the table (for the fallback
+    /// location and the foreground channels).
+    pub foreground: Foreground,
+}
+
+impl Default for Preprocess {
+    /// The paper's preprocessing: intensity only, full resolution, no
+    /// clipping, plain energy normalisation.
+    fn default() -> Self {
+        Self {
+            channels: vec![Channel::Intensity],
+            downsample: 1,
+            clip_radius_px: None,
+            subtract_mean: false,
+            foreground: Foreground::ColourDistance {
+                low: 0.08,
+                high: 0.25,
+            },
+        }
+    }
+}
+
+/// The vectors of one image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImageVectors {
+    /// The translation vector.
+    pub translation: Vec<f32>,
+    /// The rotation vector (part shifted to the centre).
+    pub rotation: Vec<f32>,
+    /// The part position used (given or located), full-resolution pixels.
+    pub part_px: (f64, f64),
+}
+
+/// A single-channel float image, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plane {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// Row-major values.
+    pub data: Vec<f32>,
+}
+
+impl Plane {
+    fn new(width: usize, height: usize) -> Self {
+        Self {
+            width,
+            height,
+            data: vec![0.0; width * height],
+        }
+    }
+
+    #[inline]
+    fn at_clamped(&self, x: isize, y: isize) -> f32 {
+        let x = x.clamp(0, self.width as isize - 1) as usize;
+        let y = y.clamp(0, self.height as isize - 1) as usize;
+        self.data[y * self.width + x]
+    }
+
+    fn sobel(&self) -> Plane {
+        let mut out = Plane::new(self.width, self.height);
+        for y in 0..self.height as isize {
+            for x in 0..self.width as isize {
+                let p = |dx: isize, dy: isize| self.at_clamped(x + dx, y + dy);
+                let gx = (p(1, -1) + 2.0 * p(1, 0) + p(1, 1)) - (p(-1, -1) + 2.0 * p(-1, 0) + p(-1, 1));
+                let gy = (p(-1, 1) + 2.0 * p(0, 1) + p(1, 1)) - (p(-1, -1) + 2.0 * p(0, -1) + p(1, -1));
+                out.data[y as usize * self.width + x as usize] = (gx * gx + gy * gy).sqrt() * 0.125;
+            }
+        }
+        out
+    }
+
+    fn downsample(&self, f: usize) -> Plane {
+        if f <= 1 {
+            return self.clone();
+        }
+        let (w, h) = (self.width / f, self.height / f);
+        let mut out = Plane::new(w, h);
+        let norm = 1.0 / (f * f) as f32;
+        for y in 0..h {
+            for x in 0..w {
+                let mut s = 0.0;
+                for yy in 0..f {
+                    let row = &self.data[(y * f + yy) * self.width + x * f..][..f];
+                    s += row.iter().sum::<f32>();
+                }
+                out.data[y * w + x] = s * norm;
+            }
+        }
+        out
+    }
+
+    /// Samples the plane shifted by `(dx, dy)`: `out(x, y) = in(x + dx, y + dy)`,
+    /// bilinear, clamped at the border.
+    fn shifted(&self, dx: f64, dy: f64) -> Plane {
+        let mut out = Plane::new(self.width, self.height);
+        let ix = dx.floor();
+        let iy = dy.floor();
+        let fx = (dx - ix) as f32;
+        let fy = (dy - iy) as f32;
+        let (ix, iy) = (ix as isize, iy as isize);
+        for y in 0..self.height as isize {
+            for x in 0..self.width as isize {
+                let (sx, sy) = (x + ix, y + iy);
+                let a = self.at_clamped(sx, sy);
+                let b = self.at_clamped(sx + 1, sy);
+                let c = self.at_clamped(sx, sy + 1);
+                let d = self.at_clamped(sx + 1, sy + 1);
+                let top = a + (b - a) * fx;
+                let bottom = c + (d - c) * fx;
+                out.data[y as usize * self.width + x as usize] = top + (bottom - top) * fy;
+            }
+        }
+        out
+    }
+}
+
+/// The intensity and saturation planes of an image (values in [0, 1]).
+pub fn intensity_saturation(image: &RgbImage) -> (Plane, Plane) {
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let mut i_plane = Plane::new(w, h);
+    let mut s_plane = Plane::new(w, h);
+    for (k, p) in image.pixels().enumerate() {
+        let [r, g, b] = p.0.map(|v| v as f32 / 255.0);
+        let sum = r + g + b;
+        i_plane.data[k] = sum / 3.0;
+        s_plane.data[k] = if sum > 1e-6 {
+            1.0 - 3.0 * r.min(g).min(b) / sum
+        } else {
+            0.0
+        };
+    }
+    (i_plane, s_plane)
+}
+
+impl Preprocess {
+    /// Checks the parameters.
+    pub fn validate(&self) -> Result<()> {
+        if self.channels.is_empty() {
+            return Err(PositioningError::InvalidParameter(
+                "at least one channel is needed".into(),
+            ));
+        }
+        if self.downsample == 0 || self.downsample > 16 {
+            return Err(PositioningError::InvalidParameter(format!(
+                "downsample factor must be 1..=16, got {}",
+                self.downsample
+            )));
+        }
+        if let Some(r) = self.clip_radius_px {
+            if !(r.is_finite() && r > 1.0) {
+                return Err(PositioningError::InvalidParameter(format!(
+                    "clip radius must be finite and > 1 px, got {r}"
+                )));
+            }
+        }
+        let (low, high, smooth) = match self.foreground {
+            Foreground::ColourDistance { low, high } => (low, high, 1),
+            Foreground::Saturation { low, high, smooth } => (low, high, smooth),
+        };
+        if !(low.is_finite() && high.is_finite() && low < high && smooth % 2 == 1 && smooth <= 15)
+        {
+            return Err(PositioningError::InvalidParameter(
+                "foreground thresholds need low < high and an odd smoothing size up to 15".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The per-pixel foreground weight in [0, 1] (see [`Foreground`]).
+    pub fn foreground(&self, image: &RgbImage) -> Plane {
+        match self.foreground {
+            Foreground::ColourDistance { low, high } => colour_distance(image, low, high),
+            Foreground::Saturation { low, high, smooth } => {
+                saturation_weight(image, low, high, smooth as usize)
+            }
+        }
+    }
+
+    /// The fallback estimate of the part's position, pixels (see the module docs).
+    pub fn locate(&self, image: &RgbImage) -> (f64, f64) {
+        self.locate_in(&self.foreground(image))
+    }
+
+    fn locate_in(&self, fg: &Plane) -> (f64, f64) {
+        let (w, h) = (fg.width, fg.height);
+        let centre = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
+        let centroid = |weight: &dyn Fn(usize, usize) -> f64| {
+            let (mut sw, mut sx, mut sy) = (0.0, 0.0, 0.0);
+            for y in 0..h {
+                for x in 0..w {
+                    let v = fg.data[y * w + x] as f64 * weight(x, y);
+                    sw += v;
+                    sx += v * x as f64;
+                    sy += v * y as f64;
+                }
+            }
+            (sw, sx, sy)
+        };
+        let (sw, sx, sy) = centroid(&|_, _| 1.0);
+        if sw < 4.0 {
+            return centre;
+        }
+        let mut c = (sx / sw, sy / sw);
+        if let Some(r) = self.clip_radius_px {
+            // Re-centre twice on the disk around the current estimate, so
+            // clutter far from the part does not pull the centroid.
+            for _ in 0..3 {
+                let (cx, cy) = c;
+                let (sw, sx, sy) = centroid(&|x, y| {
+                    let d2 = (x as f64 - cx).powi(2) + (y as f64 - cy).powi(2);
+                    if d2 <= r * r {
+                        1.0
+                    } else {
+                        0.0
+                    }
+                });
+                if sw < 4.0 {
+                    break;
+                }
+                c = (sx / sw, sy / sw);
+            }
+        }
+        c
+    }
+
+    fn channel_planes(&self, image: &RgbImage, fg: Option<&Plane>) -> Vec<Plane> {
+        let (i_plane, s_plane) = intensity_saturation(image);
+        let f = self.downsample as usize;
+        let fg = || fg.cloned().unwrap_or_else(|| self.foreground(image));
+        self.channels
+            .iter()
+            .map(|c| match c {
+                Channel::Intensity => i_plane.downsample(f),
+                Channel::Saturation => s_plane.downsample(f),
+                Channel::Sobel => i_plane.sobel().downsample(f),
+                Channel::SaturationSobel => s_plane.sobel().downsample(f),
+                Channel::Foreground => fg().downsample(f),
+                Channel::ForegroundSobel => fg().sobel().downsample(f),
+            })
+            .collect()
+    }
+
+    /// The translation and rotation vectors of `image`; `part_px` is the
+    /// part's position in pixels if known (else [`Preprocess::locate`]).
+    pub fn vectors(
+        &self,
+        image: &RgbImage,
+        part_px: Option<(f64, f64)>,
+    ) -> Result<(Vec<f32>, Vec<f32>)> {
+        let v = self.image_vectors(image, part_px)?;
+        Ok((v.translation, v.rotation))
+    }
+
+    /// The translation and rotation vectors plus the part position used.
+    pub fn image_vectors(
+        &self,
+        image: &RgbImage,
+        part_px: Option<(f64, f64)>,
+    ) -> Result<ImageVectors> {
+        if image.width() < 8 || image.height() < 8 {
+            return Err(PositioningError::InvalidParameter(format!(
+                "image too small: {}×{}",
+                image.width(),
+                image.height()
+            )));
+        }
+        let needs_fg = part_px.is_none()
+            || self
+                .channels
+                .iter()
+                .any(|c| matches!(c, Channel::Foreground | Channel::ForegroundSobel));
+        let fg = needs_fg.then(|| self.foreground(image));
+        let part = match (part_px, &fg) {
+            (Some(p), _) if p.0.is_finite() && p.1.is_finite() => p,
+            (Some(_), _) => return Err(PositioningError::NonFinite("part position".into())),
+            (None, Some(fg)) => self.locate_in(fg),
+            (None, None) => unreachable!("the foreground is computed when no position is given"),
+        };
+        let planes = self.channel_planes(image, fg.as_ref());
+        let f = self.downsample as f64;
+        // Pixel centres: full-res (x, y) ↦ downsampled ((x + 0.5)/f − 0.5).
+        let to_small = |v: f64| (v + 0.5) / f - 0.5;
+        let (w, h) = (planes[0].width, planes[0].height);
+        let centre = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
+        let part_small = (to_small(part.0), to_small(part.1));
+        let radius = self.clip_radius_px.map(|r| r / f);
+        let translation_mask = radius.map(|r| disk_mask(w, h, part_small, r));
+        let rotation_mask = radius.map(|r| disk_mask(w, h, centre, r));
+        let scale = 1.0 / (planes.len() as f32).sqrt();
+        let mut t_vec = Vec::with_capacity(w * h * planes.len());
+        let mut r_vec = Vec::with_capacity(w * h * planes.len());
+        for plane in &planes {
+            self.append(&mut t_vec, &plane.data, translation_mask.as_deref(), scale);
+            let shifted = plane.shifted(part_small.0 - centre.0, part_small.1 - centre.1);
+            self.append(&mut r_vec, &shifted.data, rotation_mask.as_deref(), scale);
+        }
+        if t_vec.iter().chain(&r_vec).any(|v| !v.is_finite()) {
+            return Err(PositioningError::NonFinite("image vector".into()));
+        }
+        Ok(ImageVectors {
+            translation: t_vec,
+            rotation: r_vec,
+            part_px: part,
+        })
+    }
+
+    fn append(&self, out: &mut Vec<f32>, data: &[f32], mask: Option<&[f32]>, scale: f32) {
+        let start = out.len();
+        match mask {
+            Some(m) => {
+                let mean = if self.subtract_mean {
+                    let sw: f32 = m.iter().sum();
+                    let s: f32 = data.iter().zip(m).map(|(v, w)| v * w).sum();
+                    s / sw.max(1e-6)
+                } else {
+                    0.0
+                };
+                out.extend(data.iter().zip(m).map(|(v, w)| (v - mean) * w));
+            }
+            None => {
+                let mean = if self.subtract_mean {
+                    data.iter().sum::<f32>() / data.len() as f32
+                } else {
+                    0.0
+                };
+                out.extend(data.iter().map(|v| v - mean));
+            }
+        }
+        let part = &mut out[start..];
+        let norm = part.iter().map(|v| v * v).sum::<f32>().sqrt();
+        if norm > 1e-12 {
+            let k = scale / norm;
+            part.iter_mut().for_each(|v| *v *= k);
+        }
+    }
+}
+
+fn colour_distance(image: &RgbImage, low: f32, high: f32) -> Plane {
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let mut border: [Vec<u8>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+    for (x, y, p) in image.enumerate_pixels() {
+        let (x, y) = (x as usize, y as usize);
+        if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
+            for c in 0..3 {
+                border[c].push(p.0[c]);
+            }
+        }
+    }
+    let bg: Vec<f32> = border
+        .iter_mut()
+        .map(|v| {
+            v.sort_unstable();
+            v.get(v.len() / 2).copied().unwrap_or(0) as f32
+        })
+        .collect();
+    let bg_level = (bg.iter().sum::<f32>() / 3.0).max(8.0);
+    let mut out = Plane::new(w, h);
+    let span = high - low;
+    for (k, p) in image.pixels().enumerate() {
+        let d = (0..3)
+            .map(|c| (p.0[c] as f32 - bg[c]).abs())
+            .fold(0.0f32, f32::max)
+            / bg_level;
+        out.data[k] = ((d - low) / span).clamp(0.0, 1.0);
+    }
+    out
+}
+
+/// Box filter of odd size `k` (clamped borders), separable.
+fn box_filter(p: &Plane, k: usize) -> Plane {
+    if k <= 1 {
+        return p.clone();
+    }
+    let r = (k / 2) as isize;
+    let norm = 1.0 / k as f32;
+    let mut tmp = Plane::new(p.width, p.height);
+    for y in 0..p.height as isize {
+        for x in 0..p.width as isize {
+            let s: f32 = (-r..=r).map(|d| p.at_clamped(x + d, y)).sum();
+            tmp.data[y as usize * p.width + x as usize] = s * norm;
+        }
+    }
+    let mut out = Plane::new(p.width, p.height);
+    for y in 0..p.height as isize {
+        for x in 0..p.width as isize {
+            let s: f32 = (-r..=r).map(|d| tmp.at_clamped(x, y + d)).sum();
+            out.data[y as usize * p.width + x as usize] = s * norm;
+        }
+    }
+    out
+}
+
+fn saturation_weight(image: &RgbImage, low: f32, high: f32, smooth: usize) -> Plane {
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let mut rgb = [Plane::new(w, h), Plane::new(w, h), Plane::new(w, h)];
+    for (k, p) in image.pixels().enumerate() {
+        for c in 0..3 {
+            rgb[c].data[k] = p.0[c] as f32;
+        }
+    }
+    let rgb = rgb.map(|p| box_filter(&p, smooth));
+    let mut out = Plane::new(w, h);
+    let span = high - low;
+    for k in 0..w * h {
+        let (r, g, b) = (rgb[0].data[k], rgb[1].data[k], rgb[2].data[k]);
+        let sum = r + g + b;
+        let s = if sum > 1.0 {
+            1.0 - 3.0 * r.min(g).min(b) / sum
+        } else {
+            0.0
+        };
+        out.data[k] = ((s - low) / span).clamp(0.0, 1.0);
+    }
+    out
+}
+
+/// A soft disk: 1 inside `0.8·r`, cosine taper to 0 at `r`.
+fn disk_mask(w: usize, h: usize, c: (f64, f64), r: f64) -> Vec<f32> {
+    let inner = 0.8 * r;
+    let mut m = vec![0.0f32; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let d = ((x as f64 - c.0).powi(2) + (y as f64 - c.1).powi(2)).sqrt();
+            m[y * w + x] = if d <= inner {
+                1.0
+            } else if d >= r {
+                0.0
+            } else {
+                (0.5 + 0.5 * (std::f64::consts::PI * (d - inner) / (r - inner)).cos()) as f32
+            };
+        }
+    }
+    m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use image::Rgb;
+
+    fn square(cx: f64, cy: f64, colour: [u8; 3]) -> RgbImage {
+        RgbImage::from_fn(64, 48, |x, y| {
+            if (x as f64 - cx).abs() <= 6.0 && (y as f64 - cy).abs() <= 6.0 {
+                Rgb(colour)
+            } else {
+                Rgb([90, 90, 90])
+            }
+        })
+    }
+
+    #[test]
+    fn vectors_are_energy_normalised_and_stack_channels() {
+        let p = Preprocess {
+            channels: vec![Channel::Intensity, Channel::Saturation, Channel::Sobel],
+            ..Preprocess::default()
+        };
+        let img = square(30.0, 20.0, [230, 200, 20]);
+        let (t, r) = p.vectors(&img, None).unwrap();
+        assert_eq!(t.len(), 3 * 64 * 48);
+        assert_eq!(r.len(), t.len());
+        for v in [&t, &r] {
+            let n: f32 = v.iter().map(|x| x * x).sum();
+            assert!((n - 1.0).abs() < 1e-4, "norm² {n}");
+        }
+    }
+
+    #[test]
+    fn energy_normalisation_removes_global_brightness() {
+        let p = Preprocess {
+            channels: vec![Channel::Intensity, Channel::Saturation],
+            ..Preprocess::default()
+        };
+        let bright = square(30.0, 20.0, [200, 160, 40]);
+        let dark = RgbImage::from_fn(64, 48, |x, y| {
+            let q = bright.get_pixel(x, y).0;
+            Rgb(q.map(|v| v / 2))
+        });
+        let (a, _) = p.vectors(&bright, None).unwrap();
+        let (b, _) = p.vectors(&dark, None).unwrap();
+        let diff: f32 = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+        assert!(diff < 0.01, "{diff}");
+    }
+
+    #[test]
+    fn locate_and_shift_remove_translation_from_the_rotation_vector() {
+        let p = Preprocess {
+            clip_radius_px: Some(15.0),
+            ..Preprocess::default()
+        };
+        let a = square(25.0, 20.0, [220, 220, 30]);
+        let b = square(35.0, 26.0, [220, 220, 30]);
+        let (la, lb) = (p.locate(&a), p.locate(&b));
+        assert!((la.0 - 25.0).abs() < 0.5 && (la.1 - 20.0).abs() < 0.5, "{la:?}");
+        assert!((lb.0 - 35.0).abs() < 0.5 && (lb.1 - 26.0).abs() < 0.5, "{lb:?}");
+        let (ta, ra) = p.vectors(&a, None).unwrap();
+        let (tb, rb) = p.vectors(&b, None).unwrap();
+        let d = |u: &[f32], v: &[f32]| u.iter().zip(v).map(|(x, y)| (x - y).powi(2)).sum::<f32>();
+        assert!(d(&ra, &rb) < 0.05 * d(&ta, &tb), "{} vs {}", d(&ra, &rb), d(&ta, &tb));
+        // A given position is used as is.
+        let (_, r_given) = p.vectors(&a, Some((25.0, 20.0))).unwrap();
+        assert!(d(&r_given, &ra) < 0.05);
+        assert!(p.vectors(&a, Some((f64::NAN, 1.0))).is_err());
+    }
+
+    #[test]
+    fn downsampling_and_parameters() {
+        let p = Preprocess {
+            downsample: 2,
+            subtract_mean: true,
+            clip_radius_px: Some(20.0),
+            ..Preprocess::default()
+        };
+        let (t, _) = p.vectors(&square(30.0, 20.0, [250, 250, 250]), None).unwrap();
+        assert_eq!(t.len(), 32 * 24);
+        assert!(Preprocess {
+            channels: vec![],
+            ..Preprocess::default()
+        }
+        .validate()
+        .is_err());
+        assert!("saturation".parse::<Channel>().is_ok());
+        assert!("hue".parse::<Channel>().is_err());
+    }
+}
