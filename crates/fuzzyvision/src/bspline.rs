@@ -213,10 +213,7 @@ impl ControllerParams {
             .into_iter()
             .map(|(lo, hi)| {
                 let span = (hi - lo).max(1e-9);
-                (
-                    lo - self.range_margin * span,
-                    hi + self.range_margin * span,
-                )
+                (lo - self.range_margin * span, hi + self.range_margin * span)
             })
             .collect();
         self.train_on_ranges(&ranges, inputs, targets)
@@ -445,7 +442,10 @@ impl Controller {
     pub fn eval(&self, x: &[f64]) -> f64 {
         assert_eq!(x.len(), self.bases.len(), "controller input length");
         let (idx, w) = self.activation(x);
-        idx.iter().zip(&w).map(|(&i, &wi)| self.de_boor[i] * wi).sum()
+        idx.iter()
+            .zip(&w)
+            .map(|(&i, &wi)| self.de_boor[i] * wi)
+            .sum()
     }
 }
 
@@ -465,7 +465,10 @@ mod tests {
                     let all = b.eval_all(x);
                     assert!(all.iter().all(|&v| v >= -1e-12), "negative at {x}");
                     let s: f64 = all.iter().sum();
-                    assert!((s - 1.0).abs() < 1e-12, "order {order} terms {terms} x {x}: {s}");
+                    assert!(
+                        (s - 1.0).abs() < 1e-12,
+                        "order {order} terms {terms} x {x}: {s}"
+                    );
                 }
             }
         }
@@ -517,7 +520,11 @@ mod tests {
             .max_epochs(20000)
             .train_on_ranges(&[(-1.0, 1.0); 3], &inputs, &targets)
             .unwrap();
-        assert!(learned.training_rms() < 1e-3, "rms {}", learned.training_rms());
+        assert!(
+            learned.training_rms() < 1e-3,
+            "rms {}",
+            learned.training_rms()
+        );
         // And it generalises between the samples.
         for _ in 0..200 {
             let x: Vec<f64> = (0..3).map(|_| rng.random_range(-0.95..0.95)).collect();

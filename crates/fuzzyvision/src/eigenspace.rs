@@ -233,8 +233,7 @@ impl Eigenspace {
     /// Checks internal consistency (for files read from disk).
     pub fn validate(&self) -> Result<()> {
         let d = self.mean.len();
-        if d == 0 || self.components.is_empty() || self.components.len() != self.eigenvalues.len()
-        {
+        if d == 0 || self.components.is_empty() || self.components.len() != self.eigenvalues.len() {
             return Err(PositioningError::InvalidParameter(
                 "eigenspace has no components or inconsistent sizes".into(),
             ));
@@ -300,11 +299,14 @@ mod tests {
         let mut idx: Vec<usize> = (0..d).collect();
         idx.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
         let total: f64 = (0..d).map(|i| cov[(i, i)]).sum();
-        for c in 0..3 {
-            let lam = eig.eigenvalues[idx[c]];
-            assert!((space.eigenvalues()[c] - lam).abs() < 1e-4 * lam, "eigenvalue {c}");
+        for (c, &ic) in idx.iter().enumerate().take(3) {
+            let lam = eig.eigenvalues[ic];
+            assert!(
+                (space.eigenvalues()[c] - lam).abs() < 1e-4 * lam,
+                "eigenvalue {c}"
+            );
             assert!((space.explained_variance_ratio()[c] - lam / total).abs() < 1e-5);
-            let u = eig.eigenvectors.column(idx[c]);
+            let u = eig.eigenvectors.column(ic);
             let cosine: f64 = space
                 .component(c)
                 .iter()

@@ -9,8 +9,8 @@ use anyhow::{bail, Context};
 use clap::{Args, Subcommand};
 use fuzzyvision::bspline::ControllerParams;
 use fuzzyvision::positioning::model::{FineStage, TranslationSource};
-use fuzzyvision::positioning::preprocess::Foreground;
 use fuzzyvision::positioning::plan::FinePlan;
+use fuzzyvision::positioning::preprocess::Foreground;
 use fuzzyvision::positioning::rules::{render_rules, rules, RuleOutput};
 use fuzzyvision::positioning::{
     plan, Channel, Offset, PlanParams, PositioningModel, Preprocess, TrainingSample,
@@ -29,11 +29,11 @@ enum GraspCommand {
     /// Print the training poses for a part's symmetry as one JSON list.
     Plan(PlanArgs),
     /// Train a positioning controller from a manifest of images and offsets.
-    Train(TrainArgs),
+    Train(Box<TrainArgs>),
     /// Estimate the gripper offset from hand-camera images (one JSON line each).
     Predict(PredictArgs),
     /// Train in the simulator and run closed-loop positioning trials.
-    Simulate(sim::SimulateArgs),
+    Simulate(Box<sim::SimulateArgs>),
     /// Draw a controller's rules as back-projected images (and print them).
     Rules(RulesArgs),
 }
@@ -212,9 +212,9 @@ pub struct ManifestEntry {
 pub fn run(args: GraspArgs) -> anyhow::Result<()> {
     match args.command {
         GraspCommand::Plan(a) => run_plan(a),
-        GraspCommand::Train(a) => run_train(a),
+        GraspCommand::Train(a) => run_train(*a),
         GraspCommand::Predict(a) => run_predict(a),
-        GraspCommand::Simulate(a) => sim::run(a),
+        GraspCommand::Simulate(a) => sim::run(*a),
         GraspCommand::Rules(a) => run_rules(a),
     }
 }
@@ -250,7 +250,10 @@ pub fn read_manifest(path: &Path) -> anyhow::Result<Vec<TrainingSample>> {
     for (i, e) in entries.iter().enumerate() {
         let values = [e.x_mm, e.y_mm, e.angle_deg];
         if values.iter().any(|v| !v.is_finite()) {
-            bail!("manifest entry {i} ({}): offsets must be finite numbers", e.image.display());
+            bail!(
+                "manifest entry {i} ({}): offsets must be finite numbers",
+                e.image.display()
+            );
         }
         let part_px = match (e.part_x_px, e.part_y_px) {
             (Some(x), Some(y)) if x.is_finite() && y.is_finite() => Some((x, y)),

@@ -119,9 +119,16 @@ mod tests {
     fn decoding_tolerates_out_of_range_estimates() {
         // L_a clamped to 1 (β near ±180°), L_b's sign picks the side.
         let a = decode_angle(AngleCode { la: 1.3, lb: -0.1 }, 90.0);
-        assert!(a < -40.0 && a >= -45.0, "{a}");
+        assert!((-45.0..-40.0).contains(&a), "{a}");
         let a = decode_angle_paper(AngleCode { la: 1.3, lb: -0.1 }, 90.0);
         assert!((a + 45.0).abs() < 1e-9);
-        assert!(decode_angle(AngleCode { la: f64::NAN, lb: 0.2 }, 90.0).is_finite());
+        assert!(decode_angle(
+            AngleCode {
+                la: f64::NAN,
+                lb: 0.2
+            },
+            90.0
+        )
+        .is_finite());
     }
 }

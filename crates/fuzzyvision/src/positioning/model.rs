@@ -191,7 +191,13 @@ impl PositioningParams {
                 }
                 Some((
                     f,
-                    Level::fit(self, TranslationSource::Eigenspace, &vectors, &offsets, &near)?,
+                    Level::fit(
+                        self,
+                        TranslationSource::Eigenspace,
+                        &vectors,
+                        &offsets,
+                        &near,
+                    )?,
                 ))
             }
         };
@@ -299,7 +305,10 @@ impl Level {
         subset: &[usize],
     ) -> Result<Level> {
         let s = params.symmetry_deg;
-        let r_vecs: Vec<Vec<f32>> = subset.iter().map(|&i| vectors[i].rotation.clone()).collect();
+        let r_vecs: Vec<Vec<f32>> = subset
+            .iter()
+            .map(|&i| vectors[i].rotation.clone())
+            .collect();
         let mut ux = Vec::with_capacity(subset.len());
         let mut uy = Vec::with_capacity(subset.len());
         let mut la = Vec::with_capacity(subset.len());
@@ -362,7 +371,8 @@ impl Level {
                 || c.iter().any(|c| {
                     c.inputs() != 2
                         || c.de_boor().iter().any(|v| !v.is_finite())
-                        || c.de_boor().len() != c.bases().iter().map(|b| b.terms()).product::<usize>()
+                        || c.de_boor().len()
+                            != c.bases().iter().map(|b| b.terms()).product::<usize>()
                 })
             {
                 return Err(PositioningError::InvalidParameter(
@@ -616,10 +626,16 @@ mod tests {
         };
         let p = PositioningModel::params(90.0);
         let few = vec![s(view(&o), o); 3];
-        assert!(matches!(p.fit(&few), Err(PositioningError::TooFewSamples { .. })));
+        assert!(matches!(
+            p.fit(&few),
+            Err(PositioningError::TooFewSamples { .. })
+        ));
         let mut mixed = vec![s(view(&o), o); 5];
         mixed.push(s(RgbImage::new(20, 20), o));
-        assert!(matches!(p.fit(&mixed), Err(PositioningError::ImageSize { .. })));
+        assert!(matches!(
+            p.fit(&mixed),
+            Err(PositioningError::ImageSize { .. })
+        ));
         let mut nan = vec![s(view(&o), o); 5];
         nan.push(s(view(&o), Offset::new(f64::NAN, 0.0, 0.0)));
         assert!(matches!(p.fit(&nan), Err(PositioningError::NonFinite(_))));
@@ -630,6 +646,9 @@ mod tests {
         let c = canonical(&Offset::new(1.0, 0.0, 95.0), 90.0);
         assert!((c.angle_deg - 5.0).abs() < 1e-9);
         // The gripper's physical pose is unchanged: the part frame turned by 90°.
-        assert!((c.x_mm - 0.0).abs() < 1e-9 && (c.y_mm + 1.0).abs() < 1e-9, "{c:?}");
+        assert!(
+            (c.x_mm - 0.0).abs() < 1e-9 && (c.y_mm + 1.0).abs() < 1e-9,
+            "{c:?}"
+        );
     }
 }

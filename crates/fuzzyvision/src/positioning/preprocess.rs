@@ -181,8 +181,10 @@ impl Plane {
         for y in 0..self.height as isize {
             for x in 0..self.width as isize {
                 let p = |dx: isize, dy: isize| self.at_clamped(x + dx, y + dy);
-                let gx = (p(1, -1) + 2.0 * p(1, 0) + p(1, 1)) - (p(-1, -1) + 2.0 * p(-1, 0) + p(-1, 1));
-                let gy = (p(-1, 1) + 2.0 * p(0, 1) + p(1, 1)) - (p(-1, -1) + 2.0 * p(0, -1) + p(1, -1));
+                let gx =
+                    (p(1, -1) + 2.0 * p(1, 0) + p(1, 1)) - (p(-1, -1) + 2.0 * p(-1, 0) + p(-1, 1));
+                let gy =
+                    (p(-1, 1) + 2.0 * p(0, 1) + p(1, 1)) - (p(-1, -1) + 2.0 * p(0, -1) + p(1, -1));
                 out.data[y as usize * self.width + x as usize] = (gx * gx + gy * gy).sqrt() * 0.125;
             }
         }
@@ -277,8 +279,7 @@ impl Preprocess {
             Foreground::ColourDistance { low, high } => (low, high, 1),
             Foreground::Saturation { low, high, smooth } => (low, high, smooth),
         };
-        if !(low.is_finite() && high.is_finite() && low < high && smooth % 2 == 1 && smooth <= 15)
-        {
+        if !(low.is_finite() && high.is_finite() && low < high && smooth % 2 == 1 && smooth <= 15) {
             return Err(PositioningError::InvalidParameter(
                 "foreground thresholds need low < high and an odd smoothing size up to 15".into(),
             ));
@@ -461,8 +462,8 @@ fn colour_distance(image: &RgbImage, low: f32, high: f32) -> Plane {
     for (x, y, p) in image.enumerate_pixels() {
         let (x, y) = (x as usize, y as usize);
         if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
-            for c in 0..3 {
-                border[c].push(p.0[c]);
+            for (b, &v) in border.iter_mut().zip(&p.0) {
+                b.push(v);
             }
         }
     }
@@ -514,8 +515,8 @@ fn saturation_weight(image: &RgbImage, low: f32, high: f32, smooth: usize) -> Pl
     let (w, h) = (image.width() as usize, image.height() as usize);
     let mut rgb = [Plane::new(w, h), Plane::new(w, h), Plane::new(w, h)];
     for (k, p) in image.pixels().enumerate() {
-        for c in 0..3 {
-            rgb[c].data[k] = p.0[c] as f32;
+        for (plane, &v) in rgb.iter_mut().zip(&p.0) {
+            plane.data[k] = v as f32;
         }
     }
     let rgb = rgb.map(|p| box_filter(&p, smooth));
@@ -597,7 +598,11 @@ mod tests {
         });
         let (a, _) = p.vectors(&bright, None).unwrap();
         let (b, _) = p.vectors(&dark, None).unwrap();
-        let diff: f32 = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+        let diff: f32 = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f32::max);
         assert!(diff < 0.01, "{diff}");
     }
 
@@ -610,12 +615,23 @@ mod tests {
         let a = square(25.0, 20.0, [220, 220, 30]);
         let b = square(35.0, 26.0, [220, 220, 30]);
         let (la, lb) = (p.locate(&a), p.locate(&b));
-        assert!((la.0 - 25.0).abs() < 0.5 && (la.1 - 20.0).abs() < 0.5, "{la:?}");
-        assert!((lb.0 - 35.0).abs() < 0.5 && (lb.1 - 26.0).abs() < 0.5, "{lb:?}");
+        assert!(
+            (la.0 - 25.0).abs() < 0.5 && (la.1 - 20.0).abs() < 0.5,
+            "{la:?}"
+        );
+        assert!(
+            (lb.0 - 35.0).abs() < 0.5 && (lb.1 - 26.0).abs() < 0.5,
+            "{lb:?}"
+        );
         let (ta, ra) = p.vectors(&a, None).unwrap();
         let (tb, rb) = p.vectors(&b, None).unwrap();
         let d = |u: &[f32], v: &[f32]| u.iter().zip(v).map(|(x, y)| (x - y).powi(2)).sum::<f32>();
-        assert!(d(&ra, &rb) < 0.05 * d(&ta, &tb), "{} vs {}", d(&ra, &rb), d(&ta, &tb));
+        assert!(
+            d(&ra, &rb) < 0.05 * d(&ta, &tb),
+            "{} vs {}",
+            d(&ra, &rb),
+            d(&ta, &tb)
+        );
         // A given position is used as is.
         let (_, r_given) = p.vectors(&a, Some((25.0, 20.0))).unwrap();
         assert!(d(&r_given, &ra) < 0.05);
@@ -630,7 +646,9 @@ mod tests {
             clip_radius_px: Some(20.0),
             ..Preprocess::default()
         };
-        let (t, _) = p.vectors(&square(30.0, 20.0, [250, 250, 250]), None).unwrap();
+        let (t, _) = p
+            .vectors(&square(30.0, 20.0, [250, 250, 250]), None)
+            .unwrap();
         assert_eq!(t.len(), 32 * 24);
         assert!(Preprocess {
             channels: vec![],

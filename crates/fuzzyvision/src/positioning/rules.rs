@@ -185,7 +185,12 @@ pub fn render_rules(model: &PositioningModel, output: RuleOutput) -> Result<RgbI
     }
     for (r, rule) in list.iter().enumerate() {
         let v = space.reconstruct(&rule.coords);
-        blit(&vector_picture(&v, w, h), r % cols, 1 + r / cols, &rule.label);
+        blit(
+            &vector_picture(&v, w, h),
+            r % cols,
+            1 + r / cols,
+            &rule.label,
+        );
     }
     Ok(out)
 }

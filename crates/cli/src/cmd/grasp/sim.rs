@@ -93,6 +93,9 @@ pub struct SimulateArgs {
     model: ModelOptions,
 }
 
+/// A target appearance: name, colour, cover fraction.
+type Look = (String, Colour, Option<f64>);
+
 /// One scenario: a target appearance under one light.
 #[derive(Debug, Clone)]
 struct Scenario {
@@ -130,23 +133,43 @@ fn paper_value(name: &str, light: Light) -> Option<[f64; 3]> {
     let rows: [(&str, [[f64; 3]; 3]); 5] = [
         (
             "yellow cube",
-            [[0.399, 0.665, 0.608], [0.595, 1.525, 2.606], [3.126, 1.038, 6.059]],
+            [
+                [0.399, 0.665, 0.608],
+                [0.595, 1.525, 2.606],
+                [3.126, 1.038, 6.059],
+            ],
         ),
         (
             "yellow cube 20% covered",
-            [[0.832, 1.093, 0.997], [0.524, 2.373, 1.141], [6.395, 4.728, 19.786]],
+            [
+                [0.832, 1.093, 0.997],
+                [0.524, 2.373, 1.141],
+                [6.395, 4.728, 19.786],
+            ],
         ),
         (
             "blue cube",
-            [[1.658, 0.946, 1.481], [0.494, 2.020, 1.979], [1.006, 0.928, 10.803]],
+            [
+                [1.658, 0.946, 1.481],
+                [0.494, 2.020, 1.979],
+                [1.006, 0.928, 10.803],
+            ],
         ),
         (
             "yellow screw head",
-            [[0.630, 0.535, 1.850], [0.323, 0.851, 1.897], [0.610, 0.751, 1.281]],
+            [
+                [0.630, 0.535, 1.850],
+                [0.323, 0.851, 1.897],
+                [0.610, 0.751, 1.281],
+            ],
         ),
         (
             "3-hole slat",
-            [[0.272, 0.728, 0.452], [0.940, 0.704, 0.386], [1.198, 0.612, 0.404]],
+            [
+                [0.272, 0.728, 0.452],
+                [0.940, 0.704, 0.386],
+                [1.198, 0.612, 0.404],
+            ],
         ),
     ];
     let l = match light {
@@ -199,7 +222,11 @@ pub fn plan_for(part: &Part, range_mm: f64, step_mm: f64, fine: bool, mixed: usi
 }
 
 /// Renders the training images of `poses` for `part` under optimal light.
-pub fn training_samples(part: &Part, poses: &[Offset], seed: u64) -> anyhow::Result<Vec<TrainingSample>> {
+pub fn training_samples(
+    part: &Part,
+    poses: &[Offset],
+    seed: u64,
+) -> anyhow::Result<Vec<TrainingSample>> {
     let mut shot = HandShot::new(part.name)?;
     shot.light = Light::Optimal;
     let (scene, _) = shot.world()?;
@@ -304,7 +331,10 @@ fn run_scenario(
                     first_error = Offset::new(
                         estimate.x_mm - c.x_mm,
                         estimate.y_mm - c.y_mm,
-                        fuzzyvision::positioning::wrap_angle(estimate.angle_deg - c.angle_deg, symmetry),
+                        fuzzyvision::positioning::wrap_angle(
+                            estimate.angle_deg - c.angle_deg,
+                            symmetry,
+                        ),
                     );
                     if keep_starts {
                         start = Some((image.clone(), c, estimate));
@@ -335,7 +365,8 @@ fn run_scenario(
         })
         .collect::<anyhow::Result<_>>()?;
     let n = results.len().max(1) as f64;
-    let rms = |f: &dyn Fn(&Trial) -> f64| (results.iter().map(|r| f(r).powi(2)).sum::<f64>() / n).sqrt();
+    let rms =
+        |f: &dyn Fn(&Trial) -> f64| (results.iter().map(|r| f(r).powi(2)).sum::<f64>() / n).sqrt();
     let mut steps: Vec<usize> = results.iter().map(|r| r.steps).collect();
     steps.sort_unstable();
     let median = if steps.is_empty() {
@@ -395,7 +426,7 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
     }
     let lights = parse_lights(&a.light)?;
     // Groups: one trained controller per part, several appearances.
-    let groups: Vec<(&'static Part, Vec<(String, Colour, Option<f64>)>)> = if a.part == "all" {
+    let groups: Vec<(&'static Part, Vec<Look>)> = if a.part == "all" {
         if a.controller.is_some() || a.save_controller.is_some() {
             bail!("--controller and --save-controller need a single --part");
         }
@@ -413,7 +444,10 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
                 find_part("screw_head")?,
                 vec![("yellow screw head".into(), Colour::Yellow, None)],
             ),
-            (find_part("slat3")?, vec![("3-hole slat".into(), Colour::Yellow, None)]),
+            (
+                find_part("slat3")?,
+                vec![("3-hole slat".into(), Colour::Yellow, None)],
+            ),
         ]
     } else {
         let part = find_part(&a.part)?;
@@ -452,7 +486,11 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
             "part": part.name, "images": n_images, "train_seconds": seconds,
         }));
         let setup = TrialSetup {
-            start: Offset::new(a.range_mm, a.range_mm, a.start_angle_fraction * part.symmetry_deg),
+            start: Offset::new(
+                a.range_mm,
+                a.range_mm,
+                a.start_angle_fraction * part.symmetry_deg,
+            ),
             noise_mm: a.noise_mm,
             noise_deg: a.noise_deg,
             servo,
@@ -486,7 +524,9 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
         let results: Vec<&ScenarioResult> = all_results.iter().map(|(_, r)| r).collect();
         println!(
             "{}",
-            serde_json::to_string(&serde_json::json!({ "training": training, "results": results }))?
+            serde_json::to_string(
+                &serde_json::json!({ "training": training, "results": results })
+            )?
         );
     } else {
         println!("{table}");
@@ -515,7 +555,13 @@ fn markdown_table(results: &[(Scenario, ScenarioResult)], a: &SimulateArgs) -> S
     for (_, r) in results {
         let p = r
             .paper
-            .map(|p| [format!("{:.3}", p[0]), format!("{:.3}", p[1]), format!("{:.3}", p[2])])
+            .map(|p| {
+                [
+                    format!("{:.3}", p[0]),
+                    format!("{:.3}", p[1]),
+                    format!("{:.3}", p[2]),
+                ]
+            })
             .unwrap_or_else(|| ["–".into(), "–".into(), "–".into()]);
         let _ = writeln!(
             t,
@@ -561,13 +607,25 @@ fn trajectory_svg(results: &[(Scenario, ScenarioResult)]) -> String {
     // Left: x–y paths (mm); right: |α| per step.
     let (lx, ly, lw, lh) = (50.0, 30.0, 340.0, 340.0);
     let (rx, ry, rw, rh) = (480.0, 30.0, 380.0, 340.0);
-    let _ = writeln!(s, r#"<text x="{lx}" y="20">gripper offset x–y (mm), start → grasp pose</text>"#);
+    let _ = writeln!(
+        s,
+        r#"<text x="{lx}" y="20">gripper offset x–y (mm), start → grasp pose</text>"#
+    );
     let _ = writeln!(s, r#"<text x="{rx}" y="20">|α| (°) per step</text>"#);
     for (x, y, ww, hh) in [(lx, ly, lw, lh), (rx, ry, rw, rh)] {
-        let _ = writeln!(s, r#"<rect x="{x}" y="{y}" width="{ww}" height="{hh}" fill="none" stroke="black"/>"#);
+        let _ = writeln!(
+            s,
+            r#"<rect x="{x}" y="{y}" width="{ww}" height="{hh}" fill="none" stroke="black"/>"#
+        );
     }
-    let colours = ["#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"];
-    let picked: Vec<&(Scenario, ScenarioResult)> = results.iter().filter(|(s, _)| s.light == Light::Optimal || s.light == Light::Poor).take(6).collect();
+    let colours = [
+        "#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b",
+    ];
+    let picked: Vec<&(Scenario, ScenarioResult)> = results
+        .iter()
+        .filter(|(s, _)| s.light == Light::Optimal || s.light == Light::Poor)
+        .take(6)
+        .collect();
     let max_mm = 12.0;
     let max_deg = picked
         .iter()
@@ -583,19 +641,50 @@ fn trajectory_svg(results: &[(Scenario, ScenarioResult)]) -> String {
         - 1.0;
     let px = |x: f64| lx + lw / 2.0 + x / max_mm * lw / 2.0;
     let py = |y: f64| ly + lh / 2.0 - y / max_mm * lh / 2.0;
-    let _ = writeln!(s, r#"<line x1="{}" y1="{}" x2="{}" y2="{}" stroke="grey"/>"#, px(-max_mm), py(0.0), px(max_mm), py(0.0));
-    let _ = writeln!(s, r#"<line x1="{}" y1="{}" x2="{}" y2="{}" stroke="grey"/>"#, px(0.0), py(-max_mm), px(0.0), py(max_mm));
+    let _ = writeln!(
+        s,
+        r#"<line x1="{}" y1="{}" x2="{}" y2="{}" stroke="grey"/>"#,
+        px(-max_mm),
+        py(0.0),
+        px(max_mm),
+        py(0.0)
+    );
+    let _ = writeln!(
+        s,
+        r#"<line x1="{}" y1="{}" x2="{}" y2="{}" stroke="grey"/>"#,
+        px(0.0),
+        py(-max_mm),
+        px(0.0),
+        py(max_mm)
+    );
     for (i, (sc, r)) in picked.iter().enumerate() {
         let c = colours[i % colours.len()];
         for path in r.trajectories.iter().take(4) {
-            let pts: Vec<String> = path.iter().map(|o| format!("{:.1},{:.1}", px(o.x_mm), py(o.y_mm))).collect();
-            let _ = writeln!(s, r#"<polyline points="{}" fill="none" stroke="{c}" stroke-width="1.2"/>"#, pts.join(" "));
+            let pts: Vec<String> = path
+                .iter()
+                .map(|o| format!("{:.1},{:.1}", px(o.x_mm), py(o.y_mm)))
+                .collect();
+            let _ = writeln!(
+                s,
+                r#"<polyline points="{}" fill="none" stroke="{c}" stroke-width="1.2"/>"#,
+                pts.join(" ")
+            );
             let pts: Vec<String> = path
                 .iter()
                 .enumerate()
-                .map(|(k, o)| format!("{:.1},{:.1}", rx + k as f64 / max_steps * rw, ry + rh - o.angle_deg.abs() / max_deg * rh))
+                .map(|(k, o)| {
+                    format!(
+                        "{:.1},{:.1}",
+                        rx + k as f64 / max_steps * rw,
+                        ry + rh - o.angle_deg.abs() / max_deg * rh
+                    )
+                })
                 .collect();
-            let _ = writeln!(s, r#"<polyline points="{}" fill="none" stroke="{c}" stroke-width="1.2"/>"#, pts.join(" "));
+            let _ = writeln!(
+                s,
+                r#"<polyline points="{}" fill="none" stroke="{c}" stroke-width="1.2"/>"#,
+                pts.join(" ")
+            );
         }
         let _ = writeln!(
             s,
@@ -606,8 +695,18 @@ fn trajectory_svg(results: &[(Scenario, ScenarioResult)]) -> String {
             sc.light.name()
         );
     }
-    let _ = writeln!(s, r#"<text x="{}" y="{}">±{max_mm} mm</text>"#, lx, ly + lh + 18.0);
-    let _ = writeln!(s, r#"<text x="{}" y="{}">step 0 … {max_steps}; top = {max_deg:.0}°</text>"#, rx, ry + rh + 18.0);
+    let _ = writeln!(
+        s,
+        r#"<text x="{}" y="{}">±{max_mm} mm</text>"#,
+        lx,
+        ly + lh + 18.0
+    );
+    let _ = writeln!(
+        s,
+        r#"<text x="{}" y="{}">step 0 … {max_steps}; top = {max_deg:.0}°</text>"#,
+        rx,
+        ry + rh + 18.0
+    );
     let _ = writeln!(s, "</svg>");
     s
 }
@@ -668,7 +767,8 @@ fn export_ecc(dir: &Path, results: &[(Scenario, ScenarioResult)]) -> anyhow::Res
                 ours_single_shot: *est,
             });
         }
-        let f_px = 192.0 * fuzzyvision_sim::camera::HAND_HEIGHT_MM / fuzzyvision_sim::camera::HAND_VIEW_MM;
+        let f_px =
+            192.0 * fuzzyvision_sim::camera::HAND_HEIGHT_MM / fuzzyvision_sim::camera::HAND_VIEW_MM;
         index.push(EccScenario {
             scenario: s.name.clone(),
             light: s.light.name(),
@@ -686,6 +786,9 @@ fn export_ecc(dir: &Path, results: &[(Scenario, ScenarioResult)]) -> anyhow::Res
             images,
         });
     }
-    write_atomically(&dir.join("index.json"), serde_json::to_string_pretty(&index)?.as_bytes())?;
+    write_atomically(
+        &dir.join("index.json"),
+        serde_json::to_string_pretty(&index)?.as_bytes(),
+    )?;
     Ok(())
 }
