@@ -41,6 +41,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    restore_default_sigpipe();
     match try_main() {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
@@ -63,5 +64,16 @@ fn try_main() -> anyhow::Result<()> {
         Command::Recognize(args) => cmd::recognize::recognize(args),
         Command::Grasp(args) => cmd::grasp::run(args),
         Command::Demo(args) => cmd::demo::run(args),
+    }
+}
+
+/// Lets `fuzzyvision ... | head` end quietly when the reader closes the pipe,
+/// as Unix tools do, instead of panicking inside `println!`.
+fn restore_default_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: called first thing in `main`, before any thread exists;
+    // SIG_DFL is a valid disposition for SIGPIPE.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
