@@ -17,7 +17,7 @@ use crate::error::{Result, SimError};
 use crate::pose::TablePose;
 use crate::scene::{Light, Scene};
 use crate::shape::Shape;
-use crate::texture::{background_albedo, RowRng};
+use crate::texture::{background_albedo, Background, RowRng};
 use crate::truth::{ground_truth, GroundTruth};
 
 /// A rendered image and its exact ground truth.
@@ -41,7 +41,21 @@ pub(crate) struct Layer<'a> {
     shadow_bbox: [i64; 4],
     albedo: [f64; 3],
     pub(crate) top_z: f64,
-    pose: TablePose,
+    pub(crate) base_z: f64,
+    pub(crate) pose: TablePose,
+    /// cos and sin of the pose angle.
+    cs: [f64; 2],
+}
+
+impl Layer<'_> {
+    /// Table point (mm) → model frame.
+    #[inline]
+    pub(crate) fn to_model(&self, q: [f64; 2]) -> [f64; 2] {
+        let [c, s] = self.cs;
+        let dx = q[0] - self.pose.x_mm;
+        let dy = q[1] - self.pose.y_mm;
+        [c * dx + s * dy, -s * dx + c * dy]
+    }
 }
 
 /// Prepares the layers of a scene for its camera, in painter's order
@@ -85,12 +99,17 @@ pub(crate) fn layers<'a>(scene: &'a Scene, light_dir: Vector3<f64>) -> Result<Ve
             };
             grow(&mut bb, cam.project([t[0], t[1], top]), &mut visible_side);
             grow(&mut sb, cam.project([t[0], t[1], top]), &mut visible_side);
-            let k = top / light_dir.z;
-            grow(
-                &mut sb,
-                cam.project([t[0] - light_dir.x * k, t[1] - light_dir.y * k, 0.0]),
-                &mut visible_side,
-            );
+            let base = inst.base_z_mm;
+            grow(&mut bb, cam.project([t[0], t[1], base]), &mut visible_side);
+            grow(&mut sb, cam.project([t[0], t[1], base]), &mut visible_side);
+            for z in [top, base] {
+                let k = z / light_dir.z;
+                grow(
+                    &mut sb,
+                    cam.project([t[0] - light_dir.x * k, t[1] - light_dir.y * k, 0.0]),
+                    &mut visible_side,
+                );
+            }
         }
         if !visible_side {
             return Err(SimError::Geometry(format!(
@@ -116,7 +135,9 @@ pub(crate) fn layers<'a>(scene: &'a Scene, light_dir: Vector3<f64>) -> Result<Ve
             shadow_bbox: clip(sb, 6.0),
             albedo: a,
             top_z: top,
+            base_z: inst.base_z_mm,
             pose: inst.pose,
+            cs: [c, s],
         });
     }
     Ok(out)
@@ -134,22 +155,25 @@ pub(crate) fn map_with_jacobian(h: &[f64; 9], u: f64, v: f64) -> ([f64; 2], [f64
     ([x, y], ju, jv)
 }
 
-/// Anti-aliased coverage of `shape` at model point `m` with Jacobian columns `ju`, `jv`.
+/// Anti-aliased coverage of `shape` at model point `m` with Jacobian columns
+/// `ju`, `jv`; also the shape's distance gradient there (mm per px) and the
+/// signed distance at `m` (or a lower bound of it when far outside).
 #[inline]
-fn coverage(shape: &Shape, m: [f64; 2], ju: [f64; 2], jv: [f64; 2]) -> f64 {
+fn coverage(shape: &Shape, m: [f64; 2], ju: [f64; 2], jv: [f64; 2]) -> (f64, f64, f64) {
     let fp = (ju[0] * ju[0] + ju[1] * ju[1])
         .max(jv[0] * jv[0] + jv[1] * jv[1])
         .sqrt();
     let reach = 1.5 * fp + 1e-9;
-    if shape.bbox_distance(m) > reach {
-        return 0.0;
+    let bd = shape.bbox_distance(m);
+    if bd > reach {
+        return (0.0, fp, bd);
     }
     let d = shape.sdf(m);
     if d > reach {
-        return 0.0;
+        return (0.0, fp, d);
     }
     if d < -reach {
-        return 1.0;
+        return (1.0, fp, d);
     }
     let at =
         |a: f64, b: f64| shape.sdf([m[0] + a * ju[0] + b * jv[0], m[1] + a * ju[1] + b * jv[1]]);
@@ -157,10 +181,79 @@ fn coverage(shape: &Shape, m: [f64; 2], ju: [f64; 2], jv: [f64; 2]) -> f64 {
     let gv = at(0.0, 0.5) - at(0.0, -0.5);
     let g = (gu * gu + gv * gv).sqrt();
     if g < 1e-12 {
-        return if d < 0.0 { 1.0 } else { 0.0 };
+        return (if d < 0.0 { 1.0 } else { 0.0 }, fp, d);
     }
-    (0.5 - d / g).clamp(0.0, 1.0)
+    ((0.5 - d / g).clamp(0.0, 1.0), g, d)
 }
+
+/// Smallest signed distance of `shape` over the model-plane segment `a`→`b`
+/// and where it is reached. Marches with the distance bound; stops early
+/// once the distance drops below `stop_below`. When the whole segment is
+/// provably farther than `ignore_above`, returns a lower bound above it.
+#[inline]
+pub(crate) fn min_sdf_on_segment(
+    shape: &Shape,
+    a: [f64; 2],
+    b: [f64; 2],
+    stop_below: f64,
+    ignore_above: f64,
+) -> (f64, [f64; 2]) {
+    let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+    let len = (ex * ex + ey * ey).sqrt();
+    let bd = shape.bbox_distance(a);
+    if bd - len > ignore_above {
+        return (bd - len, a);
+    }
+    let mut best = (shape.sdf(a), a);
+    if len < 1e-9 || best.0 < stop_below {
+        return best;
+    }
+    if best.0 - len > ignore_above {
+        return (best.0 - len, a);
+    }
+    // quick reject: the whole segment is farther from the bbox than it is long
+    if shape.bbox_distance(a) > len + 1.0 && shape.bbox_distance(b) > len + 1.0 {
+        let db = shape.sdf(b);
+        return if db < best.0 { (db, b) } else { best };
+    }
+    let mut t = 0.0;
+    let mut d = best.0;
+    loop {
+        t += d.abs().max(0.15);
+        if t >= len {
+            let db = shape.sdf(b);
+            if db < best.0 {
+                best = (db, b);
+            }
+            return best;
+        }
+        let p = [a[0] + ex * t / len, a[1] + ey * t / len];
+        d = shape.sdf(p);
+        if d < best.0 {
+            best = (d, p);
+            if d < stop_below {
+                return best;
+            }
+        }
+    }
+}
+
+/// Outward normal (model frame) of the shape at `p`, from the distance gradient.
+#[inline]
+fn normal_at(shape: &Shape, p: [f64; 2]) -> [f64; 2] {
+    let e = 0.05;
+    let gx = shape.sdf([p[0] + e, p[1]]) - shape.sdf([p[0] - e, p[1]]);
+    let gy = shape.sdf([p[0], p[1] + e]) - shape.sdf([p[0], p[1] - e]);
+    let n = (gx * gx + gy * gy).sqrt();
+    if n < 1e-12 {
+        [0.0, 0.0]
+    } else {
+        [gx / n, gy / n]
+    }
+}
+
+/// Shading factor of the side walls relative to the top face.
+const SIDE_ALBEDO: f64 = 0.8;
 
 /// Unit vector towards the light.
 pub(crate) fn light_direction(light: Light) -> Vector3<f64> {
@@ -186,76 +279,222 @@ fn radiance(scene: &Scene, layers: &[Layer<'_>], light_dir: Vector3<f64>) -> Vec
             .unwrap_or_else(Matrix3::identity),
     );
     let mut out = vec![0f32; w * h * 3];
-    out.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
-        let v = y as f64;
-        let yi = y as i64;
-        let active: Vec<&Layer> = layers
-            .iter()
-            .filter(|l| {
-                yi >= l.shadow_bbox[1].min(l.bbox[1]) && yi <= l.shadow_bbox[3].max(l.bbox[3])
-            })
-            .collect();
-        for x in 0..w {
-            let u = x as f64;
-            let xi = x as i64;
-            let d = cam.ray_dir(&ray, u, v);
-            let px = &mut row[x * 3..x * 3 + 3];
-            if d.z >= -1e-9 {
-                px.copy_from_slice(&[0.02, 0.02, 0.03]);
-                continue;
-            }
-            let (p0, ju, jv) = map_with_jacobian(&table_from_image, u, v);
-            let fp0 = (ju[0] * ju[0] + ju[1] * ju[1])
-                .max(jv[0] * jv[0] + jv[1] * jv[1])
-                .sqrt();
-            let mut albedo = background_albedo(scene.background, scene.texture_seed, p0, fp0);
-            let mut lit = 1.0f64;
-            let mut surf_z = 0.0f64;
-            for l in &active {
-                // shadow of this layer on what lies below it
-                let dz = l.top_z - surf_z;
-                if dz > 1e-6
-                    && xi >= l.shadow_bbox[0]
-                    && xi <= l.shadow_bbox[2]
-                    && yi >= l.shadow_bbox[1]
-                    && yi <= l.shadow_bbox[3]
-                {
-                    let t = (surf_z - c.z) / d.z;
-                    let k = dz / light_dir.z;
-                    let q = [
-                        c.x + t * d.x + light_dir.x * k,
-                        c.y + t * d.y + light_dir.y * k,
-                    ];
-                    let m = l.pose.apply_inverse(q);
-                    let pen = 2.0 * dz * tan_soft + fp0;
-                    if l.shape.bbox_distance(m) < pen {
-                        let sd = l.shape.sdf(m);
-                        let s = (0.5 - sd / pen).clamp(0.0, 1.0);
-                        lit *= 1.0 - s;
+    const TILE: usize = 16;
+    let plain = scene.background == Background::Plain;
+    let tile_r_px = TILE as f64 * std::f64::consts::FRAC_1_SQRT_2 * 1.25;
+    let fp_at = |ju: [f64; 2], jv: [f64; 2]| {
+        (ju[0] * ju[0] + ju[1] * ju[1])
+            .max(jv[0] * jv[0] + jv[1] * jv[1])
+            .sqrt()
+    };
+    out.par_chunks_mut(w * 3 * TILE)
+        .enumerate()
+        .for_each(|(band, chunk)| {
+            let y0 = band * TILE;
+            let rows = chunk.len() / (w * 3);
+            let (by0, by1) = (y0 as i64, (y0 + rows) as i64 - 1);
+            let band_layers: Vec<&Layer> = layers
+                .iter()
+                .filter(|l| {
+                    by1 >= l.shadow_bbox[1].min(l.bbox[1]) && by0 <= l.shadow_bbox[3].max(l.bbox[3])
+                })
+                .collect();
+            let mut tops: Vec<bool> = vec![false; band_layers.len()];
+            let mut shadows: Vec<bool> = vec![false; band_layers.len()];
+            for tx0 in (0..w).step_by(TILE) {
+                let tx1 = (tx0 + TILE).min(w);
+                // which layers can touch this tile (conservative, 1-Lipschitz distance)
+                let uc = (tx0 + tx1 - 1) as f64 / 2.0;
+                let vc = (y0 + y0 + rows - 1) as f64 / 2.0;
+                let dc = cam.ray_dir(&ray, uc, vc);
+                let (_, ju0, jv0) = map_with_jacobian(&table_from_image, uc, vc);
+                let fpc0 = fp_at(ju0, jv0);
+                // the plain table varies slowly: interpolate it over the tile
+                let corners = if plain {
+                    let mut cs = [[0.0; 3]; 4];
+                    for (i, (cu, cv)) in [
+                        (tx0, y0),
+                        (tx0 + TILE, y0),
+                        (tx0, y0 + TILE),
+                        (tx0 + TILE, y0 + TILE),
+                    ]
+                    .into_iter()
+                    .enumerate()
+                    {
+                        let (p, _, _) = map_with_jacobian(&table_from_image, cu as f64, cv as f64);
+                        cs[i] = background_albedo(Background::Plain, scene.texture_seed, p, fpc0);
+                    }
+                    cs
+                } else {
+                    [[0.0; 3]; 4]
+                };
+                for (k, l) in band_layers.iter().enumerate() {
+                    let (bx0, bx1) = (tx0 as i64, tx1 as i64 - 1);
+                    let in_top =
+                        !(bx1 < l.bbox[0] || bx0 > l.bbox[2] || by1 < l.bbox[1] || by0 > l.bbox[3]);
+                    let in_sh = !(bx1 < l.shadow_bbox[0]
+                        || bx0 > l.shadow_bbox[2]
+                        || by1 < l.shadow_bbox[1]
+                        || by0 > l.shadow_bbox[3]);
+                    tops[k] = false;
+                    shadows[k] = false;
+                    if dc.z >= -1e-9 {
+                        tops[k] = in_top;
+                        shadows[k] = in_sh;
+                        continue;
+                    }
+                    let at = |z: f64| {
+                        let t = (z - c.z) / dc.z;
+                        [c.x + t * dc.x, c.y + t * dc.y]
+                    };
+                    if in_top {
+                        let (m, ju, jv) = map_with_jacobian(&l.model_from_image, uc, vc);
+                        let r_mm = (tile_r_px + 2.0) * fp_at(ju, jv);
+                        let lo = l.to_model(at(l.base_z));
+                        let g = [(m[0] + lo[0]) / 2.0, (m[1] + lo[1]) / 2.0];
+                        let half = 0.5 * ((m[0] - lo[0]).hypot(m[1] - lo[1])) * 1.25 + 0.5;
+                        tops[k] = l.shape.sdf(g) <= half + r_mm;
+                    }
+                    if in_sh {
+                        let corner = |zs: f64, z: f64| {
+                            let x = at(zs);
+                            let kk = (z - zs) / light_dir.z;
+                            l.to_model([x[0] + light_dir.x * kk, x[1] + light_dir.y * kk])
+                        };
+                        let pts = [
+                            corner(0.0, l.base_z),
+                            corner(0.0, l.top_z),
+                            corner(l.top_z, l.top_z),
+                            corner(l.base_z, l.base_z),
+                        ];
+                        let g = [
+                            pts.iter().map(|p| p[0]).sum::<f64>() / 4.0,
+                            pts.iter().map(|p| p[1]).sum::<f64>() / 4.0,
+                        ];
+                        let rad = pts
+                            .iter()
+                            .map(|p| (p[0] - g[0]).hypot(p[1] - g[1]))
+                            .fold(0.0, f64::max);
+                        let reach = rad + (tile_r_px + 2.0) * fpc0 + 2.0 * l.top_z * tan_soft + 1.0;
+                        shadows[k] = l.shape.sdf(g) <= reach;
                     }
                 }
-                if xi >= l.bbox[0] && xi <= l.bbox[2] && yi >= l.bbox[1] && yi <= l.bbox[3] {
-                    let (m, ju, jv) = map_with_jacobian(&l.model_from_image, u, v);
-                    let a = coverage(l.shape, m, ju, jv);
-                    if a > 0.0 {
-                        for (c, t) in albedo.iter_mut().zip(l.albedo) {
-                            *c += (t - *c) * a;
+                for (ry, row) in chunk.chunks_mut(w * 3).enumerate() {
+                    let y = y0 + ry;
+                    let v = y as f64;
+                    let yi = y as i64;
+                    for x in tx0..tx1 {
+                        let u = x as f64;
+                        let xi = x as i64;
+                        let d = cam.ray_dir(&ray, u, v);
+                        let px = &mut row[x * 3..x * 3 + 3];
+                        if d.z >= -1e-9 {
+                            px.copy_from_slice(&[0.02, 0.02, 0.03]);
+                            continue;
                         }
-                        lit += (1.0 - lit) * a;
-                        if a >= 0.5 {
-                            surf_z = l.top_z;
+                        let (p0, ju, jv) = map_with_jacobian(&table_from_image, u, v);
+                        let fp0 = fp_at(ju, jv);
+                        let mut albedo = if plain {
+                            let fx = (x - tx0) as f64 / TILE as f64;
+                            let fy = ry as f64 / TILE as f64;
+                            let mut a = [0.0; 3];
+                            for (i, v) in a.iter_mut().enumerate() {
+                                let top = corners[0][i] + (corners[1][i] - corners[0][i]) * fx;
+                                let bot = corners[2][i] + (corners[3][i] - corners[2][i]) * fx;
+                                *v = top + (bot - top) * fy;
+                            }
+                            a
+                        } else {
+                            background_albedo(scene.background, scene.texture_seed, p0, fp0)
+                        };
+                        let mut lit = 1.0f64;
+                        let mut surf_z = 0.0f64;
+                        for (k, l) in band_layers.iter().enumerate() {
+                            if !(tops[k] || shadows[k]) {
+                                continue;
+                            }
+                            // shadow of this prism on what lies below it
+                            let dz = l.top_z - surf_z;
+                            if shadows[k]
+                                && dz > 1e-6
+                                && xi >= l.shadow_bbox[0]
+                                && xi <= l.shadow_bbox[2]
+                                && yi >= l.shadow_bbox[1]
+                                && yi <= l.shadow_bbox[3]
+                            {
+                                let t = (surf_z - c.z) / d.z;
+                                let xs = [c.x + t * d.x, c.y + t * d.y];
+                                let at_z = |z: f64| {
+                                    let k = (z - surf_z) / light_dir.z;
+                                    l.to_model([xs[0] + light_dir.x * k, xs[1] + light_dir.y * k])
+                                };
+                                let pen = 2.0 * dz * tan_soft + fp0;
+                                let lo = if scene.sides {
+                                    l.base_z.max(surf_z)
+                                } else {
+                                    l.top_z
+                                };
+                                let (sd, _) =
+                                    min_sdf_on_segment(l.shape, at_z(lo), at_z(l.top_z), -pen, pen);
+                                let s = (0.5 - sd / pen).clamp(0.0, 1.0);
+                                lit *= 1.0 - s;
+                            }
+                            if tops[k]
+                                && xi >= l.bbox[0]
+                                && xi <= l.bbox[2]
+                                && yi >= l.bbox[1]
+                                && yi <= l.bbox[3]
+                            {
+                                let (m, ju, jv) = map_with_jacobian(&l.model_from_image, u, v);
+                                let (a_top, g, d_top) = coverage(l.shape, m, ju, jv);
+                                let mut a_side = 0.0;
+                                let mut side_lit = 0.0;
+                                let zlo = l.base_z.max(surf_z);
+                                if scene.sides && a_top < 1.0 && l.top_z - zlo > 0.05 {
+                                    let t = (zlo - c.z) / d.z;
+                                    let m_lo = l.to_model([c.x + t * d.x, c.y + t * d.y]);
+                                    let len = (m_lo[0] - m[0]).hypot(m_lo[1] - m[1]);
+                                    let (dmin, at) = if d_top - len > g {
+                                        (d_top - len, m)
+                                    } else {
+                                        min_sdf_on_segment(l.shape, m, m_lo, -2.0 * g, g)
+                                    };
+                                    let a_union = (0.5 - dmin / g).clamp(0.0, 1.0).max(a_top);
+                                    a_side = a_union - a_top;
+                                    if a_side > 0.0 {
+                                        let n = normal_at(l.shape, at);
+                                        let [c, s] = l.cs;
+                                        let nt = [c * n[0] - s * n[1], s * n[0] + c * n[1]];
+                                        let ndotl =
+                                            (nt[0] * light_dir.x + nt[1] * light_dir.y).max(0.0);
+                                        side_lit = (ndotl / light_dir.z).min(3.0);
+                                    }
+                                }
+                                let a = a_top + a_side;
+                                if a > 0.0 {
+                                    for (cc, t) in albedo.iter_mut().zip(l.albedo) {
+                                        *cc =
+                                            *cc * (1.0 - a) + t * a_top + t * SIDE_ALBEDO * a_side;
+                                    }
+                                    lit = lit * (1.0 - a) + a_top + side_lit * a_side;
+                                    if a_top >= 0.5 {
+                                        surf_z = l.top_z;
+                                    } else if a >= 0.5 {
+                                        surf_z = 0.5 * (zlo + l.top_z);
+                                    }
+                                }
+                            }
+                        }
+                        let along = (p0[0] * gc + p0[1] * gs) / 100.0;
+                        let gain = (1.0 + lp.gradient_per_100mm * along).clamp(0.3, 1.6);
+                        let e = (lp.ambient + direct * lit) * gain;
+                        for i in 0..3 {
+                            px[i] = (albedo[i] * e) as f32;
                         }
                     }
                 }
             }
-            let along = (p0[0] * gc + p0[1] * gs) / 100.0;
-            let gain = (1.0 + lp.gradient_per_100mm * along).clamp(0.3, 1.6);
-            let e = (lp.ambient + direct * lit) * gain;
-            for i in 0..3 {
-                px[i] = (albedo[i] * e) as f32;
-            }
-        }
-    });
+        });
     out
 }
 
@@ -311,7 +550,7 @@ fn quantise(buf: &[f32], w: usize, h: usize, noise_std: f64, seed: u64) -> RgbIm
             } else {
                 0.0
             };
-            *o = (*v as f64 * 255.0 + n).round().clamp(0.0, 255.0) as u8;
+            *o = (*v as f64 * 255.0 + n + 0.5).clamp(0.0, 255.0) as u8;
         }
     });
     RgbImage::from_raw(w as u32, h as u32, data).expect("buffer has the image's size")
@@ -377,4 +616,146 @@ fn hand_scene(scene: &Scene, gripper: TablePose, light: Light, seed: u64) -> Res
     s.noise_seed = seed;
     s.blur_px = HAND_BLUR_PX;
     Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::catalogue::Circle;
+    use crate::scene::Instance;
+    use crate::shape::Prim;
+    use crate::truth::project_circle;
+
+    /// The coverage-weighted centroid of an anti-aliased disc must be the
+    /// centre of the projected ellipse, to a small fraction of a pixel.
+    #[test]
+    fn anti_aliased_disc_centroid_is_the_ellipse_centre() {
+        let disc = Shape::new(
+            vec![Prim::Circle {
+                c: [0.0, 0.0],
+                r: 4.0,
+            }],
+            vec![],
+        );
+        for (tilt, x, y, ang) in [
+            (0.0, 0.13, -0.37, 0.0),
+            (45.0, 31.7, 12.2, 20.0),
+            (60.0, -20.3, 5.9, 0.0),
+        ] {
+            let cam = Camera::scene(768, 576, tilt, 10.0, [0.0, 0.0]).unwrap();
+            let pose = TablePose::new(x, y, ang);
+            let (s, c) = pose.angle_deg.to_radians().sin_cos();
+            let t = Matrix3::new(c, -s, x, s, c, y, 0.0, 0.0, 1.0);
+            let h = cam.image_from_plane(6.0) * t;
+            let hinv = to_rows(&h.try_inverse().unwrap());
+            let pc = project_circle(
+                &h,
+                &Circle {
+                    centre_mm: [0.0, 0.0],
+                    radius_mm: 4.0,
+                },
+            )
+            .unwrap();
+            let (cx, cy) = (pc.centre[0].round() as i64, pc.centre[1].round() as i64);
+            let (mut sw, mut sx, mut sy) = (0.0, 0.0, 0.0);
+            for v in cy - 20..=cy + 20 {
+                for u in cx - 20..=cx + 20 {
+                    let (m, ju, jv) = map_with_jacobian(&hinv, u as f64, v as f64);
+                    let (a, _, _) = coverage(&disc, m, ju, jv);
+                    sw += a;
+                    sx += a * u as f64;
+                    sy += a * v as f64;
+                }
+            }
+            let (ex, ey) = (sx / sw - pc.centre[0], sy / sw - pc.centre[1]);
+            assert!(
+                ex.hypot(ey) < 0.02,
+                "tilt {tilt}: centroid off by ({ex:.4}, {ey:.4}) px"
+            );
+            // and the area matches the ellipse's
+            let area = std::f64::consts::PI * pc.axes[0] * pc.axes[1];
+            assert!(
+                (sw - area).abs() / area < 0.01,
+                "tilt {tilt}: area {sw} vs {area}"
+            );
+        }
+    }
+
+    #[test]
+    fn rendering_is_deterministic_per_seed() {
+        let a = render_scene(&Scene::preset("scene2", 3).unwrap()).unwrap();
+        let b = render_scene(&Scene::preset("scene2", 3).unwrap()).unwrap();
+        let c = render_scene(&Scene::preset("scene2", 4).unwrap()).unwrap();
+        assert_eq!(a.image.as_raw(), b.image.as_raw());
+        assert_eq!(a.truth, b.truth);
+        assert_ne!(a.image.as_raw(), c.image.as_raw());
+        let r1 = render_image(&Scene::preset("random3", 9).unwrap()).unwrap();
+        let r2 = render_image(&Scene::preset("random3", 9).unwrap()).unwrap();
+        assert_eq!(r1.as_raw(), r2.as_raw());
+    }
+
+    fn centroid_of_bright(img: &RgbImage) -> [f64; 2] {
+        let (mut n, mut sx, mut sy) = (0.0, 0.0, 0.0);
+        for (x, y, p) in img.enumerate_pixels() {
+            if p[0] > 120 && p[1] > 90 && p[2] < 80 {
+                n += 1.0;
+                sx += x as f64;
+                sy += y as f64;
+            }
+        }
+        [sx / n, sy / n]
+    }
+
+    #[test]
+    fn hand_view_follows_the_offset_convention() {
+        let mut scene = Scene::empty(0);
+        let part = TablePose::new(40.0, -30.0, 90.0);
+        scene
+            .instances
+            .push(Instance::new("screw_head", part).unwrap());
+        let at = |off: TablePose| {
+            centroid_of_bright(
+                &render_hand_view(&scene, part.compose(&off), Light::Optimal, 1).unwrap(),
+            )
+        };
+        let c0 = at(TablePose::identity());
+        assert!(
+            (c0[0] - 95.5).abs() < 0.3 && (c0[1] - 77.5).abs() < 0.3,
+            "{c0:?}"
+        );
+        // gripper moved +10 mm along the part's x axis: the part appears 10 mm to the left
+        let px_per_mm = crate::camera::HAND_WIDTH as f64 * HAND_HEIGHT_MM_F
+            / crate::camera::HAND_VIEW_MM
+            / (HAND_HEIGHT_MM_F - 10.0);
+        let c1 = at(TablePose::new(10.0, 0.0, 0.0));
+        assert!(
+            (c0[0] - c1[0] - 10.0 * px_per_mm).abs() < 0.3,
+            "{c0:?} {c1:?}"
+        );
+        assert!((c0[1] - c1[1]).abs() < 0.3);
+        // +10 mm along the part's y axis: the part appears 10 mm lower (image y down)
+        let c2 = at(TablePose::new(0.0, 10.0, 0.0));
+        assert!(
+            (c2[1] - c0[1] - 10.0 * px_per_mm).abs() < 0.3,
+            "{c0:?} {c2:?}"
+        );
+    }
+
+    const HAND_HEIGHT_MM_F: f64 = crate::camera::HAND_HEIGHT_MM;
+
+    #[test]
+    fn light_levels_really_differ() {
+        let mut shot = crate::hand::HandShot::new("cube").unwrap();
+        let mut means = Vec::new();
+        for l in Light::ALL {
+            shot.light = l;
+            let img = shot.render().unwrap().image;
+            let m = img.as_raw().iter().map(|v| *v as f64).sum::<f64>() / img.as_raw().len() as f64;
+            means.push(m);
+        }
+        assert!(
+            means[0] > 1.4 * means[1] && means[1] > 1.4 * means[2],
+            "{means:?}"
+        );
+    }
 }

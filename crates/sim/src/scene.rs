@@ -183,6 +183,10 @@ pub struct Scene {
     pub blur_px: f64,
     /// Seed of the sensor noise.
     pub noise_seed: u64,
+    /// Draw the parts' side walls (seen in tilted and off-centre views, and
+    /// inside holes). The top face's contour stays the strong edge; turn
+    /// this off for images of flat top faces only.
+    pub sides: bool,
 }
 
 /// Default defocus blur of the scene camera, px.
@@ -201,6 +205,7 @@ impl Scene {
             noise_scale: 1.0,
             blur_px: SCENE_BLUR_PX,
             noise_seed: seed,
+            sides: true,
         }
     }
 

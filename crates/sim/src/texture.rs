@@ -11,7 +11,8 @@ use crate::error::{Result, SimError};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Background {
-    /// A plain grey table with very faint low-frequency variation.
+    /// A plain dark-grey table with very faint low-frequency variation (every
+    /// kit colour stands out from it in brightness).
     Plain,
     /// A light wooden table with strong grain.
     Wood,
@@ -103,15 +104,13 @@ impl RowRng {
         self.0 = x;
         x.wrapping_mul(0x2545_F491_4F6C_DD1D)
     }
-    #[inline]
-    fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    /// Approximately standard normal (sum of four uniforms, variance-matched).
+    /// Approximately standard normal: the sum of four 16-bit uniforms from
+    /// one 64-bit draw, variance-matched.
     #[inline]
     pub(crate) fn normal(&mut self) -> f64 {
-        let s = self.uniform() + self.uniform() + self.uniform() + self.uniform();
-        (s - 2.0) * 1.732_050_807_568_877_2
+        let r = self.next_u64();
+        let s = (r & 0xFFFF) + ((r >> 16) & 0xFFFF) + ((r >> 32) & 0xFFFF) + (r >> 48);
+        (s as f64 / 65536.0 - 2.0) * 1.732_050_807_568_877_2
     }
 }
 
@@ -120,7 +119,7 @@ fn ramp(d_mm: f64, width_mm: f64) -> f64 {
     (0.5 - d_mm / width_mm).clamp(0.0, 1.0)
 }
 
-const PLAIN: [f64; 3] = [0.40, 0.42, 0.45];
+const PLAIN: [f64; 3] = [0.15, 0.16, 0.18];
 
 /// Albedo of the table at table point `p` (mm); `fp_mm` is the pixel
 /// footprint there (used to anti-alias and to fade detail finer than a pixel).

@@ -9,7 +9,7 @@ use crate::camera::{to_rows, Camera};
 use crate::catalogue::{Circle, Colour};
 use crate::error::Result;
 use crate::pose::TablePose;
-use crate::render::{layers, light_direction, Layer};
+use crate::render::{layers, light_direction, min_sdf_on_segment, Layer};
 use crate::scene::{Light, Scene};
 use crate::texture::Background;
 
@@ -176,8 +176,15 @@ pub(crate) fn project_circle(h: &Matrix3<f64>, c: &Circle) -> Option<ProjectedCi
 }
 
 /// Whether pixel point `p` shows the layer at `pos` (painter order): inside
-/// the image and not covered by any later (higher) layer.
-pub(crate) fn point_visible(cam: &Camera, layers: &[Layer<'_>], pos: usize, p: [f64; 2]) -> bool {
+/// the image and not covered by any later (higher) layer's top face or, if
+/// `sides`, its side walls.
+pub(crate) fn point_visible(
+    cam: &Camera,
+    layers: &[Layer<'_>],
+    pos: usize,
+    p: [f64; 2],
+    sides: bool,
+) -> bool {
     if !(p[0] >= -0.5
         && p[1] >= -0.5
         && p[0] <= cam.width as f64 - 0.5
@@ -185,6 +192,9 @@ pub(crate) fn point_visible(cam: &Camera, layers: &[Layer<'_>], pos: usize, p: [
     {
         return false;
     }
+    let z = layers[pos].top_z;
+    let c = cam.centre();
+    let d = cam.table_ray_from_pixel() * Vector3::new(p[0], p[1], 1.0);
     for l in &layers[pos + 1..] {
         let h = &l.model_from_image;
         let w = h[6] * p[0] + h[7] * p[1] + h[8];
@@ -192,7 +202,15 @@ pub(crate) fn point_visible(cam: &Camera, layers: &[Layer<'_>], pos: usize, p: [
             (h[0] * p[0] + h[1] * p[1] + h[2]) / w,
             (h[3] * p[0] + h[4] * p[1] + h[5]) / w,
         ];
-        if l.shape.sdf(m) < 0.0 {
+        let zlo = l.base_z.max(z);
+        let dist = if sides && l.top_z - zlo > 1e-9 && d.z < 0.0 {
+            let t = (zlo - c.z) / d.z;
+            let m_lo = l.to_model([c.x + t * d.x, c.y + t * d.y]);
+            min_sdf_on_segment(l.shape, m, m_lo, 0.0, 0.0).0
+        } else {
+            l.shape.sdf(m)
+        };
+        if dist < 0.0 {
             return false;
         }
     }
@@ -211,15 +229,16 @@ pub fn ground_truth(scene: &Scene) -> Result<GroundTruth> {
         let h = &l.image_from_model;
         // visible fraction on a model-plane grid
         let b = part.bbox_mm();
-        let step = ((b[2] - b[0]).max(b[3] - b[1]) / 60.0).clamp(0.25, 1.0);
+        // a fine grid, offset by an irrational fraction so it never lines up with edges
+        let step = ((b[2] - b[0]).max(b[3] - b[1]) / 150.0).clamp(0.25, 0.5);
         let (mut total, mut seen) = (0usize, 0usize);
-        let mut y = b[1] + step / 2.0;
+        let mut y = b[1] + step * 0.381_966;
         while y < b[3] {
-            let mut x = b[0] + step / 2.0;
+            let mut x = b[0] + step * 0.618_034;
             while x < b[2] {
                 if part.signed_distance_mm([x, y]) < 0.0 {
                     total += 1;
-                    if point_visible(cam, &layers, pos, apply(h, [x, y])) {
+                    if point_visible(cam, &layers, pos, apply(h, [x, y]), scene.sides) {
                         seen += 1;
                     }
                 }
@@ -243,7 +262,7 @@ pub fn ground_truth(scene: &Scene) -> Result<GroundTruth> {
                             s.p0_mm[0] + t * (s.p1_mm[0] - s.p0_mm[0]),
                             s.p0_mm[1] + t * (s.p1_mm[1] - s.p0_mm[1]),
                         ];
-                        point_visible(cam, &layers, pos, apply(h, m))
+                        point_visible(cam, &layers, pos, apply(h, m), scene.sides)
                     })
                     .count();
                 LineTruth {
@@ -270,7 +289,7 @@ pub fn ground_truth(scene: &Scene) -> Result<GroundTruth> {
                             c.centre_mm[0] + c.radius_mm * a.cos(),
                             c.centre_mm[1] + c.radius_mm * a.sin(),
                         ];
-                        point_visible(cam, &layers, pos, apply(h, m))
+                        point_visible(cam, &layers, pos, apply(h, m), scene.sides)
                     })
                     .count();
                 Some(CircleTruth {
@@ -315,4 +334,232 @@ pub fn ground_truth(scene: &Scene) -> Result<GroundTruth> {
         background: scene.background,
         instances,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::render_scene;
+    use crate::scene::Instance;
+    use image::RgbImage;
+
+    /// Grey-level gradient magnitude (Sobel / 8, grey levels per px), the
+    /// largest within a 3×3 neighbourhood of the pixel nearest to `p`.
+    fn gradient_near(img: &RgbImage, p: [f64; 2]) -> f64 {
+        let (w, h) = (img.width() as i64, img.height() as i64);
+        let grey = |x: i64, y: i64| {
+            let q = img.get_pixel(x.clamp(0, w - 1) as u32, y.clamp(0, h - 1) as u32);
+            0.299 * q[0] as f64 + 0.587 * q[1] as f64 + 0.114 * q[2] as f64
+        };
+        let (cx, cy) = (p[0].round() as i64, p[1].round() as i64);
+        let mut best: f64 = 0.0;
+        for y in cy - 1..=cy + 1 {
+            for x in cx - 1..=cx + 1 {
+                let gx = (grey(x + 1, y - 1) + 2.0 * grey(x + 1, y) + grey(x + 1, y + 1)
+                    - grey(x - 1, y - 1)
+                    - 2.0 * grey(x - 1, y)
+                    - grey(x - 1, y + 1))
+                    / 8.0;
+                let gy = (grey(x - 1, y + 1) + 2.0 * grey(x, y + 1) + grey(x + 1, y + 1)
+                    - grey(x - 1, y - 1)
+                    - 2.0 * grey(x, y - 1)
+                    - grey(x + 1, y - 1))
+                    / 8.0;
+                best = best.max(gx.hypot(gy));
+            }
+        }
+        best
+    }
+
+    /// Visible outline points (px) of every line (≥ 15 px visible) and circle
+    /// (≥ 120° visible) of the scene's instances, from the ground truth and
+    /// the occlusion test.
+    fn visible_outline_points(scene: &Scene, truth: &GroundTruth, shift_px: f64) -> Vec<[f64; 2]> {
+        let lay = layers(scene, light_direction(scene.light)).unwrap();
+        let mut pts = Vec::new();
+        for (pos, l) in lay.iter().enumerate() {
+            let it = &truth.instances[l.index];
+            let part = scene.instances[l.index].part;
+            let h = &l.image_from_model;
+            for lt in it.lines.iter().filter(|l| l.visible_length_px >= 15.0) {
+                let s = part.lines[lt.index];
+                let (dx, dy) = (lt.p1_px[0] - lt.p0_px[0], lt.p1_px[1] - lt.p0_px[1]);
+                let n = [-dy / lt.length_px, dx / lt.length_px];
+                for k in 0..40 {
+                    let t = (k as f64 + 0.5) / 40.0;
+                    let m = [
+                        s.p0_mm[0] + t * (s.p1_mm[0] - s.p0_mm[0]),
+                        s.p0_mm[1] + t * (s.p1_mm[1] - s.p0_mm[1]),
+                    ];
+                    let p = apply(h, m);
+                    if point_visible(&scene.camera, &lay, pos, p, scene.sides) {
+                        pts.push([p[0] + shift_px * n[0], p[1] + shift_px * n[1]]);
+                    }
+                }
+            }
+            for ct in it.circles.iter().filter(|c| c.visible_arc_deg >= 120.0) {
+                let c = ct.model;
+                for k in 0..60 {
+                    let a = k as f64 / 60.0 * std::f64::consts::TAU;
+                    let m = [
+                        c.centre_mm[0] + c.radius_mm * a.cos(),
+                        c.centre_mm[1] + c.radius_mm * a.sin(),
+                    ];
+                    let p = apply(h, m);
+                    if point_visible(&scene.camera, &lay, pos, p, scene.sides) {
+                        let e = [p[0] - ct.centre_px[0], p[1] - ct.centre_px[1]];
+                        let en = e[0].hypot(e[1]).max(1e-9);
+                        pts.push([p[0] + shift_px * e[0] / en, p[1] + shift_px * e[1] / en]);
+                    }
+                }
+            }
+        }
+        pts
+    }
+
+    fn strong_fraction(img: &RgbImage, pts: &[[f64; 2]], threshold: f64) -> f64 {
+        let inside: Vec<_> = pts
+            .iter()
+            .filter(|p| {
+                p[0] >= 2.0
+                    && p[1] >= 2.0
+                    && p[0] <= img.width() as f64 - 3.0
+                    && p[1] <= img.height() as f64 - 3.0
+            })
+            .collect();
+        inside
+            .iter()
+            .filter(|p| gradient_near(img, ***p) > threshold)
+            .count() as f64
+            / inside.len() as f64
+    }
+
+    #[test]
+    fn projected_primitives_lie_on_strong_gradients() {
+        // On the plain table every kit colour differs in brightness from the
+        // table, so nearly all visible outline points lie on a strong edge. On
+        // scene2's printed clutter some outline stretches meet background
+        // print of the same brightness, so less is demanded there.
+        for (name, need) in [("scene1", 0.9), ("scene2", 0.75), ("scene3", 0.9)] {
+            let mut scene = Scene::preset(name, 3).unwrap();
+            scene.noise_scale = 0.0;
+            let out = render_scene(&scene).unwrap();
+            let on = visible_outline_points(&scene, &out.truth, 0.0);
+            assert!(on.len() > 1000, "{name}: {} points", on.len());
+            // the same outlines moved 4 px off the boundary must be much weaker
+            let off = visible_outline_points(&scene, &out.truth, 4.0);
+            let f_on = strong_fraction(&out.image, &on, 12.0);
+            let f_off = strong_fraction(&out.image, &off, 12.0);
+            assert!(
+                f_on > need,
+                "{name}: only {f_on:.3} of outline points on strong gradients"
+            );
+            assert!(
+                f_off < f_on - 0.25,
+                "{name}: off-outline {f_off:.3} vs on {f_on:.3}"
+            );
+        }
+    }
+
+    #[test]
+    fn visible_fraction_of_a_constructed_overlap() {
+        let mut scene = Scene::empty(1);
+        scene
+            .instances
+            .push(Instance::new("slat7", TablePose::new(0.0, 0.0, 0.0)).unwrap());
+        scene
+            .instances
+            .push(Instance::new("slat3", TablePose::new(0.0, 0.0, 90.0)).unwrap());
+        // a cube centred on the image's left border: half of it is outside
+        let cam = scene.camera;
+        let x_edge = (-0.5 - cam.cx_px) / cam.fx_px * (cam.centre_mm[2] - 30.0);
+        scene
+            .instances
+            .push(Instance::new("cube", TablePose::new(x_edge, 60.0, 0.0)).unwrap());
+        scene.stack();
+        scene.sides = false;
+        let t = ground_truth(&scene).unwrap();
+        // slat3 (width 20) crosses slat7 at their common centre hole:
+        // covered = 20×20 square minus the shared hole.
+        let hole = std::f64::consts::PI * 3.75 * 3.75;
+        let slat7_area = 175.0 * 20.0 - (4.0 - std::f64::consts::PI) * 25.0 - 7.0 * hole;
+        let expect = 1.0 - (400.0 - hole) / slat7_area;
+        let got = t.instances[0].visible_fraction;
+        assert!(
+            (got - expect).abs() < 0.006,
+            "slat7 visible {got:.4}, expected {expect:.4}"
+        );
+        assert!((t.instances[1].visible_fraction - 1.0).abs() < 1e-12);
+        let cube = t.instances[2].visible_fraction;
+        assert!((cube - 0.5).abs() < 0.01, "cube half outside: {cube:.4}");
+        // the slat7's long sides are cut by the 20 mm crossing: 65 mm straight − 20 mm hidden
+        let px_per_mm = cam.fx_px / (cam.centre_mm[2] - 6.0);
+        for l in t.instances[0].lines.iter().filter(|l| l.length_px > 50.0) {
+            let hidden = l.length_px - l.visible_length_px;
+            let expect_hidden = 20.0 * px_per_mm;
+            assert!(
+                (hidden - expect_hidden).abs() < 1.5,
+                "{hidden} vs {expect_hidden}"
+            );
+        }
+        // a rim lying on the slat7 at x = -65 mm covers its first two holes
+        // (x = -75 and -50 mm) completely and leaves the other five free
+        let mut scene = Scene::empty(1);
+        scene
+            .instances
+            .push(Instance::new("slat7", TablePose::new(0.0, 0.0, 0.0)).unwrap());
+        scene
+            .instances
+            .push(Instance::new("rim", TablePose::new(-65.0, 0.0, 0.0)).unwrap());
+        scene.stack();
+        let t = ground_truth(&scene).unwrap();
+        let arcs: Vec<f64> = t.instances[0]
+            .circles
+            .iter()
+            .map(|c| c.visible_arc_deg)
+            .collect();
+        assert_eq!(&arcs[..2], &[0.0, 0.0], "{arcs:?}");
+        assert!(arcs[2..].iter().all(|a| *a == 360.0), "{arcs:?}");
+        assert!(t.instances[1]
+            .circles
+            .iter()
+            .all(|c| c.visible_arc_deg == 360.0));
+    }
+
+    #[test]
+    fn projected_circle_centre_and_axes() {
+        // top view: a circle stays a circle of radius r·f/depth, centred at its projection
+        let scene = Scene::empty(1);
+        let h = scene.camera.image_from_plane(0.0);
+        let pc = project_circle(
+            &h,
+            &Circle {
+                centre_mm: [10.0, 20.0],
+                radius_mm: 5.0,
+            },
+        )
+        .unwrap();
+        let c = scene.camera.project([10.0, 20.0, 0.0]).unwrap();
+        assert!((pc.centre[0] - c[0]).abs() < 1e-9 && (pc.centre[1] - c[1]).abs() < 1e-9);
+        assert!((pc.axes[0] - 9.0).abs() < 1e-9 && (pc.axes[1] - 9.0).abs() < 1e-9);
+        // every sampled circle point satisfies the conic
+        let cam = Camera::scene(768, 576, 50.0, 30.0, [0.0, 0.0]).unwrap();
+        let h = cam.image_from_plane(12.0);
+        let circle = Circle {
+            centre_mm: [-30.0, 15.0],
+            radius_mm: 7.0,
+        };
+        let pc = project_circle(&h, &circle).unwrap();
+        let cm = crate::camera::from_rows(&pc.conic);
+        for k in 0..12 {
+            let a = k as f64 * 0.5;
+            let p = apply(&h, [-30.0 + 7.0 * a.cos(), 15.0 + 7.0 * a.sin()]);
+            let v = Vector3::new(p[0], p[1], 1.0);
+            assert!((v.transpose() * cm * v)[0].abs() < 1e-9);
+        }
+        assert!(
+            pc.axes[0] > pc.axes[1] * 1.3,
+            "tilted view squeezes the circle"
+        );
+    }
 }
