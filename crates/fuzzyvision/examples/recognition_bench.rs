@@ -39,6 +39,8 @@ struct Tally {
     features: f64,
     indexing: f64,
     verification: f64,
+    per_part: std::collections::BTreeMap<String, (usize, usize)>,
+    false_by_part: std::collections::BTreeMap<String, usize>,
 }
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -64,6 +66,13 @@ fn score(t: &mut Tally, truth: &GroundTruth, r: &Recognition, ms: f64, known: &[
             t.correct += 1;
             continue;
         }
+        *t.false_by_part.entry(d.part.clone()).or_default() += 1;
+        if std::env::var_os("VERBOSE").is_some() {
+            eprintln!(
+                "  FP {} at {:?} score {:.2} cred {:.2}",
+                d.part, d.center, d.score, d.credibility
+            );
+        }
         // a false positive: on what?
         if let Some(inst) = truth
             .instances
@@ -85,8 +94,16 @@ fn score(t: &mut Tally, truth: &GroundTruth, r: &Recognition, ms: f64, known: &[
     for (i, inst) in truth.instances.iter().enumerate() {
         if inst.known && known.contains(&inst.part) && inst.visible_fraction >= MIN_VISIBLE {
             t.relevant += 1;
+            let e = t.per_part.entry(inst.part.clone()).or_default();
+            e.0 += 1;
             if used[i] {
                 t.found += 1;
+                e.1 += 1;
+            } else if std::env::var_os("VERBOSE").is_some() {
+                eprintln!(
+                    "  MISS {} at {:?} visible {:.2}",
+                    inst.part, inst.centre_px, inst.visible_fraction
+                );
             }
         }
     }
@@ -167,6 +184,21 @@ fn main() {
                 t.features / n,
                 t.indexing / n,
                 t.verification / n,
+            );
+            let pp: Vec<String> = t
+                .per_part
+                .iter()
+                .map(|(k, v)| format!("{k} {}/{}", v.1, v.0))
+                .collect();
+            let fp: Vec<String> = t
+                .false_by_part
+                .iter()
+                .map(|(k, v)| format!("{k} {v}"))
+                .collect();
+            println!(
+                "        found per part: {}; false detections: {}",
+                pp.join(", "),
+                fp.join(", ")
             );
         }
         // batch scaling: the whole kind's images, 1 thread vs all cores

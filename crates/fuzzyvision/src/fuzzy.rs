@@ -60,8 +60,8 @@ pub enum FuzzyError {
 pub type Result<T> = std::result::Result<T, FuzzyError>;
 
 /// Default floor for `β` relative to `|α|` when learning from samples
-/// (see [`BetaFloor`]): 2 % of the mean.
-pub const DEFAULT_BETA_FLOOR_REL: f64 = 0.02;
+/// (see [`BetaFloor`]): 5 % of the mean — the relative spread the paper reports for the nut (β/α = 4–6 %).
+pub const DEFAULT_BETA_FLOOR_REL: f64 = 0.05;
 /// Default absolute floor for `β` when learning from samples: 0.01.
 pub const DEFAULT_BETA_FLOOR_ABS: f64 = 0.01;
 
@@ -378,7 +378,7 @@ mod tests {
         assert!((s.alpha - 2.0).abs() < 1e-12);
         assert!((s.beta - (2.0f64 / 3.0).sqrt()).abs() < 1e-12);
         let one = FuzzySet::from_samples(&[5.0], BetaFloor::default()).unwrap();
-        assert!((one.beta - 0.1).abs() < 1e-12, "rel floor 2% of 5");
+        assert!((one.beta - 0.25).abs() < 1e-12, "rel floor 5% of 5");
         let small = FuzzySet::from_samples(&[0.1, 0.1], BetaFloor::default()).unwrap();
         assert!((small.beta - 0.01).abs() < 1e-12, "abs floor");
     }

@@ -147,7 +147,8 @@ pub fn learning_views(part: &str, count: usize, seed: u64) -> anyhow::Result<Vec
                 pose.y_mm + rng.random_range(-15.0..15.0),
             ];
             let mut scene = Scene::empty(seed ^ ((i as u64) << 20));
-            scene.camera = Camera::orbit(512, 384, 1800.0, 600.0, tilt, azimuth, target)?;
+            // far enough that even the 175 mm slat7 fits in the view (1.8 px/mm, as the scene camera)
+            scene.camera = Camera::orbit(640, 480, 1800.0, 1000.0, tilt, azimuth, target)?;
             let r: f64 = rng.random_range(0.0..1.0);
             scene.light = if r < 0.6 {
                 Light::Optimal

@@ -20,7 +20,7 @@
 //!    corresponding order. Configurations seen in fewer than
 //!    `max(min_views, min_view_fraction · views)` views are dropped. Samples
 //!    further than 3 MADs from the median are discarded; then α = mean,
-//!    β = standard deviation with the floor `max(0.01, 2 %·|α|)`
+//!    β = standard deviation with the floor `max(0.01, 5 %·|α|)`
 //!    ([`crate::fuzzy::BetaFloor`]). The colour antecedent is learned the
 //!    same way on the hue (circular mean and deviation, floor 6°) when the
 //!    mean saturation is at least [`super::colour::SATURATED`], otherwise on

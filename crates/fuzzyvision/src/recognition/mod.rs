@@ -178,12 +178,20 @@ pub struct RecognitionParams {
     pub keep_intermediate: bool,
     /// Edge and feature extraction.
     pub features: FeatureParams,
+    /// Plausible range of a part's image size relative to its reference
+    /// view (square root of the area ratio). Not a projective invariant but
+    /// a physical one: it rejects, say, a 14 mm ring of a printed background
+    /// taken for a 64 mm tyre (the same invariants at a sixth of the size).
+    pub scale_range: (f64, f64),
 }
 
 /// Default credibility threshold (`μ ≥ 0.1`: within ±2.15β on every antecedent).
 pub const DEFAULT_CREDIBILITY_THRESHOLD: f64 = 0.1;
 /// Default acceptance threshold of the verification score.
 pub const DEFAULT_ACCEPT_SCORE: f64 = 0.45;
+
+/// Default [`RecognitionParams::scale_range`]: a quarter to four times the reference view's size.
+pub const DEFAULT_SCALE_RANGE: (f64, f64) = (0.25, 4.0);
 
 impl Default for RecognitionParams {
     fn default() -> Self {
@@ -196,6 +204,7 @@ impl Default for RecognitionParams {
             grouping: GroupingParams::default(),
             keep_intermediate: false,
             features: FeatureParams::default(),
+            scale_range: DEFAULT_SCALE_RANGE,
         }
     }
 }

@@ -555,7 +555,10 @@ impl Recognizer {
                 continue;
             };
             let scale0 = projected_scale(&h0, part, prep);
-            if !(scale0.is_finite() && scale0 > 0.05 && scale0 < 20.0) {
+            if !(scale0.is_finite()
+                && scale0 >= params.scale_range.0
+                && scale0 <= params.scale_range.1)
+            {
                 continue;
             }
             let size0 = scale0 * prep.outline_area.sqrt();
@@ -611,9 +614,9 @@ impl Recognizer {
         params: &RecognitionParams,
     ) -> Vec<Candidate> {
         cands.sort_by(|a, b| {
-            b.pixels
-                .cmp(&a.pixels)
-                .then(b.score.total_cmp(&a.score))
+            b.score
+                .total_cmp(&a.score)
+                .then(b.pixels.cmp(&a.pixels))
                 .then(b.credibility.total_cmp(&a.credibility))
         });
         let mut claimed = vec![false; ev.omap.width * ev.omap.height];
