@@ -238,6 +238,26 @@ pub(crate) fn min_sdf_on_segment(
     }
 }
 
+/// The first boundary crossing on the segment `a`→`b` when `a` is outside
+/// and `b` inside (bisection); else `b`. This is where a ray meets a wall.
+#[inline]
+fn wall_point(shape: &Shape, a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    if shape.sdf(a) <= 0.0 || shape.sdf(b) > 0.0 {
+        return b;
+    }
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..12 {
+        let mid = 0.5 * (lo + hi);
+        let p = [a[0] + (b[0] - a[0]) * mid, a[1] + (b[1] - a[1]) * mid];
+        if shape.sdf(p) > 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    [a[0] + (b[0] - a[0]) * hi, a[1] + (b[1] - a[1]) * hi]
+}
+
 /// Outward normal (model frame) of the shape at `p`, from the distance gradient.
 #[inline]
 fn normal_at(shape: &Shape, p: [f64; 2]) -> [f64; 2] {
@@ -462,7 +482,7 @@ fn radiance(scene: &Scene, layers: &[Layer<'_>], light_dir: Vector3<f64>) -> Vec
                                     let a_union = (0.5 - dmin / g).clamp(0.0, 1.0).max(a_top);
                                     a_side = a_union - a_top;
                                     if a_side > 0.0 {
-                                        let n = normal_at(l.shape, at);
+                                        let n = normal_at(l.shape, wall_point(l.shape, m, at));
                                         let [c, s] = l.cs;
                                         let nt = [c * n[0] - s * n[1], s * n[0] + c * n[1]];
                                         let ndotl =

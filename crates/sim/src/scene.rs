@@ -85,8 +85,8 @@ impl Light {
                 gradient_azimuth_deg: 150.0,
             },
             Light::Poor => LightParams {
-                ambient: 0.09,
-                direct: 0.42,
+                ambient: 0.12,
+                direct: 0.45,
                 azimuth_deg: 200.0,
                 elevation_deg: 25.0,
                 softness_deg: 1.5,

@@ -29,16 +29,16 @@ pub struct RenderArgs {
     #[arg(long)]
     pub truth: Option<PathBuf>,
     /// Image width, px (16..=8192; the field of view stays the same).
-    #[arg(long, default_value_t = 768)]
-    pub width: u32,
+    #[arg(long, default_value_t = 768, allow_hyphen_values = true)]
+    pub width: i64,
     /// Image height, px (16..=8192).
-    #[arg(long, default_value_t = 576)]
-    pub height: u32,
+    #[arg(long, default_value_t = 576, allow_hyphen_values = true)]
+    pub height: i64,
     /// Light level: optimal, worse, poor.
     #[arg(long, default_value = "optimal")]
     pub light: String,
     /// Viewing angle from the vertical, degrees (0..=75); default: the preset's (45 for scene3, else 0).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub tilt_deg: Option<f64>,
     /// Background: plain, wood, cloth, clutter; default: the preset's.
     #[arg(long)]
@@ -103,16 +103,46 @@ pub struct ViewsArgs {
     pub max_tilt_deg: f64,
 }
 
-/// Writes `bytes` to `path` atomically (temp file in the same directory, then rename).
-fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let dir = match path.parent() {
+/// The directory a file will be written into.
+fn parent_dir(path: &Path) -> &Path {
+    match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
-    };
+    }
+}
+
+/// Fails early (before any work) when `path` cannot be an output file.
+pub fn check_output_file(path: &Path) -> anyhow::Result<()> {
+    let dir = parent_dir(path);
+    if !dir.is_dir() {
+        anyhow::bail!(
+            "cannot write {}: directory {} does not exist",
+            path.display(),
+            dir.display()
+        );
+    }
+    if path.is_dir() {
+        anyhow::bail!("cannot write {}: it is a directory", path.display());
+    }
+    Ok(())
+}
+
+/// Writes `bytes` to `path` atomically (temp file in the same directory, then rename).
+fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    check_output_file(path)?;
+    let dir = parent_dir(path);
     let mut tmp = tempfile::NamedTempFile::new_in(dir)
-        .with_context(|| format!("cannot write {}", path.display()))?;
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {}", path.display(), e.kind()))?;
     tmp.write_all(bytes)
         .with_context(|| format!("cannot write {}", path.display()))?;
+    // temp files are created owner-only; outputs are ordinary files
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        tmp.as_file()
+            .set_permissions(fs::Permissions::from_mode(0o644))
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
     tmp.persist(path)
         .map_err(|e| anyhow::anyhow!("cannot write {}: {}", path.display(), e.error))?;
     Ok(())
@@ -149,14 +179,23 @@ pub fn scene_from_args(args: &RenderArgs) -> anyhow::Result<Scene> {
         0.0
     };
     let tilt = args.tilt_deg.unwrap_or(default_tilt);
+    for (name, v) in [("--width", args.width), ("--height", args.height)] {
+        if !(16..=8192).contains(&v) {
+            anyhow::bail!("{name} {v} is out of range (16..=8192 px)");
+        }
+    }
     if args.tilt_deg.is_some() || args.width != 768 || args.height != 576 {
-        scene.camera = Camera::scene(args.width, args.height, tilt, 0.0, [0.0, 0.0])?;
+        scene.camera = Camera::scene(args.width as u32, args.height as u32, tilt, 0.0, [0.0, 0.0])?;
     }
     Ok(scene)
 }
 
 /// Runs `render`.
 pub fn render(args: RenderArgs) -> anyhow::Result<()> {
+    check_output_file(&args.out)?;
+    if let Some(t) = &args.truth {
+        check_output_file(t)?;
+    }
     let scene = scene_from_args(&args)?;
     let out = render_scene(&scene)?;
     write_png(&args.out, &out.image)?;
@@ -176,6 +215,7 @@ pub fn render(args: RenderArgs) -> anyhow::Result<()> {
 
 /// Runs `render-hand`.
 pub fn render_hand(args: RenderHandArgs) -> anyhow::Result<()> {
+    check_output_file(&args.out)?;
     let mut shot = HandShot::new(&args.part)?;
     shot.offset = TablePose::new(args.x_mm, args.y_mm, args.angle_deg);
     shot.light = args.light.parse::<Light>()?;
