@@ -24,3 +24,4 @@ pub mod invariants;
 pub mod overlay;
 pub mod positioning;
 pub mod recognition;
+pub mod robot;

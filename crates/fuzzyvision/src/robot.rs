@@ -1,0 +1,731 @@
+//! The robot side of the complete run: an uncalibrated scene-camera-to-table mapping, stacking order from occlusion evidence, target choice.
+//!
+//! Nothing here needs a calibrated camera:
+//!
+//! * [`TableMapping`] — the robot touches a few reference points with its
+//!   tool tip (known positions in its own table frame) while the scene camera
+//!   observes them. A plane homography `table_from_image` is estimated by
+//!   DLT ([`Homography::from_points`]) for every height at which at least four
+//!   points were touched. With two heights the mapping is exact for any
+//!   height (the classic *two-plane* method: the pixel's viewing ray meets
+//!   both planes, and a straight line through the two points reaches every
+//!   height), which corrects the parallax of detections on the parts' top
+//!   faces; with one height it maps every pixel to that plane and the
+//!   parallax error remains (reported by [`TableMapping::residuals_mm`] on
+//!   held-out points).
+//! * [`above_relations`] — which recognised part lies on which: where two
+//!   recognised outlines overlap, the part on top shows its own outline
+//!   inside the other's area as image edges; the part below does not.
+//! * [`choose_target`] — the stated target rule: a *graspable* instance (no
+//!   other recognised part lies on it) of the requested part, best
+//!   verification score first.
+//!
+//! Units: pixels (x right, y down, origin at the top-left pixel's centre);
+//! table millimetres (the robot's frame, z up, the table at z = 0); angles in
+//! degrees.
+
+use serde::{Deserialize, Serialize};
+
+use crate::edges::Edges;
+use crate::geometry::Homography;
+
+/// Errors of the robot-side computations.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RobotError {
+    /// Fewer than four reference points at any single height.
+    #[error("too few reference points: a plane mapping needs at least 4 touched points at one height, the most at any height is {found}")]
+    TooFewPoints {
+        /// The largest number of points found at one height.
+        found: usize,
+    },
+    /// The reference points do not determine a homography (e.g. collinear).
+    #[error(
+        "the reference points do not determine a mapping (collinear or repeated points?): {0}"
+    )]
+    Degenerate(String),
+    /// NaN or infinity in the input.
+    #[error("non-finite value in {0}")]
+    NonFinite(&'static str),
+    /// A pixel whose viewing ray does not meet the table planes (at the horizon).
+    #[error("pixel ({0:.1}, {1:.1}) does not map to the table")]
+    OffTable(f64, f64),
+}
+
+/// Result of the robot-side computations.
+pub type Result<T> = std::result::Result<T, RobotError>;
+
+/// One touched reference point: where the robot put its tool tip (table
+/// frame, mm) and where the scene camera saw it (pixels).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Touch {
+    /// Observed image position of the tool tip, pixels.
+    pub image_px: [f64; 2],
+    /// Commanded tool-tip position in the robot's table frame, mm.
+    pub table_mm: [f64; 3],
+}
+
+/// The mapping of one horizontal plane `z = z_mm`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PlaneMapping {
+    /// Height of the plane above the table, mm.
+    pub z_mm: f64,
+    /// Homography table plane (x_mm, y_mm, 1) ← pixel.
+    pub table_from_image: Homography,
+    /// Reference points it was fitted on.
+    pub points: usize,
+    /// RMS fitting residual on those points, mm.
+    pub fit_rms_mm: f64,
+}
+
+/// Scene-camera-to-table mapping without camera calibration: one plane
+/// homography per touched height (one or two planes).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TableMapping {
+    planes: Vec<PlaneMapping>,
+}
+
+/// Two touched heights closer than this are the same plane, mm.
+const SAME_HEIGHT_MM: f64 = 0.01;
+
+/// Summary of distances (errors), mm.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct ErrorStats {
+    /// Number of points.
+    pub n: usize,
+    /// Root mean square, mm.
+    pub rms_mm: f64,
+    /// Largest, mm.
+    pub max_mm: f64,
+}
+
+impl ErrorStats {
+    /// The statistics of a list of distances (all zero for an empty list).
+    pub fn of(distances_mm: &[f64]) -> ErrorStats {
+        if distances_mm.is_empty() {
+            return ErrorStats::default();
+        }
+        let n = distances_mm.len();
+        ErrorStats {
+            n,
+            rms_mm: (distances_mm.iter().map(|d| d * d).sum::<f64>() / n as f64).sqrt(),
+            max_mm: distances_mm.iter().cloned().fold(0.0, f64::max),
+        }
+    }
+}
+
+impl TableMapping {
+    /// Fits the mapping: points are grouped by height; every height with at
+    /// least four points gets a homography (DLT). The lowest and the highest
+    /// such planes are kept.
+    pub fn fit(touches: &[Touch]) -> Result<TableMapping> {
+        for t in touches {
+            if !(t.image_px.iter().all(|v| v.is_finite())
+                && t.table_mm.iter().all(|v| v.is_finite()))
+            {
+                return Err(RobotError::NonFinite("reference point"));
+            }
+        }
+        let mut groups: Vec<(f64, Vec<Touch>)> = Vec::new();
+        for t in touches {
+            match groups
+                .iter_mut()
+                .find(|(z, _)| (z - t.table_mm[2]).abs() < SAME_HEIGHT_MM)
+            {
+                Some((_, g)) => g.push(*t),
+                None => groups.push((t.table_mm[2], vec![*t])),
+            }
+        }
+        let found = groups.iter().map(|(_, g)| g.len()).max().unwrap_or(0);
+        let mut usable: Vec<(f64, Vec<Touch>)> =
+            groups.into_iter().filter(|(_, g)| g.len() >= 4).collect();
+        if usable.is_empty() {
+            return Err(RobotError::TooFewPoints { found });
+        }
+        usable.sort_by(|a, b| a.0.total_cmp(&b.0));
+        if usable.len() > 2 {
+            let last = usable.pop().expect("non-empty");
+            usable.truncate(1);
+            usable.push(last);
+        }
+        let mut planes = Vec::with_capacity(usable.len());
+        for (z, g) in usable {
+            let src: Vec<[f64; 2]> = g.iter().map(|t| t.image_px).collect();
+            let dst: Vec<[f64; 2]> = g.iter().map(|t| [t.table_mm[0], t.table_mm[1]]).collect();
+            let h = Homography::from_points(&src, &dst)
+                .map_err(|e| RobotError::Degenerate(e.to_string()))?;
+            let res: Vec<f64> = src
+                .iter()
+                .zip(&dst)
+                .map(|(s, d)| {
+                    h.apply_xy(*s)
+                        .map(|p| (p[0] - d[0]).hypot(p[1] - d[1]))
+                        .unwrap_or(f64::INFINITY)
+                })
+                .collect();
+            if res.iter().any(|r| !r.is_finite()) {
+                return Err(RobotError::Degenerate(
+                    "a reference point maps to infinity".into(),
+                ));
+            }
+            planes.push(PlaneMapping {
+                z_mm: z,
+                table_from_image: h,
+                points: g.len(),
+                fit_rms_mm: ErrorStats::of(&res).rms_mm,
+            });
+        }
+        Ok(TableMapping { planes })
+    }
+
+    /// The fitted planes, lowest first (one or two).
+    pub fn planes(&self) -> &[PlaneMapping] {
+        &self.planes
+    }
+
+    /// Whether the mapping corrects for height (two planes were touched).
+    pub fn corrects_height(&self) -> bool {
+        self.planes.len() >= 2
+    }
+
+    /// The table position (mm) of the point at height `z_mm` seen at pixel
+    /// `image_px`. With two planes this follows the pixel's viewing ray; with
+    /// one plane it is that plane's mapping (ignoring `z_mm`).
+    pub fn table_point(&self, image_px: [f64; 2], z_mm: f64) -> Result<[f64; 2]> {
+        if !(image_px.iter().all(|v| v.is_finite()) && z_mm.is_finite()) {
+            return Err(RobotError::NonFinite("pixel or height"));
+        }
+        let off = || RobotError::OffTable(image_px[0], image_px[1]);
+        let lo = &self.planes[0];
+        let a = lo.table_from_image.apply_xy(image_px).ok_or_else(off)?;
+        let Some(hi) = self.planes.get(1) else {
+            return Ok(a);
+        };
+        let b = hi.table_from_image.apply_xy(image_px).ok_or_else(off)?;
+        let t = (z_mm - lo.z_mm) / (hi.z_mm - lo.z_mm);
+        let p = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+        if p.iter().all(|v| v.is_finite()) {
+            Ok(p)
+        } else {
+            Err(off())
+        }
+    }
+
+    /// The table pose (x mm, y mm, angle degrees counter-clockwise from
+    /// above) of a part seen at `center_px` with its axis at `angle_deg` in
+    /// the image (from x towards y, i.e. clockwise on screen), whose top face
+    /// is at `z_mm`.
+    pub fn table_pose(&self, center_px: [f64; 2], angle_deg: f64, z_mm: f64) -> Result<[f64; 3]> {
+        if !angle_deg.is_finite() {
+            return Err(RobotError::NonFinite("angle"));
+        }
+        const STEP_PX: f64 = 10.0;
+        let (s, c) = angle_deg.to_radians().sin_cos();
+        let p0 = self.table_point(center_px, z_mm)?;
+        let fwd = self.table_point(
+            [center_px[0] + STEP_PX * c, center_px[1] + STEP_PX * s],
+            z_mm,
+        )?;
+        let back = self.table_point(
+            [center_px[0] - STEP_PX * c, center_px[1] - STEP_PX * s],
+            z_mm,
+        )?;
+        let angle = (fwd[1] - back[1]).atan2(fwd[0] - back[0]).to_degrees();
+        Ok([p0[0], p0[1], angle])
+    }
+
+    /// Distances (mm, in the table plane) between where the mapping puts
+    /// each point's pixel at the point's height and where it really is.
+    pub fn residuals_mm(&self, touches: &[Touch]) -> Result<Vec<f64>> {
+        touches
+            .iter()
+            .map(|t| {
+                let p = self.table_point(t.image_px, t.table_mm[2])?;
+                Ok((p[0] - t.table_mm[0]).hypot(p[1] - t.table_mm[1]))
+            })
+            .collect()
+    }
+}
+
+/// A recognised part instance as the robot needs it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SeenPart {
+    /// Part name.
+    pub part: String,
+    /// Centre (grasp point) in the image, pixels.
+    pub center_px: [f64; 2],
+    /// Axis angle in the image, degrees from x towards y.
+    pub angle_deg: f64,
+    /// Outline polygon in the image, pixels.
+    pub outline_px: Vec<[f64; 2]>,
+    /// Verification score (higher is better).
+    pub score: f64,
+}
+
+/// A binary edge mask, slightly dilated, for edge-support tests.
+#[derive(Debug, Clone)]
+pub struct EdgeMask {
+    width: usize,
+    height: usize,
+    bits: Vec<bool>,
+}
+
+impl EdgeMask {
+    /// The mask of all edge points of `edges`, dilated by one pixel (3 × 3).
+    pub fn from_edges(edges: &Edges) -> EdgeMask {
+        let (w, h) = (edges.width as usize, edges.height as usize);
+        let mut bits = vec![false; w * h];
+        for c in &edges.chains {
+            for p in &c.points {
+                let (x, y) = (p.x.round() as i64, p.y.round() as i64);
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        let (xx, yy) = (x + dx, y + dy);
+                        if xx >= 0 && yy >= 0 && (xx as usize) < w && (yy as usize) < h {
+                            bits[yy as usize * w + xx as usize] = true;
+                        }
+                    }
+                }
+            }
+        }
+        EdgeMask {
+            width: w,
+            height: h,
+            bits,
+        }
+    }
+
+    /// Whether there is an edge at (or next to) the pixel nearest to `p`.
+    pub fn at(&self, p: [f64; 2]) -> bool {
+        let (x, y) = (p[0].round(), p[1].round());
+        if !(x >= 0.0 && y >= 0.0 && (x as usize) < self.width && (y as usize) < self.height) {
+            return false;
+        }
+        self.bits[y as usize * self.width + x as usize]
+    }
+}
+
+/// "`upper` lies on `lower`", with the evidence.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Above {
+    /// Index of the part on top.
+    pub upper: usize,
+    /// Index of the part below.
+    pub lower: usize,
+    /// Fraction of the upper part's outline inside the lower part's area that
+    /// is supported by edges.
+    pub upper_support: f64,
+    /// The same for the lower part's outline inside the upper part's area
+    /// (`NaN`-free: 0 when none of it lies there).
+    pub lower_support: f64,
+}
+
+fn inside(poly: &[[f64; 2]], p: [f64; 2]) -> bool {
+    let mut inside = false;
+    let n = poly.len();
+    let mut j = n.wrapping_sub(1);
+    for i in 0..n {
+        let (a, b) = (poly[i], poly[j]);
+        if (a[1] > p[1]) != (b[1] > p[1]) {
+            let x = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
+            if p[0] < x {
+                inside = !inside;
+            }
+        }
+        j = i;
+    }
+    inside
+}
+
+fn distance_to_boundary(poly: &[[f64; 2]], p: [f64; 2]) -> f64 {
+    let n = poly.len();
+    let mut best = f64::INFINITY;
+    for i in 0..n {
+        let (a, b) = (poly[i], poly[(i + 1) % n]);
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let l2 = dx * dx + dy * dy;
+        let t = if l2 > 0.0 {
+            (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / l2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let d = (p[0] - a[0] - t * dx).hypot(p[1] - a[1] - t * dy);
+        best = best.min(d);
+    }
+    best
+}
+
+/// Points along a closed polygon, about `step_px` apart.
+fn boundary_samples(poly: &[[f64; 2]], step_px: f64) -> Vec<[f64; 2]> {
+    let n = poly.len();
+    let mut out = Vec::new();
+    for i in 0..n {
+        let (a, b) = (poly[i], poly[(i + 1) % n]);
+        let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+        let k = (len / step_px).ceil().max(1.0) as usize;
+        for s in 0..k {
+            let t = s as f64 / k as f64;
+            out.push([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]);
+        }
+    }
+    out
+}
+
+/// Samples of `a`'s outline that lie well inside `b`'s outline (more than
+/// `margin_px` from its boundary), and how many of them have edge support.
+fn support_inside(
+    a: &[[f64; 2]],
+    b: &[[f64; 2]],
+    mask: &EdgeMask,
+    margin_px: f64,
+) -> (usize, usize) {
+    let (mut n, mut s) = (0, 0);
+    for p in boundary_samples(a, 1.0) {
+        if inside(b, p) && distance_to_boundary(b, p) > margin_px {
+            n += 1;
+            if mask.at(p) {
+                s += 1;
+            }
+        }
+    }
+    (n, s)
+}
+
+/// Minimum number of outline samples inside the other part needed to decide.
+const MIN_SAMPLES: usize = 8;
+/// Margin from the other part's boundary, pixels.
+const MARGIN_PX: f64 = 3.0;
+/// Required support difference between the two outlines.
+const MIN_SUPPORT_GAP: f64 = 0.2;
+
+/// Which recognised parts lie on which, from the occlusion evidence in the
+/// edges: for every pair whose outlines overlap, the fractions of each
+/// outline running through the other's area that are supported by edges;
+/// the part whose outline is clearly better supported there lies on top.
+/// Pairs without enough evidence are left out.
+pub fn above_relations(parts: &[SeenPart], mask: &EdgeMask) -> Vec<Above> {
+    let mut out = Vec::new();
+    for i in 0..parts.len() {
+        for j in (i + 1)..parts.len() {
+            let (a, b) = (&parts[i].outline_px, &parts[j].outline_px);
+            if a.len() < 3 || b.len() < 3 {
+                continue;
+            }
+            let (na, sa) = support_inside(a, b, mask, MARGIN_PX);
+            let (nb, sb) = support_inside(b, a, mask, MARGIN_PX);
+            if na < MIN_SAMPLES && nb < MIN_SAMPLES {
+                continue;
+            }
+            let fa = if na >= MIN_SAMPLES {
+                sa as f64 / na as f64
+            } else {
+                0.0
+            };
+            let fb = if nb >= MIN_SAMPLES {
+                sb as f64 / nb as f64
+            } else {
+                0.0
+            };
+            // One outline inside the other only: compare against one half.
+            let (ra, rb) = match (na >= MIN_SAMPLES, nb >= MIN_SAMPLES) {
+                (true, true) => (fa, fb),
+                (true, false) => (fa, 0.5),
+                _ => (0.5, fb),
+            };
+            if ra - rb > MIN_SUPPORT_GAP {
+                out.push(Above {
+                    upper: i,
+                    lower: j,
+                    upper_support: fa,
+                    lower_support: fb,
+                });
+            } else if rb - ra > MIN_SUPPORT_GAP {
+                out.push(Above {
+                    upper: j,
+                    lower: i,
+                    upper_support: fb,
+                    lower_support: fa,
+                });
+            }
+        }
+    }
+    out
+}
+
+/// Per part: whether no other recognised part lies on it.
+pub fn graspable(count: usize, relations: &[Above]) -> Vec<bool> {
+    let mut free = vec![true; count];
+    for r in relations {
+        if r.lower < count {
+            free[r.lower] = false;
+        }
+    }
+    free
+}
+
+/// Height of a part's top face above the table, mm: its own height plus
+/// the top of the highest part it lies on (following [`Above`] relations;
+/// `height_of` gives a part's thickness by name, unknown names count 0).
+pub fn top_height_mm(
+    index: usize,
+    parts: &[SeenPart],
+    relations: &[Above],
+    height_of: &dyn Fn(&str) -> Option<f64>,
+) -> f64 {
+    fn go(
+        i: usize,
+        parts: &[SeenPart],
+        rel: &[Above],
+        h: &dyn Fn(&str) -> Option<f64>,
+        depth: usize,
+    ) -> f64 {
+        let own = h(&parts[i].part).unwrap_or(0.0);
+        if depth > parts.len() {
+            return own; // a cycle in contradictory evidence: stop
+        }
+        let base = rel
+            .iter()
+            .filter(|r| r.upper == i)
+            .map(|r| go(r.lower, parts, rel, h, depth + 1))
+            .fold(0.0, f64::max);
+        base + own
+    }
+    if index >= parts.len() {
+        return 0.0;
+    }
+    go(index, parts, relations, height_of, 0)
+}
+
+/// The outcome of the target rule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum TargetChoice {
+    /// This part instance (index into the recognised parts).
+    Chosen {
+        /// Index of the chosen part.
+        index: usize,
+    },
+    /// The requested part was not recognised in the scene.
+    NotSeen,
+    /// The requested part was recognised, but every instance has another
+    /// part lying on it.
+    NoneGraspable {
+        /// How many instances were recognised.
+        seen: usize,
+    },
+}
+
+/// The target rule: among the recognised instances of `part` that are
+/// graspable (no other recognised part lies on them), the one with the best
+/// verification score.
+pub fn choose_target(parts: &[SeenPart], graspable: &[bool], part: &str) -> TargetChoice {
+    let candidates: Vec<usize> = (0..parts.len())
+        .filter(|&i| parts[i].part == part)
+        .collect();
+    if candidates.is_empty() {
+        return TargetChoice::NotSeen;
+    }
+    candidates
+        .iter()
+        .copied()
+        .filter(|&i| graspable.get(i).copied().unwrap_or(false))
+        .max_by(|&a, &b| parts[a].score.total_cmp(&parts[b].score))
+        .map(|index| TargetChoice::Chosen { index })
+        .unwrap_or(TargetChoice::NoneGraspable {
+            seen: candidates.len(),
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::edges::{EdgeChain, EdgePoint};
+
+    /// A pinhole camera 1000 mm above the table, tilted by 6° about x: pixel of a 3-D table point.
+    fn project(p: [f64; 3]) -> [f64; 2] {
+        let (f, cx, cy) = (1800.0, 383.5, 287.5);
+        let c = [20.0, -50.0, 1000.0];
+        let d = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
+        // looking down: camera x = table x, camera y = −table y, camera z = −table z
+        let v = [d[0], -d[1], -d[2]];
+        let (s, co) = 6f64.to_radians().sin_cos();
+        let w = [v[0], co * v[1] - s * v[2], s * v[1] + co * v[2]];
+        [cx + f * w[0] / w[2], cy + f * w[1] / w[2]]
+    }
+
+    fn grid(z: f64) -> Vec<Touch> {
+        [
+            [-150.0, -100.0],
+            [150.0, -100.0],
+            [150.0, 100.0],
+            [-150.0, 100.0],
+            [0.0, 0.0],
+        ]
+        .iter()
+        .map(|q| {
+            let t = [q[0], q[1], z];
+            Touch {
+                image_px: project(t),
+                table_mm: t,
+            }
+        })
+        .collect()
+    }
+
+    #[test]
+    fn one_plane_maps_its_own_plane_exactly_and_reports_parallax() {
+        let m = TableMapping::fit(&grid(0.0)).unwrap();
+        assert!(!m.corrects_height());
+        let p = [37.0, -52.0, 0.0];
+        let q = m.table_point(project(p), 0.0).unwrap();
+        assert!(
+            (q[0] - p[0]).abs() < 1e-6 && (q[1] - p[1]).abs() < 1e-6,
+            "{q:?}"
+        );
+        // a point 12 mm above the table is off by the parallax
+        let hi = [140.0, 90.0, 12.0];
+        let err = m
+            .residuals_mm(&[Touch {
+                image_px: project(hi),
+                table_mm: hi,
+            }])
+            .unwrap()[0];
+        assert!(err > 1.0, "{err}");
+    }
+
+    #[test]
+    fn two_planes_correct_the_height() {
+        let mut t = grid(0.0);
+        t.extend(grid(40.0));
+        let m = TableMapping::fit(&t).unwrap();
+        assert!(m.corrects_height());
+        for p in [
+            [140.0, 90.0, 12.0],
+            [-100.0, 20.0, 6.0],
+            [10.0, -80.0, 25.0],
+        ] {
+            let q = m.table_point(project(p), p[2]).unwrap();
+            assert!((q[0] - p[0]).hypot(q[1] - p[1]) < 1e-6, "{p:?} -> {q:?}");
+        }
+    }
+
+    #[test]
+    fn too_few_or_bad_points_are_refused() {
+        let g = grid(0.0);
+        assert_eq!(
+            TableMapping::fit(&g[..3]),
+            Err(RobotError::TooFewPoints { found: 3 })
+        );
+        let mut bad = g.clone();
+        bad[0].image_px[0] = f64::NAN;
+        assert!(matches!(
+            TableMapping::fit(&bad),
+            Err(RobotError::NonFinite(_))
+        ));
+        let collinear: Vec<Touch> = (0..5)
+            .map(|k| Touch {
+                image_px: [k as f64 * 10.0, k as f64 * 10.0],
+                table_mm: [k as f64, k as f64, 0.0],
+            })
+            .collect();
+        assert!(TableMapping::fit(&collinear).is_err());
+    }
+
+    #[test]
+    fn table_pose_angle_follows_the_image_axis() {
+        let m = TableMapping::fit(&grid(0.0)).unwrap();
+        // image y points down, table y up: +30° in the image is −30° on the table
+        let pose = m.table_pose(project([0.0, 0.0, 0.0]), 30.0, 0.0).unwrap();
+        assert!((pose[2] + 30.0).abs() < 0.5, "{pose:?}");
+    }
+
+    fn rect(cx: f64, cy: f64, hw: f64, hh: f64) -> Vec<[f64; 2]> {
+        vec![
+            [cx - hw, cy - hh],
+            [cx + hw, cy - hh],
+            [cx + hw, cy + hh],
+            [cx - hw, cy + hh],
+        ]
+    }
+
+    fn edges_of(polys: &[Vec<[f64; 2]>], w: u32, h: u32) -> Edges {
+        let chains = polys
+            .iter()
+            .map(|p| EdgeChain {
+                points: boundary_samples(p, 0.5)
+                    .into_iter()
+                    .map(|q| EdgePoint {
+                        x: q[0] as f32,
+                        y: q[1] as f32,
+                        gx: 1.0,
+                        gy: 0.0,
+                    })
+                    .collect(),
+                closed: true,
+            })
+            .collect();
+        Edges {
+            width: w,
+            height: h,
+            chains,
+            thresholds_used: (0.0, 0.0),
+        }
+    }
+
+    #[test]
+    fn the_part_whose_outline_is_visible_lies_on_top() {
+        // a long horizontal slat below, a short vertical one crossing it on top
+        let below = rect(100.0, 100.0, 80.0, 12.0);
+        let above = rect(100.0, 100.0, 12.0, 40.0);
+        // visible edges: the upper part complete, the lower part only outside the upper
+        let lower_visible: Vec<[f64; 2]> = boundary_samples(&below, 0.5)
+            .into_iter()
+            .filter(|p| !inside(&above, *p))
+            .collect();
+        let mut e = edges_of(std::slice::from_ref(&above), 200, 200);
+        e.chains.push(EdgeChain {
+            points: lower_visible
+                .iter()
+                .map(|q| EdgePoint {
+                    x: q[0] as f32,
+                    y: q[1] as f32,
+                    gx: 1.0,
+                    gy: 0.0,
+                })
+                .collect(),
+            closed: false,
+        });
+        let mask = EdgeMask::from_edges(&e);
+        let seen = |name: &str, o: Vec<[f64; 2]>| SeenPart {
+            part: name.into(),
+            center_px: [100.0, 100.0],
+            angle_deg: 0.0,
+            outline_px: o,
+            score: 0.9,
+        };
+        let parts = vec![
+            seen("slat7", below),
+            seen("slat3", above),
+            seen("nut", rect(170.0, 170.0, 10.0, 10.0)),
+        ];
+        let rel = above_relations(&parts, &mask);
+        assert_eq!(rel.len(), 1, "{rel:?}");
+        assert_eq!((rel[0].upper, rel[0].lower), (1, 0));
+        let free = graspable(parts.len(), &rel);
+        assert_eq!(free, vec![false, true, true]);
+        assert_eq!(
+            choose_target(&parts, &free, "slat3"),
+            TargetChoice::Chosen { index: 1 }
+        );
+        assert_eq!(
+            choose_target(&parts, &free, "slat7"),
+            TargetChoice::NoneGraspable { seen: 1 }
+        );
+        assert_eq!(choose_target(&parts, &free, "rim"), TargetChoice::NotSeen);
+        let h = |n: &str| match n {
+            "slat7" | "slat3" => Some(6.0),
+            _ => None,
+        };
+        assert_eq!(top_height_mm(1, &parts, &rel, &h), 12.0);
+        assert_eq!(top_height_mm(0, &parts, &rel, &h), 6.0);
+    }
+}
