@@ -3,7 +3,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::geometry::{conic_sampson_distance, Ellipse};
+use crate::geometry::Ellipse;
 
 /// A line fitted by total least squares.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -136,21 +136,79 @@ pub fn fit_ellipse(pts: &[[f64; 2]]) -> Option<EllipseFit> {
     if rms.is_nan() || rms <= 1e-12 || !rms.is_finite() {
         return None;
     }
-    let s = std::f64::consts::SQRT_2 / rms;
-    // Scatter matrices S1 = D1ᵀD1, S2 = D1ᵀD2, S3 = D2ᵀD2 with
-    // D1 = [u², uv, v²], D2 = [u, v, 1].
-    let mut s1 = Matrix3::<f64>::zeros();
-    let mut s2 = Matrix3::<f64>::zeros();
-    let mut s3 = Matrix3::<f64>::zeros();
+    let frame = Frame {
+        mx,
+        my,
+        s: std::f64::consts::SQRT_2 / rms,
+    };
+    let mut m = Moments::default();
     for p in pts {
-        let u = (p[0] - mx) * s;
-        let v = (p[1] - my) * s;
-        let d1 = Vector3::new(u * u, u * v, v * v);
-        let d2 = Vector3::new(u, v, 1.0);
-        s1 += d1 * d1.transpose();
-        s2 += d1 * d2.transpose();
-        s3 += d2 * d2.transpose();
+        m.add(&frame, *p);
     }
+    let conic = conic_from_moments(&m, &frame)?;
+    finish_ellipse(conic, pts)
+}
+
+/// A conditioning frame `u = (x − mx)·s`, `v = (y − my)·s`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Frame {
+    pub mx: f64,
+    pub my: f64,
+    pub s: f64,
+}
+
+/// The 15 distinct moments of `[u², uv, v², u, v, 1]` products needed by the
+/// direct ellipse fit; additive, so span moments are prefix-sum differences.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Moments(pub [f64; 15]);
+
+impl Moments {
+    /// Adds one point (in image coordinates, moved into `frame`).
+    #[inline]
+    pub fn add(&mut self, frame: &Frame, p: [f64; 2]) {
+        let u = (p[0] - frame.mx) * frame.s;
+        let v = (p[1] - frame.my) * frame.s;
+        let (uu, uv, vv) = (u * u, u * v, v * v);
+        let m = &mut self.0;
+        m[0] += uu * uu;
+        m[1] += uu * uv;
+        m[2] += uu * vv;
+        m[3] += uv * vv;
+        m[4] += vv * vv;
+        m[5] += uu * u;
+        m[6] += uu * v;
+        m[7] += u * vv;
+        m[8] += v * vv;
+        m[9] += uu;
+        m[10] += uv;
+        m[11] += vv;
+        m[12] += u;
+        m[13] += v;
+        m[14] += 1.0;
+    }
+
+    /// `self − other` (moments of a span from two prefix sums).
+    pub fn sub(&self, other: &Moments) -> Moments {
+        let mut out = [0.0; 15];
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = self.0[k] - other.0[k];
+        }
+        Moments(out)
+    }
+}
+
+/// The direct-fit conic (image coordinates, unit Frobenius norm, positive
+/// trace of the 2×2 block) from moments taken in `frame`.
+pub(crate) fn conic_from_moments(mo: &Moments, frame: &Frame) -> Option<Matrix3<f64>> {
+    let m = &mo.0;
+    if m[14] < 5.0 {
+        return None;
+    }
+    let (mx, my, s) = (frame.mx, frame.my, frame.s);
+    // S1 = D1ᵀD1, S2 = D1ᵀD2, S3 = D2ᵀD2 with D1 = [u², uv, v²], D2 = [u, v, 1].
+    let s1 = Matrix3::new(m[0], m[1], m[2], m[1], m[2], m[3], m[2], m[3], m[4]);
+    let s2 = Matrix3::new(m[5], m[6], m[9], m[6], m[7], m[10], m[7], m[8], m[11]);
+    let s3 = Matrix3::new(m[9], m[10], m[12], m[10], m[11], m[13], m[12], m[13], m[14]);
     let s3i = s3.try_inverse()?;
     let t = -(s3i * s2.transpose());
     let m = s1 + s2 * t;
@@ -166,21 +224,16 @@ pub fn fit_ellipse(pts: &[[f64; 2]]) -> Option<EllipseFit> {
         m[(0, 1)] / 2.0,
         m[(0, 2)] / 2.0,
     );
-    let ev = m.complex_eigenvalues();
     let mut best: Option<(f64, Vector3<f64>)> = None;
-    for e in ev.iter() {
-        let scale = ev.iter().map(|z| z.norm()).fold(1e-300, f64::max);
-        if e.im.abs() > 1e-9 * scale {
-            continue;
-        }
-        let Some(a1) = null_vector(&(m - Matrix3::identity() * e.re)) else {
+    for lam in real_eigenvalues(&m) {
+        let Some(a1) = null_vector(&(m - Matrix3::identity() * lam)) else {
             continue;
         };
         let cond = 4.0 * a1[0] * a1[2] - a1[1] * a1[1];
         if cond > 0.0 {
             // Among admissible eigenvectors prefer the smallest eigenvalue
             // (smallest algebraic error); theory gives exactly one.
-            let key = e.re.abs();
+            let key = lam.abs();
             if best.as_ref().is_none_or(|(k, _)| key < *k) {
                 best = Some((key, a1));
             }
@@ -213,6 +266,11 @@ pub fn fit_ellipse(pts: &[[f64; 2]]) -> Option<EllipseFit> {
     if conic[(0, 0)] + conic[(1, 1)] < 0.0 {
         conic = -conic;
     }
+    Some(conic)
+}
+
+/// Wraps a fitted conic with its ellipse and residuals over `pts`.
+pub(crate) fn finish_ellipse(conic: Matrix3<f64>, pts: &[[f64; 2]]) -> Option<EllipseFit> {
     let ellipse = Ellipse::from_conic(&conic).ok()?;
     let (rms_px, max_px) = sampson_stats(&conic, pts)?;
     Some(EllipseFit {
@@ -225,14 +283,63 @@ pub fn fit_ellipse(pts: &[[f64; 2]]) -> Option<EllipseFit> {
 
 /// RMS and max Sampson distance of points from a conic.
 pub fn sampson_stats(conic: &Matrix3<f64>, pts: &[[f64; 2]]) -> Option<(f64, f64)> {
+    let n = conic.norm();
+    if !n.is_finite() || n <= 0.0 {
+        return None;
+    }
+    let k = conic / n;
+    let (a, b, c) = (k[(0, 0)], 0.5 * (k[(0, 1)] + k[(1, 0)]), k[(1, 1)]);
+    let (d, e, f) = (
+        0.5 * (k[(0, 2)] + k[(2, 0)]),
+        0.5 * (k[(1, 2)] + k[(2, 1)]),
+        k[(2, 2)],
+    );
     let (mut ss, mut mx) = (0.0, 0.0f64);
     for p in pts {
-        let d = conic_sampson_distance(conic, *p).ok()?;
-        ss += d * d;
-        mx = mx.max(d);
+        let (x, y) = (p[0], p[1]);
+        let gx = a * x + b * y + d;
+        let gy = b * x + c * y + e;
+        let v = gx * x + gy * y + d * x + e * y + f;
+        let g2 = gx * gx + gy * gy;
+        if g2 <= 1e-300 {
+            return None;
+        }
+        let dist = v.abs() / (2.0 * g2.sqrt());
+        ss += dist * dist;
+        mx = mx.max(dist);
     }
     let rms = (ss / pts.len().max(1) as f64).sqrt();
     (rms.is_finite() && mx.is_finite()).then_some((rms, mx))
+}
+
+/// Real eigenvalues of a 3×3 matrix, from its characteristic cubic.
+fn real_eigenvalues(m: &Matrix3<f64>) -> Vec<f64> {
+    // λ³ + a λ² + b λ + c = 0.
+    let a = -m.trace();
+    let b = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)] + m[(0, 0)] * m[(2, 2)]
+        - m[(0, 2)] * m[(2, 0)]
+        + m[(1, 1)] * m[(2, 2)]
+        - m[(1, 2)] * m[(2, 1)];
+    let c = -m.determinant();
+    let q = (a * a - 3.0 * b) / 9.0;
+    let r = (2.0 * a * a * a - 9.0 * a * b + 27.0 * c) / 54.0;
+    let mut out = Vec::with_capacity(3);
+    if !(q.is_finite() && r.is_finite()) {
+        return out;
+    }
+    let q3 = q * q * q;
+    if r * r < q3 {
+        let theta = (r / q3.sqrt()).clamp(-1.0, 1.0).acos();
+        let sq = -2.0 * q.sqrt();
+        for k in 0..3 {
+            out.push(sq * ((theta + std::f64::consts::TAU * k as f64) / 3.0).cos() - a / 3.0);
+        }
+    } else {
+        let big_a = -r.signum() * (r.abs() + (r * r - q3).sqrt()).cbrt();
+        let big_b = if big_a != 0.0 { q / big_a } else { 0.0 };
+        out.push(big_a + big_b - a / 3.0);
+    }
+    out
 }
 
 /// Angular coverage of points around an ellipse, degrees (0–360]: the

@@ -9,7 +9,10 @@
 //! enough become lines (total least squares, ends trimmed of points that bend
 //! away). Then arcs of one ellipse and collinear segments are merged and refit.
 
-use super::fit::{coverage_deg, fit_ellipse, fit_line, EllipseFit, LineFit};
+use super::fit::{
+    conic_from_moments, coverage_deg, finish_ellipse, fit_ellipse, fit_line, sampson_stats,
+    EllipseFit, Frame, LineFit, Moments,
+};
 use super::FeatureParams;
 
 /// A line candidate with its support.
@@ -46,8 +49,16 @@ fn try_arc(pts: &[[f64; 2]], p: &FeatureParams, min_cov: f64) -> Option<ArcCand>
     if pts.len() < 8 {
         return None;
     }
-    let fit = fit_ellipse(pts)?;
-    if !ellipse_ok(&fit, p) {
+    accept_arc(fit_ellipse(pts)?, pts, p, min_cov)
+}
+
+fn accept_arc(
+    fit: EllipseFit,
+    pts: &[[f64; 2]],
+    p: &FeatureParams,
+    min_cov: f64,
+) -> Option<ArcCand> {
+    if pts.len() < 8 || !ellipse_ok(&fit, p) {
         return None;
     }
     let coverage = coverage_deg(&fit.ellipse, pts, max_gap_deg(&fit));
@@ -56,6 +67,57 @@ fn try_arc(pts: &[[f64; 2]], p: &FeatureParams, min_cov: f64) -> Option<ArcCand>
         coverage,
         pts: pts.to_vec(),
     })
+}
+
+/// Ellipse fits of spans of one chain in O(1) moments (prefix sums in one
+/// conditioning frame per chain) plus one residual pass over the span.
+struct SpanFitter<'a> {
+    pts: &'a [[f64; 2]],
+    frame: Frame,
+    prefix: Vec<Moments>,
+}
+
+impl<'a> SpanFitter<'a> {
+    fn new(pts: &'a [[f64; 2]]) -> Option<SpanFitter<'a>> {
+        let n = pts.len() as f64;
+        let mx = pts.iter().map(|p| p[0]).sum::<f64>() / n;
+        let my = pts.iter().map(|p| p[1]).sum::<f64>() / n;
+        let r2 = pts
+            .iter()
+            .map(|p| (p[0] - mx).powi(2) + (p[1] - my).powi(2))
+            .sum::<f64>()
+            / n;
+        if !(r2.is_finite() && r2 > 1e-12) {
+            return None;
+        }
+        let frame = Frame {
+            mx,
+            my,
+            s: std::f64::consts::SQRT_2 / r2.sqrt(),
+        };
+        let mut prefix = Vec::with_capacity(pts.len() + 1);
+        let mut acc = Moments::default();
+        prefix.push(acc);
+        for q in pts {
+            acc.add(&frame, *q);
+            prefix.push(acc);
+        }
+        Some(SpanFitter { pts, frame, prefix })
+    }
+
+    /// Fit of `pts[a..=b]`.
+    fn fit(&self, a: usize, b: usize) -> Option<EllipseFit> {
+        let m = self.prefix[b + 1].sub(&self.prefix[a]);
+        let conic = conic_from_moments(&m, &self.frame)?;
+        finish_ellipse(conic, &self.pts[a..=b])
+    }
+
+    fn arc(&self, a: usize, b: usize, p: &FeatureParams, min_cov: f64) -> Option<ArcCand> {
+        if b + 1 < a + 8 {
+            return None;
+        }
+        accept_arc(self.fit(a, b)?, &self.pts[a..=b], p, min_cov)
+    }
 }
 
 /// Douglas–Peucker breakpoints of `pts[a..=b]` (returns sorted indices, including a and b).
@@ -156,6 +218,9 @@ pub(super) fn split_chain(
         (i..j).all(|k| turns[k].signum() == s0 && turns[k].abs() <= max_turn)
     };
     let npts = seq.len();
+    let Some(fitter) = SpanFitter::new(&seq) else {
+        return;
+    };
     let mut used = vec![false; npts];
     let mut free_from = 0usize; // first point not consumed by an arc
     let mut i = 0;
@@ -166,9 +231,9 @@ pub(super) fn split_chain(
         let mut j = i + 1;
         while j < nseg && in_arc(i, j) {
             let span = &seq[s0..=bp[j]];
-            match fit_ellipse(span) {
+            match fitter.fit(s0, bp[j]) {
                 Some(f) if f.rms_px <= p.ellipse_max_rms_px && f.max_px <= p.ellipse_max_dev_px => {
-                    if let Some(a) = try_arc(span, p, p.min_arc_deg) {
+                    if let Some(a) = accept_arc(f, span, p, p.min_arc_deg) {
                         found = Some((j, a));
                         break;
                     }
@@ -185,7 +250,7 @@ pub(super) fn split_chain(
         };
         // Grow by whole segments while the run stays convex and one ellipse fits.
         while j + 1 < nseg && in_arc(i, j + 1) {
-            match try_arc(&seq[s0..=bp[j + 1]], p, p.min_arc_deg) {
+            match fitter.arc(s0, bp[j + 1], p, p.min_arc_deg) {
                 Some(a) => {
                     arc = a;
                     j += 1;
@@ -196,9 +261,7 @@ pub(super) fn split_chain(
         // Then point by point at both ends, while points stay on the ellipse.
         let (mut s, mut e) = (s0, bp[j]);
         let tol = (3.0 * arc.fit.rms_px).max(0.25);
-        let on = |q: [f64; 2]| {
-            crate::geometry::conic_sampson_distance(&arc.fit.conic, q).is_ok_and(|d| d <= tol)
-        };
+        let on = |q: [f64; 2]| sampson_stats(&arc.fit.conic, &[q]).is_some_and(|(_, d)| d <= tol);
         while e + 1 < npts && on(seq[e + 1]) {
             e += 1;
         }
@@ -206,11 +269,15 @@ pub(super) fn split_chain(
             s -= 1;
         }
         if (s, e) != (s0, bp[j]) {
-            if let Some(a) = try_arc(&seq[s..=e], p, p.min_arc_deg) {
+            if let Some(a) = fitter.arc(s, e, p, p.min_arc_deg) {
                 arc = a;
             } else {
                 (s, e) = (s0, bp[j]);
             }
+        }
+        // Final fit of the accepted span in its own conditioning frame.
+        if let Some(a) = try_arc(&seq[s..=e], p, p.min_arc_deg) {
+            arc = a;
         }
         for u in used.iter_mut().take(e + 1).skip(s) {
             *u = true;

@@ -1,0 +1,276 @@
+//! Recall and accuracy of the feature stage against the simulator's ground truth.
+//!
+//! `cargo run --release -p fuzzyvision --example feature_recall -- [N_PER_KIND] [--list]`
+//!
+//! Scenes: the three presets (scene1, scene2, scene3; noise seed 1) plus
+//! `N_PER_KIND` (default 20) random scenes of each kind (seeds 1..=N), so
+//! 3 + 3N scenes (63 by default, 60 random). Groups: "plain" = scene1 and
+//! scene3 kinds (plain table), "textured" = scene2 kind (wood, cloth or
+//! clutter table).
+//!
+//! Ground truth counted: straight top-face boundary segments with
+//! `visible_length_px ≥ 15`, and circles (holes and outer circles) with
+//! `visible_arc_deg ≥ 120`, of instances whose visible fraction is > 0.
+//!
+//! A line is recovered when some fitted line has an angle within 2° of it,
+//! both of its endpoints within 1.5 px of the true line, and overlaps the
+//! true segment by at least half its visible length. The line angle error is that of the
+//! best (smallest angle error) matching fitted line.
+//!
+//! A circle is recovered when some fitted ellipse has its centre within
+//! `max(1.5 px, 0.15 · minor axis)` of the true ellipse centre and both
+//! semi-axes within 15 % (+ 1 px). The centre error is the distance of the
+//! nearest matching centre.
+//!
+//! Time: edges (`canny_rgb`) and features (`extract_from_edges`) per image,
+//! one thread, best of 3 runs each; the median over the scenes is reported.
+
+use std::time::Instant;
+
+use fuzzyvision::edges::canny_rgb;
+use fuzzyvision::features::{extract_from_edges, FeatureParams, Features};
+use fuzzyvision_sim::{render_scene, GroundTruth, Scene, SceneKind};
+
+#[derive(Default)]
+struct Tally {
+    lines: usize,
+    lines_found: usize,
+    circles: usize,
+    circles_found: usize,
+    holes: usize,
+    holes_found: usize,
+    angle_err_deg: Vec<f64>,
+    centre_err_px: Vec<f64>,
+    edges_ms: Vec<f64>,
+    features_ms: Vec<f64>,
+    scenes: usize,
+}
+
+fn median(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let n = s.len();
+    if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        0.5 * (s[n / 2 - 1] + s[n / 2])
+    }
+}
+
+fn percentile(v: &[f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    s[((s.len() - 1) as f64 * q).round() as usize]
+}
+
+fn score(truth: &GroundTruth, f: &Features, t: &mut Tally, list: bool, name: &str) {
+    for inst in &truth.instances {
+        if inst.visible_fraction <= 0.0 {
+            continue;
+        }
+        for l in &inst.lines {
+            if l.visible_length_px < 15.0 {
+                continue;
+            }
+            t.lines += 1;
+            let (dx, dy) = (l.p1_px[0] - l.p0_px[0], l.p1_px[1] - l.p0_px[1]);
+            let len = dx.hypot(dy);
+            if len <= 0.0 {
+                continue;
+            }
+            let (ux, uy) = (dx / len, dy / len);
+            let dist = |p: [f64; 2]| ((p[0] - l.p0_px[0]) * uy - (p[1] - l.p0_px[1]) * ux).abs();
+            let along = |p: [f64; 2]| (p[0] - l.p0_px[0]) * ux + (p[1] - l.p0_px[1]) * uy;
+            let need = 0.5 * l.visible_length_px;
+            let mut best: Option<f64> = None;
+            for g in &f.lines {
+                let (gx, gy) = (g.p1[0] - g.p0[0], g.p1[1] - g.p0[1]);
+                let gl = gx.hypot(gy);
+                if gl <= 0.0 {
+                    continue;
+                }
+                let cosang = ((gx * ux + gy * uy) / gl).abs().min(1.0);
+                let ang = cosang.acos().to_degrees();
+                if ang > 2.0 || dist(g.p0) > 1.5 || dist(g.p1) > 1.5 {
+                    continue;
+                }
+                let (a, b) = (along(g.p0), along(g.p1));
+                let overlap = (a.max(b).min(len) - a.min(b).max(0.0)).max(0.0);
+                if overlap < need {
+                    continue;
+                }
+                if best.is_none_or(|e| ang < e) {
+                    best = Some(ang);
+                }
+            }
+            match best {
+                Some(e) => {
+                    t.lines_found += 1;
+                    t.angle_err_deg.push(e);
+                }
+                None => {
+                    if list {
+                        println!(
+                            "  miss line {name} {} #{} {:?}->{:?} vis {:.0}/{:.0}",
+                            inst.part, l.index, l.p0_px, l.p1_px, l.visible_length_px, l.length_px
+                        );
+                    }
+                }
+            }
+        }
+        for c in &inst.circles {
+            if c.visible_arc_deg < 120.0 {
+                continue;
+            }
+            t.circles += 1;
+            if c.hole {
+                t.holes += 1;
+            }
+            let tol_c = 1.5f64.max(0.15 * c.semi_axes_px[1]);
+            let mut best: Option<f64> = None;
+            for g in &f.ellipses {
+                let d = (g.center[0] - c.centre_px[0]).hypot(g.center[1] - c.centre_px[1]);
+                let ok_axes = (0..2).all(|k| {
+                    (g.semi_axes[k] - c.semi_axes_px[k]).abs() <= 0.15 * c.semi_axes_px[k] + 1.0
+                });
+                if d <= tol_c && ok_axes && best.is_none_or(|b| d < b) {
+                    best = Some(d);
+                }
+            }
+            match best {
+                Some(d) => {
+                    t.circles_found += 1;
+                    if c.hole {
+                        t.holes_found += 1;
+                    }
+                    t.centre_err_px.push(d);
+                }
+                None => {
+                    if list {
+                        println!(
+                            "  miss circle {name} {} #{} hole={} c={:?} axes={:?} arc {:.0}",
+                            inst.part,
+                            c.index,
+                            c.hole,
+                            c.centre_px,
+                            c.semi_axes_px,
+                            c.visible_arc_deg
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn report(name: &str, t: &Tally) {
+    println!(
+        "{name:9} scenes {:3} | lines {:4}/{:4} recall {:.3} | circles {:3}/{:3} recall {:.3} (holes {}/{}) | \
+         median angle err {:.3} deg (p90 {:.3}) | median centre err {:.3} px (p90 {:.3}) | \
+         median edges {:.2} ms, features {:.2} ms, total {:.2} ms",
+        t.scenes,
+        t.lines_found,
+        t.lines,
+        t.lines_found as f64 / t.lines.max(1) as f64,
+        t.circles_found,
+        t.circles,
+        t.circles_found as f64 / t.circles.max(1) as f64,
+        t.holes_found,
+        t.holes,
+        median(&t.angle_err_deg),
+        percentile(&t.angle_err_deg, 0.9),
+        median(&t.centre_err_px),
+        percentile(&t.centre_err_px, 0.9),
+        median(&t.edges_ms),
+        median(&t.features_ms),
+        median(
+            &t.edges_ms
+                .iter()
+                .zip(&t.features_ms)
+                .map(|(a, b)| a + b)
+                .collect::<Vec<_>>()
+        ),
+    );
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let list = args.iter().any(|a| a == "--list");
+    let n: u64 = args
+        .iter()
+        .find(|a| !a.starts_with("--"))
+        .map(|a| a.parse())
+        .transpose()?
+        .unwrap_or(20);
+    // One thread for everything timed.
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build_global()?;
+    let params = FeatureParams::default();
+    let mut scenes: Vec<(String, Scene, bool)> = Vec::new();
+    for (p, textured) in [("scene1", false), ("scene2", true), ("scene3", false)] {
+        scenes.push((p.to_string(), Scene::preset(p, 1)?, textured));
+    }
+    for seed in 1..=n {
+        for (kind, name, textured) in [
+            (SceneKind::Scene1, "random1", false),
+            (SceneKind::Scene2, "random2", true),
+            (SceneKind::Scene3, "random3", false),
+        ] {
+            scenes.push((
+                format!("{name}/{seed}"),
+                Scene::random(kind, seed)?,
+                textured,
+            ));
+        }
+    }
+    let mut plain = Tally::default();
+    let mut textured = Tally::default();
+    let mut presets = Tally::default();
+    for (name, scene, tex) in &scenes {
+        let r = render_scene(scene)?;
+        let mut edges_ms = f64::INFINITY;
+        let mut feat_ms = f64::INFINITY;
+        let mut out = None;
+        for _ in 0..3 {
+            let t0 = Instant::now();
+            let edges = canny_rgb(&r.image, &params.canny)?;
+            let t1 = Instant::now();
+            let f = extract_from_edges(&edges, &params)?;
+            let t2 = Instant::now();
+            edges_ms = edges_ms.min((t1 - t0).as_secs_f64() * 1e3);
+            feat_ms = feat_ms.min((t2 - t1).as_secs_f64() * 1e3);
+            out = Some(f);
+        }
+        let f = out.expect("ran at least once");
+        let t = if *tex { &mut textured } else { &mut plain };
+        t.scenes += 1;
+        t.edges_ms.push(edges_ms);
+        t.features_ms.push(feat_ms);
+        score(&r.truth, &f, t, list, name);
+        if !name.contains('/') {
+            presets.scenes += 1;
+            presets.edges_ms.push(edges_ms);
+            presets.features_ms.push(feat_ms);
+            score(&r.truth, &f, &mut presets, false, name);
+            let mut one = Tally {
+                scenes: 1,
+                edges_ms: vec![edges_ms],
+                features_ms: vec![feat_ms],
+                ..Tally::default()
+            };
+            score(&r.truth, &f, &mut one, false, name);
+            report(name, &one);
+        }
+    }
+    report("presets", &presets);
+    report("plain", &plain);
+    report("textured", &textured);
+    Ok(())
+}
