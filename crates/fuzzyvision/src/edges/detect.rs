@@ -79,6 +79,7 @@ impl Planes {
 
     /// Gradient `(gx, gy, magnitude)` at pixel `(x, y)` (inside the image),
     /// identical to what [`Planes::grad_row`] computes there.
+    #[inline(always)]
     pub fn grad_at(&self, x: usize, y: usize) -> (f32, f32, f32) {
         let (w, h) = (self.w, self.h);
         let (xl, xr) = if x == 0 {
@@ -89,10 +90,16 @@ impl Planes {
             (x - 1, x + 1)
         };
         let (yu, yd) = (y.saturating_sub(1), (y + 1).min(h - 1));
+        let (il, ir, iu, id) = (y * w + xl, y * w + xr, yu * w + x, yd * w + x);
+        if let [s] = self.planes.as_slice() {
+            let gx = 0.5 * (s[ir] - s[il]);
+            let gy = 0.5 * (s[id] - s[iu]);
+            return (gx, gy, (gx * gx + gy * gy).sqrt());
+        }
         let mut best = (0.0f32, 0.0f32, -1.0f32);
         for s in &self.planes {
-            let gx = 0.5 * (s[y * w + xr] - s[y * w + xl]);
-            let gy = 0.5 * (s[yd * w + x] - s[yu * w + x]);
+            let gx = 0.5 * (s[ir] - s[il]);
+            let gy = 0.5 * (s[id] - s[iu]);
             let m2 = gx * gx + gy * gy;
             if m2 > best.2 {
                 best = (gx, gy, m2);
@@ -254,17 +261,18 @@ fn nms_row(c: &GradRow, u: &GradRow, d: &GradRow, st: &mut [u8], low2: f32, high
 /// index `base`).
 #[inline]
 fn push_seeds(st: &[u8], base: usize, stack: &mut Vec<u32>) {
+    // Bit 1 of each byte is set exactly for EDGE (2) among NONE/WEAK/EDGE.
     const EDGE_BITS: u64 = 0x0202_0202_0202_0202;
+    const _: () = assert!(EDGE == 2 && WEAK == 1 && NONE == 0);
     let mut chunks = st.chunks_exact(8);
     let mut x = 0;
     for ch in &mut chunks {
-        let word = u64::from_ne_bytes([ch[0], ch[1], ch[2], ch[3], ch[4], ch[5], ch[6], ch[7]]);
-        if word & EDGE_BITS != 0 {
-            for (k, &v) in ch.iter().enumerate() {
-                if v == EDGE {
-                    stack.push((base + x + k) as u32);
-                }
-            }
+        let word = u64::from_le_bytes(ch.try_into().expect("8 bytes"));
+        let mut bits = word & EDGE_BITS;
+        while bits != 0 {
+            let k = bits.trailing_zeros() as usize / 8;
+            stack.push((base + x + k) as u32);
+            bits &= bits - 1;
         }
         x += 8;
     }

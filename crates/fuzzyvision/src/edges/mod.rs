@@ -334,11 +334,34 @@ fn gray_planes(image: &GrayImage, sigma: f32) -> Planes {
 
 /// The three 8-bit channel planes of a colour image.
 fn rgb_channels(image: &RgbImage) -> [Vec<u8>; 3] {
-    let raw = image.as_raw();
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            return unsafe { rgb_channels_avx2(image.as_raw()) };
+        }
+    }
+    rgb_channels_impl(image.as_raw())
+}
+
+/// [`rgb_channels_impl`] compiled for AVX2 (byte shuffles for the stride-3
+/// de-interleave).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn rgb_channels_avx2(raw: &[u8]) -> [Vec<u8>; 3] {
+    rgb_channels_impl(raw)
+}
+
+#[inline(always)]
+fn rgb_channels_impl(raw: &[u8]) -> [Vec<u8>; 3] {
     let n = raw.len() / 3;
     let (mut r, mut g, mut b) = (vec![0u8; n], vec![0u8; n], vec![0u8; n]);
-    for (((px, r), g), b) in raw.chunks_exact(3).zip(&mut r).zip(&mut g).zip(&mut b) {
-        (*r, *g, *b) = (px[0], px[1], px[2]);
+    let (rs, gs, bs) = (&mut r[..n], &mut g[..n], &mut b[..n]);
+    let raw = &raw[..3 * n];
+    for i in 0..n {
+        rs[i] = raw[3 * i];
+        gs[i] = raw[3 * i + 1];
+        bs[i] = raw[3 * i + 2];
     }
     [r, g, b]
 }

@@ -362,3 +362,95 @@ fn edge_map_finds_nearest_with_direction() {
     assert!(g[0] > 30.0 && g[1].abs() < 1e-3);
     assert!(field.at(-1.0, 3.0).is_none());
 }
+
+/// Edge accuracy on the simulator's scenes against exact ground truth.
+///
+/// For every fully visible projected circle (hole or rim): the median
+/// distance of the edge points near it (Sampson distance < 1.5 px) to the
+/// true ellipse, and the fraction of its perimeter with an edge point within
+/// 1 px. For every fully visible line ≥ 15 px: the median perpendicular
+/// distance of the edge points near its middle 80 %. Figures are printed
+/// (`-- --nocapture`); the asserts guard against regressions.
+#[test]
+fn sim_scene_accuracy() {
+    use fuzzyvision_sim::{render_scene, scene::Light, Scene};
+    for light in Light::ALL {
+        let mut scene = Scene::preset("scene1", 7).unwrap();
+        scene.light = light;
+        let out = render_scene(&scene).unwrap();
+        let e = canny_rgb(&out.image, &CannyParams::default()).unwrap();
+        let map = e.edge_map();
+        let (mut circle_d, mut coverage, mut line_d) = (Vec::new(), Vec::new(), Vec::new());
+        for inst in &out.truth.instances {
+            for c in inst.circles.iter().filter(|c| c.visible_arc_deg >= 359.9) {
+                let k = c.conic;
+                let sampson = |x: f64, y: f64| {
+                    let v = [x, y, 1.0];
+                    let cv: Vec<f64> = (0..3)
+                        .map(|r| (0..3).map(|j| k[3 * r + j] * v[j]).sum())
+                        .collect();
+                    let q: f64 = (0..3).map(|r| v[r] * cv[r]).sum();
+                    q.abs() / (2.0 * cv[0].hypot(cv[1])).max(1e-12)
+                };
+                let [a, b] = c.semi_axes_px;
+                let (sa, ca) = c.angle_deg.to_radians().sin_cos();
+                let mut covered = 0;
+                for s in 0..360 {
+                    let t = f64::from(s).to_radians();
+                    let (u, v) = (a * t.cos(), b * t.sin());
+                    let x = c.centre_px[0] + ca * u - sa * v;
+                    let y = c.centre_px[1] + sa * u + ca * v;
+                    if let Some((p, _)) = map.nearest(x as f32, y as f32, 2.0) {
+                        if sampson(f64::from(p.x), f64::from(p.y)) < 1.0 {
+                            covered += 1;
+                        }
+                    }
+                }
+                coverage.push(f64::from(covered) / 360.0);
+                for p in e.chains.iter().flat_map(|ch| ch.points.iter()) {
+                    let d = sampson(f64::from(p.x), f64::from(p.y));
+                    if d < 1.5 {
+                        circle_d.push(d as f32);
+                    }
+                }
+            }
+            for l in inst
+                .lines
+                .iter()
+                .filter(|l| l.length_px >= 15.0 && l.visible_length_px >= 0.999 * l.length_px)
+            {
+                let (p0, p1) = (l.p0_px, l.p1_px);
+                let (dx, dy) = (p1[0] - p0[0], p1[1] - p0[1]);
+                let len = dx.hypot(dy);
+                let (tx, ty) = (dx / len, dy / len);
+                for p in e.chains.iter().flat_map(|ch| ch.points.iter()) {
+                    let (rx, ry) = (f64::from(p.x) - p0[0], f64::from(p.y) - p0[1]);
+                    let along = rx * tx + ry * ty;
+                    let across = (rx * ty - ry * tx).abs();
+                    if along > 0.1 * len && along < 0.9 * len && across < 1.5 {
+                        line_d.push(across as f32);
+                    }
+                }
+            }
+        }
+        assert!(!circle_d.is_empty() && !line_d.is_empty() && !coverage.is_empty());
+        let pct = |mut v: Vec<f32>, q: f32| {
+            v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            v[((v.len() - 1) as f32 * q) as usize]
+        };
+        let cov_mean = coverage.iter().sum::<f64>() / coverage.len() as f64;
+        let (cm, c90) = (pct(circle_d.clone(), 0.5), pct(circle_d.clone(), 0.9));
+        let (lm, l90) = (pct(line_d.clone(), 0.5), pct(line_d.clone(), 0.9));
+        eprintln!(
+            "scene1 {:8} canny_rgb: circles {} (coverage {:.3}), edge->ellipse median {cm:.3} px, p90 {c90:.3}; \
+             lines: edge->line median {lm:.3} px, p90 {l90:.3} ({} points)",
+            light.name(),
+            coverage.len(),
+            cov_mean,
+            line_d.len()
+        );
+        assert!(cm < 0.2, "circle median {cm}");
+        assert!(lm < 0.2, "line median {lm}");
+        assert!(cov_mean > 0.9, "circle coverage {cov_mean}");
+    }
+}
