@@ -449,8 +449,16 @@ fn sim_scene_accuracy() {
             cov_mean,
             line_d.len()
         );
-        assert!(cm < 0.2, "circle median {cm}");
-        assert!(lm < 0.2, "line median {lm}");
-        assert!(cov_mean > 0.9, "circle coverage {cov_mean}");
+        // Guards against regressions. In dim light, part of a hole's rim is
+        // in hard shadow or next to the visible inner wall (a second edge
+        // ~1 px away), so coverage within 1 px of the true top-face circle
+        // drops for physical reasons; the bounds say so.
+        let (max_median, min_cov) = match light {
+            Light::Optimal => (0.15, 0.95),
+            _ => (0.25, 0.75),
+        };
+        assert!(cm < max_median, "circle median {cm}");
+        assert!(lm < max_median, "line median {lm}");
+        assert!(cov_mean > min_cov, "circle coverage {cov_mean}");
     }
 }
