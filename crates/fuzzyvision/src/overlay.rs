@@ -204,6 +204,43 @@ pub fn figure_panels(img: &RgbImage, edges: &Edges, f: &Features) -> RgbImage {
     side_by_side(&[&a, &b, &c], 4)
 }
 
+/// Outline colours of detections, cycled by part name (stable across images).
+const DETECTION_COLOURS: [[u8; 3]; 8] = [
+    [230, 25, 75],
+    [60, 180, 75],
+    [0, 130, 200],
+    [245, 130, 48],
+    [145, 30, 180],
+    [70, 190, 190],
+    [240, 50, 230],
+    [255, 225, 25],
+];
+
+/// Outline colour of a part's detections.
+pub fn detection_colour(part: &str) -> Rgb<u8> {
+    let h = part
+        .bytes()
+        .fold(7u32, |h, b| h.wrapping_mul(31).wrapping_add(u32::from(b)));
+    Rgb(DETECTION_COLOURS[h as usize % DETECTION_COLOURS.len()])
+}
+
+/// The result panel (paper Fig. 4d): each detection's projected outline,
+/// 2 px wide, and its part name at its centre, drawn onto `img`.
+pub fn draw_detections(img: &mut RgbImage, detections: &[crate::recognition::Detection]) {
+    let h = (img.height() as f32 / 36.0).clamp(10.0, 20.0);
+    for d in detections {
+        let c = detection_colour(&d.part);
+        let n = d.outline.len();
+        for k in 0..n {
+            draw_thick_segment(img, d.outline[k], d.outline[(k + 1) % n], 2, c);
+        }
+        let (w, th) = label_size(&d.part, h);
+        let x = (d.center[0] - f64::from(w) / 2.0).round() as i32;
+        let y = (d.center[1] - f64::from(th) / 2.0).round() as i32;
+        draw_label(img, &d.part, x, y, h, c);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
