@@ -64,7 +64,8 @@ impl GradientField {
     /// or `None` outside the image.
     pub fn at(&self, x: f32, y: f32) -> Option<[f32; 2]> {
         let (w, h) = (self.width as usize, self.height as usize);
-        if !(x >= 0.0 && y >= 0.0 && x <= (w - 1) as f32 && y <= (h - 1) as f32) || w == 0 {
+        if w == 0 || h == 0 || !(x >= 0.0 && y >= 0.0 && x <= (w - 1) as f32 && y <= (h - 1) as f32)
+        {
             return None;
         }
         let x0 = (x.floor() as usize).min(w.saturating_sub(2));
@@ -137,11 +138,17 @@ impl<'a> EdgeMap<'a> {
         if !(x.is_finite() && y.is_finite() && max_dist_px.is_finite()) || max_dist_px < 0.0 {
             return None;
         }
-        let r = max_dist_px.ceil() as i64 + 1;
-        let (cx, cy) = (x.round() as i64, y.round() as i64);
+        let (w, h) = (i64::from(self.edges.width), i64::from(self.edges.height));
+        let r = (max_dist_px.min(1e6).ceil() as i64) + 1;
+        let (cx, cy) = (
+            x.round().clamp(-1e9, 1e9) as i64,
+            y.round().clamp(-1e9, 1e9) as i64,
+        );
+        let (x_lo, x_hi) = ((cx - r).max(0), (cx + r).min(w - 1));
+        let (y_lo, y_hi) = ((cy - r).max(0), (cy + r).min(h - 1));
         let mut best: Option<(&'a EdgePoint, f32)> = None;
-        for yy in cy - r..=cy + r {
-            for xx in cx - r..=cx + r {
+        for yy in y_lo..=y_hi {
+            for xx in x_lo..=x_hi {
                 if let Some((_, _, p)) = self.at(xx, yy) {
                     let d = (p.x - x).hypot(p.y - y);
                     if d <= max_dist_px && best.is_none_or(|(_, bd)| d < bd) && accept(p) {

@@ -462,3 +462,45 @@ fn sim_scene_accuracy() {
         assert!(cov_mean > min_cov, "circle coverage {cov_mean}");
     }
 }
+
+#[test]
+fn random_small_and_odd_images_never_panic() {
+    let mut rng = ChaCha8Rng::seed_from_u64(99);
+    for _ in 0..300 {
+        let w = rng.random_range(0..12u32);
+        let h = rng.random_range(0..12u32);
+        let kind = rng.random_range(0..3);
+        let img = GrayImage::from_fn(w, h, |_, _| {
+            Luma([match kind {
+                0 => rng.random::<u8>(),
+                1 => [0u8, 255][rng.random_range(0..2)],
+                _ => 100,
+            }])
+        });
+        let sigma = [0.0f32, 0.5, 1.0, 2.5][rng.random_range(0..4)];
+        let params = if rng.random::<bool>() {
+            CannyParams {
+                sigma,
+                ..Default::default()
+            }
+        } else {
+            CannyParams::relative(sigma, 0.8, 0.5)
+        };
+        let e = canny(&img, &params).unwrap();
+        let rgb = image::DynamicImage::ImageLuma8(img.clone()).to_rgb8();
+        let e_rgb = canny_rgb(&rgb, &params).unwrap();
+        // Grey input as RGB: max channel response = the grey gradient.
+        assert_eq!(e.chains, e_rgb.chains);
+        for p in all_points(&e) {
+            assert!(p.x >= 0.0 && p.y >= 0.0 && p.x <= w as f32 && p.y <= h as f32);
+            assert!(p.gx.is_finite() && p.gy.is_finite());
+        }
+        let f = GradientField::from_gray(&img, sigma).unwrap();
+        let _ = f.at(0.0, 0.0);
+        let _ = f.at(w as f32 - 1.0, h as f32 - 1.0);
+        if w > 0 && h > 0 {
+            assert!(f.mag.iter().all(|m| m.is_finite()));
+            let _ = e.edge_map().nearest(w as f32 / 2.0, h as f32 / 2.0, 3.0);
+        }
+    }
+}
