@@ -1,5 +1,5 @@
-//! Integration tests of `render`, `render-hand`, `views` and the interim
-//! `demo`, running the real binary in a temporary directory.
+//! Integration tests of `render`, `render-hand` and `views`, running the
+//! real binary in a temporary directory.
 
 use assert_cmd::Command;
 use predicates::prelude::*;
@@ -241,15 +241,4 @@ fn views_errors_are_one_line() {
         ],
         "file.txt",
     );
-}
-
-#[test]
-fn demo_renders_the_default_scene() {
-    let dir = TempDir::new().unwrap();
-    fv(&dir)
-        .arg("demo")
-        .assert()
-        .success()
-        .stdout(predicate::str::contains("fuzzyvision-report/scene.png"));
-    assert!(dir.path().join("fuzzyvision-report/scene.png").exists());
 }

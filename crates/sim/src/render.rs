@@ -299,7 +299,7 @@ fn radiance(scene: &Scene, layers: &[Layer<'_>], light_dir: Vector3<f64>) -> Vec
             .unwrap_or_else(Matrix3::identity),
     );
     let mut out = vec![0f32; w * h * 3];
-    const TILE: usize = 16;
+    const TILE: usize = 8;
     let plain = scene.background == Background::Plain;
     let tile_r_px = TILE as f64 * std::f64::consts::FRAC_1_SQRT_2 * 1.25;
     let fp_at = |ju: [f64; 2], jv: [f64; 2]| {
@@ -518,42 +518,54 @@ fn radiance(scene: &Scene, layers: &[Layer<'_>], light_dir: Vector3<f64>) -> Vec
     out
 }
 
-/// Separable Gaussian blur of an interleaved RGB f32 buffer.
+/// Separable Gaussian blur of an interleaved RGB f32 buffer (edges clamped).
 fn blur(buf: &mut [f32], w: usize, h: usize, sigma: f64) {
     if sigma < 0.05 {
         return;
     }
-    let r = (3.0 * sigma).ceil() as i64;
-    let mut k: Vec<f32> = (-r..=r)
-        .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp() as f32)
+    let r = (3.0 * sigma).ceil() as usize;
+    let mut k: Vec<f32> = (0..=2 * r)
+        .map(|i| {
+            let d = i as f64 - r as f64;
+            (-(d * d) / (2.0 * sigma * sigma)).exp() as f32
+        })
         .collect();
     let s: f32 = k.iter().sum();
     k.iter_mut().for_each(|v| *v /= s);
+    let k = &k;
+    // horizontal: pad each row, then a straight convolution
     let mut tmp = vec![0f32; buf.len()];
     tmp.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
         let src = &buf[y * w * 3..(y + 1) * w * 3];
-        for x in 0..w as i64 {
-            let mut acc = [0f32; 3];
-            for (j, kv) in k.iter().enumerate() {
-                let xx = (x + j as i64 - r).clamp(0, w as i64 - 1) as usize;
-                for c in 0..3 {
-                    acc[c] += kv * src[xx * 3 + c];
-                }
-            }
-            row[x as usize * 3..x as usize * 3 + 3].copy_from_slice(&acc);
+        let mut padded = Vec::with_capacity((w + 2 * r) * 3);
+        for _ in 0..r {
+            padded.extend_from_slice(&src[..3]);
         }
-    });
-    let tmp = &tmp;
-    buf.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
+        padded.extend_from_slice(src);
+        for _ in 0..r {
+            padded.extend_from_slice(&src[(w - 1) * 3..]);
+        }
         for x in 0..w {
             let mut acc = [0f32; 3];
             for (j, kv) in k.iter().enumerate() {
-                let yy = (y as i64 + j as i64 - r).clamp(0, h as i64 - 1) as usize;
-                for c in 0..3 {
-                    acc[c] += kv * tmp[(yy * w + x) * 3 + c];
-                }
+                let o = (x + j) * 3;
+                acc[0] += kv * padded[o];
+                acc[1] += kv * padded[o + 1];
+                acc[2] += kv * padded[o + 2];
             }
             row[x * 3..x * 3 + 3].copy_from_slice(&acc);
+        }
+    });
+    // vertical: weighted sum of whole rows
+    let tmp = &tmp;
+    buf.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
+        row.iter_mut().for_each(|v| *v = 0.0);
+        for (j, kv) in k.iter().enumerate() {
+            let yy = (y as i64 + j as i64 - r as i64).clamp(0, h as i64 - 1) as usize;
+            let src = &tmp[yy * w * 3..(yy + 1) * w * 3];
+            for (o, v) in row.iter_mut().zip(src) {
+                *o += kv * v;
+            }
         }
     });
 }
