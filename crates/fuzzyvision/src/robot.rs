@@ -535,6 +535,203 @@ pub fn choose_target(parts: &[SeenPart], graspable: &[bool], part: &str) -> Targ
         })
 }
 
+/// The hand camera's view of the gripper frame, learned without calibration:
+/// an affine map `image_from_gripper` (hand-image pixels ← table-plane mm in
+/// the gripper's frame) fitted on the training images themselves — each was
+/// taken at a known gripper offset from a part alone, and the part's located
+/// centre in the image pairs with the part's position in the gripper frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HandEye {
+    /// Hand-image pixels ← gripper-frame mm (at the table plane).
+    pub image_from_gripper: Homography,
+    /// RMS fitting residual, pixels.
+    pub fit_rms_px: f64,
+}
+
+impl HandEye {
+    /// Fits the map from `(part position in the gripper frame mm, its image
+    /// position px)` pairs (at least four, not collinear). The hand camera
+    /// looks straight down, so the map is affine: a least-squares affine fit,
+    /// refitted once without the pairs whose residual exceeds three times the
+    /// median (parts partly out of view locate badly).
+    pub fn fit(pairs: &[([f64; 2], [f64; 2])]) -> Result<HandEye> {
+        if pairs.len() < 4 {
+            return Err(RobotError::TooFewPoints { found: pairs.len() });
+        }
+        if pairs
+            .iter()
+            .any(|(a, b)| !(a.iter().chain(b).all(|v| v.is_finite())))
+        {
+            return Err(RobotError::NonFinite("hand-eye pair"));
+        }
+        let fit = |use_: &[bool]| -> Result<nalgebra::Matrix3<f64>> {
+            // normal equations of [u v] = [gx gy 1] · A (3 × 2)
+            let mut ata = nalgebra::Matrix3::<f64>::zeros();
+            let mut atb = nalgebra::Matrix3x2::<f64>::zeros();
+            for ((g, p), u) in pairs.iter().zip(use_) {
+                if !u {
+                    continue;
+                }
+                let r = nalgebra::Vector3::new(g[0], g[1], 1.0);
+                ata += r * r.transpose();
+                atb += r * nalgebra::RowVector2::new(p[0], p[1]);
+            }
+            let a = ata
+                .try_inverse()
+                .ok_or_else(|| RobotError::Degenerate("collinear hand-eye pairs".into()))?
+                * atb;
+            Ok(nalgebra::Matrix3::new(
+                a[(0, 0)],
+                a[(1, 0)],
+                a[(2, 0)],
+                a[(0, 1)],
+                a[(1, 1)],
+                a[(2, 1)],
+                0.0,
+                0.0,
+                1.0,
+            ))
+        };
+        let residuals = |m: &nalgebra::Matrix3<f64>| -> Vec<f64> {
+            pairs
+                .iter()
+                .map(|(g, p)| {
+                    let u = m[(0, 0)] * g[0] + m[(0, 1)] * g[1] + m[(0, 2)];
+                    let v = m[(1, 0)] * g[0] + m[(1, 1)] * g[1] + m[(1, 2)];
+                    (u - p[0]).hypot(v - p[1])
+                })
+                .collect()
+        };
+        let all = vec![true; pairs.len()];
+        let m0 = fit(&all)?;
+        let r0 = residuals(&m0);
+        let mut sorted = r0.clone();
+        sorted.sort_by(f64::total_cmp);
+        let cut = (3.0 * sorted[sorted.len() / 2]).max(0.5);
+        let inliers: Vec<bool> = r0.iter().map(|r| *r <= cut).collect();
+        let m = if inliers.iter().filter(|b| **b).count() >= 4 {
+            fit(&inliers).unwrap_or(m0)
+        } else {
+            m0
+        };
+        let res: Vec<f64> = residuals(&m)
+            .into_iter()
+            .zip(&inliers)
+            .filter(|(_, i)| **i)
+            .map(|(r, _)| r)
+            .collect();
+        let image_from_gripper =
+            Homography::new(m).map_err(|e| RobotError::Degenerate(e.to_string()))?;
+        Ok(HandEye {
+            image_from_gripper,
+            fit_rms_px: ErrorStats::of(&res).rms_mm,
+        })
+    }
+
+    /// The hand-image position of a table point (mm) when the gripper is at
+    /// `gripper` = (x mm, y mm, angle degrees) in the table frame.
+    pub fn project(&self, gripper: [f64; 3], table_mm: [f64; 2]) -> Option<[f64; 2]> {
+        let (s, c) = gripper[2].to_radians().sin_cos();
+        let (dx, dy) = (table_mm[0] - gripper[0], table_mm[1] - gripper[1]);
+        let g = [c * dx + s * dy, -s * dx + c * dy];
+        self.image_from_gripper.apply_xy(g)
+    }
+}
+
+/// Clips an image to the part of interest using other parts' known outlines
+/// (the paper's Fig. 14, right): every pixel inside (or within `margin_px`
+/// of) an `erase` polygon and not inside (or within `margin_px` of) a `keep`
+/// polygon is painted with the median colour of the pixels outside all
+/// polygons (the table) — or, when hardly any are left (e.g. `erase` is the
+/// whole frame: keep only the part of interest), of the erased pixels —
+/// or `fallback` when there are none. Returns the number of pixels painted.
+pub fn clip_image(
+    image: &mut image::RgbImage,
+    erase: &[Vec<[f64; 2]>],
+    keep: &[Vec<[f64; 2]>],
+    margin_px: f64,
+    fallback: [u8; 3],
+) -> usize {
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    // label per pixel: 0 table, 1 erase, 2 keep
+    let mut label = vec![0u8; w * h];
+    let mark = |poly: &[[f64; 2]], value: u8, label: &mut Vec<u8>| {
+        if poly.len() < 3 || poly.iter().any(|p| !(p[0].abs() < 1e5 && p[1].abs() < 1e5)) {
+            return;
+        }
+        let (mut x0, mut y0, mut x1, mut y1) = (
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        );
+        for p in poly {
+            x0 = x0.min(p[0]);
+            y0 = y0.min(p[1]);
+            x1 = x1.max(p[0]);
+            y1 = y1.max(p[1]);
+        }
+        let xa = (x0 - margin_px).floor().max(0.0) as usize;
+        let ya = (y0 - margin_px).floor().max(0.0) as usize;
+        let xb = ((x1 + margin_px).ceil().max(-1.0) as i64).min(w as i64 - 1);
+        let yb = ((y1 + margin_px).ceil().max(-1.0) as i64).min(h as i64 - 1);
+        for y in ya as i64..=yb {
+            for x in xa as i64..=xb {
+                let i = y as usize * w + x as usize;
+                if label[i] == 2 || label[i] == value {
+                    continue;
+                }
+                let p = [x as f64, y as f64];
+                if inside(poly, p) || distance_to_boundary(poly, p) <= margin_px {
+                    label[i] = value;
+                }
+            }
+        }
+    };
+    for k in keep {
+        mark(k, 2, &mut label);
+    }
+    for e in erase {
+        mark(e, 1, &mut label);
+    }
+    let sample = |want: u8| {
+        let mut out: [Vec<u8>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+        for (i, l) in label.iter().enumerate() {
+            if *l == want && i % 3 == 0 {
+                let px = image.get_pixel((i % w) as u32, (i / w) as u32).0;
+                for c in 0..3 {
+                    out[c].push(px[c]);
+                }
+            }
+        }
+        out
+    };
+    let mut outside = sample(0);
+    if outside[0].len() < 100 {
+        // nothing (or little) left of the table: the erased area is mostly table
+        outside = sample(1);
+    }
+    let colour = if outside[0].is_empty() {
+        fallback
+    } else {
+        let mut col = [0u8; 3];
+        for c in 0..3 {
+            let v = &mut outside[c];
+            v.sort_unstable();
+            col[c] = v[v.len() / 2];
+        }
+        col
+    };
+    let mut n = 0;
+    for (i, l) in label.iter().enumerate() {
+        if *l == 1 {
+            image.put_pixel((i % w) as u32, (i / w) as u32, image::Rgb(colour));
+            n += 1;
+        }
+    }
+    n
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -727,5 +924,41 @@ mod tests {
         };
         assert_eq!(top_height_mm(1, &parts, &rel, &h), 12.0);
         assert_eq!(top_height_mm(0, &parts, &rel, &h), 6.0);
+    }
+
+    #[test]
+    fn hand_eye_maps_gripper_frame_points_and_clipping_keeps_the_target() {
+        // a hand camera seeing the gripper frame at 1.75 px/mm, rotated, centred at (95.5, 77.5)
+        let truth = |g: [f64; 2]| [95.5 - 1.75 * g[1], 77.5 - 1.75 * g[0]];
+        let pairs: Vec<([f64; 2], [f64; 2])> = [
+            [-10.0, -10.0],
+            [10.0, -10.0],
+            [10.0, 10.0],
+            [-10.0, 10.0],
+            [0.0, 5.0],
+        ]
+        .iter()
+        .map(|g| (*g, truth(*g)))
+        .collect();
+        let he = HandEye::fit(&pairs).unwrap();
+        assert!(he.fit_rms_px < 1e-6);
+        // gripper at (100, 50) rotated 90°: the table point (100, 60) is 10 mm along the gripper's x
+        let p = he.project([100.0, 50.0, 90.0], [100.0, 60.0]).unwrap();
+        let q = truth([10.0, 0.0]);
+        assert!((p[0] - q[0]).hypot(p[1] - q[1]) < 1e-6, "{p:?} vs {q:?}");
+        assert!(HandEye::fit(&pairs[..3]).is_err());
+
+        let mut img = image::RgbImage::from_pixel(40, 40, image::Rgb([50, 50, 50]));
+        for y in 5..35 {
+            for x in 5..35 {
+                img.put_pixel(x, y, image::Rgb([200, 0, 0]));
+            }
+        }
+        let erase = vec![rect(20.0, 20.0, 15.0, 15.0)];
+        let keep = vec![rect(20.0, 20.0, 4.0, 4.0)];
+        let n = clip_image(&mut img, &erase, &keep, 1.0, [0, 0, 0]);
+        assert!(n > 0);
+        assert_eq!(img.get_pixel(8, 8).0, [50, 50, 50]);
+        assert_eq!(img.get_pixel(20, 20).0, [200, 0, 0]);
     }
 }

@@ -1,0 +1,250 @@
+//! The two plug-in points of the run: the scene recogniser (`fuzzyvision::recognition`)
+//! and the fine-positioning controller (`fuzzyvision::positioning`), with their
+//! learning from the simulator. Everything else in the demo talks to these types only.
+
+use anyhow::Context;
+use fuzzyvision::edges::Edges;
+use fuzzyvision::features::Features;
+use fuzzyvision::positioning::model::TranslationSource;
+use fuzzyvision::positioning::{
+    plan, Channel, Offset, PlanParams, PositioningModel, PositioningParams, Preprocess,
+    TrainingSample,
+};
+use fuzzyvision::recognition::{
+    learn_part, Detection, LearnParams, ModelBase, RecognitionParams, Recognizer,
+};
+use fuzzyvision::robot::{HandEye, SeenPart};
+use fuzzyvision_sim::{render_hand_view, HandShot, Light, Part, TablePose};
+use image::RgbImage;
+use indicatif::ProgressBar;
+use rayon::prelude::*;
+
+/// What the recogniser saw in one scene image.
+pub struct SceneView {
+    /// Accepted detections, as the recogniser reports them.
+    pub detections: Vec<Detection>,
+    /// The same, as the robot side needs them.
+    pub parts: Vec<SeenPart>,
+    /// Edges (kept for the report panels and the stacking evidence).
+    pub edges: Option<Edges>,
+    /// Fitted features (for the report panels).
+    pub features: Option<Features>,
+    /// Hypotheses generated.
+    pub hypotheses: usize,
+    /// Time per recognition stage, ms.
+    pub timings_ms: [(&'static str, f64); 4],
+}
+
+/// Plug-in point 1: the Fuzzy Invariant Indexing recogniser over a model base.
+pub struct SceneRecogniser {
+    recognizer: Recognizer,
+    params: RecognitionParams,
+}
+
+impl SceneRecogniser {
+    /// A recogniser over `model` with the recogniser's default parameters.
+    pub fn new(model: ModelBase) -> SceneRecogniser {
+        let params = RecognitionParams {
+            keep_intermediate: true,
+            ..RecognitionParams::default()
+        };
+        SceneRecogniser {
+            recognizer: Recognizer::new(model),
+            params,
+        }
+    }
+
+    /// The names of the parts it knows.
+    pub fn parts(&self) -> Vec<String> {
+        self.recognizer
+            .model()
+            .parts
+            .iter()
+            .map(|p| p.name.clone())
+            .collect()
+    }
+
+    /// Whether it knows `part`.
+    pub fn knows(&self, part: &str) -> bool {
+        self.recognizer.model().part(part).is_some()
+    }
+
+    /// The learned rules of `part`, one per line in the paper's form.
+    pub fn rules_of(&self, part: &str) -> Vec<String> {
+        self.recognizer
+            .model()
+            .part(part)
+            .map(|p| {
+                p.configurations
+                    .iter()
+                    .map(|c| c.rule.to_string())
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+
+    /// Recognises the known parts in a scene image.
+    pub fn recognise(&self, image: &RgbImage) -> anyhow::Result<SceneView> {
+        let r = self.recognizer.recognize(image, &self.params)?;
+        let parts = r
+            .detections
+            .iter()
+            .map(|d| SeenPart {
+                part: d.part.clone(),
+                center_px: d.center,
+                angle_deg: d.angle_deg,
+                outline_px: d.outline.clone(),
+                score: d.score,
+            })
+            .collect();
+        let t = r.timings;
+        Ok(SceneView {
+            parts,
+            hypotheses: r.hypotheses,
+            timings_ms: [
+                ("edges", t.edges_ms),
+                ("features", t.features_ms),
+                ("indexing", t.indexing_ms),
+                ("verification", t.verification_ms),
+            ],
+            detections: r.detections,
+            edges: r.edges,
+            features: r.features,
+        })
+    }
+}
+
+/// Learns a model base of `parts` from `views` simulated views each (the
+/// same views as `learn-catalogue`). Parts the method cannot index (no
+/// configuration in their views) are skipped and returned by name.
+pub fn learn_model_base(
+    parts: &[&'static Part],
+    views: usize,
+    seed: u64,
+    bar: &ProgressBar,
+) -> anyhow::Result<(ModelBase, Vec<String>)> {
+    let learned: Vec<(String, anyhow::Result<_>)> = parts
+        .par_iter()
+        .map(|p| {
+            let r = crate::cmd::recognize::learning_views(p.name, views, seed)
+                .and_then(|v| Ok(learn_part(p.name, &v, &LearnParams::default())?));
+            bar.inc(1);
+            (p.name.to_string(), r)
+        })
+        .collect();
+    let mut mb = ModelBase::new();
+    let mut skipped = Vec::new();
+    for (name, r) in learned {
+        match r {
+            Ok(m) => mb.upsert(m),
+            Err(e) => {
+                skipped.push(format!("{name} ({e:#})"));
+            }
+        }
+    }
+    if mb.parts.is_empty() {
+        anyhow::bail!("no part could be learned: {}", skipped.join("; "));
+    }
+    Ok((mb, skipped))
+}
+
+/// Plug-in point 2: a calibration-free fine-positioning controller of one part.
+pub struct FinePositioner {
+    model: PositioningModel,
+    hand_eye: HandEye,
+}
+
+impl FinePositioner {
+    /// Wraps a trained model and the hand-eye map learned from the same images.
+    pub fn new(model: PositioningModel, hand_eye: HandEye) -> FinePositioner {
+        FinePositioner { model, hand_eye }
+    }
+
+    /// The trained model.
+    pub fn model(&self) -> &PositioningModel {
+        &self.model
+    }
+
+    /// The hand camera's view of the gripper frame (for clipping).
+    pub fn hand_eye(&self) -> &HandEye {
+        &self.hand_eye
+    }
+
+    /// The estimated gripper offset from the optimal grasp pose, from one
+    /// hand-camera image (the part's position in the image, if known).
+    pub fn estimate(
+        &self,
+        image: &RgbImage,
+        part_px: Option<(f64, f64)>,
+    ) -> anyhow::Result<Offset> {
+        Ok(self.model.predict_with_position(image, part_px)?)
+    }
+}
+
+/// The positioning parameters the demo trains with.
+pub fn positioning_params(part: &Part) -> PositioningParams {
+    let preprocess = Preprocess {
+        channels: vec![Channel::Intensity, Channel::Sobel],
+        clip_radius_px: Some(60.0),
+        ..Preprocess::default()
+    };
+    PositioningModel::params(part.symmetry_deg)
+        .preprocess(preprocess)
+        .coarse_translation(TranslationSource::Position)
+}
+
+/// The training plan the demo uses for a part.
+pub fn plan_params(part: &Part) -> PlanParams {
+    let mut p = PlanParams::new(part.symmetry_deg);
+    let b = part.bbox_mm();
+    p.long_part = (b[2] - b[0]).max(b[3] - b[1]) > 60.0;
+    p
+}
+
+/// Trains the fine-positioning controller of `part` from simulated hand
+/// images at the plan's known offsets (the part alone, optimal light).
+pub fn train_positioner(
+    part: &'static Part,
+    seed: u64,
+    bar: &ProgressBar,
+) -> anyhow::Result<FinePositioner> {
+    let poses = plan(&plan_params(part)).context("training plan")?;
+    bar.set_length(poses.len() as u64 + 1);
+    let shot = HandShot::new(part.name)?;
+    let (world, _) = shot.world()?;
+    let samples: Vec<TrainingSample> = poses
+        .par_iter()
+        .enumerate()
+        .map(|(i, o)| {
+            let image = render_hand_view(
+                &world,
+                TablePose::new(o.x_mm, o.y_mm, o.angle_deg),
+                Light::Optimal,
+                seed.wrapping_mul(1_000_003).wrapping_add(i as u64),
+            )?;
+            bar.inc(1);
+            Ok(TrainingSample {
+                image,
+                offset: *o,
+                part_px: None,
+            })
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let model = positioning_params(part)
+        .fit(&samples)
+        .with_context(|| format!("training the {} controller", part.name))?;
+    // the hand-eye map from the same images: the located part centre in each
+    // image against the part's position in the gripper frame
+    let pairs: Vec<([f64; 2], [f64; 2])> = samples
+        .iter()
+        .map(|t| {
+            let g = TablePose::new(t.offset.x_mm, t.offset.y_mm, t.offset.angle_deg);
+            let (u, v) = model.preprocess().locate(&t.image);
+            (g.apply_inverse([0.0, 0.0]), [u, v])
+        })
+        .collect();
+    let hand_eye =
+        HandEye::fit(&pairs).context("learning the hand camera's view from the training images")?;
+    bar.inc(1);
+    Ok(FinePositioner::new(model, hand_eye))
+}
