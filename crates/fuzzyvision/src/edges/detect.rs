@@ -8,6 +8,7 @@ pub(super) const WEAK: u8 = 1;
 pub(super) const EDGE: u8 = 2;
 
 use super::smooth::RowSmoother;
+use super::EdgePoint;
 
 /// One or three (colour) smoothed planes of the same size. The gradient at a
 /// pixel is the central difference of the plane with the largest magnitude
@@ -43,6 +44,15 @@ fn plane_grad_row(s: &[f32], w: usize, h: usize, y: usize, out: &mut GradRow) {
     let row = &s[y * w..y * w + w];
     let up = &s[y.saturating_sub(1) * w..][..w];
     let dn = &s[(y + 1).min(h - 1) * w..][..w];
+    grad_of_rows(up, row, dn, out);
+}
+
+/// Central-difference gradient of the middle row of three (rows already
+/// clamped at the image border), columns clamped.
+#[inline(always)]
+fn grad_of_rows(up: &[f32], row: &[f32], dn: &[f32], out: &mut GradRow) {
+    let w = row.len();
+    let (up, dn) = (&up[..w], &dn[..w]);
     let (gx, gy, m2) = (&mut out.gx[..w], &mut out.gy[..w], &mut out.m2[..w]);
     for ((g, &a), &b) in gy.iter_mut().zip(up).zip(dn) {
         *g = 0.5 * (b - a);
@@ -57,6 +67,21 @@ fn plane_grad_row(s: &[f32], w: usize, h: usize, y: usize, out: &mut GradRow) {
     }
 }
 
+/// Keeps, per pixel, the gradient of larger magnitude (max channel response).
+#[inline(always)]
+fn take_max(out: &mut GradRow, tmp: &GradRow) {
+    let w = out.m2.len();
+    let (ogx, ogy, om2) = (&mut out.gx[..w], &mut out.gy[..w], &mut out.m2[..w]);
+    let (tgx, tgy, tm2) = (&tmp.gx[..w], &tmp.gy[..w], &tmp.m2[..w]);
+    for x in 0..w {
+        // Branch-free select so that it vectorises.
+        let better = tm2[x] > om2[x];
+        ogx[x] = if better { tgx[x] } else { ogx[x] };
+        ogy[x] = if better { tgy[x] } else { ogy[x] };
+        om2[x] = if better { tm2[x] } else { om2[x] };
+    }
+}
+
 impl Planes {
     /// Gradient rows for row `y`; `tmp` is scratch for colour input.
     #[inline(always)]
@@ -65,15 +90,7 @@ impl Planes {
         plane_grad_row(&self.planes[0], w, h, y, out);
         for p in &self.planes[1..] {
             plane_grad_row(p, w, h, y, tmp);
-            let (ogx, ogy, om2) = (&mut out.gx[..w], &mut out.gy[..w], &mut out.m2[..w]);
-            let (tgx, tgy, tm2) = (&tmp.gx[..w], &tmp.gy[..w], &tmp.m2[..w]);
-            for x in 0..w {
-                // Branch-free select so that it vectorises.
-                let better = tm2[x] > om2[x];
-                ogx[x] = if better { tgx[x] } else { ogx[x] };
-                ogy[x] = if better { tgy[x] } else { ogy[x] };
-                om2[x] = if better { tm2[x] } else { om2[x] };
-            }
+            take_max(out, tmp);
         }
     }
 
@@ -120,39 +137,61 @@ impl Planes {
     }
 }
 
-/// Where the smoothed planes come from in [`nms_hysteresis`].
-pub(super) enum Source<'a> {
-    /// The planes are already complete.
-    Smoothed,
-    /// The planes start empty; rows are smoothed from these 8-bit planes on
-    /// demand (fused with the gradient and NMS, so each row is used while it
-    /// is in cache).
-    Raw(&'a [&'a [u8]], f32),
+/// Sub-pixel edge point candidates (every NMS maximum ≥ low), by row.
+pub(super) struct Candidates {
+    /// Width of the image, pixels.
+    pub w: usize,
+    /// `row_start[y]..row_start[y + 1]` indexes the candidates of row `y`.
+    pub row_start: Vec<u32>,
+    /// Column of each candidate (ascending within a row).
+    pub xs: Vec<u16>,
+    /// Sub-pixel point and gradient of each candidate.
+    pub points: Vec<EdgePoint>,
 }
 
-/// Non-maximum suppression and hysteresis. Returns the pixel state image
-/// (`EDGE` = accepted edge pixel; other values are not edges) and the edge
-/// pixels in raster order. Only pixels with `1 <= x <= w-2`, `1 <= y <= h-2`
-/// can be edges. Needs `w, h >= 3`.
+impl Candidates {
+    /// The candidate at pixel index `i` (must be an NMS maximum).
+    pub fn at(&self, i: usize) -> EdgePoint {
+        let (x, y) = (i % self.w, i / self.w);
+        let (a, b) = (self.row_start[y] as usize, self.row_start[y + 1] as usize);
+        let k = a + self.xs[a..b].partition_point(|&c| usize::from(c) < x);
+        debug_assert_eq!(usize::from(self.xs[k]), x);
+        self.points[k]
+    }
+}
+
+/// Smoothing, gradient, NMS with sub-pixel candidates, and hysteresis, in
+/// one streaming pass over the rows of one (grey) or three (colour) 8-bit
+/// planes: only three smoothed rows and three gradient rows are kept.
+///
+/// Returns the pixel state image (`EDGE` = accepted edge pixel; other values
+/// are not edges), the edge pixels in raster order, and the candidates. Only
+/// pixels with `1 <= x <= w-2`, `1 <= y <= h-2` can be edges. Needs
+/// `w, h >= 3`.
 ///
 /// A pixel is a maximum when its magnitude is greater than the neighbour
 /// before it and not less than the one after it along x (if `|gx| >= |gy|`)
 /// or along y (Devernay / von Gioi & Randall), and at least `low`; maxima of
 /// at least `high` seed edges, which grow through 8-connected maxima.
+/// Devernay's sub-pixel offset: with magnitudes `a, b, c` at the previous,
+/// current and next pixel along that axis, the parabola's vertex lies at
+/// `0.5 (a − c) / (a − 2b + c)` pixels from the current one.
 pub(super) fn nms_hysteresis(
-    planes: &mut Planes,
-    source: Source<'_>,
+    srcs: &[&[u8]],
+    w: usize,
+    h: usize,
+    sigma: f32,
     low: f32,
     high: f32,
-) -> (Vec<u8>, Vec<u32>) {
+) -> (Vec<u8>, Vec<u32>, Candidates) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2, checked just above.
-            return unsafe { nms_hysteresis_avx2(planes, source, low, high) };
+            return unsafe { nms_hysteresis_avx2(srcs, w, h, sigma, low, high) };
         }
     }
-    nms_hysteresis_impl(planes, source, low, high)
+    nms_hysteresis_impl(srcs, w, h, sigma, low, high)
 }
 
 /// [`nms_hysteresis_impl`] compiled for AVX2 (same results: no reassociation
@@ -160,47 +199,98 @@ pub(super) fn nms_hysteresis(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn nms_hysteresis_avx2(
-    planes: &mut Planes,
-    source: Source<'_>,
+    srcs: &[&[u8]],
+    w: usize,
+    h: usize,
+    sigma: f32,
     low: f32,
     high: f32,
-) -> (Vec<u8>, Vec<u32>) {
-    nms_hysteresis_impl(planes, source, low, high)
+) -> (Vec<u8>, Vec<u32>, Candidates) {
+    nms_hysteresis_impl(srcs, w, h, sigma, low, high)
+}
+
+/// Smoothed row `r` of every plane into ring slot `r % 3`.
+#[inline(always)]
+fn smooth_into_ring(
+    srcs: &[&[u8]],
+    w: usize,
+    h: usize,
+    r: usize,
+    sm: &mut RowSmoother,
+    line: &mut Vec<f32>,
+    ring: &mut [Vec<f32>],
+) {
+    for (src, slots) in srcs.iter().zip(ring.iter_mut()) {
+        line.clear();
+        sm.row(src, w, h, r, line);
+        slots[(r % 3) * w..(r % 3) * w + w].copy_from_slice(line);
+    }
+}
+
+/// Gradient row `k` from the ring (needs smoothed rows k-1..=k+1, clamped).
+#[inline(always)]
+fn grad_from_ring(
+    ring: &[Vec<f32>],
+    w: usize,
+    h: usize,
+    k: usize,
+    out: &mut GradRow,
+    tmp: &mut GradRow,
+) {
+    let slot = |r: usize| (r % 3) * w;
+    let (ru, rc, rd) = (slot(k.saturating_sub(1)), slot(k), slot((k + 1).min(h - 1)));
+    let s = &ring[0];
+    grad_of_rows(&s[ru..ru + w], &s[rc..rc + w], &s[rd..rd + w], out);
+    for s in &ring[1..] {
+        grad_of_rows(&s[ru..ru + w], &s[rc..rc + w], &s[rd..rd + w], tmp);
+        take_max(out, tmp);
+    }
 }
 
 #[inline(always)]
 fn nms_hysteresis_impl(
-    planes: &mut Planes,
-    source: Source<'_>,
+    srcs: &[&[u8]],
+    w: usize,
+    h: usize,
+    sigma: f32,
     low: f32,
     high: f32,
-) -> (Vec<u8>, Vec<u32>) {
-    let (w, h) = (planes.w, planes.h);
+) -> (Vec<u8>, Vec<u32>, Candidates) {
     let (low2, high2) = (low * low, high * high);
-    let mut smoother = match source {
-        Source::Raw(srcs, sigma) => {
-            planes.planes = srcs.iter().map(|_| Vec::with_capacity(w * h)).collect();
-            Some((srcs, RowSmoother::new(sigma, w)))
-        }
-        Source::Smoothed => None,
-    };
+    let mut sm = RowSmoother::new(sigma, w);
+    // Per plane: smoothed rows in a ring of 3 (row r in slot r % 3).
+    let mut ring: Vec<Vec<f32>> = srcs.iter().map(|_| vec![0.0; 3 * w]).collect();
+    let mut line: Vec<f32> = Vec::with_capacity(w);
     let mut state = vec![NONE; w * h];
     let mut stack: Vec<u32> = Vec::new();
+    let mut cands = Candidates {
+        w,
+        row_start: vec![0; h + 1],
+        xs: Vec::new(),
+        points: Vec::new(),
+    };
     let mut rows = [GradRow::new(w), GradRow::new(w), GradRow::new(w)];
     let mut tmp = GradRow::new(w);
-    ensure(planes, &mut smoother, 2);
-    planes.grad_row(0, &mut rows[0], &mut tmp);
-    planes.grad_row(1, &mut rows[1], &mut tmp);
+    smooth_into_ring(srcs, w, h, 0, &mut sm, &mut line, &mut ring);
+    smooth_into_ring(srcs, w, h, 1, &mut sm, &mut line, &mut ring);
+    grad_from_ring(&ring, w, h, 0, &mut rows[0], &mut tmp);
+    smooth_into_ring(srcs, w, h, 2, &mut sm, &mut line, &mut ring);
+    grad_from_ring(&ring, w, h, 1, &mut rows[1], &mut tmp);
     for y in 1..h - 1 {
-        // rows[(y-1)%3], rows[y%3], rows[(y+1)%3] are rows y-1, y, y+1.
-        ensure(planes, &mut smoother, y + 2);
-        planes.grad_row(y + 1, &mut rows[(y + 1) % 3], &mut tmp);
+        // rows[(y-1)%3], rows[y%3], rows[(y+1)%3] are gradient rows y-1, y, y+1.
+        let k = y + 1;
+        if k + 1 < h {
+            smooth_into_ring(srcs, w, h, k + 1, &mut sm, &mut line, &mut ring);
+        }
+        grad_from_ring(&ring, w, h, k, &mut rows[k % 3], &mut tmp);
         let (u, c, d) = (&rows[(y - 1) % 3], &rows[y % 3], &rows[(y + 1) % 3]);
         let st = &mut state[y * w + 1..y * w + w - 1];
         nms_row(c, u, d, st, low2, high2);
         push_seeds(st, y * w + 1, &mut stack);
+        row_candidates(st, y, u, c, d, &mut cands);
+        cands.row_start[y + 1] = cands.xs.len() as u32;
     }
-    ensure(planes, &mut smoother, h - 1);
+    cands.row_start[h] = cands.xs.len() as u32;
 
     // Hysteresis; every accepted pixel is recorded once.
     let mut pixels = stack.clone();
@@ -217,20 +307,59 @@ fn nms_hysteresis_impl(
         }
     }
     pixels.sort_unstable();
-    (state, pixels)
+    (state, pixels, cands)
 }
 
-/// Makes smoothed rows `0..=y` available (when smoothing on demand).
+/// Appends the sub-pixel candidates of state row `y` (`st` covers x = 1..w-1).
 #[inline(always)]
-fn ensure(planes: &mut Planes, smoother: &mut Option<(&[&[u8]], RowSmoother)>, y: usize) {
-    if let Some((srcs, sm)) = smoother.as_mut() {
-        let (w, h) = (planes.w, planes.h);
-        let y = y.min(h - 1);
-        for (src, plane) in srcs.iter().zip(planes.planes.iter_mut()) {
-            while plane.len() < (y + 1) * w {
-                let yy = plane.len() / w;
-                sm.row(src, w, h, yy, plane);
-            }
+fn row_candidates(
+    st: &[u8],
+    y: usize,
+    u: &GradRow,
+    c: &GradRow,
+    d: &GradRow,
+    cands: &mut Candidates,
+) {
+    const ANY_BITS: u64 = 0x0303_0303_0303_0303;
+    let mut push = |x: usize| {
+        let (gx, gy) = (c.gx[x], c.gy[x]);
+        let horiz = gx.abs() >= gy.abs();
+        let (a2, c2) = if horiz {
+            (c.m2[x - 1], c.m2[x + 1])
+        } else {
+            (u.m2[x], d.m2[x])
+        };
+        let (a, b, cc) = (a2.sqrt(), c.m2[x].sqrt(), c2.sqrt());
+        let den = a - 2.0 * b + cc;
+        let off = if den < 0.0 {
+            (0.5 * (a - cc) / den).clamp(-0.5, 0.5)
+        } else {
+            0.0
+        };
+        let (ox, oy) = if horiz { (off, 0.0) } else { (0.0, off) };
+        cands.xs.push(x as u16);
+        cands.points.push(EdgePoint {
+            x: x as f32 + ox,
+            y: y as f32 + oy,
+            gx,
+            gy,
+        });
+    };
+    let mut chunks = st.chunks_exact(8);
+    let mut x = 1;
+    for ch in &mut chunks {
+        let word = u64::from_le_bytes(ch.try_into().expect("8 bytes"));
+        let mut bits = word & ANY_BITS;
+        while bits != 0 {
+            let k = bits.trailing_zeros() as usize / 8;
+            push(x + k);
+            bits &= !(0xffu64 << (8 * k));
+        }
+        x += 8;
+    }
+    for (k, &v) in chunks.remainder().iter().enumerate() {
+        if v != NONE {
+            push(x + k);
         }
     }
 }

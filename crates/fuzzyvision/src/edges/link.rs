@@ -1,6 +1,6 @@
 //! Thinning, junction splitting, linking into ordered chains, sub-pixel positions.
 
-use super::detect::{Planes, EDGE, NONE};
+use super::detect::{Candidates, EDGE, NONE};
 use super::{EdgeChain, EdgePoint};
 
 /// Pixel state: junction pixel (3 or more edge neighbours), left out of chains.
@@ -124,12 +124,12 @@ fn ring_mask(state: &[u8], i: usize, offs: &[isize; 8]) -> u8 {
 /// Links the `EDGE` pixels of `state` (listed in raster order in `pixels`)
 /// into chains with sub-pixel points. Consumes the state.
 pub(super) fn link(
-    planes: &Planes,
+    cands: &Candidates,
     state: &mut [u8],
     pixels: &[u32],
     min_chain_points: usize,
 ) -> Vec<EdgeChain> {
-    let w = planes.w;
+    let w = cands.w;
     let offs = ring_offsets(w);
 
     // Thinning: remove simple points that are not chain ends, so that the
@@ -203,7 +203,7 @@ pub(super) fn link(
                 let (a, b) = (path[0], path[path.len() - 1]);
                 (a % w).abs_diff(b % w) <= 1 && (a / w).abs_diff(b / w) <= 1
             };
-            chains.push(build_chain(planes, &path, closed));
+            chains.push(build_chain(cands, &path, closed));
         }
     }
     // Raster order of the first pixel of each chain, deterministic.
@@ -215,38 +215,8 @@ pub(super) fn link(
 }
 
 /// Sub-pixel edge points of a pixel path, oriented bright-on-the-right.
-///
-/// Devernay's offset: with magnitudes `a, b, c` at the previous, current and
-/// next pixel along the NMS axis, the parabola's vertex lies at
-/// `0.5 (a − c) / (a − 2b + c)` pixels from the current one.
-fn build_chain(planes: &Planes, path: &[usize], closed: bool) -> EdgeChain {
-    let w = planes.w;
-    let mut points: Vec<EdgePoint> = path
-        .iter()
-        .map(|&i| {
-            let (x, y) = (i % w, i / w);
-            let (gx, gy, b) = planes.grad_at(x, y);
-            let horiz = gx.abs() >= gy.abs();
-            let (a, c) = if horiz {
-                (planes.grad_at(x - 1, y).2, planes.grad_at(x + 1, y).2)
-            } else {
-                (planes.grad_at(x, y - 1).2, planes.grad_at(x, y + 1).2)
-            };
-            let den = a - 2.0 * b + c;
-            let off = if den < 0.0 {
-                (0.5 * (a - c) / den).clamp(-0.5, 0.5)
-            } else {
-                0.0
-            };
-            let (ox, oy) = if horiz { (off, 0.0) } else { (0.0, off) };
-            EdgePoint {
-                x: x as f32 + ox,
-                y: y as f32 + oy,
-                gx,
-                gy,
-            }
-        })
-        .collect();
+fn build_chain(cands: &Candidates, path: &[usize], closed: bool) -> EdgeChain {
+    let mut points: Vec<EdgePoint> = path.iter().map(|&i| cands.at(i)).collect();
     // Orientation: the gradient should be the walking direction turned +90°
     // (clockwise on screen): cross(t, g) = tx·gy − ty·gx > 0.
     let n = points.len();

@@ -411,28 +411,22 @@ fn resolve_thresholds(planes: &Planes, params: &CannyParams) -> (f32, f32) {
 
 /// The whole pipeline on 8-bit planes (one for grey, three for colour).
 fn detect(srcs: &[&[u8]], w: usize, h: usize, params: &CannyParams) -> Edges {
-    let mut planes = Planes {
-        planes: Vec::new(),
-        w,
-        h,
-    };
-    let (low, high, source) = match params.mode {
-        ThresholdMode::Absolute => (
-            params.low,
-            params.high,
-            detect::Source::Raw(srcs, params.sigma),
-        ),
+    let (low, high) = match params.mode {
+        ThresholdMode::Absolute => (params.low, params.high),
         ThresholdMode::Relative => {
-            planes.planes = srcs
-                .iter()
-                .map(|s| smooth::blur_u8(s, w, h, params.sigma))
-                .collect();
-            let (low, high) = resolve_thresholds(&planes, params);
-            (low, high, detect::Source::Smoothed)
+            let planes = Planes {
+                planes: srcs
+                    .iter()
+                    .map(|s| smooth::blur_u8(s, w, h, params.sigma))
+                    .collect(),
+                w,
+                h,
+            };
+            resolve_thresholds(&planes, params)
         }
     };
-    let (mut state, pixels) = detect::nms_hysteresis(&mut planes, source, low, high);
-    let chains = link::link(&planes, &mut state, &pixels, params.min_chain_points);
+    let (mut state, pixels, cands) = detect::nms_hysteresis(srcs, w, h, params.sigma, low, high);
+    let chains = link::link(&cands, &mut state, &pixels, params.min_chain_points);
     Edges {
         width: w as u32,
         height: h as u32,
