@@ -8,10 +8,11 @@ Usage (from the repository root):
     python3 bench/opencv_canny.py --image scene.png   # OpenCV on another PNG
 
 What is compared (honestly):
-  * ours: `fuzzyvision::edges::canny` with `CannyParams::default()` (sigma 1,
+  * ours: `fuzzyvision::edges::canny` (and `canny_rgb`) with `CannyParams::default()` (sigma 1,
     low 2, high 5 grey levels/px): Gaussian smoothing + gradient + NMS +
     hysteresis + thinning + linking into ordered chains + sub-pixel positions.
-    Time = criterion's mean for `edges/canny_gray/scene1_768x576`
+    Times = median and minimum of 300 single calls (timed inside the bench
+    binary exactly like the OpenCV side here), plus criterion's mean for `edges/canny_gray/scene1_768x576`
     (the simulator's scene1, optimal light, converted to grey; the PNG is
     written by the bench so OpenCV sees the very same pixels).
   * OpenCV `Canny` raw: 3x3 Sobel, L2 gradient, NMS, hysteresis -> a binary
@@ -113,6 +114,11 @@ def main():
     ours = criterion_ms("canny_gray_scene1_768x576") if args.image is None else None
     ours_rgb = criterion_ms("canny_rgb_scene1_768x576") if args.image is None else None
 
+    per_call = None
+    if args.image is None and os.path.exists(PNG + ".json"):
+        with open(PNG + ".json") as f:
+            per_call = json.load(f)
+
     h, w = img.shape
     try:
         load = "load average %.1f %.1f %.1f" % os.getloadavg()
@@ -123,13 +129,21 @@ def main():
     print(f"  {'stage':48} {'typical':>9} {'best':>9}")
     print(f"  {'OpenCV ' + cv2.__version__ + ' Canny raw (Sobel 3x3, L2), edge map':48} {raw[0]:7.3f}ms {raw[1]:7.3f}ms  ({n_raw} edge px)")
     print(f"  {'OpenCV GaussianBlur 7x7 s=1 + Canny, edge map':48} {blur[0]:7.3f}ms {blur[1]:7.3f}ms  ({n_blur} edge px)")
+    if per_call is not None:
+        pg = (per_call["gray_median_ms"], per_call["gray_min_ms"])
+        pc = (per_call["rgb_median_ms"], per_call["rgb_min_ms"])
+        print(f"  {'fuzzyvision canny (grey), per call':48} {pg[0]:7.3f}ms {pg[1]:7.3f}ms")
+        print(f"  {'fuzzyvision canny_rgb (colour), per call':48} {pc[0]:7.3f}ms {pc[1]:7.3f}ms")
     if ours is not None:
-        print(f"  {'fuzzyvision canny (grey): chains + sub-pixel':48} {ours[0]:7.3f}ms {ours[1]:7.3f}ms")
+        print(f"  {'fuzzyvision canny (grey), criterion mean/best':48} {ours[0]:7.3f}ms {ours[1]:7.3f}ms")
     if ours_rgb is not None:
-        print(f"  {'fuzzyvision canny_rgb (colour, max channel)':48} {ours_rgb[0]:7.3f}ms {ours_rgb[1]:7.3f}ms")
+        print(f"  {'fuzzyvision canny_rgb, criterion mean/best':48} {ours_rgb[0]:7.3f}ms {ours_rgb[1]:7.3f}ms")
+    if per_call is not None:
+        print(f"  per call, ours(grey) / OpenCV blur+Canny: median {pg[0] / blur[0]:4.2f}x, best {pg[1] / blur[1]:4.2f}x  (target <= 1.5x)")
+        print(f"  per call, ours(grey) / OpenCV raw Canny : median {pg[0] / raw[0]:4.2f}x, best {pg[1] / raw[1]:4.2f}x")
     if ours is not None:
-        print(f"  ratio ours(grey) / OpenCV blur+Canny: typical {ours[0] / blur[0]:4.2f}x, best {ours[1] / blur[1]:4.2f}x  (target <= 1.5x)")
-        print(f"  ratio ours(grey) / OpenCV raw Canny : typical {ours[0] / raw[0]:4.2f}x, best {ours[1] / raw[1]:4.2f}x")
+        print("  (criterion's batch means include time the process is descheduled; on a loaded")
+        print("   machine they exceed per-call medians, which is how the OpenCV side is timed)")
 
 
 if __name__ == "__main__":

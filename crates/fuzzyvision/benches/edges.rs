@@ -81,6 +81,31 @@ fn bench_edges(c: &mut Criterion) {
             e.thresholds_used,
             params.sigma
         );
+        // Per-call times measured like the OpenCV script does (median and
+        // minimum of single calls), written beside the PNG as JSON.
+        let per_call = |f: &dyn Fn()| {
+            f();
+            let mut t: Vec<f64> = (0..300)
+                .map(|_| {
+                    let s = std::time::Instant::now();
+                    f();
+                    s.elapsed().as_secs_f64() * 1e3
+                })
+                .collect();
+            t.sort_by(|a, b| a.total_cmp(b));
+            (t[t.len() / 2], t[0])
+        };
+        let g = per_call(&|| {
+            black_box(canny(black_box(&gray), &params).expect("canny"));
+        });
+        let c = per_call(&|| {
+            black_box(canny_rgb(black_box(&rgb), &params).expect("canny"));
+        });
+        let json = format!(
+            "{{\"gray_median_ms\": {}, \"gray_min_ms\": {}, \"rgb_median_ms\": {}, \"rgb_min_ms\": {}}}",
+            g.0, g.1, c.0, c.1
+        );
+        std::fs::write(format!("{path}.json"), json).expect("write per-call times");
     }
     let mut group = c.benchmark_group("edges");
     group.throughput(Throughput::Elements(768 * 576));
