@@ -9,7 +9,7 @@
 //!    (translation, rotation, scale along the line of centres) and by the
 //!    conics' conjugate diameters (scale across it) — or, for nested conics,
 //!    by the larger conic's axes.
-//! 2. **Refinement** (two rounds, tolerances 6 px/10° then 3 px/5°): every
+//! 2. **Refinement** (three rounds, tolerances 6 px/10°, 4 px/6°, 3 px/4°): every
 //!    model ellipse and line is projected and matched to a nearby image
 //!    feature of similar size or direction; the homography is re-estimated
 //!    from all matches by the mixed point/line DLT.
@@ -910,7 +910,7 @@ fn refine(
     scratch: &mut Scratch,
 ) -> Homography {
     let mut h = h0;
-    for (tol_px, tol_deg) in [(6.0, 10.0), (3.0, 5.0)] {
+    for (tol_px, tol_deg) in [(6.0, 10.0), (4.0, 6.0), (3.0, 4.0)] {
         let Some(next) = refine_once(&h, prep, ev, tol_px, tol_deg, scratch) else {
             break;
         };
