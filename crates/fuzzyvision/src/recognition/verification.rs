@@ -20,7 +20,13 @@
 //!    the *extensions* of the model's long lines beyond their ends) / model
 //!    length. Edges continuing straight past where the model says a part
 //!    ends contradict the hypothesis (this is what separates a 5-hole slat
-//!    from the 7-hole slat it is a sub-shape of).
+//!    from the 7-hole slat it is a sub-shape of). Each end of a long line is
+//!    also checked on its own: when at least half of its extension is
+//!    supported while less than 30 % of the model's crosswise end contour
+//!    there (the short end of a slat) is, the part visibly continues past
+//!    that end and the hypothesis is rejected (score 0) — a 3-hole slat laid
+//!    inside a 7-hole one. An occluded end shows neither and is not held
+//!    against the part.
 //! 4. **Conflict resolution**: candidates above threshold are taken in order
 //!    of the number of edge pixels they explain; each is re-scored without
 //!    the pixels already claimed by accepted detections and accepted if it
@@ -171,8 +177,26 @@ struct Prepared {
     prims: Primitives,
     samples: Vec<Sample>,
     extensions: Vec<Sample>,
+    /// One per end of every long line: its extension samples and the model's
+    /// end contour there.
+    ends: Vec<EndCheck>,
     outline_area: f64,
 }
+
+/// An end of a long model line: the extension samples beyond it
+/// (`extensions[ext.0..ext.1]`) and the indices into `samples` of the
+/// crosswise model line samples closing the part there (the short end of a
+/// slat).
+#[derive(Debug, Clone)]
+struct EndCheck {
+    ext: (usize, usize),
+    end: Vec<usize>,
+}
+
+/// An end is contradicted when at least this fraction of its extension is supported…
+const END_EXTENSION_SUPPORTED: f64 = 0.5;
+/// …while less than this fraction of its end contour is.
+const END_CONTOUR_UNSUPPORTED: f64 = 0.3;
 
 fn polygon_area(p: &[[f64; 2]]) -> f64 {
     let n = p.len();
@@ -188,6 +212,7 @@ fn prepare(part: &PartModel) -> Prepared {
     let prims = part.primitives();
     let mut samples = Vec::new();
     let mut extensions = Vec::new();
+    let mut ends = Vec::new();
     let longest = prims.lines.iter().map(|l| l.length).fold(0.0, f64::max);
     for l in &prims.lines {
         let n = (l.length / SAMPLE_STEP).ceil().max(1.0) as usize;
@@ -206,19 +231,42 @@ fn prepare(part: &PartModel) -> Prepared {
             let gap = (0.06 * l.length).max(3.0);
             let len = 0.3 * l.length;
             let m = (len / SAMPLE_STEP).ceil().max(1.0) as usize;
-            for i in 0..m {
-                let s = gap + (i as f64 + 0.5) / m as f64 * len;
-                extensions.push(Sample {
-                    p: [l.p1[0] + s * t[0], l.p1[1] + s * t[1]],
-                    t,
-                });
-                extensions.push(Sample {
-                    p: [l.p0[0] - s * t[0], l.p0[1] - s * t[1]],
-                    t,
-                });
+            for (e, out) in [(l.p1, t), (l.p0, [-t[0], -t[1]])] {
+                let start = extensions.len();
+                for i in 0..m {
+                    let s = gap + (i as f64 + 0.5) / m as f64 * len;
+                    extensions.push(Sample {
+                        p: [e[0] + s * out[0], e[1] + s * out[1]],
+                        t,
+                    });
+                }
+                ends.push((start, extensions.len(), e, out, l.length, gap));
             }
         }
     }
+    // the end contour at each long-line end: crosswise line samples within
+    // a tenth of the line's length of where it stops (along it) and within
+    // half the longest line across it
+    let line_samples = samples.len();
+    let ends = ends
+        .into_iter()
+        .map(|(a, b, e, out, len, gap)| {
+            let end = (0..line_samples)
+                .filter(|&k| {
+                    let s = &samples[k];
+                    let d = [s.p[0] - e[0], s.p[1] - e[1]];
+                    let along = d[0] * out[0] + d[1] * out[1];
+                    let across = (d[0] * out[1] - d[1] * out[0]).abs();
+                    let cross = (s.t[0] * out[0] + s.t[1] * out[1]).abs() < 0.5;
+                    cross
+                        && along >= -0.1 * len
+                        && along <= gap + 0.1 * len
+                        && across <= 0.5 * longest
+                })
+                .collect();
+            EndCheck { ext: (a, b), end }
+        })
+        .collect();
     for c in &prims.conics {
         let e = &c.ellipse;
         let (a, b) = (e.semi_axes[0], e.semi_axes[1]);
@@ -244,6 +292,7 @@ fn prepare(part: &PartModel) -> Prepared {
         prims,
         samples,
         extensions,
+        ends,
         outline_area: polygon_area(&part.outline).abs().max(1e-9),
     }
 }
@@ -712,6 +761,8 @@ pub(crate) fn detection_of(
 struct Scratch {
     hits: Vec<u32>,
     ids: Vec<u32>,
+    sample_hit: Vec<bool>,
+    ext_hit: Vec<bool>,
 }
 
 fn score_samples(
@@ -745,8 +796,11 @@ fn score_samples(
     };
     scratch.hits.clear();
     let mut supported = 0usize;
+    scratch.sample_hit.clear();
     for s in &prep.samples {
-        if check(s).is_some() {
+        let hit = check(s).is_some();
+        scratch.sample_hit.push(hit);
+        if hit {
             supported += 1;
             // claim every compatible pixel around the sample
             if let Some((a, bin)) = at(s) {
@@ -755,17 +809,40 @@ fn score_samples(
         }
     }
     let mut contradicted = 0usize;
+    let mut end_contradicted = false;
     if contradiction_weight > 0.0 {
+        scratch.ext_hit.clear();
         for s in &prep.extensions {
-            if check(s).is_some() {
+            let hit = check(s).is_some();
+            scratch.ext_hit.push(hit);
+            if hit {
                 contradicted += 1;
             }
         }
+        // an end whose contour is missing while the long sides run on past
+        // it: the part continues there (a short slat inside a longer one).
+        // An occluded end shows neither and is not held against the part.
+        end_contradicted = prep.ends.iter().any(|e| {
+            if e.end.is_empty() || e.ext.1 <= e.ext.0 {
+                return false;
+            }
+            let ext = scratch.ext_hit[e.ext.0..e.ext.1]
+                .iter()
+                .filter(|&&h| h)
+                .count() as f64
+                / (e.ext.1 - e.ext.0) as f64;
+            let end = e.end.iter().filter(|&&k| scratch.sample_hit[k]).count() as f64
+                / e.end.len() as f64;
+            ext >= END_EXTENSION_SUPPORTED && end < END_CONTOUR_UNSUPPORTED
+        });
     }
     let n = prep.samples.len().max(1) as f64;
     scratch.hits.sort_unstable();
     scratch.hits.dedup();
-    let score = (supported as f64 - contradiction_weight * contradicted as f64) / n;
+    let mut score = (supported as f64 - contradiction_weight * contradicted as f64) / n;
+    if end_contradicted {
+        score = score.min(0.0);
+    }
     (score, scratch.hits.len())
 }
 
@@ -1269,5 +1346,45 @@ mod end_to_end {
         let (e0, f0) = view_of(&Primitives::default(), 640, 480);
         let r0 = rec.recognize_features(None, &e0, &f0, &RecognitionParams::default());
         assert!(r0.detections.is_empty());
+    }
+
+    #[test]
+    fn a_short_slat_is_not_found_inside_a_longer_one() {
+        // only the 3-hole slat is known; the scene holds a 7-hole slat, whose
+        // long sides and holes support a slat3 anywhere along it — but its
+        // sides run on past where a slat3 would end, and no edge crosses it there
+        let slat3 = slat_prims(3, 7.5, 50.0, 40.0, [0.0, 0.0]);
+        let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+        let hs: Vec<Homography> = (0..4)
+            .map(|k| similarity(25.0 * k as f64, 1.0 + 0.05 * k as f64, 320.0, 240.0))
+            .collect();
+        let lp = LearnParams::default();
+        let m3 = learn_part_from_features("slat3", &views_of(&slat3, &hs), &lp).unwrap();
+        let mut mb = ModelBase::new();
+        mb.upsert(m3);
+        let rec = Recognizer::new(mb);
+        let params = RecognitionParams::default();
+        let h7 = similarity(15.0, 1.0, 320.0, 240.0);
+        let (edges, features) = view_of(&map_prims(&slat7, &h7), 640, 480);
+        let r = rec.recognize_features(None, &edges, &features, &params);
+        assert!(
+            r.hypotheses > 0,
+            "slat3 hypotheses expected along the slat7"
+        );
+        assert!(r.detections.is_empty(), "{:?}", r.detections);
+        // the score of a slat3 laid over the middle of the slat7 is held down
+        // by its unsupported ends, though its sides and holes are all there
+        let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+        let m = &rec.model().parts[0];
+        // the model frame is its reference view's; map it onto the slat7's middle
+        let reference = hs[m.reference_view];
+        let h = Homography::new(h7.matrix() * reference.matrix().try_inverse().unwrap()).unwrap();
+        let (score, _) = rec.score(&h, 0, &ev, None, &params, &mut Scratch::default());
+        assert!(score < params.accept_score, "{score} ({})", m.name);
+        // a real slat3 in the same place is still found
+        let (e3, f3) = view_of(&map_prims(&slat3, &h7), 640, 480);
+        let r3 = rec.recognize_features(None, &e3, &f3, &params);
+        assert_eq!(r3.detections.len(), 1, "{:?}", r3.detections);
+        assert!(dist(r3.detections[0].center, [320.0, 240.0]) < 3.0);
     }
 }
