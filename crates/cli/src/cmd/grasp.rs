@@ -73,10 +73,16 @@ pub struct ModelOptions {
     /// B-spline order (degree + 1); 3 = quadratic, the paper's "third order".
     #[arg(long, default_value_t = 3)]
     pub order: usize,
-    /// Channels stacked into the image vector, comma-separated:
-    /// intensity, saturation, sobel, saturation_sobel.
-    #[arg(long, default_value = "intensity")]
-    pub channels: String,
+    /// The paper's configuration: intensity channel, colour-distance
+    /// foreground, eigenspace translation (default: the recommended one,
+    /// see `PositioningModel::recommended`).
+    #[arg(long)]
+    pub paper: bool,
+    /// Channels stacked into the image vector, comma-separated: intensity,
+    /// saturation, sobel, saturation_sobel, foreground, foreground_sobel
+    /// [default: foreground; with --paper: intensity].
+    #[arg(long)]
+    pub channels: Option<String>,
     /// Box-downsampling factor of the image vectors.
     #[arg(long, default_value_t = 1)]
     pub downsample: u32,
@@ -87,16 +93,23 @@ pub struct ModelOptions {
     #[arg(long)]
     pub subtract_mean: bool,
     /// Foreground (part vs table) for the part location and the foreground
-    /// channels: colour (distance from the border colour) or saturation.
-    #[arg(long, default_value = "colour")]
-    pub foreground: String,
+    /// channels: colour (distance from the border colour) or saturation
+    /// [default: saturation; with --paper: colour].
+    #[arg(long)]
+    pub foreground: Option<String>,
     /// Coarse translation from: eigenspace (the paper's) or position (the
-    /// located part position, learned map).
-    #[arg(long, default_value = "eigenspace")]
-    pub coarse_translation: String,
+    /// located part position, learned map) [default: position; with --paper: eigenspace].
+    #[arg(long)]
+    pub coarse_translation: Option<String>,
+    /// Do not energy-normalise the image vectors.
+    #[arg(long)]
+    pub no_energy_normalise: bool,
     /// Train a fine stage (hierarchy) on samples within this many mm of the optimum.
     #[arg(long)]
     pub fine_range_mm: Option<f64>,
+    /// Principal components of the fine stage [default: as --components].
+    #[arg(long)]
+    pub fine_components: Option<usize>,
     /// Angle half-width of the fine stage, degrees.
     #[arg(long, default_value_t = 6.0)]
     pub fine_angle_deg: f64,
@@ -108,33 +121,47 @@ impl ModelOptions {
         &self,
         symmetry_deg: f64,
     ) -> anyhow::Result<fuzzyvision::positioning::PositioningParams> {
-        let channels = self
-            .channels
+        let base = if self.paper {
+            PositioningModel::params(symmetry_deg)
+        } else {
+            PositioningModel::recommended(symmetry_deg)
+        };
+        let channels = match &self.channels {
+            Some(c) => c.clone(),
+            None if self.paper => "intensity".into(),
+            None => "foreground".into(),
+        };
+        let channels = channels
             .split(',')
             .map(|c| c.trim().parse::<Channel>())
             .collect::<Result<Vec<_>, _>>()?;
-        let foreground = match self.foreground.as_str() {
-            "colour" | "color" => Preprocess::default().foreground,
-            "saturation" => Foreground::saturation(),
-            other => bail!("unknown --foreground {other:?} (colour, saturation)"),
+        let foreground = match self.foreground.as_deref() {
+            None => base.preprocess.foreground,
+            Some("colour" | "color") => Preprocess::default().foreground,
+            Some("saturation") => Foreground::saturation(),
+            Some(other) => bail!("unknown --foreground {other:?} (colour, saturation)"),
         };
-        let coarse_translation = match self.coarse_translation.as_str() {
-            "eigenspace" => TranslationSource::Eigenspace,
-            "position" => TranslationSource::Position,
-            other => bail!("unknown --coarse-translation {other:?} (eigenspace, position)"),
+        let coarse_translation = match self.coarse_translation.as_deref() {
+            None => base.coarse_translation,
+            Some("eigenspace") => TranslationSource::Eigenspace,
+            Some("position") => TranslationSource::Position,
+            Some(other) => {
+                bail!("unknown --coarse-translation {other:?} (eigenspace, position)")
+            }
         };
         let preprocess = Preprocess {
             channels,
             downsample: self.downsample,
             clip_radius_px: self.clip_radius_px,
             subtract_mean: self.subtract_mean,
+            energy_normalise: !self.no_energy_normalise,
             foreground,
         };
         preprocess.validate()?;
         let controller = ControllerParams::default()
             .order(self.order)
             .terms(self.terms);
-        Ok(PositioningModel::params(symmetry_deg)
+        Ok(base
             .preprocess(preprocess)
             .components(self.components)
             .coarse_translation(coarse_translation)
@@ -142,6 +169,7 @@ impl ModelOptions {
             .fine(self.fine_range_mm.map(|r| FineStage {
                 range_mm: r,
                 angle_range_deg: self.fine_angle_deg,
+                components: self.fine_components,
             })))
     }
 }
@@ -299,6 +327,13 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
         .with_context(|| format!("cannot create a file in {}", dir.display()))?;
     tmp.write_all(bytes)?;
     tmp.flush()?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        // Temp files are private (0600); the result is an ordinary file.
+        tmp.as_file()
+            .set_permissions(std::fs::Permissions::from_mode(0o644))?;
+    }
     tmp.persist(path)
         .with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())

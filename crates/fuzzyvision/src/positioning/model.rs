@@ -61,6 +61,9 @@ pub struct FineStage {
     pub range_mm: f64,
     /// Angle half-width of the fine region, degrees.
     pub angle_range_deg: f64,
+    /// Principal components of the fine level's eigenspaces (`None`: as the coarse level).
+    #[serde(default)]
+    pub components: Option<usize>,
 }
 
 /// Where the coarse level's translation comes from.
@@ -189,10 +192,20 @@ impl PositioningParams {
                         needed: self.components + 1,
                     });
                 }
+                let mut fine_params = self.clone();
+                if let Some(k) = f.components {
+                    if k == 0 || k > 6 || near.len() < k + 1 {
+                        return Err(PositioningError::InvalidParameter(format!(
+                            "fine components must be 1..=6 and below the {} fine samples, got {k}",
+                            near.len()
+                        )));
+                    }
+                    fine_params.components = k;
+                }
                 Some((
                     f,
                     Level::fit(
-                        self,
+                        &fine_params,
                         TranslationSource::Eigenspace,
                         &vectors,
                         &offsets,
@@ -439,6 +452,22 @@ impl PositioningModel {
             fine: None,
             coarse_translation: TranslationSource::Eigenspace,
         }
+    }
+
+    /// The recommended parameters (measured in the Table-2 benchmark): the
+    /// foreground channel (HSI saturation silhouette, independent of light,
+    /// shadows and hue), part location from that silhouette, coarse
+    /// translation from the located position, 3 components, 4 quadratic
+    /// terms. Needs a coloured part on a low-saturation table; otherwise use
+    /// [`PositioningModel::params`] (the paper's intensity images).
+    pub fn recommended(symmetry_deg: f64) -> PositioningParams {
+        PositioningModel::params(symmetry_deg)
+            .preprocess(Preprocess {
+                channels: vec![super::preprocess::Channel::Foreground],
+                foreground: super::preprocess::Foreground::saturation(),
+                ..Preprocess::default()
+            })
+            .coarse_translation(TranslationSource::Position)
     }
 
     /// The part symmetry, degrees.

@@ -60,8 +60,10 @@ pub enum Foreground {
         /// Weight 1 at or above this relative difference.
         high: f32,
     },
-    /// HSI saturation of the image box-smoothed over `smooth` × `smooth`
-    /// pixels; weight 0 at `low`, 1 at `high`. Independent of brightness,
+    /// HSI saturation, regularised for dark pixels
+    /// (`(R+G+B − 3·min)/(R+G+B+ε)` with `ε` = 24 grey levels, so sensor noise
+    /// in deep shadow does not look saturated), box-smoothed over
+    /// `smooth` × `smooth` pixels; weight 0 at `low`, 1 at `high`. Independent of brightness,
     /// shadows and hue; needs a low-saturation (grey) table and a coloured part.
     Saturation {
         /// Weight 0 at or below this saturation.
@@ -75,13 +77,13 @@ pub enum Foreground {
 
 impl Foreground {
     /// The saturation foreground with thresholds suited to the simulator's
-    /// grey table (low 0.3, high 0.5, 3 × 3 smoothing): wood (≈ 0.3) is out,
-    /// yellow (≈ 0.85) and blue (≈ 0.7) parts are in.
+    /// grey table (low 0.4, high 0.55, 5 × 5 smoothing): wood (≈ 0.3) is out,
+    /// yellow (≈ 0.85) and blue (≈ 0.7) parts are in, also in poor light.
     pub fn saturation() -> Self {
         Foreground::Saturation {
-            low: 0.3,
-            high: 0.5,
-            smooth: 3,
+            low: 0.4,
+            high: 0.55,
+            smooth: 5,
         }
     }
 }
@@ -116,6 +118,10 @@ pub struct Preprocess {
     /// Remove each channel's mean (inside the clip disk) before the energy
     /// normalisation (robust to additive light changes).
     pub subtract_mean: bool,
+    /// Divide each channel by its norm (the paper's energy normalisation).
+    /// The foreground channels are already independent of the light and may
+    /// go without it.
+    pub energy_normalise: bool,
     /// How the part's pixels are told from the table (for the fallback
     /// location and the foreground channels).
     pub foreground: Foreground,
@@ -130,6 +136,7 @@ impl Default for Preprocess {
             downsample: 1,
             clip_radius_px: None,
             subtract_mean: false,
+            energy_normalise: true,
             foreground: Foreground::ColourDistance {
                 low: 0.08,
                 high: 0.25,
@@ -220,9 +227,21 @@ impl Plane {
         let fx = (dx - ix) as f32;
         let fy = (dy - iy) as f32;
         let (ix, iy) = (ix as isize, iy as isize);
-        for y in 0..self.height as isize {
-            for x in 0..self.width as isize {
-                let (sx, sy) = (x + ix, y + iy);
+        let (w, h) = (self.width as isize, self.height as isize);
+        for y in 0..h {
+            let sy = y + iy;
+            let row_inside = sy >= 0 && sy + 1 < h;
+            for x in 0..w {
+                let sx = x + ix;
+                if row_inside && sx >= 0 && sx + 1 < w {
+                    let i = (sy * w + sx) as usize;
+                    let (a, b) = (self.data[i], self.data[i + 1]);
+                    let (c, d) = (self.data[i + w as usize], self.data[i + w as usize + 1]);
+                    let top = a + (b - a) * fx;
+                    let bottom = c + (d - c) * fx;
+                    out.data[(y * w + x) as usize] = top + (bottom - top) * fy;
+                    continue;
+                }
                 let a = self.at_clamped(sx, sy);
                 let b = self.at_clamped(sx + 1, sy);
                 let c = self.at_clamped(sx, sy + 1);
@@ -305,19 +324,36 @@ impl Preprocess {
     fn locate_in(&self, fg: &Plane) -> (f64, f64) {
         let (w, h) = (fg.width, fg.height);
         let centre = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
-        let centroid = |weight: &dyn Fn(usize, usize) -> f64| {
-            let (mut sw, mut sx, mut sy) = (0.0, 0.0, 0.0);
+        // Weighted centroid over the pixels within `r` of `c` (all if None).
+        let centroid = |disk: Option<((f64, f64), f64)>| {
+            let (mut sw, mut sx, mut sy) = (0.0f64, 0.0f64, 0.0f64);
             for y in 0..h {
-                for x in 0..w {
-                    let v = fg.data[y * w + x] as f64 * weight(x, y);
-                    sw += v;
-                    sx += v * x as f64;
-                    sy += v * y as f64;
+                let row = &fg.data[y * w..(y + 1) * w];
+                let (x0, x1) = match disk {
+                    None => (0, w),
+                    Some(((cx, cy), r)) => {
+                        let dy = y as f64 - cy;
+                        if dy.abs() > r {
+                            continue;
+                        }
+                        let half = (r * r - dy * dy).sqrt();
+                        let x0 = (cx - half).ceil().max(0.0) as usize;
+                        let x1 = ((cx + half).floor() + 1.0).clamp(0.0, w as f64) as usize;
+                        (x0.min(w), x1)
+                    }
+                };
+                let (mut rw, mut rx) = (0.0f32, 0.0f32);
+                for (x, &v) in row.iter().enumerate().take(x1).skip(x0) {
+                    rw += v;
+                    rx += v * x as f32;
                 }
+                sw += rw as f64;
+                sx += rx as f64;
+                sy += rw as f64 * y as f64;
             }
             (sw, sx, sy)
         };
-        let (sw, sx, sy) = centroid(&|_, _| 1.0);
+        let (sw, sx, sy) = centroid(None);
         if sw < 4.0 {
             return centre;
         }
@@ -327,14 +363,7 @@ impl Preprocess {
             // clutter far from the part does not pull the centroid.
             for _ in 0..3 {
                 let (cx, cy) = c;
-                let (sw, sx, sy) = centroid(&|x, y| {
-                    let d2 = (x as f64 - cx).powi(2) + (y as f64 - cy).powi(2);
-                    if d2 <= r * r {
-                        1.0
-                    } else {
-                        0.0
-                    }
-                });
+                let (sw, sx, sy) = centroid(Some(((cx, cy), r)));
                 if sw < 4.0 {
                     break;
                 }
@@ -345,9 +374,26 @@ impl Preprocess {
     }
 
     fn channel_planes(&self, image: &RgbImage, fg: Option<&Plane>) -> Vec<Plane> {
-        let (i_plane, s_plane) = intensity_saturation(image);
+        let needs_is = self.channels.iter().any(|c| {
+            matches!(
+                c,
+                Channel::Intensity
+                    | Channel::Saturation
+                    | Channel::Sobel
+                    | Channel::SaturationSobel
+            )
+        });
+        let (i_plane, s_plane) = if needs_is {
+            intensity_saturation(image)
+        } else {
+            (Plane::new(0, 0), Plane::new(0, 0))
+        };
         let f = self.downsample as usize;
-        let fg = || fg.cloned().unwrap_or_else(|| self.foreground(image));
+        let fg = || match fg {
+            Some(p) if f <= 1 => p.clone(),
+            Some(p) => p.downsample(f),
+            None => self.foreground(image).downsample(f),
+        };
         self.channels
             .iter()
             .map(|c| match c {
@@ -355,7 +401,7 @@ impl Preprocess {
                 Channel::Saturation => s_plane.downsample(f),
                 Channel::Sobel => i_plane.sobel().downsample(f),
                 Channel::SaturationSobel => s_plane.sobel().downsample(f),
-                Channel::Foreground => fg().downsample(f),
+                Channel::Foreground => fg(),
                 Channel::ForegroundSobel => fg().sobel().downsample(f),
             })
             .collect()
@@ -448,7 +494,11 @@ impl Preprocess {
             }
         }
         let part = &mut out[start..];
-        let norm = part.iter().map(|v| v * v).sum::<f32>().sqrt();
+        if !self.energy_normalise {
+            part.iter_mut().for_each(|v| *v *= scale);
+            return;
+        }
+        let norm = sum_sq(part).sqrt();
         if norm > 1e-12 {
             let k = scale / norm;
             part.iter_mut().for_each(|v| *v *= k);
@@ -487,25 +537,54 @@ fn colour_distance(image: &RgbImage, low: f32, high: f32) -> Plane {
     out
 }
 
-/// Box filter of odd size `k` (clamped borders), separable.
+/// Box filter of odd size `k` (clamped borders), separable, with running sums.
 fn box_filter(p: &Plane, k: usize) -> Plane {
-    if k <= 1 {
+    if k <= 1 || p.width == 0 || p.height == 0 {
         return p.clone();
     }
-    let r = (k / 2) as isize;
+    let r = k / 2;
     let norm = 1.0 / k as f32;
-    let mut tmp = Plane::new(p.width, p.height);
-    for y in 0..p.height as isize {
-        for x in 0..p.width as isize {
-            let s: f32 = (-r..=r).map(|d| p.at_clamped(x + d, y)).sum();
-            tmp.data[y as usize * p.width + x as usize] = s * norm;
+    let (w, h) = (p.width, p.height);
+    // Horizontal: sliding sum over a border-replicated copy of each row.
+    let mut tmp = Plane::new(w, h);
+    let mut padded = vec![0.0f32; w + 2 * r];
+    for y in 0..h {
+        let row = &p.data[y * w..(y + 1) * w];
+        padded[..r].fill(row[0]);
+        padded[r..r + w].copy_from_slice(row);
+        padded[r + w..].fill(row[w - 1]);
+        let out = &mut tmp.data[y * w..(y + 1) * w];
+        let mut sum: f32 = padded[..k].iter().sum();
+        for x in 0..w {
+            out[x] = sum * norm;
+            if x + k < padded.len() {
+                sum += padded[x + k] - padded[x];
+            }
         }
     }
-    let mut out = Plane::new(p.width, p.height);
-    for y in 0..p.height as isize {
-        for x in 0..p.width as isize {
-            let s: f32 = (-r..=r).map(|d| tmp.at_clamped(x, y + d)).sum();
-            out.data[y as usize * p.width + x as usize] = s * norm;
+    // Vertical: running sum of whole rows (sequential, vectorisable).
+    let mut out = Plane::new(w, h);
+    let row = |y: isize| {
+        let y = y.clamp(0, h as isize - 1) as usize;
+        &tmp.data[y * w..(y + 1) * w]
+    };
+    let mut acc = vec![0.0f32; w];
+    for d in -(r as isize)..=r as isize {
+        for (a, v) in acc.iter_mut().zip(row(d)) {
+            *a += v;
+        }
+    }
+    for y in 0..h {
+        let o = &mut out.data[y * w..(y + 1) * w];
+        for (o, a) in o.iter_mut().zip(&acc) {
+            *o = a * norm;
+        }
+        let (add, sub) = (
+            row(y as isize + r as isize + 1),
+            row(y as isize - r as isize),
+        );
+        for ((a, ad), sb) in acc.iter_mut().zip(add).zip(sub) {
+            *a += ad - sb;
         }
     }
     out
@@ -513,26 +592,30 @@ fn box_filter(p: &Plane, k: usize) -> Plane {
 
 fn saturation_weight(image: &RgbImage, low: f32, high: f32, smooth: usize) -> Plane {
     let (w, h) = (image.width() as usize, image.height() as usize);
-    let mut rgb = [Plane::new(w, h), Plane::new(w, h), Plane::new(w, h)];
-    for (k, p) in image.pixels().enumerate() {
-        for (plane, &v) in rgb.iter_mut().zip(&p.0) {
-            plane.data[k] = v as f32;
-        }
-    }
-    let rgb = rgb.map(|p| box_filter(&p, smooth));
-    let mut out = Plane::new(w, h);
-    let span = high - low;
-    for k in 0..w * h {
-        let (r, g, b) = (rgb[0].data[k], rgb[1].data[k], rgb[2].data[k]);
+    let mut sat = Plane::new(w, h);
+    for (o, p) in sat.data.iter_mut().zip(image.as_raw().chunks_exact(3)) {
+        let (r, g, b) = (p[0] as f32, p[1] as f32, p[2] as f32);
         let sum = r + g + b;
-        let s = if sum > 1.0 {
-            1.0 - 3.0 * r.min(g).min(b) / sum
-        } else {
-            0.0
-        };
-        out.data[k] = ((s - low) / span).clamp(0.0, 1.0);
+        *o = (sum - 3.0 * r.min(g).min(b)) / (sum + 24.0);
+    }
+    let mut out = box_filter(&sat, smooth);
+    let inv = 1.0 / (high - low);
+    for v in out.data.iter_mut() {
+        *v = ((*v - low) * inv).clamp(0.0, 1.0);
     }
     out
+}
+
+/// Σ v², eight lanes (vectorises; a plain iterator sum is latency-bound).
+fn sum_sq(v: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let mut chunks = v.chunks_exact(8);
+    for c in &mut chunks {
+        for l in 0..8 {
+            acc[l] += c[l] * c[l];
+        }
+    }
+    acc.iter().sum::<f32>() + chunks.remainder().iter().map(|x| x * x).sum::<f32>()
 }
 
 /// A soft disk: 1 inside `0.8·r`, cosine taper to 0 at `r`.
@@ -636,6 +719,27 @@ mod tests {
         let (_, r_given) = p.vectors(&a, Some((25.0, 20.0))).unwrap();
         assert!(d(&r_given, &ra) < 0.05);
         assert!(p.vectors(&a, Some((f64::NAN, 1.0))).is_err());
+    }
+
+    #[test]
+    fn box_filter_matches_direct_sum() {
+        let p = Plane {
+            width: 7,
+            height: 5,
+            data: (0..35).map(|i| ((i * 37) % 11) as f32).collect(),
+        };
+        let b = box_filter(&p, 3);
+        for y in 0..5isize {
+            for x in 0..7isize {
+                let mut s = 0.0;
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        s += p.at_clamped(x + dx, y + dy);
+                    }
+                }
+                assert!((b.data[(y * 7 + x) as usize] - s / 9.0).abs() < 1e-4);
+            }
+        }
     }
 
     #[test]

@@ -52,11 +52,15 @@ pub struct SimulateArgs {
     /// Start angle as a fraction of the part's symmetry period (0.4 → 36° for the cube).
     #[arg(long, default_value_t = 0.4)]
     start_angle_fraction: f64,
-    /// Add a dense near-optimum grid to the training plan (for --fine-range-mm).
+    /// No hierarchy: neither the dense near-optimum training grid nor the
+    /// fine stage (both on by default — ±3 mm, ±6°, 4 components unless
+    /// --fine-range-mm / --fine-angle-deg / --fine-components say otherwise —
+    /// and off with --paper).
     #[arg(long)]
-    plan_fine: bool,
-    /// Add this many quasi-random mixed translation/rotation poses to the plan.
-    #[arg(long, default_value_t = 0)]
+    no_fine: bool,
+    /// Add this many quasi-random mixed translation/rotation poses to the
+    /// plan (beyond the paper; none with --paper).
+    #[arg(long, default_value_t = 100)]
     mixed: usize,
     /// Robot execution noise per move (standard deviation), mm.
     #[arg(long, default_value_t = 0.05)]
@@ -465,14 +469,26 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
         max_steps: a.max_steps.max(1),
         ..ServoParams::default()
     };
+    let hierarchy = !a.no_fine && !a.model.paper;
+    let mut model_options = a.model.clone();
+    if hierarchy && model_options.fine_range_mm.is_none() {
+        model_options.fine_range_mm = Some(3.0);
+    }
+    if hierarchy && model_options.fine_components.is_none() {
+        model_options.fine_components = Some(4);
+    }
+    if !hierarchy {
+        model_options.fine_range_mm = None;
+    }
+    let mixed = if a.model.paper { 0 } else { a.mixed };
     let mut all_results = Vec::new();
     let mut training = Vec::new();
     for (part, looks) in &groups {
         let (model, n_images, seconds) = match &a.controller {
             Some(path) => (super::read_model(path)?, 0, 0.0),
             None => {
-                let params = a.model.params(part.symmetry_deg)?;
-                let poses = plan(&plan_for(part, a.range_mm, a.step_mm, a.plan_fine, a.mixed))?;
+                let params = model_options.params(part.symmetry_deg)?;
+                let poses = plan(&plan_for(part, a.range_mm, a.step_mm, hierarchy, mixed))?;
                 let samples = training_samples(part, &poses, a.seed)?;
                 let started = Instant::now();
                 let model = params.fit(&samples)?;

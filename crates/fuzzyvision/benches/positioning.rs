@@ -1,0 +1,89 @@
+//! Positioning speed: one servo step (preprocess → eigenspaces → controllers)
+//! on a 192 × 156 hand image, and training on 100 images, on one thread.
+//!
+//! `cargo bench -p fuzzyvision --bench positioning`
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use fuzzyvision::positioning::model::FineStage;
+use fuzzyvision::positioning::{Offset, PositioningModel, PositioningParams, TrainingSample};
+use fuzzyvision_sim::{render_hand_view, HandShot, Light, TablePose};
+
+/// 100 cube images: a 7 × 7 translation grid at 0°, 25 angles at the
+/// optimum and 26 mixed poses (deterministic).
+fn samples() -> Vec<TrainingSample> {
+    let (scene, _) = HandShot::new("cube").unwrap().world().unwrap();
+    let mut poses = Vec::new();
+    for i in -3..=3 {
+        for j in -3..=3 {
+            poses.push(Offset::new(i as f64 * 3.0, j as f64 * 3.0, 0.0));
+        }
+    }
+    for a in -12..=12 {
+        poses.push(Offset::new(0.0, 0.0, a as f64 * 3.6));
+    }
+    for k in 0..26 {
+        let t = k as f64;
+        poses.push(Offset::new(
+            (t * 2.3).sin() * 9.0,
+            (t * 1.7).cos() * 9.0,
+            (t * 0.9).sin() * 40.0,
+        ));
+    }
+    assert_eq!(poses.len(), 100);
+    poses
+        .iter()
+        .enumerate()
+        .map(|(i, o)| TrainingSample {
+            image: render_hand_view(
+                &scene,
+                TablePose::new(o.x_mm, o.y_mm, o.angle_deg),
+                Light::Optimal,
+                i as u64,
+            )
+            .unwrap(),
+            offset: *o,
+            part_px: None,
+        })
+        .collect()
+}
+
+fn configs() -> Vec<(&'static str, PositioningParams)> {
+    vec![
+        ("paper", PositioningModel::params(90.0)),
+        ("recommended", PositioningModel::recommended(90.0)),
+        (
+            "recommended+fine",
+            PositioningModel::recommended(90.0).fine(Some(FineStage {
+                range_mm: 3.0,
+                angle_range_deg: 6.0,
+                components: None,
+            })),
+        ),
+    ]
+}
+
+fn bench(c: &mut Criterion) {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let samples = samples();
+    let (scene, _) = HandShot::new("cube").unwrap().world().unwrap();
+    let probe = render_hand_view(&scene, TablePose::new(1.0, -0.5, 2.0), Light::Poor, 5).unwrap();
+    let mut group = c.benchmark_group("positioning");
+    group.sample_size(10);
+    for (name, params) in configs() {
+        let model = pool.install(|| params.fit(&samples)).unwrap();
+        group.throughput(Throughput::Elements(1));
+        group.bench_function(format!("step_192x156/{name}"), |b| {
+            b.iter(|| pool.install(|| model.predict(&probe).unwrap()))
+        });
+        group.bench_function(format!("train_100_images/{name}"), |b| {
+            b.iter(|| pool.install(|| params.fit(&samples).unwrap()))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
