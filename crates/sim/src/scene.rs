@@ -85,8 +85,8 @@ impl Light {
                 gradient_azimuth_deg: 150.0,
             },
             Light::Poor => LightParams {
-                ambient: 0.09,
-                direct: 0.42,
+                ambient: 0.12,
+                direct: 0.45,
                 azimuth_deg: 200.0,
                 elevation_deg: 25.0,
                 softness_deg: 1.5,
@@ -183,6 +183,10 @@ pub struct Scene {
     pub blur_px: f64,
     /// Seed of the sensor noise.
     pub noise_seed: u64,
+    /// Draw the parts' side walls (seen in tilted and off-centre views, and
+    /// inside holes). The top face's contour stays the strong edge; turn
+    /// this off for images of flat top faces only.
+    pub sides: bool,
 }
 
 /// Default defocus blur of the scene camera, px.
@@ -201,6 +205,7 @@ impl Scene {
             noise_scale: 1.0,
             blur_px: SCENE_BLUR_PX,
             noise_seed: seed,
+            sides: true,
         }
     }
 

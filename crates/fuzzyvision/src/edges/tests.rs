@@ -362,3 +362,145 @@ fn edge_map_finds_nearest_with_direction() {
     assert!(g[0] > 30.0 && g[1].abs() < 1e-3);
     assert!(field.at(-1.0, 3.0).is_none());
 }
+
+/// Edge accuracy on the simulator's scenes against exact ground truth.
+///
+/// For every fully visible projected circle (hole or rim): the median
+/// distance of the edge points near it (Sampson distance < 1.5 px) to the
+/// true ellipse, and the fraction of its perimeter with an edge point within
+/// 1 px. For every fully visible line ≥ 15 px: the median perpendicular
+/// distance of the edge points near its middle 80 %. Figures are printed
+/// (`-- --nocapture`); the asserts guard against regressions.
+#[test]
+fn sim_scene_accuracy() {
+    use fuzzyvision_sim::{render_scene, scene::Light, Scene};
+    for light in Light::ALL {
+        let mut scene = Scene::preset("scene1", 7).unwrap();
+        scene.light = light;
+        let out = render_scene(&scene).unwrap();
+        let e = canny_rgb(&out.image, &CannyParams::default()).unwrap();
+        let map = e.edge_map();
+        let (mut circle_d, mut coverage, mut line_d) = (Vec::new(), Vec::new(), Vec::new());
+        for inst in &out.truth.instances {
+            for c in inst.circles.iter().filter(|c| c.visible_arc_deg >= 359.9) {
+                let k = c.conic;
+                let sampson = |x: f64, y: f64| {
+                    let v = [x, y, 1.0];
+                    let cv: Vec<f64> = (0..3)
+                        .map(|r| (0..3).map(|j| k[3 * r + j] * v[j]).sum())
+                        .collect();
+                    let q: f64 = (0..3).map(|r| v[r] * cv[r]).sum();
+                    q.abs() / (2.0 * cv[0].hypot(cv[1])).max(1e-12)
+                };
+                let [a, b] = c.semi_axes_px;
+                let (sa, ca) = c.angle_deg.to_radians().sin_cos();
+                let mut covered = 0;
+                for s in 0..360 {
+                    let t = f64::from(s).to_radians();
+                    let (u, v) = (a * t.cos(), b * t.sin());
+                    let x = c.centre_px[0] + ca * u - sa * v;
+                    let y = c.centre_px[1] + sa * u + ca * v;
+                    if let Some((p, _)) = map.nearest(x as f32, y as f32, 2.0) {
+                        if sampson(f64::from(p.x), f64::from(p.y)) < 1.0 {
+                            covered += 1;
+                        }
+                    }
+                }
+                coverage.push(f64::from(covered) / 360.0);
+                for p in e.chains.iter().flat_map(|ch| ch.points.iter()) {
+                    let d = sampson(f64::from(p.x), f64::from(p.y));
+                    if d < 1.5 {
+                        circle_d.push(d as f32);
+                    }
+                }
+            }
+            for l in inst
+                .lines
+                .iter()
+                .filter(|l| l.length_px >= 15.0 && l.visible_length_px >= 0.999 * l.length_px)
+            {
+                let (p0, p1) = (l.p0_px, l.p1_px);
+                let (dx, dy) = (p1[0] - p0[0], p1[1] - p0[1]);
+                let len = dx.hypot(dy);
+                let (tx, ty) = (dx / len, dy / len);
+                for p in e.chains.iter().flat_map(|ch| ch.points.iter()) {
+                    let (rx, ry) = (f64::from(p.x) - p0[0], f64::from(p.y) - p0[1]);
+                    let along = rx * tx + ry * ty;
+                    let across = (rx * ty - ry * tx).abs();
+                    if along > 0.1 * len && along < 0.9 * len && across < 1.5 {
+                        line_d.push(across as f32);
+                    }
+                }
+            }
+        }
+        assert!(!circle_d.is_empty() && !line_d.is_empty() && !coverage.is_empty());
+        let pct = |mut v: Vec<f32>, q: f32| {
+            v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            v[((v.len() - 1) as f32 * q) as usize]
+        };
+        let cov_mean = coverage.iter().sum::<f64>() / coverage.len() as f64;
+        let (cm, c90) = (pct(circle_d.clone(), 0.5), pct(circle_d.clone(), 0.9));
+        let (lm, l90) = (pct(line_d.clone(), 0.5), pct(line_d.clone(), 0.9));
+        eprintln!(
+            "scene1 {:8} canny_rgb: circles {} (coverage {:.3}), edge->ellipse median {cm:.3} px, p90 {c90:.3}; \
+             lines: edge->line median {lm:.3} px, p90 {l90:.3} ({} points)",
+            light.name(),
+            coverage.len(),
+            cov_mean,
+            line_d.len()
+        );
+        // Guards against regressions. In dim light, part of a hole's rim is
+        // in hard shadow or next to the visible inner wall (a second edge
+        // ~1 px away), so coverage within 1 px of the true top-face circle
+        // drops for physical reasons; the bounds say so.
+        let (max_median, min_cov) = match light {
+            Light::Optimal => (0.15, 0.95),
+            _ => (0.25, 0.75),
+        };
+        assert!(cm < max_median, "circle median {cm}");
+        assert!(lm < max_median, "line median {lm}");
+        assert!(cov_mean > min_cov, "circle coverage {cov_mean}");
+    }
+}
+
+#[test]
+fn random_small_and_odd_images_never_panic() {
+    let mut rng = ChaCha8Rng::seed_from_u64(99);
+    for _ in 0..300 {
+        let w = rng.random_range(0..12u32);
+        let h = rng.random_range(0..12u32);
+        let kind = rng.random_range(0..3);
+        let img = GrayImage::from_fn(w, h, |_, _| {
+            Luma([match kind {
+                0 => rng.random::<u8>(),
+                1 => [0u8, 255][rng.random_range(0..2)],
+                _ => 100,
+            }])
+        });
+        let sigma = [0.0f32, 0.5, 1.0, 2.5][rng.random_range(0..4)];
+        let params = if rng.random::<bool>() {
+            CannyParams {
+                sigma,
+                ..Default::default()
+            }
+        } else {
+            CannyParams::relative(sigma, 0.8, 0.5)
+        };
+        let e = canny(&img, &params).unwrap();
+        let rgb = image::DynamicImage::ImageLuma8(img.clone()).to_rgb8();
+        let e_rgb = canny_rgb(&rgb, &params).unwrap();
+        // Grey input as RGB: max channel response = the grey gradient.
+        assert_eq!(e.chains, e_rgb.chains);
+        for p in all_points(&e) {
+            assert!(p.x >= 0.0 && p.y >= 0.0 && p.x <= w as f32 && p.y <= h as f32);
+            assert!(p.gx.is_finite() && p.gy.is_finite());
+        }
+        let f = GradientField::from_gray(&img, sigma).unwrap();
+        let _ = f.at(0.0, 0.0);
+        let _ = f.at(w as f32 - 1.0, h as f32 - 1.0);
+        if w > 0 && h > 0 {
+            assert!(f.mag.iter().all(|m| m.is_finite()));
+            let _ = e.edge_map().nearest(w as f32 / 2.0, h as f32 / 2.0, 3.0);
+        }
+    }
+}
