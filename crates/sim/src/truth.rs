@@ -3,6 +3,7 @@
 //! primitives with their un-occluded extent.
 
 use nalgebra::{Matrix2, Matrix3, Vector3};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::camera::{to_rows, Camera};
@@ -178,8 +179,21 @@ pub(crate) fn project_circle(h: &Matrix3<f64>, c: &Circle) -> Option<ProjectedCi
 /// Whether pixel point `p` shows the layer at `pos` (painter order): inside
 /// the image and not covered by any later (higher) layer's top face or, if
 /// `sides`, its side walls.
+#[cfg(test)]
 pub(crate) fn point_visible(
     cam: &Camera,
+    layers: &[Layer<'_>],
+    pos: usize,
+    p: [f64; 2],
+    sides: bool,
+) -> bool {
+    point_visible_with(cam, &cam.table_ray_from_pixel(), layers, pos, p, sides)
+}
+
+/// [`point_visible`] with the camera's pixel → ray matrix precomputed.
+fn point_visible_with(
+    cam: &Camera,
+    ray: &Matrix3<f64>,
     layers: &[Layer<'_>],
     pos: usize,
     p: [f64; 2],
@@ -194,7 +208,7 @@ pub(crate) fn point_visible(
     }
     let z = layers[pos].top_z;
     let c = cam.centre();
-    let d = cam.table_ray_from_pixel() * Vector3::new(p[0], p[1], 1.0);
+    let d = ray * Vector3::new(p[0], p[1], 1.0);
     for l in &layers[pos + 1..] {
         let h = &l.model_from_image;
         let w = h[6] * p[0] + h[7] * p[1] + h[8];
@@ -222,107 +236,118 @@ pub fn ground_truth(scene: &Scene) -> Result<GroundTruth> {
     scene.validate()?;
     let cam = &scene.camera;
     let layers = layers(scene, light_direction(scene.light))?;
-    let mut instances: Vec<InstanceTruth> = Vec::with_capacity(layers.len());
-    for (pos, l) in layers.iter().enumerate() {
-        let inst = &scene.instances[l.index];
-        let part = inst.part;
-        let h = &l.image_from_model;
-        // visible fraction on a model-plane grid
-        let b = part.bbox_mm();
-        // a fine grid, offset by an irrational fraction so it never lines up with edges
-        let step = ((b[2] - b[0]).max(b[3] - b[1]) / 150.0).clamp(0.25, 0.5);
-        let (mut total, mut seen) = (0usize, 0usize);
-        let mut y = b[1] + step * 0.381_966;
-        while y < b[3] {
-            let mut x = b[0] + step * 0.618_034;
-            while x < b[2] {
-                if part.signed_distance_mm([x, y]) < 0.0 {
-                    total += 1;
-                    if point_visible(cam, &layers, pos, apply(h, [x, y]), scene.sides) {
-                        seen += 1;
+    let ray = cam.table_ray_from_pixel();
+    let mut instances: Vec<InstanceTruth> = layers
+        .par_iter()
+        .enumerate()
+        .map(|(pos, l)| {
+            let inst = &scene.instances[l.index];
+            let part = inst.part;
+            let h = &l.image_from_model;
+            // visible fraction on a model-plane grid
+            let b = part.bbox_mm();
+            // a fine grid, offset by an irrational fraction so it never lines up with edges
+            let step = ((b[2] - b[0]).max(b[3] - b[1]) / 150.0).clamp(0.25, 0.5);
+            let (mut total, mut seen) = (0usize, 0usize);
+            let mut y = b[1] + step * 0.381_966;
+            while y < b[3] {
+                let mut x = b[0] + step * 0.618_034;
+                while x < b[2] {
+                    if part.signed_distance_mm([x, y]) < 0.0 {
+                        total += 1;
+                        if point_visible_with(
+                            cam,
+                            &ray,
+                            &layers,
+                            pos,
+                            apply(h, [x, y]),
+                            scene.sides,
+                        ) {
+                            seen += 1;
+                        }
                     }
+                    x += step;
                 }
-                x += step;
+                y += step;
             }
-            y += step;
-        }
-        let lines = part
-            .lines
-            .iter()
-            .enumerate()
-            .map(|(i, s)| {
-                let p0 = apply(h, s.p0_mm);
-                let p1 = apply(h, s.p1_mm);
-                let len = ((p1[0] - p0[0]).powi(2) + (p1[1] - p0[1]).powi(2)).sqrt();
-                let n = ((len / 0.5).ceil() as usize).max(8);
-                let vis = (0..n)
-                    .filter(|k| {
-                        let t = (*k as f64 + 0.5) / n as f64;
-                        let m = [
-                            s.p0_mm[0] + t * (s.p1_mm[0] - s.p0_mm[0]),
-                            s.p0_mm[1] + t * (s.p1_mm[1] - s.p0_mm[1]),
-                        ];
-                        point_visible(cam, &layers, pos, apply(h, m), scene.sides)
-                    })
-                    .count();
-                LineTruth {
-                    index: i,
-                    p0_px: p0,
-                    p1_px: p1,
-                    length_px: len,
-                    visible_length_px: len * vis as f64 / n as f64,
-                }
-            })
-            .collect();
-        let n_holes_start = part.circles.len() - part.holes.len();
-        let circles = part
-            .circles
-            .iter()
-            .enumerate()
-            .filter_map(|(i, c)| {
-                let pc = project_circle(h, c)?;
-                let n = 720;
-                let vis = (0..n)
-                    .filter(|k| {
-                        let a = (*k as f64 + 0.5) / n as f64 * std::f64::consts::TAU;
-                        let m = [
-                            c.centre_mm[0] + c.radius_mm * a.cos(),
-                            c.centre_mm[1] + c.radius_mm * a.sin(),
-                        ];
-                        point_visible(cam, &layers, pos, apply(h, m), scene.sides)
-                    })
-                    .count();
-                Some(CircleTruth {
-                    index: i,
-                    hole: i >= n_holes_start,
-                    model: *c,
-                    conic: pc.conic,
-                    centre_px: pc.centre,
-                    semi_axes_px: pc.axes,
-                    angle_deg: pc.angle_deg,
-                    visible_arc_deg: 360.0 * vis as f64 / n as f64,
+            let lines = part
+                .lines
+                .iter()
+                .enumerate()
+                .map(|(i, s)| {
+                    let p0 = apply(h, s.p0_mm);
+                    let p1 = apply(h, s.p1_mm);
+                    let len = ((p1[0] - p0[0]).powi(2) + (p1[1] - p0[1]).powi(2)).sqrt();
+                    let n = ((len / 0.5).ceil() as usize).max(8);
+                    let vis = (0..n)
+                        .filter(|k| {
+                            let t = (*k as f64 + 0.5) / n as f64;
+                            let m = [
+                                s.p0_mm[0] + t * (s.p1_mm[0] - s.p0_mm[0]),
+                                s.p0_mm[1] + t * (s.p1_mm[1] - s.p0_mm[1]),
+                            ];
+                            point_visible_with(cam, &ray, &layers, pos, apply(h, m), scene.sides)
+                        })
+                        .count();
+                    LineTruth {
+                        index: i,
+                        p0_px: p0,
+                        p1_px: p1,
+                        length_px: len,
+                        visible_length_px: len * vis as f64 / n as f64,
+                    }
                 })
-            })
-            .collect();
-        instances.push(InstanceTruth {
-            index: l.index,
-            part: part.name.to_string(),
-            known: part.known,
-            colour: inst.colour,
-            pose: inst.pose,
-            base_z_mm: inst.base_z_mm,
-            top_z_mm: l.top_z,
-            image_from_model: to_rows(h),
-            centre_px: apply(h, [0.0, 0.0]),
-            visible_fraction: if total == 0 {
-                0.0
-            } else {
-                seen as f64 / total as f64
-            },
-            lines,
-            circles,
-        });
-    }
+                .collect();
+            let n_holes_start = part.circles.len() - part.holes.len();
+            let circles = part
+                .circles
+                .iter()
+                .enumerate()
+                .filter_map(|(i, c)| {
+                    let pc = project_circle(h, c)?;
+                    let n = 720;
+                    let vis = (0..n)
+                        .filter(|k| {
+                            let a = (*k as f64 + 0.5) / n as f64 * std::f64::consts::TAU;
+                            let m = [
+                                c.centre_mm[0] + c.radius_mm * a.cos(),
+                                c.centre_mm[1] + c.radius_mm * a.sin(),
+                            ];
+                            point_visible_with(cam, &ray, &layers, pos, apply(h, m), scene.sides)
+                        })
+                        .count();
+                    Some(CircleTruth {
+                        index: i,
+                        hole: i >= n_holes_start,
+                        model: *c,
+                        conic: pc.conic,
+                        centre_px: pc.centre,
+                        semi_axes_px: pc.axes,
+                        angle_deg: pc.angle_deg,
+                        visible_arc_deg: 360.0 * vis as f64 / n as f64,
+                    })
+                })
+                .collect();
+            InstanceTruth {
+                index: l.index,
+                part: part.name.to_string(),
+                known: part.known,
+                colour: inst.colour,
+                pose: inst.pose,
+                base_z_mm: inst.base_z_mm,
+                top_z_mm: l.top_z,
+                image_from_model: to_rows(h),
+                centre_px: apply(h, [0.0, 0.0]),
+                visible_fraction: if total == 0 {
+                    0.0
+                } else {
+                    seen as f64 / total as f64
+                },
+                lines,
+                circles,
+            }
+        })
+        .collect();
     instances.sort_by_key(|i| i.index);
     Ok(GroundTruth {
         width: cam.width,
