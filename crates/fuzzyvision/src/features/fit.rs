@@ -281,6 +281,147 @@ pub(crate) fn finish_ellipse(conic: Matrix3<f64>, pts: &[[f64; 2]]) -> Option<El
     })
 }
 
+/// Signed Sampson residuals of points w.r.t. an ellipse given as
+/// `[cx, cy, a, b, θ]`: `Q / ‖∇Q‖` with `Q = u²/a² + v²/b² − 1` in the
+/// ellipse frame (first-order orthogonal distance, pixels).
+fn sampson_residuals(q: &[f64; 5], pts: &[[f64; 2]], out: &mut Vec<f64>) -> f64 {
+    out.clear();
+    let (s, c) = q[4].sin_cos();
+    let (ia2, ib2) = (1.0 / (q[2] * q[2]), 1.0 / (q[3] * q[3]));
+    let mut ss = 0.0;
+    for p in pts {
+        let (dx, dy) = (p[0] - q[0], p[1] - q[1]);
+        let u = c * dx + s * dy;
+        let v = -s * dx + c * dy;
+        let val = u * u * ia2 + v * v * ib2 - 1.0;
+        let g = 2.0 * ((u * ia2).powi(2) + (v * ib2).powi(2)).sqrt();
+        let r = if g > 1e-300 { val / g } else { 0.0 };
+        ss += r * r;
+        out.push(r);
+    }
+    ss
+}
+
+/// Geometric refinement of an ellipse fit: Levenberg–Marquardt on the
+/// Sampson (first-order orthogonal) distances of the points over the five
+/// ellipse parameters, started from `init`. Removes most of the direct
+/// fit's bias towards small ellipses on short noisy arcs. Returns `None`
+/// when the refinement fails or leaves a worse ellipse than `init`.
+pub fn refine_ellipse(init: &Ellipse, pts: &[[f64; 2]], max_iter: usize) -> Option<EllipseFit> {
+    if pts.len() < 6 {
+        return None;
+    }
+    let mut q = [
+        init.center[0],
+        init.center[1],
+        init.semi_axes[0],
+        init.semi_axes[1],
+        init.angle_rad,
+    ];
+    let n = pts.len();
+    let mut r = Vec::with_capacity(n);
+    let mut rp = Vec::with_capacity(n);
+    let mut cost = sampson_residuals(&q, pts, &mut r);
+    let cost0 = cost;
+    let mut lambda = 1e-3;
+    let mut jac = vec![[0.0f64; 5]; n];
+    for _ in 0..max_iter {
+        // Analytic Jacobian of r = Q / (2h), h = sqrt(u²A² + v²B²).
+        let (sn, cs) = q[4].sin_cos();
+        let (aa, bb) = (1.0 / (q[2] * q[2]), 1.0 / (q[3] * q[3]));
+        let (da, db) = (-2.0 / (q[2] * q[2] * q[2]), -2.0 / (q[3] * q[3] * q[3]));
+        for (i, p) in pts.iter().enumerate() {
+            let (dx, dy) = (p[0] - q[0], p[1] - q[1]);
+            let u = cs * dx + sn * dy;
+            let v = -sn * dx + cs * dy;
+            let qv = u * u * aa + v * v * bb - 1.0;
+            let h = ((u * aa).powi(2) + (v * bb).powi(2)).sqrt().max(1e-300);
+            let k = qv / (2.0 * h * h * h);
+            let r_u = u * aa / h - k * u * aa * aa;
+            let r_v = v * bb / h - k * v * bb * bb;
+            let r_a = u * u / (2.0 * h) - k * u * u * aa;
+            let r_b = v * v / (2.0 * h) - k * v * v * bb;
+            jac[i] = [
+                -cs * r_u + sn * r_v,
+                -sn * r_u - cs * r_v,
+                r_a * da,
+                r_b * db,
+                v * r_u - u * r_v,
+            ];
+        }
+        let mut jtj = nalgebra::Matrix5::<f64>::zeros();
+        let mut jtr = nalgebra::Vector5::<f64>::zeros();
+        for i in 0..n {
+            for a in 0..5 {
+                jtr[a] += jac[i][a] * r[i];
+                for b in a..5 {
+                    jtj[(a, b)] += jac[i][a] * jac[i][b];
+                }
+            }
+        }
+        for a in 0..5 {
+            for b in 0..a {
+                jtj[(a, b)] = jtj[(b, a)];
+            }
+        }
+        let mut improved = false;
+        for _ in 0..8 {
+            let mut m = jtj;
+            for a in 0..5 {
+                m[(a, a)] += lambda * jtj[(a, a)].max(1e-12);
+            }
+            let Some(delta) = m.cholesky().map(|ch| ch.solve(&(-jtr))) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let mut qn = q;
+            for k in 0..5 {
+                qn[k] += delta[k];
+            }
+            qn[2] = qn[2].abs();
+            qn[3] = qn[3].abs();
+            if !qn.iter().all(|v| v.is_finite()) || qn[3] <= 1e-6 {
+                lambda *= 10.0;
+                continue;
+            }
+            let cn = sampson_residuals(&qn, pts, &mut rp);
+            if cn < cost {
+                let rel = (cost - cn) / cost.max(1e-300);
+                q = qn;
+                cost = cn;
+                std::mem::swap(&mut r, &mut rp);
+                lambda = (lambda * 0.1).max(1e-12);
+                improved = rel > 1e-6;
+                break;
+            }
+            lambda *= 10.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    if cost > cost0 {
+        return None;
+    }
+    let e = Ellipse::new([q[0], q[1]], q[2], q[3], q[4]).ok()?;
+    let mut conic = e.to_conic();
+    if conic[(0, 0)] + conic[(1, 1)] < 0.0 {
+        conic = -conic;
+    }
+    finish_ellipse(conic, pts)
+}
+
+/// Direct fit ([`fit_ellipse`]) followed by geometric refinement
+/// ([`refine_ellipse`], up to 20 iterations); falls back to the direct fit
+/// when the refinement does not improve it.
+pub fn fit_ellipse_refined(pts: &[[f64; 2]]) -> Option<EllipseFit> {
+    let direct = fit_ellipse(pts)?;
+    match refine_ellipse(&direct.ellipse, pts, 20) {
+        Some(r) if r.rms_px <= direct.rms_px => Some(r),
+        _ => Some(direct),
+    }
+}
+
 /// RMS and max Sampson distance of points from a conic.
 pub fn sampson_stats(conic: &Matrix3<f64>, pts: &[[f64; 2]]) -> Option<(f64, f64)> {
     let n = conic.norm();
@@ -343,34 +484,42 @@ fn real_eigenvalues(m: &Matrix3<f64>) -> Vec<f64> {
 }
 
 /// Angular coverage of points around an ellipse, degrees (0–360]: the
-/// circle of eccentric anomalies minus the gaps wider than `max_gap_deg`.
+/// circle of eccentric anomalies (in 2° bins) minus the gaps wider than
+/// `max_gap_deg`.
 pub fn coverage_deg(e: &Ellipse, pts: &[[f64; 2]], max_gap_deg: f64) -> f64 {
+    const BINS: usize = 180;
+    const BIN_DEG: f64 = 360.0 / BINS as f64;
     if pts.is_empty() {
         return 0.0;
     }
     let (s, c) = e.angle_rad.sin_cos();
-    let mut ang: Vec<f64> = pts
-        .iter()
-        .map(|p| {
-            let (dx, dy) = (p[0] - e.center[0], p[1] - e.center[1]);
-            let u = (c * dx + s * dy) / e.semi_axes[0];
-            let v = (-s * dx + c * dy) / e.semi_axes[1];
-            v.atan2(u).to_degrees()
-        })
-        .collect();
-    ang.sort_by(f64::total_cmp);
-    let mut covered = 0.0;
-    for w in ang.windows(2) {
-        let g = w[1] - w[0];
-        if g <= max_gap_deg {
-            covered += g;
+    let mut occ = [false; BINS];
+    for p in pts {
+        let (dx, dy) = (p[0] - e.center[0], p[1] - e.center[1]);
+        let u = (c * dx + s * dy) / e.semi_axes[0];
+        let v = (-s * dx + c * dy) / e.semi_axes[1];
+        let a = v.atan2(u).to_degrees().rem_euclid(360.0) / BIN_DEG;
+        if a.is_finite() {
+            occ[(a as usize).min(BINS - 1)] = true;
         }
     }
-    let wrap = ang[0] + 360.0 - ang[ang.len() - 1];
-    if wrap <= max_gap_deg {
-        covered += wrap;
+    // Walk the circle from an occupied bin; empty runs up to max_gap count as covered.
+    let Some(first) = occ.iter().position(|&o| o) else {
+        return 0.0;
+    };
+    let max_gap = (max_gap_deg.max(0.0) / BIN_DEG).floor() as usize;
+    let mut covered = 0usize;
+    let mut gap = 0usize;
+    for k in 1..=BINS {
+        if occ[(first + k) % BINS] {
+            covered += 1 + if gap <= max_gap { gap } else { 0 };
+            gap = 0;
+        } else {
+            gap += 1;
+        }
     }
-    covered.clamp(0.0, 360.0)
+    // A set confined to one bin covers about one bin; never more than the circle.
+    (covered as f64 * BIN_DEG).clamp(BIN_DEG, 360.0)
 }
 
 /// Unit null vector of a (numerically) rank-2 3×3 matrix: the largest cross
@@ -428,11 +577,42 @@ mod tests {
                 assert!(f.rms_px < 1e-6, "{}", f.rms_px);
                 let cov = coverage_deg(&g, &pts, 20.0);
                 assert!(
-                    (cov - span).abs() < 1e-3 || span == 360.0,
+                    (cov - span).abs() <= 2.5 || span == 360.0,
                     "{cov} vs {span}"
                 );
             }
         }
+    }
+
+    #[test]
+    fn refinement_keeps_exact_fits_and_reduces_short_arc_bias() {
+        use rand::{Rng, SeedableRng};
+        let e = Ellipse::new([300.0, 200.0], 30.0, 20.0, 0.7).unwrap();
+        let exact = arc(&e, 0.4, 90.0, 40);
+        let f = fit_ellipse_refined(&exact).unwrap();
+        assert!((f.ellipse.center[0] - 300.0).abs() < 1e-6 && f.rms_px < 1e-6);
+        // Noisy 90° arcs: the refined centre error is smaller on average.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let (mut d_direct, mut d_refined) = (0.0, 0.0);
+        for k in 0..20 {
+            let pts: Vec<[f64; 2]> = arc(&e, k as f64 * 0.3, 90.0, 40)
+                .into_iter()
+                .map(|p| {
+                    [
+                        p[0] + rng.random_range(-0.4..0.4),
+                        p[1] + rng.random_range(-0.4..0.4),
+                    ]
+                })
+                .collect();
+            let c =
+                |f: &EllipseFit| (f.ellipse.center[0] - 300.0).hypot(f.ellipse.center[1] - 200.0);
+            d_direct += c(&fit_ellipse(&pts).unwrap());
+            d_refined += c(&fit_ellipse_refined(&pts).unwrap());
+        }
+        assert!(
+            d_refined < 0.7 * d_direct,
+            "refined {d_refined} direct {d_direct}"
+        );
     }
 
     #[test]

@@ -49,12 +49,16 @@ pub struct Features {
 mod fit;
 mod segment;
 
-pub use fit::{coverage_deg, fit_ellipse, fit_line, sampson_stats, EllipseFit, LineFit};
+pub use fit::{
+    coverage_deg, fit_ellipse, fit_ellipse_refined, fit_line, refine_ellipse, sampson_stats,
+    EllipseFit, LineFit,
+};
 
 use image::RgbImage;
 
 use crate::edges::{canny_rgb, CannyParams, EdgeError, Edges};
 use crate::geometry::Ellipse;
+use fit::finish_ellipse;
 
 /// Errors of the feature stage.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -268,7 +272,25 @@ pub fn extract_from_edges(edges: &Edges, params: &FeatureParams) -> Result<Featu
         ellipses: arcs
             .into_iter()
             .filter(|a| a.coverage >= params.min_ellipse_coverage_deg)
-            .map(|a| EllipseFeature::from_fit(&a.fit, a.coverage, to_f32(&a.pts)))
+            .map(|a| {
+                // Partial arcs: remove the direct fit's bias by geometric refinement.
+                let fit = if a.coverage < 300.0 {
+                    // On at most 96 evenly spaced support points (bounded cost).
+                    let step = a.pts.len().div_ceil(96);
+                    let sub: Vec<[f64; 2]> = a.pts.iter().step_by(step).copied().collect();
+                    match refine_ellipse(&a.fit.ellipse, &sub, 8) {
+                        Some(r) => match finish_ellipse(r.conic, &a.pts) {
+                            Some(full) if full.rms_px <= a.fit.rms_px => full,
+                            _ => a.fit,
+                        },
+                        None => a.fit,
+                    }
+                } else {
+                    a.fit
+                };
+                let coverage = coverage_deg(&fit.ellipse, &a.pts, segment::max_gap_deg(&fit));
+                EllipseFeature::from_fit(&fit, coverage, to_f32(&a.pts))
+            })
             .collect(),
     };
     features

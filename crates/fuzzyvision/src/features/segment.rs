@@ -29,7 +29,7 @@ pub(super) struct ArcCand {
 }
 
 /// Largest gap (eccentric anomaly) counted as covered, degrees.
-fn max_gap_deg(fit: &EllipseFit) -> f64 {
+pub(super) fn max_gap_deg(fit: &EllipseFit) -> f64 {
     // About 4 px of contour on the minor axis, at least 12°.
     (4.0 / fit.ellipse.semi_axes[1])
         .to_degrees()
@@ -168,7 +168,7 @@ pub(super) fn split_chain(
     lines: &mut Vec<LineCand>,
     arcs: &mut Vec<ArcCand>,
 ) {
-    if pts.len() < 3 {
+    if pts.len() < 8 {
         return;
     }
     // A closed chain may be one whole ellipse (an unoccluded hole or rim).
