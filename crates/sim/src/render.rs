@@ -238,6 +238,26 @@ pub(crate) fn min_sdf_on_segment(
     }
 }
 
+/// The first boundary crossing on the segment `a`→`b` when `a` is outside
+/// and `b` inside (bisection); else `b`. This is where a ray meets a wall.
+#[inline]
+fn wall_point(shape: &Shape, a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    if shape.sdf(a) <= 0.0 || shape.sdf(b) > 0.0 {
+        return b;
+    }
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..12 {
+        let mid = 0.5 * (lo + hi);
+        let p = [a[0] + (b[0] - a[0]) * mid, a[1] + (b[1] - a[1]) * mid];
+        if shape.sdf(p) > 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    [a[0] + (b[0] - a[0]) * hi, a[1] + (b[1] - a[1]) * hi]
+}
+
 /// Outward normal (model frame) of the shape at `p`, from the distance gradient.
 #[inline]
 fn normal_at(shape: &Shape, p: [f64; 2]) -> [f64; 2] {
@@ -279,7 +299,7 @@ fn radiance(scene: &Scene, layers: &[Layer<'_>], light_dir: Vector3<f64>) -> Vec
             .unwrap_or_else(Matrix3::identity),
     );
     let mut out = vec![0f32; w * h * 3];
-    const TILE: usize = 16;
+    const TILE: usize = 8;
     let plain = scene.background == Background::Plain;
     let tile_r_px = TILE as f64 * std::f64::consts::FRAC_1_SQRT_2 * 1.25;
     let fp_at = |ju: [f64; 2], jv: [f64; 2]| {
@@ -462,7 +482,7 @@ fn radiance(scene: &Scene, layers: &[Layer<'_>], light_dir: Vector3<f64>) -> Vec
                                     let a_union = (0.5 - dmin / g).clamp(0.0, 1.0).max(a_top);
                                     a_side = a_union - a_top;
                                     if a_side > 0.0 {
-                                        let n = normal_at(l.shape, at);
+                                        let n = normal_at(l.shape, wall_point(l.shape, m, at));
                                         let [c, s] = l.cs;
                                         let nt = [c * n[0] - s * n[1], s * n[0] + c * n[1]];
                                         let ndotl =
@@ -498,42 +518,54 @@ fn radiance(scene: &Scene, layers: &[Layer<'_>], light_dir: Vector3<f64>) -> Vec
     out
 }
 
-/// Separable Gaussian blur of an interleaved RGB f32 buffer.
+/// Separable Gaussian blur of an interleaved RGB f32 buffer (edges clamped).
 fn blur(buf: &mut [f32], w: usize, h: usize, sigma: f64) {
     if sigma < 0.05 {
         return;
     }
-    let r = (3.0 * sigma).ceil() as i64;
-    let mut k: Vec<f32> = (-r..=r)
-        .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp() as f32)
+    let r = (3.0 * sigma).ceil() as usize;
+    let mut k: Vec<f32> = (0..=2 * r)
+        .map(|i| {
+            let d = i as f64 - r as f64;
+            (-(d * d) / (2.0 * sigma * sigma)).exp() as f32
+        })
         .collect();
     let s: f32 = k.iter().sum();
     k.iter_mut().for_each(|v| *v /= s);
+    let k = &k;
+    // horizontal: pad each row, then a straight convolution
     let mut tmp = vec![0f32; buf.len()];
     tmp.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
         let src = &buf[y * w * 3..(y + 1) * w * 3];
-        for x in 0..w as i64 {
-            let mut acc = [0f32; 3];
-            for (j, kv) in k.iter().enumerate() {
-                let xx = (x + j as i64 - r).clamp(0, w as i64 - 1) as usize;
-                for c in 0..3 {
-                    acc[c] += kv * src[xx * 3 + c];
-                }
-            }
-            row[x as usize * 3..x as usize * 3 + 3].copy_from_slice(&acc);
+        let mut padded = Vec::with_capacity((w + 2 * r) * 3);
+        for _ in 0..r {
+            padded.extend_from_slice(&src[..3]);
         }
-    });
-    let tmp = &tmp;
-    buf.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
+        padded.extend_from_slice(src);
+        for _ in 0..r {
+            padded.extend_from_slice(&src[(w - 1) * 3..]);
+        }
         for x in 0..w {
             let mut acc = [0f32; 3];
             for (j, kv) in k.iter().enumerate() {
-                let yy = (y as i64 + j as i64 - r).clamp(0, h as i64 - 1) as usize;
-                for c in 0..3 {
-                    acc[c] += kv * tmp[(yy * w + x) * 3 + c];
-                }
+                let o = (x + j) * 3;
+                acc[0] += kv * padded[o];
+                acc[1] += kv * padded[o + 1];
+                acc[2] += kv * padded[o + 2];
             }
             row[x * 3..x * 3 + 3].copy_from_slice(&acc);
+        }
+    });
+    // vertical: weighted sum of whole rows
+    let tmp = &tmp;
+    buf.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
+        row.iter_mut().for_each(|v| *v = 0.0);
+        for (j, kv) in k.iter().enumerate() {
+            let yy = (y as i64 + j as i64 - r as i64).clamp(0, h as i64 - 1) as usize;
+            let src = &tmp[yy * w * 3..(yy + 1) * w * 3];
+            for (o, v) in row.iter_mut().zip(src) {
+                *o += kv * v;
+            }
         }
     });
 }

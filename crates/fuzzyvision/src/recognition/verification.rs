@@ -9,7 +9,7 @@
 //!    (translation, rotation, scale along the line of centres) and by the
 //!    conics' conjugate diameters (scale across it) — or, for nested conics,
 //!    by the larger conic's axes.
-//! 2. **Refinement** (two rounds, tolerances 6 px/10° then 3 px/5°): every
+//! 2. **Refinement** (three rounds, tolerances 6 px/10°, 4 px/6°, 3 px/4°): every
 //!    model ellipse and line is projected and matched to a nearby image
 //!    feature of similar size or direction; the homography is re-estimated
 //!    from all matches by the mixed point/line DLT.
@@ -555,7 +555,10 @@ impl Recognizer {
                 continue;
             };
             let scale0 = projected_scale(&h0, part, prep);
-            if !(scale0.is_finite() && scale0 > 0.05 && scale0 < 20.0) {
+            if !(scale0.is_finite()
+                && scale0 >= params.scale_range.0
+                && scale0 <= params.scale_range.1)
+            {
                 continue;
             }
             let size0 = scale0 * prep.outline_area.sqrt();
@@ -611,9 +614,9 @@ impl Recognizer {
         params: &RecognitionParams,
     ) -> Vec<Candidate> {
         cands.sort_by(|a, b| {
-            b.pixels
-                .cmp(&a.pixels)
-                .then(b.score.total_cmp(&a.score))
+            b.score
+                .total_cmp(&a.score)
+                .then(b.pixels.cmp(&a.pixels))
                 .then(b.credibility.total_cmp(&a.credibility))
         });
         let mut claimed = vec![false; ev.omap.width * ev.omap.height];
@@ -907,7 +910,7 @@ fn refine(
     scratch: &mut Scratch,
 ) -> Homography {
     let mut h = h0;
-    for (tol_px, tol_deg) in [(6.0, 10.0), (3.0, 5.0)] {
+    for (tol_px, tol_deg) in [(6.0, 10.0), (4.0, 6.0), (3.0, 4.0)] {
         let Some(next) = refine_once(&h, prep, ev, tol_px, tol_deg, scratch) else {
             break;
         };
