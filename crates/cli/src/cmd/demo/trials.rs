@@ -42,6 +42,12 @@ pub struct KindSummary {
     pub mean_final_error_mm: f64,
     /// Mean |final angle offset|, degrees.
     pub mean_final_error_deg: f64,
+    /// Mean |offset| after the coarse move (before fine-positioning), mm.
+    pub mean_coarse_error_mm: f64,
+    /// Mean |angle offset| after the coarse move, degrees.
+    pub mean_coarse_error_deg: f64,
+    /// Trials whose coarse move alone was already within the gripper's tolerance.
+    pub coarse_within_tolerance: usize,
 }
 
 fn kinds(s: &str) -> anyhow::Result<Vec<SceneKind>> {
@@ -98,6 +104,7 @@ pub fn run_trials(
         let (mut found, mut relevant, mut correct, mut detections) = (0, 0, 0, 0);
         let (mut total_ms, mut total_wo) = (0.0, 0.0);
         let (mut err_mm, mut err_deg, mut with_err) = (0.0, 0.0, 0usize);
+        let (mut c_mm, mut c_deg, mut with_c) = (0.0, 0.0, 0usize);
         for i in 0..n {
             let seed = args.seed.wrapping_add(i as u64);
             let scene = Scene::random(kind, seed)?;
@@ -131,6 +138,16 @@ pub fn run_trials(
                     total_wo += t - scene_ms - o.hand_render_ms;
                     for (name, ms) in &o.stage_ms {
                         *sum.stage_ms.entry(name.clone()).or_default() += ms;
+                    }
+                    if let Some(e) = o.coarse_error {
+                        c_mm += e[0].hypot(e[1]);
+                        c_deg += e[2].abs();
+                        with_c += 1;
+                        if e[0].hypot(e[1]) <= base.grip_tolerance_mm
+                            && e[2].abs() <= base.grip_tolerance_deg
+                        {
+                            sum.coarse_within_tolerance += 1;
+                        }
                     }
                     if let Some(e) = o.final_error {
                         err_mm += e[0].hypot(e[1]);
@@ -171,6 +188,8 @@ pub fn run_trials(
         sum.trial_ms_without_rendering = total_wo / looped.max(1) as f64;
         sum.mean_final_error_mm = err_mm / with_err.max(1) as f64;
         sum.mean_final_error_deg = err_deg / with_err.max(1) as f64;
+        sum.mean_coarse_error_mm = c_mm / with_c.max(1) as f64;
+        sum.mean_coarse_error_deg = c_deg / with_c.max(1) as f64;
         print_summary(&sum);
         out.push(sum);
     }
@@ -211,6 +230,10 @@ fn print_summary(s: &KindSummary) {
         s.precision,
         s.mean_final_error_mm,
         s.mean_final_error_deg
+    );
+    println!(
+        "    after the coarse move: offset {:.2} mm / {:.2}° (mean), within the tolerance in {}/{} trials",
+        s.mean_coarse_error_mm, s.mean_coarse_error_deg, s.coarse_within_tolerance, s.trials
     );
     let stages: Vec<String> = s
         .stage_ms
