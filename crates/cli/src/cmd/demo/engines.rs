@@ -5,9 +5,10 @@
 use anyhow::Context;
 use fuzzyvision::edges::Edges;
 use fuzzyvision::features::Features;
-use fuzzyvision::positioning::model::TranslationSource;
+use fuzzyvision::positioning::model::FineStage;
+use fuzzyvision::positioning::plan::FinePlan;
 use fuzzyvision::positioning::{
-    plan, Channel, Offset, PlanParams, PositioningModel, PositioningParams, Preprocess,
+    plan, Offset, PlanParams, PositioningModel, PositioningParams, Preprocess,
     TrainingSample,
 };
 use fuzzyvision::recognition::{
@@ -181,23 +182,30 @@ impl FinePositioner {
     }
 }
 
-/// The positioning parameters the demo trains with.
+/// The positioning parameters the demo trains with: the recommended
+/// configuration (saturation foreground, located-position translation) with
+/// the near-optimum fine stage — the one `grasp simulate` measures in Table 2.
 pub fn positioning_params(part: &Part) -> PositioningParams {
+    let recommended = PositioningModel::recommended(part.symmetry_deg);
     let preprocess = Preprocess {
-        channels: vec![Channel::Intensity, Channel::Sobel],
         clip_radius_px: Some(60.0),
-        ..Preprocess::default()
+        ..recommended.preprocess.clone()
     };
-    PositioningModel::params(part.symmetry_deg)
-        .preprocess(preprocess)
-        .coarse_translation(TranslationSource::Position)
+    recommended.preprocess(preprocess).fine(Some(FineStage {
+        range_mm: 3.0,
+        angle_range_deg: 6.0,
+        components: Some(4),
+    }))
 }
 
-/// The training plan the demo uses for a part.
+/// The training plan the demo uses for a part: the paper's plan plus the
+/// dense near-optimum grid of the fine stage and 100 mixed poses.
 pub fn plan_params(part: &Part) -> PlanParams {
     let mut p = PlanParams::new(part.symmetry_deg);
     let b = part.bbox_mm();
     p.long_part = (b[2] - b[0]).max(b[3] - b[1]) > 60.0;
+    p.fine = Some(FinePlan::default());
+    p.mixed = 100;
     p
 }
 
