@@ -702,6 +702,7 @@ impl Recognizer {
             &ev.omap,
             claimed,
             params.contradiction_weight,
+            params.accept_score,
             scratch,
         )
     }
@@ -771,6 +772,7 @@ fn score_samples(
     omap: &OrientationMap,
     claimed: Option<&[bool]>,
     contradiction_weight: f64,
+    accept_score: f64,
     scratch: &mut Scratch,
 ) -> (f64, usize) {
     let m = h.matrix();
@@ -797,7 +799,18 @@ fn score_samples(
     scratch.hits.clear();
     let mut supported = 0usize;
     scratch.sample_hit.clear();
-    for s in &prep.samples {
+    let n = prep.samples.len().max(1) as f64;
+    // the score only falls from here (extensions subtract), so once even
+    // every remaining sample supported could not reach `accept_score`, stop:
+    // the hypothesis is rejected either way (the value returned is then an
+    // upper bound below the threshold)
+    let total = prep.samples.len();
+    for (k, s) in prep.samples.iter().enumerate() {
+        if ((supported + total - k) as f64) < accept_score * n {
+            scratch.hits.sort_unstable();
+            scratch.hits.dedup();
+            return ((supported + total - k) as f64 / n, scratch.hits.len());
+        }
         let hit = check(s).is_some();
         scratch.sample_hit.push(hit);
         if hit {
@@ -836,7 +849,6 @@ fn score_samples(
             ext >= END_EXTENSION_SUPPORTED && end < END_CONTOUR_UNSUPPORTED
         });
     }
-    let n = prep.samples.len().max(1) as f64;
     scratch.hits.sort_unstable();
     scratch.hits.dedup();
     let mut score = (supported as f64 - contradiction_weight * contradicted as f64) / n;
