@@ -8,8 +8,7 @@ use fuzzyvision::features::Features;
 use fuzzyvision::positioning::model::FineStage;
 use fuzzyvision::positioning::plan::FinePlan;
 use fuzzyvision::positioning::{
-    plan, Offset, PlanParams, PositioningModel, PositioningParams, Preprocess,
-    TrainingSample,
+    plan, Offset, PlanParams, PositioningModel, PositioningParams, Preprocess, TrainingSample,
 };
 use fuzzyvision::recognition::{
     learn_part, Detection, LearnParams, ModelBase, RecognitionParams, Recognizer,
