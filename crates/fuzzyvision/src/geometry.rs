@@ -841,23 +841,16 @@ fn check_finite_m(m: &Matrix3<f64>, what: &'static str) -> Result<()> {
     }
 }
 
+/// Proptest strategies shared by the geometry and invariants tests.
 #[cfg(test)]
-mod tests {
-    use super::*;
+pub(crate) mod strategies {
+    use super::Homography;
+    use nalgebra::Matrix3;
     use proptest::prelude::*;
-    use proptest::test_runner::{Config, RngAlgorithm, RngSeed};
 
-    fn cfg() -> Config {
-        Config {
-            cases: 128,
-            rng_algorithm: RngAlgorithm::ChaCha,
-            rng_seed: RngSeed::Fixed(0x0006_e0e7),
-            failure_persistence: None,
-            ..Config::default()
-        }
-    }
-
-    fn homography() -> impl Strategy<Value = Homography> {
+    /// A random homography that maps the model region (|x|,|y| ≤ 100) into an
+    /// image-like region without sending any of it to infinity.
+    pub fn homography() -> impl Strategy<Value = Homography> {
         (
             -3.1f64..3.1,
             1.0f64..5.0,
@@ -883,6 +876,24 @@ mod tests {
                 ))
                 .unwrap()
             })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::strategies::homography;
+    use super::*;
+    use proptest::prelude::*;
+    use proptest::test_runner::{Config, RngAlgorithm, RngSeed};
+
+    fn cfg() -> Config {
+        Config {
+            cases: 128,
+            rng_algorithm: RngAlgorithm::ChaCha,
+            rng_seed: RngSeed::Fixed(0x0006_e0e7),
+            failure_persistence: None,
+            ..Config::default()
+        }
     }
 
     fn same_h(a: &Homography, b: &Homography) -> f64 {

@@ -184,7 +184,8 @@ pub fn conic_pair(c1: &Matrix3<f64>, c2: &Matrix3<f64>) -> Result<[f64; 2]> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::{Ellipse, Homography};
+    use crate::geometry::strategies::homography;
+    use crate::geometry::Ellipse;
     use proptest::prelude::*;
     use proptest::test_runner::{Config, RngAlgorithm, RngSeed};
 
@@ -196,36 +197,6 @@ mod tests {
             failure_persistence: None,
             ..Config::default()
         }
-    }
-
-    /// A random homography that maps the model region (|x|,|y| ≤ 100) into an
-    /// image-like region without sending any of it to infinity.
-    fn homography() -> impl Strategy<Value = Homography> {
-        (
-            -3.1f64..3.1,
-            1.0f64..5.0,
-            0.5f64..1.0,
-            -0.4f64..0.4,
-            -300.0f64..300.0,
-            -300.0f64..300.0,
-            -3e-3f64..3e-3,
-            -3e-3f64..3e-3,
-        )
-            .prop_map(|(rot, s, aspect, shear, tx, ty, p1, p2)| {
-                let (sn, cs) = rot.sin_cos();
-                let m = Matrix3::new(
-                    s * cs,
-                    s * (-sn + shear),
-                    tx + 384.0,
-                    s * aspect * sn,
-                    s * aspect * cs,
-                    ty + 288.0,
-                    p1,
-                    p2,
-                    1.0,
-                );
-                Homography::new(m).expect("well-conditioned by construction")
-            })
     }
 
     fn ellipse() -> impl Strategy<Value = Ellipse> {
