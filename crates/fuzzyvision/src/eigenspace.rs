@@ -153,6 +153,135 @@ fn dot(a: &[f32], b: &[f32]) -> f64 {
     total
 }
 
+/// An eigenspace's mean and components restricted to some entries
+/// ([`Eigenspace::restricted`]): the robust fit on those entries only.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Restricted {
+    /// The mean, then the components, each restricted.
+    basis: Vec<Vec<f32>>,
+}
+
+impl Restricted {
+    /// The number of entries.
+    pub fn len(&self) -> usize {
+        self.basis[0].len()
+    }
+
+    /// Whether no entry is kept.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// [`Eigenspace::project_robust`] of a vector given on the restricted
+    /// entries (in their order); `ε` relative as there.
+    pub fn fit_robust(
+        &self,
+        x: &[f32],
+        weights: Option<&[f32]>,
+        iterations: usize,
+        epsilon: f64,
+    ) -> Result<RobustFit> {
+        if !(epsilon.is_finite() && epsilon > 0.0) {
+            return Err(PositioningError::InvalidParameter(format!(
+                "robust epsilon must be positive, got {epsilon}"
+            )));
+        }
+        let (s1, s2) = x.iter().fold((0.0f64, 0.0f64), |(a, b), &v| {
+            (a + v.abs() as f64, b + (v as f64) * (v as f64))
+        });
+        let eps = (epsilon * s2 / s1.max(1e-300)).max(1e-12) as f32;
+        self.fit_robust_with_eps(x, weights, iterations, eps)
+    }
+
+    fn fit_robust_with_eps(
+        &self,
+        x: &[f32],
+        weights: Option<&[f32]>,
+        iterations: usize,
+        eps: f32,
+    ) -> Result<RobustFit> {
+        let n = self.len();
+        if x.len() != n || weights.is_some_and(|w| w.len() != n) {
+            return Err(PositioningError::DimensionMismatch {
+                expected: n,
+                found: x.len(),
+            });
+        }
+        let basis = &self.basis;
+        let m = basis.len();
+        let mut w: Vec<f32> = match weights {
+            Some(w) => w.to_vec(),
+            None => vec![1.0; n],
+        };
+        let mut beta = vec![0.0f64; m];
+        let mut res = x.to_vec();
+        let mut wb = vec![0.0f32; n];
+        for _ in 0..iterations.max(1) {
+            // Weighted normal equations (vectorised passes, f64 accumulation).
+            let mut a = DMatrix::<f64>::zeros(m, m);
+            let mut rhs = nalgebra::DVector::<f64>::zeros(m);
+            for p in 0..m {
+                for (o, (&b, &wj)) in wb.iter_mut().zip(basis[p].iter().zip(&w)) {
+                    *o = b * wj;
+                }
+                rhs[p] = dot(&wb, x);
+                for q in p..m {
+                    let v = dot(&wb, &basis[q]);
+                    a[(p, q)] = v;
+                    a[(q, p)] = v;
+                }
+            }
+            let solved = match a.clone().cholesky() {
+                Some(c) => c.solve(&rhs),
+                None => match a.lu().solve(&rhs) {
+                    Some(x) => x,
+                    None => break,
+                },
+            };
+            if solved.iter().any(|v| !v.is_finite()) {
+                break;
+            }
+            beta.iter_mut()
+                .zip(solved.iter())
+                .for_each(|(b, s)| *b = *s);
+            res.copy_from_slice(x);
+            for (p, &b) in beta.iter().enumerate() {
+                let b = b as f32;
+                for (r, &u) in res.iter_mut().zip(&basis[p]) {
+                    *r -= b * u;
+                }
+            }
+            for (wj, r) in w.iter_mut().zip(&res) {
+                *wj = 1.0 / r.abs().max(eps);
+            }
+        }
+        let scale = beta[0];
+        let coords: Vec<f64> = beta[1..].iter().map(|b| b / scale).collect();
+        Ok(RobustFit {
+            coords,
+            scale,
+            residual: res,
+            weights: w,
+            epsilon: eps,
+        })
+    }
+}
+
+/// The result of [`Eigenspace::project_robust`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobustFit {
+    /// Eigenspace coordinates (comparable with [`Eigenspace::project`]).
+    pub coords: Vec<f64>,
+    /// The fitted scale `s` of the mean (≈ 1 for an unoccluded vector).
+    pub scale: f64,
+    /// `vector − (s·mean + Σ bᵢ uᵢ)`, per entry.
+    pub residual: Vec<f32>,
+    /// The final IRLS weights `1 / max(|residual|, ε)`.
+    pub weights: Vec<f32>,
+    /// The absolute `ε` used.
+    pub epsilon: f32,
+}
+
 /// A fitted eigenspace: mean vector, principal directions (unit, orthogonal)
 /// and their variances.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -217,6 +346,117 @@ impl Eigenspace {
             return Err(PositioningError::NonFinite("eigenspace projection".into()));
         }
         Ok(coords)
+    }
+
+    /// Occlusion-robust coordinates of `vector` (Black & Jepson's robust
+    /// eigenspace matching, an L1 fit by iteratively reweighted least squares).
+    ///
+    /// The vector is modelled as `s·mean + Σ bᵢ uᵢ` on the pixels that fit;
+    /// pixels that do not (an occluder, a neighbour, a highlight) lose weight
+    /// as `1 / max(|residual|, ε)`, so the fit minimises the sum of absolute
+    /// residuals rather than of squares: a region that is wrong in the image
+    /// pulls the coordinates by its *boundary*, not by its area. The free
+    /// scale `s` absorbs what energy normalisation does to a vector with
+    /// missing pixels (the remaining ones are scaled up); the coordinates
+    /// returned are `b / s`, comparable with [`Eigenspace::project`]. `ε` is
+    /// `epsilon` times the typical magnitude of the vector's entries
+    /// (`Σ x² / Σ |x|`; for a binary silhouette, its foreground level).
+    /// `weights` warm-starts the iteration (e.g. from the previous servo
+    /// step or alignment iteration); `None` starts from the plain projection.
+    pub fn project_robust(
+        &self,
+        vector: &[f32],
+        weights: Option<&[f32]>,
+        iterations: usize,
+        epsilon: f64,
+    ) -> Result<RobustFit> {
+        let d = self.dim();
+        if vector.len() != d {
+            return Err(PositioningError::DimensionMismatch {
+                expected: d,
+                found: vector.len(),
+            });
+        }
+        if let Some(w) = weights {
+            if w.len() != d {
+                return Err(PositioningError::DimensionMismatch {
+                    expected: d,
+                    found: w.len(),
+                });
+            }
+        }
+        if !(epsilon.is_finite() && epsilon > 0.0) {
+            return Err(PositioningError::InvalidParameter(format!(
+                "robust epsilon must be positive, got {epsilon}"
+            )));
+        }
+        let (s1, s2) = vector.iter().fold((0.0f64, 0.0f64), |(a, b), &x| {
+            (a + x.abs() as f64, b + (x as f64) * (x as f64))
+        });
+        let eps = (epsilon * s2 / s1.max(1e-300)).max(1e-12) as f32;
+        // The fit only involves the entries where some basis vector is
+        // non-zero (the part's neighbourhood, for a silhouette channel);
+        // elsewhere the reconstruction is zero and the residual is the entry.
+        let support = self.support();
+        let restricted = self.restricted(&support)?;
+        let x: Vec<f32> = support.iter().map(|&j| vector[j]).collect();
+        let w0: Option<Vec<f32>> = weights.map(|w| support.iter().map(|&j| w[j]).collect());
+        let fit = restricted.fit_robust_with_eps(&x, w0.as_deref(), iterations, eps)?;
+        let mut residual = vector.to_vec();
+        let mut w: Vec<f32> = vector.iter().map(|r| 1.0 / r.abs().max(eps)).collect();
+        for (k, &j) in support.iter().enumerate() {
+            residual[j] = fit.residual[k];
+            w[j] = fit.weights[k];
+        }
+        // A vector that is not like the training vectors at all (no part in
+        // view): fall back to the plain projection.
+        if !(fit.scale.is_finite() && fit.scale > 0.2) {
+            return Ok(RobustFit {
+                coords: self.project(vector)?,
+                scale: 1.0,
+                residual,
+                weights: w,
+                epsilon: eps,
+            });
+        }
+        Ok(RobustFit {
+            residual,
+            weights: w,
+            ..fit
+        })
+    }
+
+    /// The entries where the mean or some component is non-zero.
+    pub fn support(&self) -> Vec<usize> {
+        let peak = std::iter::once(&self.mean)
+            .chain(&self.components)
+            .flat_map(|b| b.iter())
+            .fold(0.0f32, |a, &v| a.max(v.abs()));
+        let tiny = 1e-6 * peak;
+        let mut inside = vec![false; self.dim()];
+        for b in std::iter::once(&self.mean).chain(&self.components) {
+            for (i, &v) in inside.iter_mut().zip(b) {
+                *i |= v.abs() > tiny;
+            }
+        }
+        (0..self.dim()).filter(|&j| inside[j]).collect()
+    }
+
+    /// The mean and components restricted to `entries` (indices into the
+    /// vector), for robust fits of vectors sampled only there.
+    pub fn restricted(&self, entries: &[usize]) -> Result<Restricted> {
+        if let Some(&bad) = entries.iter().find(|&&j| j >= self.dim()) {
+            return Err(PositioningError::DimensionMismatch {
+                expected: self.dim(),
+                found: bad + 1,
+            });
+        }
+        Ok(Restricted {
+            basis: std::iter::once(&self.mean)
+                .chain(&self.components)
+                .map(|b| entries.iter().map(|&j| b[j]).collect())
+                .collect(),
+        })
     }
 
     /// The vector with eigenspace coordinates `coords` (back-projection).
@@ -324,6 +564,70 @@ mod tests {
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f32::max);
         assert!(err < 0.2, "reconstruction error {err}");
+    }
+
+    #[test]
+    fn robust_projection_ignores_a_corrupted_block() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let d = 400;
+        // Non-negative, sparse-ish vectors like silhouettes: a mean shape
+        // plus two modes, each supported on part of the entries.
+        let base: Vec<f32> = (0..d).map(|j| if j % 3 == 0 { 0.0 } else { 1.0 }).collect();
+        let modes: Vec<Vec<f32>> = (0..2)
+            .map(|_| {
+                (0..d)
+                    .map(|j| base[j] * rng.random_range(-0.3..0.3f32))
+                    .collect()
+            })
+            .collect();
+        let make = |a: [f32; 2]| -> Vec<f32> {
+            (0..d)
+                .map(|j| base[j] + a[0] * modes[0][j] + a[1] * modes[1][j])
+                .collect()
+        };
+        let vectors: Vec<Vec<f32>> = (0..20)
+            .map(|_| make([rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)]))
+            .collect();
+        let space = Eigenspace::params(2).fit(&vectors).unwrap();
+        let clean = make([0.4, -0.6]);
+        let want = space.project(&clean).unwrap();
+        // Clean: the robust coordinates are the plain ones.
+        let fit = space.project_robust(&clean, None, 10, 0.05).unwrap();
+        for (a, b) in fit.coords.iter().zip(&want) {
+            assert!(
+                (a - b).abs() < 1e-3 * (1.0 + b.abs()),
+                "{:?} vs {want:?}",
+                fit.coords
+            );
+        }
+        assert!((fit.scale - 1.0).abs() < 1e-3, "{}", fit.scale);
+        // 15 % of the entries zeroed (occluded) and the rest scaled up
+        // (energy normalisation): plain projection is off, robust is not.
+        let mut occluded = clean.clone();
+        occluded[..60].iter_mut().for_each(|v| *v = 0.0);
+        occluded.iter_mut().for_each(|v| *v *= 1.1);
+        let plain = space.project(&occluded).unwrap();
+        let fit = space.project_robust(&occluded, None, 30, 0.01).unwrap();
+        let dist = |c: &[f64]| {
+            c.iter()
+                .zip(&want)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
+        assert!(dist(&plain) > 0.3, "plain {plain:?} vs {want:?}");
+        assert!(
+            dist(&fit.coords) < 0.05 * dist(&plain),
+            "robust {:?} vs {want:?}",
+            fit.coords
+        );
+        assert!((fit.scale - 1.1).abs() < 0.01, "{}", fit.scale);
+        // The occluded entries are the ones with large residuals.
+        assert!(fit.residual[..60].iter().filter(|r| r.abs() > 0.5).count() > 30);
+        assert!(space
+            .project_robust(&occluded[..10], None, 3, 0.05)
+            .is_err());
+        assert!(space.project_robust(&occluded, None, 3, 0.0).is_err());
     }
 
     #[test]

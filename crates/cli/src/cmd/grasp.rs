@@ -113,6 +113,32 @@ pub struct ModelOptions {
     /// Angle half-width of the fine stage, degrees.
     #[arg(long, default_value_t = 6.0)]
     pub fine_angle_deg: f64,
+    /// The fine stage's translation from: eigenspace or position
+    /// [default: as `PositioningModel::recommended`; with --paper: eigenspace].
+    #[arg(long)]
+    pub fine_translation: Option<String>,
+    /// Occlusion-robust projections and alignment (L1, see
+    /// `positioning::model::Robust`): on or off [default: on; with --paper: off].
+    #[arg(long)]
+    pub robust: Option<String>,
+    /// Eigenspace components of the robust fit.
+    #[arg(long)]
+    pub robust_components: Option<usize>,
+    /// Alignment iterations of the robust fit.
+    #[arg(long)]
+    pub robust_align: Option<usize>,
+    /// IRLS iterations per robust projection.
+    #[arg(long)]
+    pub robust_iterations: Option<usize>,
+    /// ε of the robust fit, relative to the foreground level.
+    #[arg(long)]
+    pub robust_epsilon: Option<f64>,
+    /// Pixel grid spacing of the robust fit.
+    #[arg(long)]
+    pub robust_stride: Option<usize>,
+    /// Inlier threshold of the robust fit's final coordinates, relative to the foreground level.
+    #[arg(long)]
+    pub robust_trim: Option<f64>,
 }
 
 impl ModelOptions {
@@ -158,6 +184,41 @@ impl ModelOptions {
             foreground,
         };
         preprocess.validate()?;
+        let fine_translation = match self.fine_translation.as_deref() {
+            None => base.fine_translation,
+            Some("eigenspace") => TranslationSource::Eigenspace,
+            Some("position") => TranslationSource::Position,
+            Some(other) => {
+                bail!("unknown --fine-translation {other:?} (eigenspace, position)")
+            }
+        };
+        let robust = match self.robust.as_deref() {
+            None => base.robust,
+            Some("on") => Some(base.robust.unwrap_or_default()),
+            Some("off") => None,
+            Some(other) => bail!("unknown --robust {other:?} (on, off)"),
+        };
+        let robust = robust.map(|mut r| {
+            if let Some(k) = self.robust_components {
+                r.components = k;
+            }
+            if let Some(k) = self.robust_align {
+                r.align_iterations = k;
+            }
+            if let Some(k) = self.robust_iterations {
+                r.iterations = k;
+            }
+            if let Some(e) = self.robust_epsilon {
+                r.epsilon = e;
+            }
+            if let Some(k) = self.robust_stride {
+                r.stride = k;
+            }
+            if let Some(t) = self.robust_trim {
+                r.trim = t;
+            }
+            r
+        });
         let controller = ControllerParams::default()
             .order(self.order)
             .terms(self.terms);
@@ -166,6 +227,8 @@ impl ModelOptions {
             .components(self.components)
             .coarse_translation(coarse_translation)
             .controller(controller)
+            .robust(robust)
+            .fine_translation(fine_translation)
             .fine(self.fine_range_mm.map(|r| FineStage {
                 range_mm: r,
                 angle_range_deg: self.fine_angle_deg,

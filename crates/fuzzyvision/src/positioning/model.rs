@@ -33,10 +33,17 @@ use serde::{Deserialize, Serialize};
 
 use super::angle::{decode_angle, encode_angle, AngleCode};
 use super::plan::check_symmetry;
-use super::preprocess::{ImageVectors, Preprocess};
+use super::preprocess::{ImageVectors, Planes, Preprocess, Window};
 use super::{wrap_angle, Offset, PositioningError, Result};
 use crate::bspline::{Controller, ControllerParams};
-use crate::eigenspace::Eigenspace;
+use crate::eigenspace::{Eigenspace, Restricted};
+
+fn check_finite(vectors: &[Vec<f32>]) -> Result<()> {
+    if vectors.iter().flatten().any(|v| !v.is_finite()) {
+        return Err(PositioningError::NonFinite("image vector".into()));
+    }
+    Ok(())
+}
 
 /// The file format tag written into every model.
 pub const MODEL_FORMAT: &str = "fuzzyvision-positioning/1";
@@ -64,6 +71,15 @@ pub struct FineStage {
     /// Principal components of the fine level's eigenspaces (`None`: as the coarse level).
     #[serde(default)]
     pub components: Option<usize>,
+}
+
+impl FineStage {
+    /// Whether a (coarse) estimate lies in the fine region.
+    pub fn contains(&self, o: &Offset) -> bool {
+        o.x_mm.abs() <= self.range_mm
+            && o.y_mm.abs() <= self.range_mm
+            && o.angle_deg.abs() <= self.angle_range_deg
+    }
 }
 
 /// Where the coarse level's translation comes from.
@@ -95,6 +111,98 @@ pub struct PositioningParams {
     pub fine: Option<FineStage>,
     /// The coarse level's translation source.
     pub coarse_translation: TranslationSource,
+    /// Occlusion-robust prediction (`None`: the plain projections).
+    #[serde(default)]
+    pub robust: Option<Robust>,
+    /// The fine level's translation source (default: its eigenspace).
+    #[serde(default)]
+    pub fine_translation: TranslationSource,
+}
+
+/// Occlusion-robust prediction: every eigenspace projection is an L1 fit
+/// ([`Eigenspace::project_robust`]), and the part position used for the
+/// centred rotation vector (and for the located-position translation) is
+/// refined by aligning the image to the rotation eigenspace's
+/// reconstruction of it — the L1 registration of the part's appearance to
+/// what the training images predict, jointly with its eigenspace
+/// coordinates (Black & Jepson's EigenTracking, with a translation warp).
+///
+/// Why: a cover, a neighbour or a clipped edge removes or adds a region of
+/// the image. The centroid (a mean) and the least-squares projection move
+/// in proportion to that region's *area*; L1 estimates move only by the
+/// part of the region's *boundary* that competes with the part's own
+/// visible outline, so as long as most of the outline is visible the
+/// position and the coordinates are those of the unoccluded part.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Robust {
+    /// IRLS iterations per projection.
+    pub iterations: usize,
+    /// Alignment (re-centring) iterations of the rotation vector.
+    pub align_iterations: usize,
+    /// `ε` of the L1 weights, relative to the vector's foreground level.
+    pub epsilon: f64,
+    /// Eigenspace components kept for the robust fit (at least the
+    /// controllers' inputs): the reconstruction the image is compared with
+    /// must be close for unoccluded pixels, so that only the occluded ones
+    /// stand out. The controllers still see the first `components`.
+    pub components: usize,
+    /// Grid spacing of the pixels the coarse level's robust fit samples
+    /// (1 = every pixel of the plane; 2 = every other row and column, 4×
+    /// faster — the silhouette channels are smooth). The fine level, which
+    /// decides the final pose, samples every pixel.
+    #[serde(default = "one")]
+    pub stride: usize,
+    /// The final coordinates are a least-squares fit on the pixels whose
+    /// residual after alignment is below `trim` times the vector's
+    /// foreground level (weight tapering to 0 at twice that); 0 < trim.
+    #[serde(default = "default_trim")]
+    pub trim: f64,
+}
+
+fn default_trim() -> f64 {
+    0.5
+}
+
+fn one() -> usize {
+    1
+}
+
+impl Default for Robust {
+    fn default() -> Self {
+        Self {
+            iterations: 1,
+            align_iterations: 8,
+            epsilon: 0.05,
+            components: 8,
+            stride: 2,
+            trim: default_trim(),
+        }
+    }
+}
+
+impl Robust {
+    /// The parameters of the fine level: every pixel.
+    fn fine(&self) -> Robust {
+        Robust { stride: 1, ..*self }
+    }
+
+    fn validate(&self) -> Result<()> {
+        let ok = (1..=50).contains(&self.iterations)
+            && self.align_iterations <= 50
+            && (1..=32).contains(&self.components)
+            && (1..=8).contains(&self.stride)
+            && self.trim.is_finite()
+            && self.trim > 0.0
+            && self.epsilon.is_finite()
+            && self.epsilon > 0.0
+            && self.epsilon <= 10.0;
+        if !ok {
+            return Err(PositioningError::InvalidParameter(format!(
+                "robust prediction needs 1..=50 iterations, at most 50 alignment iterations, 0 < epsilon <= 10, 1..=32 components, a stride of 1..=8 and trim > 0, got {self:?}"
+            )));
+        }
+        Ok(())
+    }
 }
 
 impl PositioningParams {
@@ -122,6 +230,18 @@ impl PositioningParams {
         self
     }
 
+    /// Sets the fine level's translation source.
+    pub fn fine_translation(mut self, source: TranslationSource) -> Self {
+        self.fine_translation = source;
+        self
+    }
+
+    /// Sets occlusion-robust prediction.
+    pub fn robust(mut self, robust: Option<Robust>) -> Self {
+        self.robust = robust;
+        self
+    }
+
     /// Adds a fine stage.
     pub fn fine(mut self, fine: Option<FineStage>) -> Self {
         self.fine = fine;
@@ -132,6 +252,9 @@ impl PositioningParams {
     pub fn fit(&self, samples: &[TrainingSample]) -> Result<PositioningModel> {
         check_symmetry(self.symmetry_deg)?;
         self.preprocess.validate()?;
+        if let Some(r) = &self.robust {
+            r.validate()?;
+        }
         if self.components == 0 || self.components > 6 {
             return Err(PositioningError::InvalidParameter(format!(
                 "components must be 1..=6, got {}",
@@ -156,13 +279,13 @@ impl PositioningParams {
                 return Err(PositioningError::NonFinite("training offset".into()));
             }
         }
-        let vectors: Vec<ImageVectors> = samples
+        let planes: Vec<Planes> = samples
             .par_iter()
-            .map(|s| self.preprocess.image_vectors(&s.image, s.part_px))
+            .map(|s| self.preprocess.planes(&s.image, s.part_px))
             .collect::<Result<_>>()?;
         let offsets: Vec<Offset> = samples.iter().map(|s| s.offset).collect();
         let all: Vec<usize> = (0..samples.len()).collect();
-        let coarse = Level::fit(self, self.coarse_translation, &vectors, &offsets, &all)?;
+        let coarse = Level::fit(self, self.coarse_translation, &planes, &offsets, &all)?;
         let fine = match self.fine {
             None => None,
             Some(f) => {
@@ -193,6 +316,7 @@ impl PositioningParams {
                     });
                 }
                 let mut fine_params = self.clone();
+                fine_params.robust = self.robust.map(|r| r.fine());
                 if let Some(k) = f.components {
                     if k == 0 || k > 6 || near.len() < k + 1 {
                         return Err(PositioningError::InvalidParameter(format!(
@@ -206,8 +330,8 @@ impl PositioningParams {
                     f,
                     Level::fit(
                         &fine_params,
-                        TranslationSource::Eigenspace,
-                        &vectors,
+                        self.fine_translation,
+                        &planes,
                         &offsets,
                         &near,
                     )?,
@@ -222,6 +346,7 @@ impl PositioningParams {
             preprocess: self.preprocess.clone(),
             coarse,
             fine,
+            robust: self.robust,
         })
     }
 }
@@ -242,33 +367,236 @@ pub struct Stage {
     /// The controllers: `[x, y]` (gripper-frame translation, mm) for the
     /// translation stage, `[L_a, L_b]` for the rotation stage.
     pub controllers: Vec<Controller>,
+    #[serde(skip)]
+    window: Lazy<RobustWindow>,
 }
 
 impl Stage {
+    /// Fits the eigenspace (`space_components` ≥ the controllers' inputs)
+    /// and trains the controllers on the first `params.components`
+    /// coordinates, which `coords` computes per vector.
     fn fit(
         params: &PositioningParams,
         vectors: &[Vec<f32>],
+        space_components: usize,
+        coords: impl Fn(&Eigenspace, &[f32]) -> Result<Vec<f64>> + Sync,
         targets: &[Vec<f64>],
     ) -> Result<Stage> {
-        let eigenspace = Eigenspace::params(params.components).fit(vectors)?;
-        let coords: Vec<Vec<f64>> = vectors
-            .iter()
-            .map(|v| eigenspace.project(v))
+        let eigenspace = Eigenspace::params(space_components).fit(vectors)?;
+        let inputs: Vec<Vec<f64>> = vectors
+            .par_iter()
+            .map(|v| {
+                let mut c = coords(&eigenspace, v)?;
+                c.truncate(params.components);
+                Ok(c)
+            })
             .collect::<Result<_>>()?;
         let controllers = targets
             .iter()
-            .map(|t| params.controller.train(&coords, t))
+            .map(|t| params.controller.train(&inputs, t))
             .collect::<Result<Vec<_>>>()?;
         Ok(Stage {
             eigenspace,
             controllers,
+            window: Lazy::default(),
         })
+    }
+
+    /// The controllers' inputs: the first coordinates.
+    fn inputs(&self) -> usize {
+        self.controllers.first().map_or(0, |c| c.inputs())
+    }
+
+    fn outputs(&self, coords: &[f64]) -> Vec<f64> {
+        let x = &coords[..self.inputs().min(coords.len())];
+        self.controllers.iter().map(|c| c.eval(x)).collect()
     }
 
     fn eval(&self, vector: &[f32]) -> Result<(Vec<f64>, Vec<f64>)> {
         let coords = self.eigenspace.project(vector)?;
-        let out = self.controllers.iter().map(|c| c.eval(&coords)).collect();
+        let out = self.outputs(&coords);
         Ok((coords, out))
+    }
+}
+
+/// The number of eigenspace components a stage keeps: the controllers'
+/// inputs, or the robust fit's (more) components, below the sample count.
+fn space_components(params: &PositioningParams, samples: usize) -> usize {
+    match &params.robust {
+        None => params.components,
+        Some(r) => r
+            .components
+            .max(params.components)
+            .min(samples.saturating_sub(1))
+            .max(params.components),
+    }
+}
+
+/// A stage's eigenspace prepared for robust fits of the rotation vector:
+/// the bounding window (plane frame, 1 px margin) of the eigenspace's
+/// support in every channel, and the basis restricted to it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobustWindow {
+    window: Window,
+    restricted: Restricted,
+}
+
+impl RobustWindow {
+    fn new(
+        space: &Eigenspace,
+        plane: (usize, usize),
+        channels: usize,
+        step: usize,
+    ) -> Result<Self> {
+        let (w, h) = plane;
+        let block = w * h;
+        if block == 0 || space.dim() != block * channels {
+            return Err(PositioningError::DimensionMismatch {
+                expected: block * channels,
+                found: space.dim(),
+            });
+        }
+        let (mut x0, mut y0, mut x1, mut y1) = (w, h, 0, 0);
+        for j in space.support() {
+            let (x, y) = ((j % block) % w, (j % block) / w);
+            (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+        }
+        if x0 > x1 {
+            (x0, y0, x1, y1) = (0, 0, w - 1, h - 1);
+        }
+        let step = step.max(1);
+        let (x0, y0) = (x0.saturating_sub(step), y0.saturating_sub(step));
+        let (x1, y1) = ((x1 + step).min(w - 1), (y1 + step).min(h - 1));
+        let window = Window {
+            x0,
+            y0,
+            width: (x1 - x0) / step + 1,
+            height: (y1 - y0) / step + 1,
+            step,
+        };
+        let mut entries = Vec::with_capacity(window.width * window.height * channels);
+        for c in 0..channels {
+            for j in 0..window.height {
+                let y = y0 + j * step;
+                entries.extend((0..window.width).map(|i| c * block + y * w + x0 + i * step));
+            }
+        }
+        Ok(Self {
+            window,
+            restricted: space.restricted(&entries)?,
+        })
+    }
+}
+
+/// Computed once, not serialised, equal to any other (a cache).
+pub struct Lazy<T>(std::sync::OnceLock<T>);
+
+impl<T> Default for Lazy<T> {
+    fn default() -> Self {
+        Lazy(std::sync::OnceLock::new())
+    }
+}
+
+impl<T> Clone for Lazy<T> {
+    fn clone(&self) -> Self {
+        Lazy::default()
+    }
+}
+
+impl<T> PartialEq for Lazy<T> {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl<T> std::fmt::Debug for Lazy<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Lazy")
+    }
+}
+
+impl Stage {
+    fn robust_window(
+        &self,
+        plane: (usize, usize),
+        channels: usize,
+        step: usize,
+    ) -> Result<&RobustWindow> {
+        // One model has one stride (`with_robust` starts a new cache).
+        if let Some(w) = self.window.0.get() {
+            return Ok(w);
+        }
+        let w = RobustWindow::new(&self.eigenspace, plane, channels, step)?;
+        Ok(self.window.0.get_or_init(|| w))
+    }
+}
+
+/// Aligns the centred rotation vector of `planes` to its robust
+/// reconstruction in the stage's eigenspace, starting at the part position
+/// `start` (full-resolution pixels): IRLS projection and a Gauss–Newton
+/// shift step, alternated, on the window of the eigenspace's support.
+/// Returns the eigenspace coordinates and the refined position.
+fn align(
+    stage: &Stage,
+    preprocess: &Preprocess,
+    planes: &Planes,
+    start: (f64, f64),
+    robust: &Robust,
+) -> Result<(Vec<f64>, (f64, f64))> {
+    let f = preprocess.downsample as f64;
+    let win = stage.robust_window(planes.size(), planes.planes.len(), robust.stride)?;
+    let f = f * win.window.step as f64;
+    let mut c = start;
+    let mut weights: Option<Vec<f32>> = None;
+    let mut converged = false;
+    let mut it = 0;
+    loop {
+        let r = preprocess.rotation_window_vector(planes, c, &win.window);
+        let fit =
+            win.restricted
+                .fit_robust(&r, weights.as_deref(), robust.iterations, robust.epsilon)?;
+        if !(fit.scale.is_finite() && fit.scale > 0.0) || fit.coords.iter().any(|v| !v.is_finite())
+        {
+            // Nothing like the part in view: the plain projection at the start.
+            let v = preprocess.rotation_vector(planes, start);
+            return Ok((stage.eigenspace.project(&v)?, start));
+        }
+        if converged || it >= robust.align_iterations {
+            // The coordinates: least squares on the pixels the aligned fit
+            // explains (|residual| ≤ trim·level, tapering to 0 at twice
+            // that) — the plain projection's efficiency where nothing is
+            // occluded, without the pixels that are.
+            let level = fit.epsilon as f64 / robust.epsilon;
+            let tau = (robust.trim * level) as f32;
+            let inliers: Vec<f32> = fit
+                .residual
+                .iter()
+                .map(|r| (2.0 - r.abs() / tau).clamp(0.0, 1.0))
+                .collect();
+            let trimmed = win
+                .restricted
+                .fit_robust(&r, Some(&inliers), 1, robust.epsilon)?;
+            if trimmed.scale.is_finite()
+                && trimmed.scale > 0.0
+                && trimmed.coords.iter().all(|v| v.is_finite())
+            {
+                return Ok((trimmed.coords, c));
+            }
+            return Ok((fit.coords, c));
+        }
+        it += 1;
+        let Some((dx, dy)) = align_step(
+            &r,
+            &fit.residual,
+            &fit.weights,
+            win.window.width,
+            win.window.height,
+        ) else {
+            return Ok((fit.coords, c));
+        };
+        c = (c.0 + dx * f, c.1 + dy * f);
+        converged = dx.hypot(dy) < 0.01;
+        weights = Some(fit.weights);
     }
 }
 
@@ -313,15 +641,13 @@ impl Level {
     fn fit(
         params: &PositioningParams,
         source: TranslationSource,
-        vectors: &[ImageVectors],
+        planes: &[Planes],
         offsets: &[Offset],
         subset: &[usize],
     ) -> Result<Level> {
         let s = params.symmetry_deg;
-        let r_vecs: Vec<Vec<f32>> = subset
-            .iter()
-            .map(|&i| vectors[i].rotation.clone())
-            .collect();
+        let pre = &params.preprocess;
+        let k_space = space_components(params, subset.len());
         let mut ux = Vec::with_capacity(subset.len());
         let mut uy = Vec::with_capacity(subset.len());
         let mut la = Vec::with_capacity(subset.len());
@@ -335,19 +661,62 @@ impl Level {
             la.push(code.la);
             lb.push(code.lb);
         }
+        let r_vecs: Vec<Vec<f32>> = subset
+            .par_iter()
+            .map(|&i| pre.rotation_vector(&planes[i], planes[i].part_px))
+            .collect();
+        check_finite(&r_vecs)?;
+        // The part positions the controllers see: located, or (robust)
+        // refined by the same alignment as at prediction.
+        let mut positions: Vec<(f64, f64)> = subset.iter().map(|&i| planes[i].part_px).collect();
+        let rotation = match &params.robust {
+            None => Stage::fit(params, &r_vecs, k_space, |e, v| e.project(v), &[la, lb])?,
+            Some(robust) => {
+                let mut stage = Stage {
+                    eigenspace: Eigenspace::params(k_space).fit(&r_vecs)?,
+                    controllers: Vec::new(),
+                    window: Lazy::default(),
+                };
+                drop(r_vecs);
+                let fits: Vec<(Vec<f64>, (f64, f64))> = subset
+                    .par_iter()
+                    .map(|&i| align(&stage, pre, &planes[i], planes[i].part_px, robust))
+                    .collect::<Result<_>>()?;
+                let inputs: Vec<Vec<f64>> = fits
+                    .iter()
+                    .map(|(c, _)| c[..params.components].to_vec())
+                    .collect();
+                positions = fits.iter().map(|(_, p)| *p).collect();
+                stage.controllers = [la, lb]
+                    .iter()
+                    .map(|t| params.controller.train(&inputs, t))
+                    .collect::<Result<Vec<_>>>()?;
+                stage
+            }
+        };
         let translation = match source {
             TranslationSource::Eigenspace => {
                 let t_vecs: Vec<Vec<f32>> = subset
-                    .iter()
-                    .map(|&i| vectors[i].translation.clone())
+                    .par_iter()
+                    .zip(&positions)
+                    .map(|(&i, &p)| pre.translation_vector(&planes[i], p))
                     .collect();
-                Translation::Eigenspace(Stage::fit(params, &t_vecs, &[ux, uy])?)
+                check_finite(&t_vecs)?;
+                let targets = [ux, uy];
+                let stage = match &params.robust {
+                    None => Stage::fit(params, &t_vecs, k_space, |e, v| e.project(v), &targets)?,
+                    Some(r) => Stage::fit(
+                        params,
+                        &t_vecs,
+                        k_space,
+                        |e, v| Ok(e.project_robust(v, None, r.iterations, r.epsilon)?.coords),
+                        &targets,
+                    )?,
+                };
+                Translation::Eigenspace(stage)
             }
             TranslationSource::Position => {
-                let inputs: Vec<Vec<f64>> = subset
-                    .iter()
-                    .map(|&i| vec![vectors[i].part_px.0, vectors[i].part_px.1])
-                    .collect();
+                let inputs: Vec<Vec<f64>> = positions.iter().map(|p| vec![p.0, p.1]).collect();
                 Translation::Position(vec![
                     params.controller.train(&inputs, &ux)?,
                     params.controller.train(&inputs, &uy)?,
@@ -356,7 +725,7 @@ impl Level {
         };
         Ok(Level {
             translation,
-            rotation: Stage::fit(params, &r_vecs, &[la, lb])?,
+            rotation,
         })
     }
 
@@ -376,6 +745,40 @@ impl Level {
             return Err(PositioningError::NonFinite("offset estimate".into()));
         }
         Ok(o)
+    }
+
+    /// The estimate with occlusion-robust projections; the part position
+    /// starts at `start` (full-resolution pixels) and is refined by aligning
+    /// the centred rotation vector to its robust reconstruction. Returns
+    /// the estimate and the refined position.
+    fn estimate_robust(
+        &self,
+        preprocess: &Preprocess,
+        planes: &Planes,
+        start: (f64, f64),
+        robust: &Robust,
+        symmetry_deg: f64,
+    ) -> Result<(Offset, (f64, f64))> {
+        let (coords, c) = align(&self.rotation, preprocess, planes, start, robust)?;
+        let u = match &self.translation {
+            Translation::Eigenspace(stage) => {
+                let t = preprocess.translation_vector(planes, c);
+                let coords = stage
+                    .eigenspace
+                    .project_robust(&t, None, robust.iterations, robust.epsilon)?
+                    .coords;
+                stage.outputs(&coords)
+            }
+            Translation::Position(k) => k.iter().map(|k| k.eval(&[c.0, c.1])).collect(),
+        };
+        let l = self.rotation.outputs(&coords);
+        let angle = decode_angle(AngleCode { la: l[0], lb: l[1] }, symmetry_deg);
+        let (sn, cs) = angle.to_radians().sin_cos();
+        let o = Offset::new(cs * u[0] - sn * u[1], sn * u[0] + cs * u[1], angle);
+        if !o.is_finite() {
+            return Err(PositioningError::NonFinite("offset estimate".into()));
+        }
+        Ok((o, c))
     }
 
     fn validate(&self, dim: usize) -> Result<()> {
@@ -413,7 +816,7 @@ impl Level {
                 ));
             }
             for c in &stage.controllers {
-                if c.inputs() != stage.eigenspace.components()
+                if c.inputs() > stage.eigenspace.components()
                     || c.de_boor().iter().any(|v| !v.is_finite())
                     || c.de_boor().len() != c.bases().iter().map(|b| b.terms()).product::<usize>()
                 {
@@ -427,6 +830,60 @@ impl Level {
     }
 }
 
+/// One Gauss–Newton step of the weighted (IRLS) alignment of the vector
+/// `r` to its reconstruction `t = r − residual`: the shift `δ` (plane
+/// pixels) of the sampling position that minimises
+/// `Σ w (r − t + ∇t·δ)²`, with `∇t` by central differences in each
+/// channel's `w × h` block. `None` if the system is singular (no
+/// structure to align). Steps are limited to 2 px.
+fn align_step(
+    r: &[f32],
+    residual: &[f32],
+    weights: &[f32],
+    w: usize,
+    h: usize,
+) -> Option<(f64, f64)> {
+    let block = w * h;
+    if block == 0 || r.len() % block != 0 || w < 3 || h < 3 {
+        return None;
+    }
+    let (mut hxx, mut hxy, mut hyy, mut gx_e, mut gy_e) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for b in 0..r.len() / block {
+        let o = b * block;
+        let t = |i: usize| r[o + i] - residual[o + i];
+        for y in 1..h - 1 {
+            let (mut a, mut bxy, mut c, mut d, mut e) = (0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32);
+            for x in 1..w - 1 {
+                let i = y * w + x;
+                let gx = 0.5 * (t(i + 1) - t(i - 1));
+                let gy = 0.5 * (t(i + w) - t(i - w));
+                let wt = weights[o + i];
+                let res = residual[o + i];
+                a += wt * gx * gx;
+                bxy += wt * gx * gy;
+                c += wt * gy * gy;
+                d += wt * gx * res;
+                e += wt * gy * res;
+            }
+            hxx += a as f64;
+            hxy += bxy as f64;
+            hyy += c as f64;
+            gx_e += d as f64;
+            gy_e += e as f64;
+        }
+    }
+    let det = hxx * hyy - hxy * hxy;
+    if !(det.is_finite() && det > 1e-12 * (hxx * hyy).max(1e-300)) {
+        return None;
+    }
+    // δ = −H⁻¹ g
+    let dx = -(hyy * gx_e - hxy * gy_e) / det;
+    let dy = -(-hxy * gx_e + hxx * gy_e) / det;
+    let n = dx.hypot(dy);
+    let k = if n > 2.0 { 2.0 / n } else { 1.0 };
+    (dx.is_finite() && dy.is_finite()).then_some((dx * k, dy * k))
+}
+
 /// A trained positioning model (serde: the controller file of the CLI).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PositioningModel {
@@ -437,6 +894,8 @@ pub struct PositioningModel {
     preprocess: Preprocess,
     coarse: Level,
     fine: Option<(FineStage, Level)>,
+    #[serde(default)]
+    robust: Option<Robust>,
 }
 
 impl PositioningModel {
@@ -451,6 +910,8 @@ impl PositioningModel {
             controller: ControllerParams::default(),
             fine: None,
             coarse_translation: TranslationSource::Eigenspace,
+            robust: None,
+            fine_translation: TranslationSource::Eigenspace,
         }
     }
 
@@ -468,6 +929,8 @@ impl PositioningModel {
                 ..Preprocess::default()
             })
             .coarse_translation(TranslationSource::Position)
+            .fine_translation(TranslationSource::Position)
+            .robust(Some(Robust::default()))
     }
 
     /// The part symmetry, degrees.
@@ -514,14 +977,62 @@ impl PositioningModel {
                 found: image.dimensions(),
             });
         }
+        if let Some(robust) = &self.robust {
+            return self.predict_robust(image, part_px, robust);
+        }
         let v = self.preprocess.image_vectors(image, part_px)?;
         let coarse = self.coarse.estimate(&v, self.symmetry_deg)?;
         if let Some((region, fine)) = &self.fine {
-            if coarse.x_mm.abs() <= region.range_mm
-                && coarse.y_mm.abs() <= region.range_mm
-                && coarse.angle_deg.abs() <= region.angle_range_deg
-            {
+            if region.contains(&coarse) {
                 return fine.estimate(&v, self.symmetry_deg);
+            }
+        }
+        Ok(coarse)
+    }
+
+    /// Whether predictions are occlusion-robust, and how.
+    pub fn robust_prediction(&self) -> Option<&Robust> {
+        self.robust.as_ref()
+    }
+
+    /// Switches occlusion-robust prediction on (with these parameters) or
+    /// off; it changes only how images are projected at prediction.
+    pub fn with_robust(mut self, robust: Option<Robust>) -> Result<Self> {
+        if let Some(r) = &robust {
+            r.validate()?;
+        }
+        self.robust = robust;
+        // Fresh caches (a clone does not keep them).
+        self.coarse = self.coarse.clone();
+        self.fine = self.fine.clone();
+        Ok(self)
+    }
+
+    fn predict_robust(
+        &self,
+        image: &RgbImage,
+        part_px: Option<(f64, f64)>,
+        robust: &Robust,
+    ) -> Result<Offset> {
+        let planes = self.preprocess.planes(image, part_px)?;
+        let (coarse, at) = self.coarse.estimate_robust(
+            &self.preprocess,
+            &planes,
+            planes.part_px,
+            robust,
+            self.symmetry_deg,
+        )?;
+        if let Some((region, fine)) = &self.fine {
+            if region.contains(&coarse) {
+                return Ok(fine
+                    .estimate_robust(
+                        &self.preprocess,
+                        &planes,
+                        at,
+                        &robust.fine(),
+                        self.symmetry_deg,
+                    )?
+                    .0);
             }
         }
         Ok(coarse)
@@ -550,6 +1061,9 @@ impl PositioningModel {
         }
         check_symmetry(self.symmetry_deg)?;
         self.preprocess.validate()?;
+        if let Some(r) = &self.robust {
+            r.validate()?;
+        }
         if self.image_width < 8 || self.image_height < 8 {
             return Err(PositioningError::Format("image size too small".into()));
         }
@@ -643,6 +1157,88 @@ mod tests {
         let mut broken = model.clone();
         broken.image_width = 32;
         assert!(PositioningModel::from_json(&broken.to_json()).is_err());
+    }
+
+    /// `view` in colour: a yellow part on a grey table (what the
+    /// saturation foreground expects).
+    fn coloured(o: &Offset) -> RgbImage {
+        let mut img = view(o);
+        for p in img.pixels_mut() {
+            let t = (p.0[0] as f32 - 80.0) / 150.0; // part coverage 0..1
+            let mix = |a: f32, b: f32| (a + (b - a) * t).round() as u8;
+            *p = Rgb([mix(90.0, 230.0), mix(90.0, 200.0), mix(90.0, 30.0)]);
+        }
+        img
+    }
+
+    /// `coloured` with a grey bar (an unsaturated occluder) over the pixels
+    /// with `k < x + y < k + 12`, across the part's lower-right corner.
+    fn occluded(o: &Offset, k: u32) -> RgbImage {
+        let mut img = coloured(o);
+        for (x, y, p) in img.enumerate_pixels_mut() {
+            if x + y > k && x + y < k + 12 {
+                *p = Rgb([120, 118, 115]);
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn robust_prediction_is_not_pulled_by_an_occluder() {
+        let mut samples = Vec::new();
+        for i in -4..=4 {
+            for j in -4..=4 {
+                let o = Offset::new(i as f64, j as f64, 0.0);
+                samples.push(TrainingSample {
+                    image: coloured(&o),
+                    offset: o,
+                    part_px: None,
+                });
+            }
+        }
+        for a in (-84..=84).step_by(6) {
+            let o = Offset::new(0.0, 0.0, a as f64);
+            samples.push(TrainingSample {
+                image: coloured(&o),
+                offset: o,
+                part_px: None,
+            });
+        }
+        let params = PositioningModel::recommended(180.0);
+        assert!(params.robust.is_some());
+        // A small image: every pixel (no stride).
+        let params = params.robust(Some(Robust {
+            stride: 1,
+            ..Robust::default()
+        }));
+        let robust = params.fit(&samples).unwrap();
+        let plain = params.clone().robust(None).fit(&samples).unwrap();
+        let truth = Offset::new(0.5, -0.5, 0.0);
+        // Unoccluded: both are right.
+        for m in [&robust, &plain] {
+            let e = m.predict(&coloured(&truth)).unwrap();
+            assert!(
+                (e.x_mm - truth.x_mm).abs() < 0.25 && (e.y_mm - truth.y_mm).abs() < 0.25,
+                "{e:?}"
+            );
+        }
+        // The bar hides a corner of the part (centre ≈ (32, 26), corner at
+        // x + y ≈ 75; most of the outline stays visible): the centroid moves
+        // away from it, the aligned position does not.
+        let img = occluded(&truth, 68);
+        let (p, r) = (plain.predict(&img).unwrap(), robust.predict(&img).unwrap());
+        let err = |e: Offset| (e.x_mm - truth.x_mm).hypot(e.y_mm - truth.y_mm);
+        assert!(
+            err(p) > 0.3,
+            "the occluder should bias the plain estimate: {p:?}"
+        );
+        assert!(err(r) < 0.5 * err(p), "robust {r:?} vs plain {p:?}");
+        assert!(err(r) < 0.2, "{r:?}");
+        // The switch survives a JSON round trip and can be turned off.
+        let back = PositioningModel::from_json(&robust.to_json()).unwrap();
+        assert_eq!(back.robust_prediction(), robust.robust_prediction());
+        let off = back.with_robust(None).unwrap();
+        assert!(off.robust_prediction().is_none());
     }
 
     #[test]

@@ -156,6 +156,41 @@ pub struct ImageVectors {
     pub part_px: (f64, f64),
 }
 
+/// A grid of pixels of the (downsampled) plane frame: columns
+/// `x0 + i·step` (`i < width`) and rows `y0 + j·step` (`j < height`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Window {
+    /// Left column.
+    pub x0: usize,
+    /// Top row.
+    pub y0: usize,
+    /// Columns sampled.
+    pub width: usize,
+    /// Rows sampled.
+    pub height: usize,
+    /// Grid spacing, pixels (≥ 1).
+    pub step: usize,
+}
+
+/// The channel planes of one image and the part position found in it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Planes {
+    /// One plane per channel, in [`Preprocess::channels`] order (downsampled).
+    pub planes: Vec<Plane>,
+    /// The part position (given or located), full-resolution pixels.
+    pub part_px: (f64, f64),
+}
+
+impl Planes {
+    /// (width, height) of the planes, pixels.
+    pub fn size(&self) -> (usize, usize) {
+        self.planes
+            .first()
+            .map(|p| (p.width, p.height))
+            .unwrap_or((0, 0))
+    }
+}
+
 /// A single-channel float image, row-major.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plane {
@@ -216,6 +251,45 @@ impl Plane {
             }
         }
         out
+    }
+
+    /// `out(x, y) = in(x + dx, y + dy)` (bilinear, clamped) for the pixels
+    /// of `window`, row-major, into `out` (cleared first).
+    fn sample_window(&self, dx: f64, dy: f64, window: &Window, out: &mut Vec<f32>) {
+        out.clear();
+        let ix = dx.floor();
+        let iy = dy.floor();
+        let fx = (dx - ix) as f32;
+        let fy = (dy - iy) as f32;
+        let (ix, iy) = (ix as isize, iy as isize);
+        let (w, h) = (self.width as isize, self.height as isize);
+        let step = window.step as isize;
+        for j in 0..window.height as isize {
+            let sy = window.y0 as isize + j * step + iy;
+            let row_inside = sy >= 0 && sy + 1 < h;
+            for i in 0..window.width as isize {
+                let sx = window.x0 as isize + i * step + ix;
+                let (a, b, c, d) = if row_inside && sx >= 0 && sx + 1 < w {
+                    let i = (sy * w + sx) as usize;
+                    (
+                        self.data[i],
+                        self.data[i + 1],
+                        self.data[i + w as usize],
+                        self.data[i + w as usize + 1],
+                    )
+                } else {
+                    (
+                        self.at_clamped(sx, sy),
+                        self.at_clamped(sx + 1, sy),
+                        self.at_clamped(sx, sy + 1),
+                        self.at_clamped(sx + 1, sy + 1),
+                    )
+                };
+                let top = a + (b - a) * fx;
+                let bottom = c + (d - c) * fx;
+                out.push(top + (bottom - top) * fy);
+            }
+        }
     }
 
     /// Samples the plane shifted by `(dx, dy)`: `out(x, y) = in(x + dx, y + dy)`,
@@ -424,6 +498,26 @@ impl Preprocess {
         image: &RgbImage,
         part_px: Option<(f64, f64)>,
     ) -> Result<ImageVectors> {
+        let planes = self.planes(image, part_px)?;
+        let (translation, rotation) = (
+            self.translation_vector(&planes, planes.part_px),
+            self.rotation_vector(&planes, planes.part_px),
+        );
+        if translation.iter().chain(&rotation).any(|v| !v.is_finite()) {
+            return Err(PositioningError::NonFinite("image vector".into()));
+        }
+        Ok(ImageVectors {
+            translation,
+            rotation,
+            part_px: planes.part_px,
+        })
+    }
+
+    /// The (downsampled) channel planes of `image` and the part position
+    /// (`part_px` if given, else [`Preprocess::locate`]), from which the
+    /// vectors for any part position can be built
+    /// ([`Preprocess::translation_vector`], [`Preprocess::rotation_vector`]).
+    pub fn planes(&self, image: &RgbImage, part_px: Option<(f64, f64)>) -> Result<Planes> {
         if image.width() < 8 || image.height() < 8 {
             return Err(PositioningError::InvalidParameter(format!(
                 "image too small: {}×{}",
@@ -443,32 +537,83 @@ impl Preprocess {
             (None, Some(fg)) => self.locate_in(fg),
             (None, None) => unreachable!("the foreground is computed when no position is given"),
         };
-        let planes = self.channel_planes(image, fg.as_ref());
-        let f = self.downsample as f64;
-        // Pixel centres: full-res (x, y) ↦ downsampled ((x + 0.5)/f − 0.5).
-        let to_small = |v: f64| (v + 0.5) / f - 0.5;
-        let (w, h) = (planes[0].width, planes[0].height);
-        let centre = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
-        let part_small = (to_small(part.0), to_small(part.1));
-        let radius = self.clip_radius_px.map(|r| r / f);
-        let translation_mask = radius.map(|r| disk_mask(w, h, part_small, r));
-        let rotation_mask = radius.map(|r| disk_mask(w, h, centre, r));
-        let scale = 1.0 / (planes.len() as f32).sqrt();
-        let mut t_vec = Vec::with_capacity(w * h * planes.len());
-        let mut r_vec = Vec::with_capacity(w * h * planes.len());
-        for plane in &planes {
-            self.append(&mut t_vec, &plane.data, translation_mask.as_deref(), scale);
-            let shifted = plane.shifted(part_small.0 - centre.0, part_small.1 - centre.1);
-            self.append(&mut r_vec, &shifted.data, rotation_mask.as_deref(), scale);
-        }
-        if t_vec.iter().chain(&r_vec).any(|v| !v.is_finite()) {
-            return Err(PositioningError::NonFinite("image vector".into()));
-        }
-        Ok(ImageVectors {
-            translation: t_vec,
-            rotation: r_vec,
+        Ok(Planes {
+            planes: self.channel_planes(image, fg.as_ref()),
             part_px: part,
         })
+    }
+
+    /// The part position in the planes' (downsampled) pixel coordinates.
+    pub fn to_plane_px(&self, part_px: (f64, f64)) -> (f64, f64) {
+        // Pixel centres: full-res (x, y) ↦ downsampled ((x + 0.5)/f − 0.5).
+        let f = self.downsample as f64;
+        ((part_px.0 + 0.5) / f - 0.5, (part_px.1 + 0.5) / f - 0.5)
+    }
+
+    /// The translation vector of `planes` with the clip disk around `part_px`
+    /// (full-resolution pixels).
+    pub fn translation_vector(&self, planes: &Planes, part_px: (f64, f64)) -> Vec<f32> {
+        let (w, h) = planes.size();
+        let mask = self
+            .clip_radius_px
+            .map(|r| disk_mask(w, h, self.to_plane_px(part_px), r / self.downsample as f64));
+        let scale = 1.0 / (planes.planes.len() as f32).sqrt();
+        let mut v = Vec::with_capacity(w * h * planes.planes.len());
+        for plane in &planes.planes {
+            self.append(&mut v, &plane.data, mask.as_deref(), scale);
+        }
+        v
+    }
+
+    /// The rotation vector of `planes`: shifted so that `part_px`
+    /// (full-resolution pixels, sub-pixel) lands on the image centre.
+    pub fn rotation_vector(&self, planes: &Planes, part_px: (f64, f64)) -> Vec<f32> {
+        let (w, h) = planes.size();
+        let centre = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
+        let part = self.to_plane_px(part_px);
+        let mask = self
+            .clip_radius_px
+            .map(|r| disk_mask(w, h, centre, r / self.downsample as f64));
+        let scale = 1.0 / (planes.planes.len() as f32).sqrt();
+        let mut v = Vec::with_capacity(w * h * planes.planes.len());
+        for plane in &planes.planes {
+            let shifted = plane.shifted(part.0 - centre.0, part.1 - centre.1);
+            self.append(&mut v, &shifted.data, mask.as_deref(), scale);
+        }
+        v
+    }
+
+    /// The rotation vector sampled only inside `window` of the plane frame
+    /// (per channel, row-major within the window): the same shift and clip
+    /// disk as [`Preprocess::rotation_vector`], with mean removal and energy
+    /// normalisation computed over the window — identical to it when the
+    /// window is the whole plane.
+    pub fn rotation_window_vector(
+        &self,
+        planes: &Planes,
+        part_px: (f64, f64),
+        window: &Window,
+    ) -> Vec<f32> {
+        let (w, h) = planes.size();
+        let centre = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
+        let part = self.to_plane_px(part_px);
+        let mask = self.clip_radius_px.map(|r| {
+            let full = disk_mask(w, h, centre, r / self.downsample as f64);
+            let mut m = Vec::with_capacity(window.width * window.height);
+            for j in 0..window.height {
+                let y = window.y0 + j * window.step;
+                m.extend((0..window.width).map(|i| full[y * w + window.x0 + i * window.step]));
+            }
+            m
+        });
+        let scale = 1.0 / (planes.planes.len() as f32).sqrt();
+        let mut v = Vec::with_capacity(window.width * window.height * planes.planes.len());
+        let mut buf = Vec::with_capacity(window.width * window.height);
+        for plane in &planes.planes {
+            plane.sample_window(part.0 - centre.0, part.1 - centre.1, window, &mut buf);
+            self.append(&mut v, &buf, mask.as_deref(), scale);
+        }
+        v
     }
 
     fn append(&self, out: &mut Vec<f32>, data: &[f32], mask: Option<&[f32]>, scale: f32) {
