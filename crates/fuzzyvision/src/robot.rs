@@ -732,6 +732,236 @@ pub fn clip_image(
     n
 }
 
+/// Parameters of [`isolate_target`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct IsolateParams {
+    /// A pixel is *coloured* (some part's surface, not the grey table) when
+    /// its regularised HSI saturation `(R+G+B − 3·min)/(R+G+B + 24)` is at
+    /// least this. Below it the saturation silhouette of the positioning
+    /// model gives no weight, so such pixels are left as they are.
+    pub min_saturation: f32,
+    /// A coloured pixel has the target's colour when its hue is within this
+    /// many degrees of the target's hue.
+    pub hue_tolerance_deg: f64,
+    /// Width of the band around the expected outline that is searched, px
+    /// (covers the uncertainty of the expected position).
+    pub margin_px: f64,
+    /// Below this fraction of coloured pixels inside the expected outline the
+    /// target counts as uncoloured (e.g. white) and only the outline clip applies.
+    pub min_coloured_fraction: f64,
+}
+
+impl Default for IsolateParams {
+    /// 0.4 (the saturation silhouette's lower threshold), ±15° (the kit's
+    /// colours are ≥ 22° apart in hue), a 10 px band, 25 %.
+    fn default() -> Self {
+        IsolateParams {
+            min_saturation: 0.4,
+            hue_tolerance_deg: 15.0,
+            margin_px: 10.0,
+            min_coloured_fraction: 0.25,
+        }
+    }
+}
+
+/// What [`isolate_target`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Isolation {
+    /// The target's hue measured inside its expected outline, degrees
+    /// (`None`: the target is not coloured; only the outline clip was applied).
+    pub hue_deg: Option<f64>,
+    /// Pixels kept as the target's surface (its connected coloured region).
+    pub kept_px: usize,
+    /// Pixels painted with the table colour.
+    pub painted_px: usize,
+}
+
+/// HSV hue in degrees [0, 360) of an RGB pixel (0 for grey).
+fn hue_deg(p: [u8; 3]) -> f64 {
+    let [r, g, b] = p.map(|v| v as f64);
+    let max = r.max(g).max(b);
+    let min = r.min(g).min(b);
+    let d = max - min;
+    if d <= 0.0 {
+        return 0.0;
+    }
+    let h = if max == r {
+        ((g - b) / d).rem_euclid(6.0)
+    } else if max == g {
+        (b - r) / d + 2.0
+    } else {
+        (r - g) / d + 4.0
+    };
+    60.0 * h
+}
+
+fn hue_distance_deg(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(360.0);
+    d.min(360.0 - d)
+}
+
+/// Isolates the target in a hand-camera image so that the image looks like
+/// the positioning model's training images (the part alone on the table):
+/// the target's hue is measured inside `outline` (its recognised outline
+/// projected into the hand image), the coloured pixels of that hue that are
+/// connected (8-neighbourhood) to the coloured pixels inside the outline and
+/// lie within `margin_px` of it are the target's surface; every other
+/// coloured pixel (neighbouring and underlying parts, also where they show
+/// through the target's holes, and a printed background) and everything
+/// farther than `margin_px` from the outline is painted with the table's
+/// colour (the median of the uncoloured pixels). Uncoloured pixels near the
+/// target (table, shadow) are kept as they are. For an uncoloured target
+/// only the outline clip is applied.
+pub fn isolate_target(
+    image: &mut image::RgbImage,
+    outline: &[[f64; 2]],
+    params: &IsolateParams,
+) -> Isolation {
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let n = w * h;
+    // 0 outside, 1 band around the outline, 2 inside the outline
+    let mut region = vec![0u8; n];
+    let usable =
+        outline.len() >= 3 && outline.iter().all(|p| p[0].abs() < 1e5 && p[1].abs() < 1e5);
+    if usable {
+        let m = params.margin_px.max(0.0);
+        let (mut x0, mut y0, mut x1, mut y1) = (
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        );
+        for p in outline {
+            x0 = x0.min(p[0]);
+            y0 = y0.min(p[1]);
+            x1 = x1.max(p[0]);
+            y1 = y1.max(p[1]);
+        }
+        let xa = (x0 - m).floor().max(0.0) as i64;
+        let ya = (y0 - m).floor().max(0.0) as i64;
+        let xb = ((x1 + m).ceil() as i64).min(w as i64 - 1);
+        let yb = ((y1 + m).ceil() as i64).min(h as i64 - 1);
+        for y in ya..=yb {
+            for x in xa..=xb {
+                let p = [x as f64, y as f64];
+                let i = y as usize * w + x as usize;
+                if inside(outline, p) {
+                    region[i] = 2;
+                } else if distance_to_boundary(outline, p) <= m {
+                    region[i] = 1;
+                }
+            }
+        }
+    }
+    let raw = image.as_raw();
+    let px = |i: usize| [raw[3 * i], raw[3 * i + 1], raw[3 * i + 2]];
+    let coloured: Vec<bool> = (0..n)
+        .map(|i| {
+            let [r, g, b] = px(i).map(|v| v as f32);
+            let sum = r + g + b;
+            (sum - 3.0 * r.min(g).min(b)) / (sum + 24.0) >= params.min_saturation
+        })
+        .collect();
+    // the target's hue: the mode of a 10° histogram of the coloured pixels
+    // inside the outline, refined by their circular mean within the tolerance
+    let inner: Vec<usize> = (0..n).filter(|&i| region[i] == 2).collect();
+    let inner_coloured: Vec<f64> = inner
+        .iter()
+        .filter(|&&i| coloured[i])
+        .map(|&i| hue_deg(px(i)))
+        .collect();
+    let hue = if !inner.is_empty()
+        && inner_coloured.len() as f64 >= params.min_coloured_fraction * inner.len() as f64
+    {
+        let mut hist = [0usize; 36];
+        for hh in &inner_coloured {
+            hist[((hh / 10.0) as usize).min(35)] += 1;
+        }
+        let best = (0..36).max_by_key(|&b| hist[b]).unwrap_or(0);
+        let centre = best as f64 * 10.0 + 5.0;
+        let (mut sx, mut sy) = (0.0, 0.0);
+        for hh in &inner_coloured {
+            if hue_distance_deg(*hh, centre) <= params.hue_tolerance_deg {
+                let (s, c) = hh.to_radians().sin_cos();
+                sx += c;
+                sy += s;
+            }
+        }
+        Some(sy.atan2(sx).to_degrees().rem_euclid(360.0))
+    } else {
+        None
+    };
+    // the target's surface: coloured pixels of its hue in the region,
+    // connected to such pixels inside the outline
+    let mut kept = vec![false; n];
+    if let Some(t) = hue {
+        let candidate = |i: usize| {
+            region[i] != 0 && coloured[i] && hue_distance_deg(hue_deg(px(i)), t) <= params.hue_tolerance_deg
+        };
+        let mut stack: Vec<usize> = inner.iter().copied().filter(|&i| candidate(i)).collect();
+        for &i in &stack {
+            kept[i] = true;
+        }
+        while let Some(i) = stack.pop() {
+            let (x, y) = ((i % w) as i64, (i / w) as i64);
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let (xx, yy) = (x + dx, y + dy);
+                    if xx < 0 || yy < 0 || xx >= w as i64 || yy >= h as i64 {
+                        continue;
+                    }
+                    let j = yy as usize * w + xx as usize;
+                    if !kept[j] && candidate(j) {
+                        kept[j] = true;
+                        stack.push(j);
+                    }
+                }
+            }
+        }
+    }
+    let paint: Vec<bool> = (0..n)
+        .map(|i| region[i] == 0 || (hue.is_some() && coloured[i] && !kept[i]))
+        .collect();
+    // the table's colour: median of the uncoloured pixels (or of all)
+    let mut table: [Vec<u8>; 3] = [Vec::new(), Vec::new(), Vec::new()];
+    for i in (0..n).step_by(3) {
+        if !coloured[i] {
+            let p = px(i);
+            for c in 0..3 {
+                table[c].push(p[c]);
+            }
+        }
+    }
+    if table[0].is_empty() {
+        for i in (0..n).step_by(3) {
+            let p = px(i);
+            for c in 0..3 {
+                table[c].push(p[c]);
+            }
+        }
+    }
+    let mut fill = [128u8; 3];
+    for c in 0..3 {
+        let v = &mut table[c];
+        if !v.is_empty() {
+            v.sort_unstable();
+            fill[c] = v[v.len() / 2];
+        }
+    }
+    let mut painted = 0;
+    for (i, p) in paint.iter().enumerate() {
+        if *p {
+            image.put_pixel((i % w) as u32, (i / w) as u32, image::Rgb(fill));
+            painted += 1;
+        }
+    }
+    Isolation {
+        hue_deg: hue,
+        kept_px: kept.iter().filter(|k| **k).count(),
+        painted_px: painted,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -924,6 +1154,51 @@ mod tests {
         };
         assert_eq!(top_height_mm(1, &parts, &rel, &h), 12.0);
         assert_eq!(top_height_mm(0, &parts, &rel, &h), 6.0);
+    }
+
+    #[test]
+    fn isolation_keeps_only_the_targets_connected_colour() {
+        let grey = image::Rgb([60, 60, 62]);
+        let blue = image::Rgb([25, 70, 180]);
+        let green = image::Rgb([33, 140, 56]);
+        let mut img = image::RgbImage::from_pixel(120, 80, grey);
+        let mut fill = |x0: u32, x1: u32, y0: u32, y1: u32, c: image::Rgb<u8>| {
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    img.put_pixel(x, y, c);
+                }
+            }
+        };
+        fill(10, 110, 45, 60, green); // a green part below, crossing
+        fill(30, 70, 30, 50, blue); // the target on top
+        fill(44, 48, 38, 42, green); // a hole of the target showing the part below
+        fill(76, 80, 30, 50, blue); // another blue part just beside it
+        let outline = rect(50.0, 40.0, 20.0, 10.0);
+        let iso = isolate_target(
+            &mut img,
+            &outline,
+            &IsolateParams {
+                margin_px: 8.0,
+                ..IsolateParams::default()
+            },
+        );
+        let h = iso.hue_deg.unwrap();
+        assert!((h - 222.0).abs() < 3.0, "{h}");
+        assert_eq!(iso.kept_px, 40 * 20 - 16);
+        // the target stays, the part below (also in the hole) and the neighbour become table
+        assert_eq!(*img.get_pixel(50, 35), blue);
+        assert_eq!(*img.get_pixel(45, 40), grey);
+        assert_eq!(*img.get_pixel(50, 55), grey);
+        assert_eq!(*img.get_pixel(77, 40), grey);
+        assert_eq!(*img.get_pixel(105, 50), grey);
+        // an uncoloured target: only the outline clip
+        let mut white = image::RgbImage::from_pixel(60, 60, grey);
+        white.put_pixel(30, 30, image::Rgb([230, 230, 225]));
+        white.put_pixel(2, 2, blue);
+        let iso = isolate_target(&mut white, &rect(30.0, 30.0, 5.0, 5.0), &IsolateParams::default());
+        assert_eq!(iso.hue_deg, None);
+        assert_eq!(white.get_pixel(30, 30).0, [230, 230, 225]);
+        assert_eq!(*white.get_pixel(2, 2), grey);
     }
 
     #[test]

@@ -92,9 +92,10 @@ pub struct DemoArgs {
     #[arg(long)]
     pub no_height_correction: bool,
     /// Clipping of the hand-camera images with the recogniser's outlines:
-    /// target (keep only the target's surroundings), others (paint over the
-    /// other recognised parts), none.
-    #[arg(long, value_enum, default_value = "target")]
+    /// isolate (the target's outline, and in it only the target's connected
+    /// region of its own colour), target (keep only the target's
+    /// surroundings), others (paint over the other recognised parts), none.
+    #[arg(long, value_enum, default_value = "isolate")]
     pub clip: run::ClipMode,
     /// Run N random scenes with random targets instead of one scene, and report statistics.
     #[arg(long)]

@@ -444,7 +444,7 @@ Command: <code>fuzzyvision demo --scene {} --seed {}{}</code></p>
             c = esc(caption)
         );
     }
-    html.push_str("<h2>Hand-camera images</h2><p>One column per fine-positioning step (like the paper's Fig. 14), taken before the step's correction. Top: the raw hand-camera image; bottom: the image the controller saw, clipped to the target — the other recognised parts, mapped from the scene image through the table mapping into the hand camera, painted over with the table's colour.</p><div class=\"hand\"><table><tr>");
+    html.push_str("<h2>Hand-camera images</h2><p>One column per fine-positioning step (like the paper's Fig. 14), taken before the step's correction. Top: the raw hand-camera image; bottom: the image the controller saw, clipped to the target — the target's recognised outline, mapped from the scene image through the table mapping into the hand camera, and (with <code>--clip isolate</code>, the default) inside it only the connected region of the target's own colour; everything else (neighbouring and underlying parts, the background) painted with the table's colour, so the image looks like the controller's training images of the part alone.</p><div class=\"hand\"><table><tr>");
     for (k, (file, _)) in hand_files.iter().enumerate() {
         let e = o.steps[k].error_before;
         let est = o.steps[k].estimate;

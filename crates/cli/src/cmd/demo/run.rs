@@ -7,8 +7,8 @@ use std::time::Instant;
 use anyhow::{bail, Context};
 use fuzzyvision::positioning::Offset;
 use fuzzyvision::robot::{
-    above_relations, choose_target, clip_image, graspable, top_height_mm, Above, EdgeMask,
-    ErrorStats, TableMapping, TargetChoice, Touch,
+    above_relations, choose_target, clip_image, graspable, isolate_target, top_height_mm, Above,
+    EdgeMask, ErrorStats, IsolateParams, TableMapping, TargetChoice, Touch,
 };
 use fuzzyvision_sim::{find_part, render_scene, Light, Part, Scene, TablePose};
 use image::RgbImage;
@@ -34,6 +34,10 @@ pub enum TargetSpec {
 /// How the hand-camera images are clipped to the target with the recogniser's outlines.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ClipMode {
+    /// Keep only the target: its recognised outline, widened, and in it only
+    /// the connected coloured region of the target's own hue (neighbouring and
+    /// underlying parts painted as table, like the training images).
+    Isolate,
     /// Keep only the target's surroundings (its recognised outline, widened).
     Target,
     /// Paint over the other recognised parts.
@@ -211,6 +215,8 @@ pub struct Outcome {
     pub target: usize,
     /// Its estimated top-face height, mm.
     pub target_height_mm: f64,
+    /// Its true top-face height, mm (scoring only), if the target is a real part.
+    pub true_height_mm: Option<f64>,
     /// The coarse gripper pose commanded.
     pub coarse_pose: TablePose,
     /// True error after the coarse move (part frame).
@@ -509,7 +515,19 @@ pub fn run_scene(
                     _ => KEEP_MARGIN_PX,
                 };
                 let mut c = image.clone();
-                let n = clip_image(&mut c, &erase, &keep, margin, [128, 128, 128]);
+                let n = if s.clip == ClipMode::Isolate {
+                    let iso = isolate_target(
+                        &mut c,
+                        &keep[0],
+                        &IsolateParams {
+                            margin_px: KEEP_MARGIN_PX,
+                            ..IsolateParams::default()
+                        },
+                    );
+                    iso.painted_px
+                } else {
+                    clip_image(&mut c, &erase, &keep, margin, [128, 128, 128])
+                };
                 (Some(c), n)
             } else {
                 (None, 0)
@@ -597,6 +615,7 @@ pub fn run_scene(
         graspable: free,
         target,
         target_height_mm,
+        true_height_mm: truth_target.map(|t| t.top_z_mm),
         coarse_pose,
         coarse_error,
         steps,

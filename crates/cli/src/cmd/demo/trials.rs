@@ -48,6 +48,41 @@ pub struct KindSummary {
     pub mean_coarse_error_deg: f64,
     /// Trials whose coarse move alone was already within the gripper's tolerance.
     pub coarse_within_tolerance: usize,
+    /// Failed trials by the stage that failed: `recognition` (no graspable
+    /// target recognised, or the target was a false detection), `stacking`
+    /// (the target was not free), `coarse move` (outside the tolerance after
+    /// the coarse move and not corrected), `fine positioning` (within the
+    /// tolerance after the coarse move, outside after the loop).
+    pub failed_stage: BTreeMap<String, usize>,
+    /// One record per trial.
+    pub runs: Vec<TrialRecord>,
+}
+
+/// One trial, for the failure analysis.
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct TrialRecord {
+    /// Seed of the trial's scene and noise.
+    pub seed: u64,
+    /// The target part (empty when none was chosen).
+    pub target: String,
+    /// The grasp succeeded.
+    pub success: bool,
+    /// The stage that failed (see [`KindSummary::failed_stage`]), if any.
+    pub failed_stage: Option<String>,
+    /// The failure message, if any.
+    pub failure: Option<String>,
+    /// Estimated top-face height of the target, mm.
+    pub height_mm: Option<f64>,
+    /// True top-face height of the target, mm (scoring only).
+    pub true_height_mm: Option<f64>,
+    /// True offset after the coarse move (x mm, y mm, angle degrees).
+    pub coarse_error: Option<[f64; 3]>,
+    /// True final offset.
+    pub final_error: Option<[f64; 3]>,
+    /// Fine-positioning steps.
+    pub steps: usize,
+    /// The loop ended on its own stopping rule.
+    pub converged: bool,
 }
 
 fn kinds(s: &str) -> anyhow::Result<Vec<SceneKind>> {
@@ -116,11 +151,42 @@ pub fn run_trials(
             sum.trials += 1;
             match run_scene(scene, learned, &settings, &mut stages) {
                 Ok(o) => {
+                    let within = |e: &[f64; 3]| {
+                        e[0].hypot(e[1]) <= base.grip_tolerance_mm
+                            && e[2].abs() <= base.grip_tolerance_deg
+                    };
+                    let stage = if o.success {
+                        None
+                    } else if o.final_error.is_none() {
+                        Some("recognition")
+                    } else if !o.lying_on_target.is_empty() {
+                        Some("stacking")
+                    } else if o.coarse_error.as_ref().is_some_and(within) {
+                        Some("fine positioning")
+                    } else {
+                        Some("coarse move")
+                    };
                     if o.success {
                         sum.successes += 1;
                     } else if let Some(f) = &o.failure {
                         *sum.failures.entry(category(f)).or_default() += 1;
                     }
+                    if let Some(st) = stage {
+                        *sum.failed_stage.entry(st.into()).or_default() += 1;
+                    }
+                    sum.runs.push(TrialRecord {
+                        seed,
+                        target: o.view.parts[o.target].part.clone(),
+                        success: o.success,
+                        failed_stage: stage.map(String::from),
+                        failure: o.failure.clone(),
+                        height_mm: Some(o.target_height_mm),
+                        true_height_mm: o.true_height_mm,
+                        coarse_error: o.coarse_error,
+                        final_error: o.final_error,
+                        steps: o.steps.len(),
+                        converged: o.converged,
+                    });
                     steps += o.steps.len();
                     looped += 1;
                     found += o.recall.0;
@@ -158,6 +224,13 @@ pub fn run_trials(
                 Err(e) => match e.downcast_ref::<NoTarget>() {
                     Some(_) => {
                         sum.no_target += 1;
+                        *sum.failed_stage.entry("recognition".into()).or_default() += 1;
+                        sum.runs.push(TrialRecord {
+                            seed,
+                            failed_stage: Some("recognition".into()),
+                            failure: Some(e.to_string()),
+                            ..TrialRecord::default()
+                        });
                         *sum.failures
                             .entry("no graspable target recognised".into())
                             .or_default() += 1;
@@ -246,6 +319,14 @@ fn print_summary(s: &KindSummary) {
         format_ms(s.trial_ms_without_rendering),
         stages.join(", ")
     );
+    if !s.failed_stage.is_empty() {
+        let f: Vec<String> = s
+            .failed_stage
+            .iter()
+            .map(|(k, v)| format!("{k}: {v}"))
+            .collect();
+        println!("    failed at: {}", f.join("; "));
+    }
     if !s.failures.is_empty() {
         let f: Vec<String> = s
             .failures
