@@ -821,8 +821,7 @@ pub fn isolate_target(
     let n = w * h;
     // 0 outside, 1 band around the outline, 2 inside the outline
     let mut region = vec![0u8; n];
-    let usable =
-        outline.len() >= 3 && outline.iter().all(|p| p[0].abs() < 1e5 && p[1].abs() < 1e5);
+    let usable = outline.len() >= 3 && outline.iter().all(|p| p[0].abs() < 1e5 && p[1].abs() < 1e5);
     if usable {
         let m = params.margin_px.max(0.0);
         let (mut x0, mut y0, mut x1, mut y1) = (
@@ -896,7 +895,9 @@ pub fn isolate_target(
     let mut kept = vec![false; n];
     if let Some(t) = hue {
         let candidate = |i: usize| {
-            region[i] != 0 && coloured[i] && hue_distance_deg(hue_deg(px(i)), t) <= params.hue_tolerance_deg
+            region[i] != 0
+                && coloured[i]
+                && hue_distance_deg(hue_deg(px(i)), t) <= params.hue_tolerance_deg
         };
         let mut stack: Vec<usize> = inner.iter().copied().filter(|&i| candidate(i)).collect();
         for &i in &stack {
@@ -1195,7 +1196,11 @@ mod tests {
         let mut white = image::RgbImage::from_pixel(60, 60, grey);
         white.put_pixel(30, 30, image::Rgb([230, 230, 225]));
         white.put_pixel(2, 2, blue);
-        let iso = isolate_target(&mut white, &rect(30.0, 30.0, 5.0, 5.0), &IsolateParams::default());
+        let iso = isolate_target(
+            &mut white,
+            &rect(30.0, 30.0, 5.0, 5.0),
+            &IsolateParams::default(),
+        );
         assert_eq!(iso.hue_deg, None);
         assert_eq!(white.get_pixel(30, 30).0, [230, 230, 225]);
         assert_eq!(*white.get_pixel(2, 2), grey);
