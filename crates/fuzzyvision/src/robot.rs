@@ -732,7 +732,7 @@ pub fn clip_image(
     n
 }
 
-/// Parameters of [`isolate_target`].
+/// Parameters of [`isolate_target`] and [`register_outline`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct IsolateParams {
     /// A pixel is *coloured* (some part's surface, not the grey table) when
@@ -743,23 +743,27 @@ pub struct IsolateParams {
     /// A coloured pixel has the target's colour when its hue is within this
     /// many degrees of the target's hue.
     pub hue_tolerance_deg: f64,
-    /// Width of the band around the expected outline that is searched, px
-    /// (covers the uncertainty of the expected position).
+    /// Width of the band around the outline that is kept, px (covers the
+    /// uncertainty of the outline's position).
     pub margin_px: f64,
-    /// Below this fraction of coloured pixels inside the expected outline the
+    /// Below this fraction of coloured pixels inside the outline the
     /// target counts as uncoloured (e.g. white) and only the outline clip applies.
     pub min_coloured_fraction: f64,
+    /// The target's hue, degrees, if known (e.g. measured in the scene image
+    /// with [`dominant_hue`]); `None`: measured inside the outline.
+    pub hue_deg: Option<f64>,
 }
 
 impl Default for IsolateParams {
     /// 0.4 (the saturation silhouette's lower threshold), ±15° (the kit's
-    /// colours are ≥ 22° apart in hue), a 10 px band, 25 %.
+    /// colours are ≥ 22° apart in hue), a 10 px band, 25 %, hue measured.
     fn default() -> Self {
         IsolateParams {
             min_saturation: 0.4,
             hue_tolerance_deg: 15.0,
             margin_px: 10.0,
             min_coloured_fraction: 0.25,
+            hue_deg: None,
         }
     }
 }
@@ -767,8 +771,8 @@ impl Default for IsolateParams {
 /// What [`isolate_target`] did.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Isolation {
-    /// The target's hue measured inside its expected outline, degrees
-    /// (`None`: the target is not coloured; only the outline clip was applied).
+    /// The target's hue used, degrees (`None`: the target is not coloured;
+    /// only the outline clip was applied).
     pub hue_deg: Option<f64>,
     /// Pixels kept as the target's surface (its connected coloured region).
     pub kept_px: usize,
@@ -800,18 +804,218 @@ fn hue_distance_deg(a: f64, b: f64) -> f64 {
     d.min(360.0 - d)
 }
 
+fn is_coloured(p: [u8; 3], min_saturation: f32) -> bool {
+    let [r, g, b] = p.map(|v| v as f32);
+    let sum = r + g + b;
+    (sum - 3.0 * r.min(g).min(b)) / (sum + 24.0) >= min_saturation
+}
+
+/// Pixels inside a polygon (label 2) and within `margin_px` of it (label 1).
+fn polygon_labels(w: usize, h: usize, outline: &[[f64; 2]], margin_px: f64) -> Vec<u8> {
+    let mut region = vec![0u8; w * h];
+    let usable = outline.len() >= 3 && outline.iter().all(|p| p[0].abs() < 1e5 && p[1].abs() < 1e5);
+    if !usable || w == 0 || h == 0 {
+        return region;
+    }
+    let m = margin_px.max(0.0);
+    let (mut x0, mut y0, mut x1, mut y1) = (
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for p in outline {
+        x0 = x0.min(p[0]);
+        y0 = y0.min(p[1]);
+        x1 = x1.max(p[0]);
+        y1 = y1.max(p[1]);
+    }
+    let xa = (x0 - m).floor().max(0.0) as i64;
+    let ya = (y0 - m).floor().max(0.0) as i64;
+    let xb = ((x1 + m).ceil() as i64).min(w as i64 - 1);
+    let yb = ((y1 + m).ceil() as i64).min(h as i64 - 1);
+    for y in ya..=yb {
+        for x in xa..=xb {
+            let p = [x as f64, y as f64];
+            let i = y as usize * w + x as usize;
+            if inside(outline, p) {
+                region[i] = 2;
+            } else if m > 0.0 && distance_to_boundary(outline, p) <= m {
+                region[i] = 1;
+            }
+        }
+    }
+    region
+}
+
+/// The dominant hue of the coloured pixels inside `polygon`, degrees: the
+/// mode of a 10° histogram refined by the circular mean within the hue
+/// tolerance; `None` when fewer than `min_coloured_fraction` of the pixels
+/// inside are coloured. Works on the scene image (the recogniser's outline)
+/// as well as on a hand image.
+pub fn dominant_hue(
+    image: &image::RgbImage,
+    polygon: &[[f64; 2]],
+    params: &IsolateParams,
+) -> Option<f64> {
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let region = polygon_labels(w, h, polygon, 0.0);
+    hue_in(image, &region, params)
+}
+
+fn hue_in(image: &image::RgbImage, region: &[u8], params: &IsolateParams) -> Option<f64> {
+    let raw = image.as_raw();
+    let px = |i: usize| [raw[3 * i], raw[3 * i + 1], raw[3 * i + 2]];
+    let mut inner = 0usize;
+    let mut hues = Vec::new();
+    for (i, r) in region.iter().enumerate() {
+        if *r == 2 {
+            inner += 1;
+            if is_coloured(px(i), params.min_saturation) {
+                hues.push(hue_deg(px(i)));
+            }
+        }
+    }
+    if inner == 0 || (hues.len() as f64) < params.min_coloured_fraction * inner as f64 {
+        return None;
+    }
+    let mut hist = [0usize; 36];
+    for hh in &hues {
+        hist[((hh / 10.0) as usize).min(35)] += 1;
+    }
+    let best = (0..36).max_by_key(|&b| hist[b]).unwrap_or(0);
+    let centre = best as f64 * 10.0 + 5.0;
+    let (mut sx, mut sy) = (0.0, 0.0);
+    for hh in &hues {
+        if hue_distance_deg(*hh, centre) <= params.hue_tolerance_deg {
+            let (s, c) = hh.to_radians().sin_cos();
+            sx += c;
+            sy += s;
+        }
+    }
+    Some(sy.atan2(sx).to_degrees().rem_euclid(360.0))
+}
+
+/// The pixels of one hue: coloured (see [`IsolateParams::min_saturation`])
+/// and within the hue tolerance of `hue_deg`.
+#[derive(Debug, Clone)]
+pub struct HueMask {
+    width: usize,
+    height: usize,
+    bits: Vec<bool>,
+}
+
+impl HueMask {
+    /// The mask of `image`'s pixels of hue `hue_deg`.
+    pub fn new(image: &image::RgbImage, hue_deg_: f64, params: &IsolateParams) -> HueMask {
+        let bits = image
+            .pixels()
+            .map(|p| {
+                is_coloured(p.0, params.min_saturation)
+                    && hue_distance_deg(hue_deg(p.0), hue_deg_) <= params.hue_tolerance_deg
+            })
+            .collect();
+        HueMask {
+            width: image.width() as usize,
+            height: image.height() as usize,
+            bits,
+        }
+    }
+
+    fn at(&self, x: i64, y: i64) -> bool {
+        x >= 0
+            && y >= 0
+            && (x as usize) < self.width
+            && (y as usize) < self.height
+            && self.bits[y as usize * self.width + x as usize]
+    }
+}
+
+/// Where an outline of known shape sits in an image: each candidate
+/// placement (`outline` shifted by `shifts[k]`, px) is scored by the
+/// fraction of the pixels inside it that have the target's hue minus the
+/// fraction of the pixels of a `ring_px` ring just outside it that have it
+/// (a part of that colour ends at its outline); returns the best
+/// placement's index and score (`None` for an empty outline or no shifts).
+pub fn register_outline(
+    mask: &HueMask,
+    outline: &[[f64; 2]],
+    shifts: &[[f64; 2]],
+    ring_px: f64,
+) -> Option<(usize, f64)> {
+    if outline.len() < 3 || shifts.is_empty() {
+        return None;
+    }
+    // rasterise the outline once, in a frame around its bounding box
+    let (mut x0, mut y0, mut x1, mut y1) = (
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for p in outline {
+        if !(p[0].is_finite() && p[1].is_finite() && p[0].abs() < 1e5 && p[1].abs() < 1e5) {
+            return None;
+        }
+        x0 = x0.min(p[0]);
+        y0 = y0.min(p[1]);
+        x1 = x1.max(p[0]);
+        y1 = y1.max(p[1]);
+    }
+    let ox = (x0 - ring_px).floor() as i64 - 1;
+    let oy = (y0 - ring_px).floor() as i64 - 1;
+    let w = ((x1 + ring_px).ceil() as i64 + 2 - ox).max(1) as usize;
+    let h = ((y1 + ring_px).ceil() as i64 + 2 - oy).max(1) as usize;
+    if w * h > 4_000_000 {
+        return None;
+    }
+    let local: Vec<[f64; 2]> = outline
+        .iter()
+        .map(|p| [p[0] - ox as f64, p[1] - oy as f64])
+        .collect();
+    let labels = polygon_labels(w, h, &local, ring_px);
+    let (mut inner, mut ring) = (Vec::new(), Vec::new());
+    for (i, l) in labels.iter().enumerate() {
+        let q = ((i % w) as i64 + ox, (i / w) as i64 + oy);
+        match l {
+            2 => inner.push(q),
+            1 => ring.push(q),
+            _ => {}
+        }
+    }
+    if inner.is_empty() {
+        return None;
+    }
+    let frac = |pts: &[(i64, i64)], dx: i64, dy: i64| {
+        if pts.is_empty() {
+            return 0.0;
+        }
+        let n = pts.iter().filter(|(x, y)| mask.at(x + dx, y + dy)).count();
+        n as f64 / pts.len() as f64
+    };
+    shifts
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| s[0].is_finite() && s[1].is_finite())
+        .map(|(k, s)| {
+            let (dx, dy) = (s[0].round() as i64, s[1].round() as i64);
+            (k, frac(&inner, dx, dy) - frac(&ring, dx, dy))
+        })
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+}
+
 /// Isolates the target in a hand-camera image so that the image looks like
 /// the positioning model's training images (the part alone on the table):
-/// the target's hue is measured inside `outline` (its recognised outline
-/// projected into the hand image), the coloured pixels of that hue that are
-/// connected (8-neighbourhood) to the coloured pixels inside the outline and
-/// lie within `margin_px` of it are the target's surface; every other
-/// coloured pixel (neighbouring and underlying parts, also where they show
-/// through the target's holes, and a printed background) and everything
-/// farther than `margin_px` from the outline is painted with the table's
-/// colour (the median of the uncoloured pixels). Uncoloured pixels near the
-/// target (table, shadow) are kept as they are. For an uncoloured target
-/// only the outline clip is applied.
+/// with the target's hue (given, or measured inside `outline`, its
+/// recognised outline projected into the hand image), the coloured pixels
+/// of that hue that are connected (8-neighbourhood) to such pixels inside
+/// the outline and lie within `margin_px` of it are the target's surface;
+/// every other coloured pixel (neighbouring and underlying parts, also where
+/// they show through the target's holes, and a printed background) and
+/// everything farther than `margin_px` from the outline is painted with the
+/// table's colour (the median of the uncoloured pixels). Uncoloured pixels
+/// near the target (table, shadow) are kept as they are. For an uncoloured
+/// target only the outline clip is applied.
 pub fn isolate_target(
     image: &mut image::RgbImage,
     outline: &[[f64; 2]],
@@ -819,77 +1023,13 @@ pub fn isolate_target(
 ) -> Isolation {
     let (w, h) = (image.width() as usize, image.height() as usize);
     let n = w * h;
-    // 0 outside, 1 band around the outline, 2 inside the outline
-    let mut region = vec![0u8; n];
-    let usable = outline.len() >= 3 && outline.iter().all(|p| p[0].abs() < 1e5 && p[1].abs() < 1e5);
-    if usable {
-        let m = params.margin_px.max(0.0);
-        let (mut x0, mut y0, mut x1, mut y1) = (
-            f64::INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::NEG_INFINITY,
-        );
-        for p in outline {
-            x0 = x0.min(p[0]);
-            y0 = y0.min(p[1]);
-            x1 = x1.max(p[0]);
-            y1 = y1.max(p[1]);
-        }
-        let xa = (x0 - m).floor().max(0.0) as i64;
-        let ya = (y0 - m).floor().max(0.0) as i64;
-        let xb = ((x1 + m).ceil() as i64).min(w as i64 - 1);
-        let yb = ((y1 + m).ceil() as i64).min(h as i64 - 1);
-        for y in ya..=yb {
-            for x in xa..=xb {
-                let p = [x as f64, y as f64];
-                let i = y as usize * w + x as usize;
-                if inside(outline, p) {
-                    region[i] = 2;
-                } else if distance_to_boundary(outline, p) <= m {
-                    region[i] = 1;
-                }
-            }
-        }
-    }
+    let region = polygon_labels(w, h, outline, params.margin_px);
+    let hue = params.hue_deg.or_else(|| hue_in(image, &region, params));
     let raw = image.as_raw();
     let px = |i: usize| [raw[3 * i], raw[3 * i + 1], raw[3 * i + 2]];
     let coloured: Vec<bool> = (0..n)
-        .map(|i| {
-            let [r, g, b] = px(i).map(|v| v as f32);
-            let sum = r + g + b;
-            (sum - 3.0 * r.min(g).min(b)) / (sum + 24.0) >= params.min_saturation
-        })
+        .map(|i| is_coloured(px(i), params.min_saturation))
         .collect();
-    // the target's hue: the mode of a 10° histogram of the coloured pixels
-    // inside the outline, refined by their circular mean within the tolerance
-    let inner: Vec<usize> = (0..n).filter(|&i| region[i] == 2).collect();
-    let inner_coloured: Vec<f64> = inner
-        .iter()
-        .filter(|&&i| coloured[i])
-        .map(|&i| hue_deg(px(i)))
-        .collect();
-    let hue = if !inner.is_empty()
-        && inner_coloured.len() as f64 >= params.min_coloured_fraction * inner.len() as f64
-    {
-        let mut hist = [0usize; 36];
-        for hh in &inner_coloured {
-            hist[((hh / 10.0) as usize).min(35)] += 1;
-        }
-        let best = (0..36).max_by_key(|&b| hist[b]).unwrap_or(0);
-        let centre = best as f64 * 10.0 + 5.0;
-        let (mut sx, mut sy) = (0.0, 0.0);
-        for hh in &inner_coloured {
-            if hue_distance_deg(*hh, centre) <= params.hue_tolerance_deg {
-                let (s, c) = hh.to_radians().sin_cos();
-                sx += c;
-                sy += s;
-            }
-        }
-        Some(sy.atan2(sx).to_degrees().rem_euclid(360.0))
-    } else {
-        None
-    };
     // the target's surface: coloured pixels of its hue in the region,
     // connected to such pixels inside the outline
     let mut kept = vec![false; n];
@@ -899,7 +1039,7 @@ pub fn isolate_target(
                 && coloured[i]
                 && hue_distance_deg(hue_deg(px(i)), t) <= params.hue_tolerance_deg
         };
-        let mut stack: Vec<usize> = inner.iter().copied().filter(|&i| candidate(i)).collect();
+        let mut stack: Vec<usize> = (0..n).filter(|&i| region[i] == 2 && candidate(i)).collect();
         for &i in &stack {
             kept[i] = true;
         }
@@ -925,20 +1065,17 @@ pub fn isolate_target(
         .collect();
     // the table's colour: median of the uncoloured pixels (or of all)
     let mut table: [Vec<u8>; 3] = [Vec::new(), Vec::new(), Vec::new()];
-    for i in (0..n).step_by(3) {
-        if !coloured[i] {
-            let p = px(i);
-            for c in 0..3 {
-                table[c].push(p[c]);
+    for pass in 0..2 {
+        for i in (0..n).step_by(3) {
+            if pass == 1 || !coloured[i] {
+                let p = px(i);
+                for c in 0..3 {
+                    table[c].push(p[c]);
+                }
             }
         }
-    }
-    if table[0].is_empty() {
-        for i in (0..n).step_by(3) {
-            let p = px(i);
-            for c in 0..3 {
-                table[c].push(p[c]);
-            }
+        if !table[0].is_empty() {
+            break;
         }
     }
     let mut fill = [128u8; 3];

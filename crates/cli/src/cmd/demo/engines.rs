@@ -14,6 +14,7 @@ use fuzzyvision::recognition::{
     learn_part, Detection, LearnParams, ModelBase, RecognitionParams, Recognizer,
 };
 use fuzzyvision::robot::{HandEye, SeenPart};
+use fuzzyvision_sim::camera::{HAND_VIEW_MM, HAND_WIDTH};
 use fuzzyvision_sim::{render_hand_view, HandShot, Light, Part, TablePose};
 use image::RgbImage;
 use indicatif::ProgressBar;
@@ -184,10 +185,19 @@ impl FinePositioner {
 /// The positioning parameters the demo trains with: the recommended
 /// configuration (saturation foreground, located-position translation) with
 /// the near-optimum fine stage — the one `grasp simulate` measures in Table 2.
+///
+/// The clip disk around the located part covers the whole part (its
+/// bounding box's half-diagonal as the hand camera sees it, plus 12 px):
+/// with a disk shorter than the part (a slat is ~136 px long) the re-centred
+/// centroid is neutral along the part's axis and shifts by pixels for
+/// sub-pixel differences between the image and the training images.
 pub fn positioning_params(part: &Part) -> PositioningParams {
     let recommended = PositioningModel::recommended(part.symmetry_deg);
+    let b = part.bbox_mm();
+    let px_per_mm = HAND_WIDTH as f64 / HAND_VIEW_MM;
+    let half_diagonal_px = 0.5 * (b[2] - b[0]).hypot(b[3] - b[1]) * px_per_mm;
     let preprocess = Preprocess {
-        clip_radius_px: Some(60.0),
+        clip_radius_px: Some((half_diagonal_px + 12.0).round().max(40.0)),
         ..recommended.preprocess.clone()
     };
     recommended.preprocess(preprocess).fine(Some(FineStage {

@@ -97,6 +97,10 @@ pub struct DemoArgs {
     /// surroundings), others (paint over the other recognised parts), none.
     #[arg(long, value_enum, default_value = "isolate")]
     pub clip: run::ClipMode,
+    /// Run the fine-positioning loop unguarded (every step accepted, no bound
+    /// on the corrections), as the paper's loop.
+    #[arg(long)]
+    pub no_guard: bool,
     /// Run N random scenes with random targets instead of one scene, and report statistics.
     #[arg(long)]
     pub trials: Option<usize>,
@@ -314,6 +318,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             move_noise_deg: 0.1,
         },
         keep_images: trials.is_none(),
+        guard: !args.no_guard,
         clip: args.clip,
         seed: args.seed,
     };

@@ -7,8 +7,9 @@ use std::time::Instant;
 use anyhow::{bail, Context};
 use fuzzyvision::positioning::Offset;
 use fuzzyvision::robot::{
-    above_relations, choose_target, clip_image, graspable, isolate_target, top_height_mm, Above,
-    EdgeMask, ErrorStats, IsolateParams, TableMapping, TargetChoice, Touch,
+    above_relations, choose_target, clip_image, dominant_hue, graspable, isolate_target,
+    register_outline, top_height_mm, Above, EdgeMask, ErrorStats, HueMask, IsolateParams,
+    TableMapping, TargetChoice, Touch,
 };
 use fuzzyvision_sim::{find_part, render_scene, Light, Part, Scene, TablePose};
 use image::RgbImage;
@@ -69,6 +70,10 @@ pub struct Settings {
     pub imperfections: Imperfections,
     /// Keep images for the report.
     pub keep_images: bool,
+    /// Guard the fine-positioning loop: undo steps the model sees make
+    /// things worse, stop when the estimate is within the tolerance, bound
+    /// the corrections by the coarse move's uncertainty.
+    pub guard: bool,
     /// How hand images are clipped with the recogniser's outlines.
     pub clip: ClipMode,
     /// Seed of the run's noise (touch, motion, hand-camera sensor).
@@ -191,6 +196,26 @@ pub struct Step {
     pub clipped: Option<RgbImage>,
     /// Pixels painted over by the clipping.
     pub clipped_px: usize,
+    /// The model's estimate here was worse than at the best pose before:
+    /// the step that led here was undone.
+    pub rejected: bool,
+}
+
+/// The hand camera's first look after the coarse move.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct Approach {
+    /// The target's top-face height used from here on, mm.
+    pub height_mm: f64,
+    /// The height whose placement along the scene camera's ray fitted the
+    /// hand image best, mm (`None`: no look, e.g. an uncoloured target).
+    pub ray_height_mm: Option<f64>,
+    /// Score of that placement (inside minus ring fraction of the target's colour).
+    pub score: f64,
+    /// Score of the best placement at the estimated height (the ray is
+    /// searched only when it is below [`EXPECTATION_SCORE`]).
+    pub expected_score: f64,
+    /// The corrected gripper pose, if the look moved the gripper.
+    pub moved: Option<TablePose>,
 }
 
 /// Everything a run produced.
@@ -219,6 +244,8 @@ pub struct Outcome {
     pub true_height_mm: Option<f64>,
     /// The coarse gripper pose commanded.
     pub coarse_pose: TablePose,
+    /// The hand camera's first look (height along the viewing ray).
+    pub approach: Approach,
     /// True error after the coarse move (part frame).
     pub coarse_error: Option<[f64; 3]>,
     /// The loop's steps.
@@ -251,6 +278,62 @@ const CLIP_MARGIN_PX: f64 = 4.0;
 const KEEP_MARGIN_PX: f64 = 10.0;
 /// Height of the second plane of reference points, mm.
 const UPPER_PLANE_MM: f64 = 40.0;
+/// The first look searches the target this much above the estimated top face, mm.
+const RAY_SEARCH_MM: f64 = 30.0;
+/// Half-width of the window searched around each expected placement, px.
+const WINDOW_PX: i32 = 3;
+/// Ring just outside a registered outline that is kept when isolating, px.
+const RING_PX: f64 = 3.0;
+/// The expected placement is confirmed at this score (no search along the ray).
+pub const EXPECTATION_SCORE: f64 = 0.6;
+/// A placement with a lower score is not trusted.
+const MIN_REGISTRATION_SCORE: f64 = 0.4;
+/// The loop stops when undone steps have halved the gain below this.
+const MIN_GAIN: f64 = 0.2;
+/// Largest angle correction away from the approach pose, degrees.
+const MAX_CORRECTION_DEG: f64 = 5.0;
+
+/// The sanity bound of the loop's corrections, mm: three times the coarse
+/// move's position uncertainty at the target — the mapping's largest
+/// held-out error plus two scene-camera pixels of recognition error at the
+/// target's height — and at least 2.5 mm.
+fn correction_limit_mm(
+    mapping: &TableMapping,
+    check: &ErrorStats,
+    center_px: [f64; 2],
+    z_mm: f64,
+) -> f64 {
+    let px_mm = match (
+        mapping.table_point(center_px, z_mm),
+        mapping.table_point([center_px[0] + 1.0, center_px[1] + 1.0], z_mm),
+    ) {
+        (Ok(a), Ok(b)) => (a[0] - b[0]).hypot(a[1] - b[1]) / std::f64::consts::SQRT_2,
+        _ => 1.0,
+    };
+    (3.0 * (check.max_mm + 2.0 * px_mm)).max(2.5)
+}
+
+/// `motion` (in the gripper frame, from `at`) limited so that the pose it
+/// reaches stays within `limit_mm` and `limit_deg` of `start`.
+fn bounded(
+    start: TablePose,
+    at: TablePose,
+    motion: TablePose,
+    limit_mm: f64,
+    limit_deg: f64,
+) -> TablePose {
+    let to = at.compose(&motion);
+    let rel = start.inverse().compose(&to);
+    let d = rel.x_mm.hypot(rel.y_mm);
+    let (mut x, mut y, mut a) = (rel.x_mm, rel.y_mm, rel.angle_deg);
+    if d > limit_mm {
+        x *= limit_mm / d;
+        y *= limit_mm / d;
+    }
+    a = a.clamp(-limit_deg, limit_deg);
+    let clamped = start.compose(&TablePose::new(x, y, a));
+    at.inverse().compose(&clamped)
+}
 
 /// Why a scene offered no target (the run stops with this message).
 pub struct NoTarget(pub String);
@@ -441,39 +524,149 @@ pub fn run_scene(
     // the controller (cached, or trained now: not part of the per-trial time)
     learned.prepare_controller(target_part)?;
 
-    // 5. coarse move
+    // 5. coarse move (and the hand camera's first look along the viewing ray)
+    let controller = learned
+        .controller(&target_name)
+        .context("no controller for the target")?;
+    let iso = IsolateParams {
+        // the target's colour as the recogniser saw it in the scene image
+        hue_deg: if s.clip == ClipMode::Isolate {
+            dominant_hue(
+                &rendered.image,
+                &view.parts[target].outline_px,
+                &IsolateParams::default(),
+            )
+        } else {
+            None
+        },
+        ..IsolateParams::default()
+    };
     let mut arm = Arm::new(s.imperfections, s.seed ^ 0x5151);
-    let (coarse_pose, target_height_mm) = stages.run("coarse move", || {
+    let mut hand_render_ms = 0.0;
+    let (coarse_pose, target_height_mm, approach) = stages.run("coarse move", || {
         let h = top_height_mm(target, &view.parts, &relations, &part_height);
         let p = &view.parts[target];
         let [x, y, a] = mapping.table_pose(p.center_px, p.angle_deg, h)?;
         let pose = TablePose::new(x, y, a);
         arm.move_to(pose);
-        let msg = format!(
-            "gripper to ({x:.1}, {y:.1}) mm, {a:.1}° (top face at {h:.0} mm){}",
+        let truth_note = |arm: &Arm| {
             truth_target
                 .map(|t| {
                     let e = world::grasp_error(&t.pose, &arm.reached, symmetry);
                     format!("; true offset ({:.1}, {:.1}) mm, {:.1}°", e[0], e[1], e[2])
                 })
                 .unwrap_or_default()
+        };
+        let mut msg = format!(
+            "gripper to ({x:.1}, {y:.1}) mm, {a:.1}° (top face at {h:.0} mm){}",
+            truth_note(&arm)
         );
-        Ok(((pose, h), msg))
+        // The top-face height comes from the recognised stacking; a part
+        // below that was not recognised makes it too low, which a tilted
+        // scene camera turns into a position error along its viewing ray.
+        // The hand camera's first image settles it: the target's outline is
+        // searched along that ray (heights from lying on the table to 30 mm
+        // higher) and a few pixels around; the best placement gives the
+        // height and the corrected position.
+        let mut approach = Approach {
+            height_mm: h,
+            ..Approach::default()
+        };
+        if let (Some(hue), true) = (iso.hue_deg, s.clip == ClipMode::Isolate) {
+            let t = Instant::now();
+            let image = arm.look(&scene, s.light, s.seed.wrapping_mul(31))?;
+            hand_render_ms += t.elapsed().as_secs_f64() * 1e3;
+            let he = controller.hand_eye();
+            let g = [pose.x_mm, pose.y_mm, pose.angle_deg];
+            let own_at = |z: f64| -> Vec<[f64; 2]> {
+                p.outline_px
+                    .iter()
+                    .filter_map(|q| mapping.table_point(*q, z).ok())
+                    .filter_map(|q| he.project(g, q))
+                    .collect()
+            };
+            let centre_at = |z: f64| -> Option<[f64; 2]> {
+                he.project(g, mapping.table_point(p.center_px, z).ok()?)
+            };
+            let base = own_at(h);
+            let c0 = centre_at(h);
+            let lowest = part_height(&target_name).unwrap_or(0.0);
+            // (height, shift along the ray, total shift), px
+            let mut cands: Vec<(f64, f64, [f64; 2])> = Vec::new();
+            let mut z = lowest;
+            while z <= h + RAY_SEARCH_MM + 1e-9 {
+                if let (Some(c), Some(c0)) = (centre_at(z), c0) {
+                    let ray = [c[0] - c0[0], c[1] - c0[1]];
+                    for dy in -WINDOW_PX..=WINDOW_PX {
+                        for dx in -WINDOW_PX..=WINDOW_PX {
+                            cands.push((z, ray[0].hypot(ray[1]), [ray[0] + dx as f64, ray[1] + dy as f64]));
+                        }
+                    }
+                }
+                z += 1.0;
+            }
+            let shifts: Vec<[f64; 2]> = cands.iter().map(|c| c.2).collect();
+            let mask = HueMask::new(&image, hue, &iso);
+            // first the expectation: the outline at the estimated height
+            let at_h: Vec<[f64; 2]> = cands
+                .iter()
+                .filter(|c| (c.0 - h).abs() < 0.5 || c.1 == 0.0)
+                .map(|c| c.2)
+                .collect();
+            approach.expected_score = register_outline(&mask, &base, &at_h, RING_PX)
+                .map(|r| r.1)
+                .unwrap_or(0.0);
+            let search = approach.expected_score < EXPECTATION_SCORE;
+            if let Some((k, score)) = search
+                .then(|| register_outline(&mask, &base, &shifts, RING_PX))
+                .flatten()
+            {
+                let (z, along_ray, shift) = cands[k];
+                approach.score = score;
+                approach.ray_height_mm = Some(z);
+                // only when the expectation fails is the ray searched, and
+                // the gripper moves only when the image says another height:
+                // a placement along the ray beyond twice the search window
+                // (in a top view the ray hardly moves with height, and the
+                // fine loop corrects the remaining pixels)
+                if score >= MIN_REGISTRATION_SCORE && along_ray > 2.0 * WINDOW_PX as f64 {
+                    // the shift, as a motion in the gripper frame
+                    let inv = he.image_from_gripper.inverse();
+                    let c0 = c0.unwrap_or([0.0, 0.0]);
+                    if let (Some(a), Some(b)) = (
+                        inv.apply_xy(c0),
+                        inv.apply_xy([c0[0] + shift[0], c0[1] + shift[1]]),
+                    ) {
+                        let motion = TablePose::new(b[0] - a[0], b[1] - a[1], 0.0);
+                        arm.move_by(motion);
+                        approach.moved = Some(pose.compose(&motion));
+                        approach.height_mm = z;
+                        msg.push_str(&format!(
+                            "; the hand camera found the target {:.1} mm off along the scene camera's ray (top face at {z:.0} mm): moved there{}",
+                            motion.x_mm.hypot(motion.y_mm),
+                            truth_note(&arm)
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(((pose, h, approach), msg))
     })?;
     let coarse_error = truth_target.map(|t| world::grasp_error(&t.pose, &arm.reached, symmetry));
 
     // 6. fine positioning
-    let controller = learned
-        .controller(&target_name)
-        .context("no controller for the target")?;
-    let mut hand_render_ms = 0.0;
     let (steps, converged) = stages.run("fine positioning", || {
         let mut steps = Vec::new();
         let mut converged = false;
+        let z_target = approach.height_mm;
         // the other parts' and the target's outlines on the table (the
         // recogniser's image outlines through the mapping, at their heights)
         let on_table = |i: usize| -> Vec<[f64; 2]> {
-            let h = top_height_mm(i, &view.parts, &relations, &part_height);
+            let h = if i == target {
+                z_target
+            } else {
+                top_height_mm(i, &view.parts, &relations, &part_height)
+            };
             view.parts[i]
                 .outline_px
                 .iter()
@@ -486,7 +679,17 @@ pub fn run_scene(
             .collect();
         let own = on_table(target);
         // where the robot believes the gripper is (it never sees the truth)
-        let mut believed = coarse_pose;
+        let start = approach.moved.unwrap_or(coarse_pose);
+        let mut believed = start;
+        // the sanity bound: the loop corrects the coarse move, it never
+        // wanders farther from it than the coarse move's uncertainty
+        let limit_mm = correction_limit_mm(&mapping, &check_error, view.parts[target].center_px, z_target);
+        let norm = |e: &Offset| {
+            (e.x_mm.hypot(e.y_mm) / s.servo_tolerance_mm).max(e.angle_deg.abs() / s.servo_tolerance_deg)
+        };
+        // the best pose so far by the model's own estimate
+        let mut best: Option<(TablePose, f64, Offset)> = None;
+        let mut gain = 1.0;
         for k in 0..s.max_steps {
             let t = Instant::now();
             let image = arm.look(
@@ -498,75 +701,120 @@ pub fn run_scene(
             let error_before = truth_target
                 .map(|t| world::grasp_error(&t.pose, &arm.reached, symmetry))
                 .unwrap_or([f64::NAN; 3]);
-            let (clipped, clipped_px) = if s.clip != ClipMode::None {
-                let he = controller.hand_eye();
-                let g = [believed.x_mm, believed.y_mm, believed.angle_deg];
-                let to_hand = |poly: &Vec<[f64; 2]>| -> Vec<[f64; 2]> {
-                    poly.iter().filter_map(|p| he.project(g, *p)).collect()
-                };
-                let keep = vec![to_hand(&own)];
-                let (w, h) = (image.width() as f64, image.height() as f64);
-                let erase: Vec<Vec<[f64; 2]>> = match s.clip {
-                    ClipMode::Others => others.iter().map(to_hand).collect(),
-                    _ => vec![vec![[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]]],
-                };
-                let margin = match s.clip {
-                    ClipMode::Others => CLIP_MARGIN_PX,
-                    _ => KEEP_MARGIN_PX,
-                };
-                let mut c = image.clone();
-                let n = if s.clip == ClipMode::Isolate {
-                    let iso = isolate_target(
-                        &mut c,
-                        &keep[0],
-                        &IsolateParams {
-                            margin_px: KEEP_MARGIN_PX,
-                            ..IsolateParams::default()
-                        },
-                    );
-                    iso.painted_px
-                } else {
-                    clip_image(&mut c, &erase, &keep, margin, [128, 128, 128])
-                };
-                (Some(c), n)
-            } else {
-                (None, 0)
+            let he = controller.hand_eye();
+            let g = [believed.x_mm, believed.y_mm, believed.angle_deg];
+            let to_hand = |poly: &Vec<[f64; 2]>| -> Vec<[f64; 2]> {
+                poly.iter().filter_map(|p| he.project(g, *p)).collect()
+            };
+            let (clipped, clipped_px) = match s.clip {
+                ClipMode::None => (None, 0),
+                ClipMode::Isolate => {
+                    let mut outline = to_hand(&own);
+                    let mut margin = KEEP_MARGIN_PX;
+                    if let Some(hue) = iso.hue_deg {
+                        // where the outline really sits, a few pixels around the expectation
+                        let mask = HueMask::new(&image, hue, &iso);
+                        let shifts: Vec<[f64; 2]> = (-WINDOW_PX..=WINDOW_PX)
+                            .flat_map(|dy| (-WINDOW_PX..=WINDOW_PX).map(move |dx| [dx as f64, dy as f64]))
+                            .collect();
+                        if let Some((i, score)) = register_outline(&mask, &outline, &shifts, RING_PX) {
+                            if score >= MIN_REGISTRATION_SCORE {
+                                for q in &mut outline {
+                                    q[0] += shifts[i][0];
+                                    q[1] += shifts[i][1];
+                                }
+                                margin = RING_PX;
+                            }
+                        }
+                    }
+                    let mut c = image.clone();
+                    let r = isolate_target(&mut c, &outline, &IsolateParams { margin_px: margin, ..iso });
+                    (Some(c), r.painted_px)
+                }
+                mode => {
+                    let keep = vec![to_hand(&own)];
+                    let (w, h) = (image.width() as f64, image.height() as f64);
+                    let erase: Vec<Vec<[f64; 2]>> = match mode {
+                        ClipMode::Others => others.iter().map(to_hand).collect(),
+                        _ => vec![vec![[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]]],
+                    };
+                    let margin = if mode == ClipMode::Others { CLIP_MARGIN_PX } else { KEEP_MARGIN_PX };
+                    let mut c = image.clone();
+                    let n = clip_image(&mut c, &erase, &keep, margin, [128, 128, 128]);
+                    (Some(c), n)
+                }
             };
             let estimate = controller.estimate(clipped.as_ref().unwrap_or(&image), None)?;
-            let c = estimate.correction();
-            let motion = TablePose::new(c.x_mm, c.y_mm, c.angle_deg);
-            arm.move_by(motion);
-            believed = believed.compose(&motion);
-            steps.push(Step {
+            let m = norm(&estimate);
+            let mut step = Step {
                 error_before,
                 estimate,
                 image: s.keep_images.then_some(image),
                 clipped: clipped.filter(|_| s.keep_images),
                 clipped_px,
-            });
-            if estimate.x_mm.abs() < s.servo_tolerance_mm
-                && estimate.y_mm.abs() < s.servo_tolerance_mm
-                && estimate.angle_deg.abs() < s.servo_tolerance_deg
-            {
-                converged = true;
+                rejected: false,
+            };
+            // never keep a step that the model itself says made things worse:
+            // go back to the best pose and try half the step from there
+            let use_estimate = match best {
+                Some((pose, bm, be)) if s.guard && m >= bm => {
+                    step.rejected = true;
+                    steps.push(step);
+                    let back = believed.inverse().compose(&pose);
+                    arm.move_by(back);
+                    believed = pose;
+                    gain *= 0.5;
+                    if gain < MIN_GAIN {
+                        break;
+                    }
+                    be
+                }
+                _ => {
+                    best = Some((believed, m, estimate));
+                    steps.push(step);
+                    if m < 1.0 {
+                        converged = true;
+                        if s.guard {
+                            break; // within the tolerance: no further move
+                        }
+                    }
+                    estimate
+                }
+            };
+            let c = use_estimate.correction();
+            let mut motion = TablePose::new(gain * c.x_mm, gain * c.y_mm, gain * c.angle_deg);
+            if s.guard {
+                motion = bounded(start, believed, motion, limit_mm, MAX_CORRECTION_DEG);
+            }
+            arm.move_by(motion);
+            believed = believed.compose(&motion);
+            if converged {
                 break;
             }
         }
         let last = steps
-            .last()
-            .map(|st: &Step| st.estimate)
+            .iter()
+            .rev()
+            .find(|st: &&Step| !st.rejected)
+            .map(|st| st.estimate)
             .unwrap_or_default();
+        let rejected = steps.iter().filter(|st| st.rejected).count();
         let msg = format!(
-            "{} steps, {}; last estimate ({:.2}, {:.2}) mm, {:.2}°",
+            "{} images, {}{}; last estimate ({:.2}, {:.2}) mm, {:.2}° (corrections bounded to {:.1} mm, {}° from the approach)",
             steps.len(),
             if converged {
                 "converged"
+            } else if gain < MIN_GAIN {
+                "stopped at the best pose (no step improved)"
             } else {
                 "step limit reached"
             },
+            if rejected > 0 { format!(", {rejected} steps undone (the model saw them make things worse)") } else { String::new() },
             last.x_mm,
             last.y_mm,
-            last.angle_deg
+            last.angle_deg,
+            limit_mm,
+            MAX_CORRECTION_DEG
         );
         Ok(((steps, converged), msg))
     })?;
@@ -617,6 +865,7 @@ pub fn run_scene(
         target_height_mm,
         true_height_mm: truth_target.map(|t| t.top_z_mm),
         coarse_pose,
+        approach,
         coarse_error,
         steps,
         converged,

@@ -83,6 +83,8 @@ pub struct TrialRecord {
     pub steps: usize,
     /// The loop ended on its own stopping rule.
     pub converged: bool,
+    /// The hand camera's first look.
+    pub approach: Option<super::run::Approach>,
 }
 
 fn kinds(s: &str) -> anyhow::Result<Vec<SceneKind>> {
@@ -186,6 +188,7 @@ pub fn run_trials(
                         final_error: o.final_error,
                         steps: o.steps.len(),
                         converged: o.converged,
+                        approach: Some(o.approach),
                     });
                     steps += o.steps.len();
                     looped += 1;
