@@ -1,6 +1,7 @@
 //! `fuzzyvision demo` end to end: learn (restricted), recognise, move, fine-position,
 //! grasp on the small built-in scene; the report's HTML references only files that
-//! exist; a target that is not in the scene is a clear error.
+//! exist; a target that is not in the scene is a clear error, and the stopped run's
+//! report says where it failed.
 
 use std::path::Path;
 
@@ -88,15 +89,32 @@ fn small_scene_is_grasped_and_a_missing_target_is_a_clear_error() {
     assert_eq!(summary["success"], true);
 
     // second run: everything comes from the cache; a part that is not in the scene
+    let report2 = tmp.path().join("report2");
     let mut c = demo();
     common(&mut c);
     c.arg("--out")
-        .arg(tmp.path().join("report2"))
+        .arg(&report2)
         .args(["--target", "rim"])
         .assert()
         .failure()
         .stdout(predicate::str::contains("loaded from"))
+        .stdout(predicate::str::contains("report:"))
         .stderr(predicate::str::contains("target `rim` is not in the scene"));
+    // the stopped run still writes a report saying where it failed
+    let html = std::fs::read_to_string(report2.join("index.html")).unwrap();
+    assert!(html.contains("FAILED"), "{html}");
+    assert!(html.contains("target choice"), "{html}");
+    assert!(html.contains("target `rim` is not in the scene"), "{html}");
+    for r in &local_references(&html) {
+        assert!(
+            report2.join(r).is_file(),
+            "the page references {r}, which does not exist"
+        );
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(report2.join("run.json")).unwrap()).unwrap();
+    assert_eq!(summary["success"], false);
+    assert_eq!(summary["failed_stage"], "target choice");
 }
 
 #[test]

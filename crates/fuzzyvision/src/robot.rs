@@ -1344,6 +1344,39 @@ mod tests {
     }
 
     #[test]
+    fn the_outline_is_found_where_the_part_of_its_colour_ends() {
+        let grey = image::Rgb([60, 60, 62]);
+        let orange = image::Rgb([240, 120, 25]);
+        let red = image::Rgb([200, 30, 25]);
+        let mut img = image::RgbImage::from_pixel(120, 80, grey);
+        for y in 20..40 {
+            for x in 40..80 {
+                img.put_pixel(x, y, orange);
+            }
+        }
+        // a red part beside it: another colour, never taken for the target
+        for y in 20..40 {
+            for x in 85..115 {
+                img.put_pixel(x, y, red);
+            }
+        }
+        let p = IsolateParams::default();
+        let hue = dominant_hue(&img, &rect(60.0, 30.0, 8.0, 6.0), &p).unwrap();
+        assert!((hue - 25.0).abs() < 3.0, "{hue}");
+        assert!(dominant_hue(&img, &rect(20.0, 60.0, 8.0, 6.0), &p).is_none());
+        let mask = HueMask::new(&img, hue, &p);
+        // the expected outline sits 7 px left and 3 px below the part
+        let outline = rect(52.5, 32.5, 20.0, 10.0);
+        let shifts: Vec<[f64; 2]> = (-10..=10)
+            .flat_map(|dy| (-10..=10).map(move |dx| [dx as f64, dy as f64]))
+            .collect();
+        let (k, score) = register_outline(&mask, &outline, &shifts, 3.0).unwrap();
+        assert_eq!(shifts[k], [7.0, -3.0]);
+        assert!(score > 0.9, "{score}");
+        assert!(register_outline(&mask, &outline, &[], 3.0).is_none());
+    }
+
+    #[test]
     fn hand_eye_maps_gripper_frame_points_and_clipping_keeps_the_target() {
         // a hand camera seeing the gripper frame at 1.75 px/mm, rotated, centred at (95.5, 77.5)
         let truth = |g: [f64; 2]| [95.5 - 1.75 * g[1], 77.5 - 1.75 * g[0]];

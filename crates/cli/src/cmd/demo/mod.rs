@@ -120,6 +120,8 @@ pub struct Stages {
     verbose: bool,
     n: usize,
     times: Vec<(String, f64)>,
+    /// The stage that failed, if one did.
+    pub failed: Option<String>,
 }
 
 impl Stages {
@@ -129,10 +131,12 @@ impl Stages {
             verbose,
             n: 0,
             times: Vec::new(),
+            failed: None,
         }
     }
 
-    /// Runs one stage: `f` returns its value and a one-line summary.
+    /// Runs one stage: `f` returns its value and a one-line summary. A
+    /// failing stage is printed as such and remembered ([`Stages::failed`]).
     pub fn run<T>(
         &mut self,
         name: &str,
@@ -140,7 +144,22 @@ impl Stages {
     ) -> anyhow::Result<T> {
         self.n += 1;
         let t = Instant::now();
-        let (v, msg) = f()?;
+        let (v, msg) = match f() {
+            Ok(r) => r,
+            Err(e) => {
+                let ms = t.elapsed().as_secs_f64() * 1e3;
+                if self.verbose {
+                    println!(
+                        "[{}] {name:<17} {:>9}  FAILED: {e:#}",
+                        self.n,
+                        format_ms(ms)
+                    );
+                }
+                self.times.push((name.to_string(), ms));
+                self.failed = Some(name.to_string());
+                return Err(e);
+            }
+        };
         let ms = t.elapsed().as_secs_f64() * 1e3;
         if self.verbose {
             println!("[{}] {name:<17} {:>9}  {msg}", self.n, format_ms(ms));
@@ -328,7 +347,18 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     }
     let scene = scene.expect("a scene for a single run");
     let mut stages = Stages::new(verbose);
-    let outcome = run::run_scene(scene, &mut learned, &settings, &mut stages)?;
+    let mut partial = run::Partial::default();
+    let outcome = match run::run_scene(scene, &mut learned, &settings, &mut stages, &mut partial) {
+        Ok(o) => o,
+        Err(e) => {
+            // the run stopped early: the report says where and why
+            let stage = stages.failed.clone().unwrap_or_else(|| "learning".into());
+            let page =
+                report::write_stopped(&args.out, &partial, &stage, &format!("{e:#}"), &args)?;
+            println!("report: {}", page.display());
+            return Err(e);
+        }
+    };
     let total: f64 = outcome.stage_ms.iter().map(|(_, ms)| ms).sum();
     println!(
         "    whole run       {:>9}  (of which the simulator rendered the hand images for {})",

@@ -13,8 +13,9 @@ use image::{Rgb, RgbImage};
 use serde_json::json;
 
 use super::cache::write_atomically;
-use super::run::{Learned, Outcome, Settings};
+use super::run::{Learned, Outcome, Partial, Settings};
 use super::DemoArgs;
+use fuzzyvision::robot::{SeenPart, Touch};
 
 fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
@@ -37,16 +38,34 @@ fn write_png(path: &Path, image: &RgbImage) -> anyhow::Result<()> {
 /// The result panel: recognised outlines (green: graspable, orange: something
 /// lies on it), the target in red, and the touched reference points.
 fn result_panel(image: &RgbImage, o: &Outcome) -> RgbImage {
+    parts_panel(
+        image,
+        &o.view.parts,
+        Some(&o.graspable),
+        Some(o.target),
+        &o.touches,
+    )
+}
+
+/// Recognised outlines (green: graspable or not known, orange: something
+/// lies on it, red: the target) and the touched reference points.
+fn parts_panel(
+    image: &RgbImage,
+    parts: &[SeenPart],
+    graspable: Option<&[bool]>,
+    target: Option<usize>,
+    touches: &[Touch],
+) -> RgbImage {
     let mut img = dimmed(image, 0.6);
-    for (i, p) in o.view.parts.iter().enumerate() {
-        let colour = if i == o.target {
+    for (i, p) in parts.iter().enumerate() {
+        let colour = if Some(i) == target {
             Rgb([255, 40, 40])
-        } else if o.graspable[i] {
+        } else if graspable.is_none_or(|g| g.get(i).copied().unwrap_or(true)) {
             Rgb([60, 230, 60])
         } else {
             Rgb([255, 170, 30])
         };
-        if i == o.target {
+        if Some(i) == target {
             let n = p.outline_px.len();
             for k in 0..n {
                 draw_thick_segment(
@@ -70,7 +89,7 @@ fn result_panel(image: &RgbImage, o: &Outcome) -> RgbImage {
             colour,
         );
     }
-    for t in &o.touches {
+    for t in touches {
         draw_cross(&mut img, t.image_px, 6.0, Rgb([80, 160, 255]));
     }
     img
@@ -508,6 +527,126 @@ Command: <code>fuzzyvision demo --scene {} --seed {}{}</code></p>
         "recall": [o.recall.0, o.recall.1],
         "precision": [o.precision.0, o.precision.1],
         "stage_ms": o.stage_ms,
+    });
+    write_atomically(
+        &dir.join("run.json"),
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )?;
+    Ok(dir.join("index.html"))
+}
+
+/// Writes the report of a run that stopped before the grasp: where and why,
+/// the stage times, and the pictures it had (scene, edges, features,
+/// recognised parts); returns the HTML page's path.
+pub fn write_stopped(
+    dir: &Path,
+    p: &Partial,
+    stage: &str,
+    message: &str,
+    args: &DemoArgs,
+) -> anyhow::Result<PathBuf> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    // files of an earlier run must not be mixed into this one's page
+    for old in ["trajectory.svg"] {
+        let _ = std::fs::remove_file(dir.join(old));
+    }
+    let mut figures: Vec<(String, String)> = Vec::new();
+    if let Some(scene) = &p.scene_image {
+        write_png(&dir.join("scene.png"), scene)?;
+        figures.push(("scene.png".into(), "(a) the scene camera's image".into()));
+        if let Some(e) = &p.edges {
+            write_png(&dir.join("edges.png"), &edges_panel(scene, e))?;
+            figures.push(("edges.png".into(), "(b) extracted edges".into()));
+        }
+        if let Some(f) = &p.features {
+            write_png(&dir.join("features.png"), &features_panel(scene, f))?;
+            figures.push((
+                "features.png".into(),
+                "(c) fitted lines and ellipses".into(),
+            ));
+        }
+        if !p.parts.is_empty() || !p.touches.is_empty() {
+            write_png(
+                &dir.join("result.png"),
+                &parts_panel(scene, &p.parts, None, None, &p.touches),
+            )?;
+            figures.push((
+                "result.png".into(),
+                "(d) recognised parts; blue crosses: touched reference points".into(),
+            ));
+        }
+    }
+    let mut html = String::new();
+    let _ = write!(
+        html,
+        r#"<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>fuzzyvision demo — FAILED</title>
+<style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}}
+figure{{display:inline-block;margin:.5em;vertical-align:top}} figure img{{max-width:520px;border:1px solid #ccc}}
+figcaption{{font-size:.9em;max-width:520px}} table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:.2em .6em;text-align:left}}
+.bad{{color:#a00;font-weight:bold}}</style></head><body>
+<h1>fuzzyvision demo: <span class="bad">FAILED</span> at the stage “{}”</h1>
+<p>The run stopped before the grasp: <b>{}</b></p>
+<p>Scene <b>{}</b>, seed {}. Command: <code>fuzzyvision demo --scene {} --seed {}{}</code></p>
+"#,
+        esc(stage),
+        esc(message),
+        esc(&args.scene),
+        args.seed,
+        esc(&args.scene),
+        args.seed,
+        args.target
+            .as_ref()
+            .map(|t| format!(" --target {}", esc(t)))
+            .unwrap_or_default()
+    );
+    let seen: Vec<&str> = p.parts.iter().map(|q| q.part.as_str()).collect();
+    let _ = write!(
+        html,
+        "<p>Recognised: {}.</p>",
+        if seen.is_empty() {
+            "nothing (or recognition did not run)".to_string()
+        } else {
+            esc(&seen.join(", "))
+        }
+    );
+    html.push_str("<h2>Stages that ran</h2><table><tr><th>stage</th><th>time</th></tr>");
+    for (name, ms) in &p.stage_ms {
+        let _ = write!(
+            html,
+            "<tr><td>{}{}</td><td>{}</td></tr>",
+            esc(name),
+            if name == stage {
+                " — <span class=\"bad\">failed</span>"
+            } else {
+                ""
+            },
+            super::format_ms(*ms)
+        );
+    }
+    html.push_str("</table>");
+    if !figures.is_empty() {
+        html.push_str("<h2>Scene camera and recognition</h2>");
+        for (file, caption) in &figures {
+            let _ = write!(
+                html,
+                r#"<figure><a href="{f}"><img src="{f}" alt="{c}"></a><figcaption>{c}</figcaption></figure>"#,
+                f = esc(file),
+                c = esc(caption)
+            );
+        }
+    }
+    html.push_str(
+        "<p>Machine-readable summary: <a href=\"run.json\">run.json</a>.</p></body></html>\n",
+    );
+    write_atomically(&dir.join("index.html"), html.as_bytes())?;
+    let summary = json!({
+        "scene": args.scene,
+        "seed": args.seed,
+        "success": false,
+        "failed_stage": stage,
+        "failure": message,
+        "recognised": seen,
+        "stage_ms": p.stage_ms,
     });
     write_atomically(
         &dir.join("run.json"),

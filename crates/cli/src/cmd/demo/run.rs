@@ -8,7 +8,7 @@ use anyhow::{bail, Context};
 use fuzzyvision::positioning::Offset;
 use fuzzyvision::robot::{
     above_relations, choose_target, clip_image, dominant_hue, graspable, isolate_target,
-    register_outline, top_height_mm, Above, EdgeMask, ErrorStats, HueMask, IsolateParams,
+    register_outline, top_height_mm, Above, EdgeMask, ErrorStats, HueMask, IsolateParams, SeenPart,
     TableMapping, TargetChoice, Touch,
 };
 use fuzzyvision_sim::{find_part, render_scene, Light, Part, Scene, TablePose};
@@ -356,12 +356,45 @@ fn part_height(name: &str) -> Option<f64> {
     fuzzyvision_sim::part(name).map(|p| p.height_mm)
 }
 
-/// Runs the complete task on `scene`.
+/// What a run had produced when it stopped (for the report of a failed run).
+#[derive(Default)]
+pub struct Partial {
+    /// The scene image (kept with `keep_images`).
+    pub scene_image: Option<RgbImage>,
+    /// The recognised parts.
+    pub parts: Vec<SeenPart>,
+    /// The recogniser's edges and features (kept with `keep_images`).
+    pub edges: Option<fuzzyvision::edges::Edges>,
+    /// Fitted features.
+    pub features: Option<fuzzyvision::features::Features>,
+    /// The touched reference points.
+    pub touches: Vec<Touch>,
+    /// Time per stage so far, ms.
+    pub stage_ms: Vec<(String, f64)>,
+}
+
+/// Runs the complete task on `scene`; if it stops early, `partial` holds
+/// what it had produced (and the stage times).
 pub fn run_scene(
     scene: Scene,
     learned: &mut Learned,
     s: &Settings,
     stages: &mut Stages,
+    partial: &mut Partial,
+) -> anyhow::Result<Outcome> {
+    let r = run_scene_inner(scene, learned, s, stages, partial);
+    if r.is_err() {
+        partial.stage_ms = stages.take();
+    }
+    r
+}
+
+fn run_scene_inner(
+    scene: Scene,
+    learned: &mut Learned,
+    s: &Settings,
+    stages: &mut Stages,
+    partial: &mut Partial,
 ) -> anyhow::Result<Outcome> {
     let mut rng = Rng::new(s.seed);
 
@@ -378,6 +411,9 @@ pub fn run_scene(
         Ok((r, msg))
     })?;
     let truth = &rendered.truth;
+    if s.keep_images {
+        partial.scene_image = Some(rendered.image.clone());
+    }
 
     // 2. reference points → table mapping
     let (mapping, touches, check_error, table_plane_error) = stages.run("reference points", || {
@@ -434,6 +470,12 @@ pub fn run_scene(
         );
         Ok((v, msg))
     })?;
+    partial.touches = touches.clone();
+    partial.parts = view.parts.clone();
+    if s.keep_images {
+        partial.edges = view.edges.clone();
+        partial.features = view.features.clone();
+    }
     let known = learned.recogniser.parts();
     let relevant: Vec<_> = truth
         .instances

@@ -151,7 +151,8 @@ pub fn run_trials(
             };
             let mut stages = Stages::new(false);
             sum.trials += 1;
-            match run_scene(scene, learned, &settings, &mut stages) {
+            let mut partial = super::run::Partial::default();
+            match run_scene(scene, learned, &settings, &mut stages, &mut partial) {
                 Ok(o) => {
                     let within = |e: &[f64; 3]| {
                         e[0].hypot(e[1]) <= base.grip_tolerance_mm
@@ -238,7 +239,7 @@ pub fn run_trials(
                             .entry("no graspable target recognised".into())
                             .or_default() += 1;
                         // the stages that ran still count for the timing
-                        for (name, ms) in stages.take() {
+                        for (name, ms) in std::mem::take(&mut partial.stage_ms) {
                             *sum.stage_ms.entry(name).or_default() += ms;
                         }
                     }
