@@ -546,10 +546,6 @@ pub fn write_stopped(
     args: &DemoArgs,
 ) -> anyhow::Result<PathBuf> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    // files of an earlier run must not be mixed into this one's page
-    for old in ["trajectory.svg"] {
-        let _ = std::fs::remove_file(dir.join(old));
-    }
     let mut figures: Vec<(String, String)> = Vec::new();
     if let Some(scene) = &p.scene_image {
         write_png(&dir.join("scene.png"), scene)?;
