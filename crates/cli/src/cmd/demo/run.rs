@@ -211,8 +211,7 @@ pub struct Approach {
     pub ray_height_mm: Option<f64>,
     /// Score of that placement (inside minus ring fraction of the target's colour).
     pub score: f64,
-    /// Score of the best placement at the estimated height (the ray is
-    /// searched only when it is below [`EXPECTATION_SCORE`]).
+    /// Score of the best placement at the estimated height.
     pub expected_score: f64,
     /// The corrected gripper pose, if the look moved the gripper.
     pub moved: Option<TablePose>,
@@ -284,8 +283,8 @@ const RAY_SEARCH_MM: f64 = 30.0;
 const WINDOW_PX: i32 = 3;
 /// Ring just outside a registered outline that is kept when isolating, px.
 const RING_PX: f64 = 3.0;
-/// The expected placement is confirmed at this score (no search along the ray).
-pub const EXPECTATION_SCORE: f64 = 0.6;
+/// A placement along the ray must beat the expected one by this much.
+const CLEARLY_BETTER: f64 = 0.1;
 /// A placement with a lower score is not trusted.
 const MIN_REGISTRATION_SCORE: f64 = 0.4;
 /// The loop stops when undone steps have halved the gain below this.
@@ -658,20 +657,19 @@ fn run_scene_inner(
             approach.expected_score = register_outline(&mask, &base, &at_h, RING_PX)
                 .map(|r| r.1)
                 .unwrap_or(0.0);
-            let search = approach.expected_score < EXPECTATION_SCORE;
-            if let Some((k, score)) = search
-                .then(|| register_outline(&mask, &base, &shifts, RING_PX))
-                .flatten()
-            {
+            if let Some((k, score)) = register_outline(&mask, &base, &shifts, RING_PX) {
                 let (z, along_ray, shift) = cands[k];
                 approach.score = score;
                 approach.ray_height_mm = Some(z);
-                // only when the expectation fails is the ray searched, and
-                // the gripper moves only when the image says another height:
-                // a placement along the ray beyond twice the search window
-                // (in a top view the ray hardly moves with height, and the
-                // fine loop corrects the remaining pixels)
-                if score >= MIN_REGISTRATION_SCORE && along_ray > 2.0 * WINDOW_PX as f64 {
+                // the gripper moves only when the image clearly says another
+                // height: a placement along the ray that fits clearly better
+                // than the expected one, beyond twice the search window (in a
+                // top view the ray hardly moves with height, and the fine
+                // loop corrects the remaining pixels)
+                if score >= MIN_REGISTRATION_SCORE
+                    && score >= approach.expected_score + CLEARLY_BETTER
+                    && along_ray > 2.0 * WINDOW_PX as f64
+                {
                     // the shift, as a motion in the gripper frame
                     let inv = he.image_from_gripper.inverse();
                     let c0 = c0.unwrap_or([0.0, 0.0]);
