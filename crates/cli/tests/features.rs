@@ -154,3 +154,76 @@ fn rendered_scene_has_lines_and_ellipses() {
         v["ellipses"]
     );
 }
+
+#[test]
+fn canny_and_line_flags_change_the_result() {
+    let dir = TempDir::new().unwrap();
+    let img = write_test_image(&dir);
+    let path = img.to_str().unwrap();
+    // Defaults are reported.
+    let v = json_of(&["features", path, "--json"]);
+    assert_eq!(v["edges"]["sigma"], 1.0);
+    assert_eq!(v["edges"]["thresholds_used"], serde_json::json!([2.0, 5.0]));
+    // A high threshold above every gradient (contrast ≤ 100 grey levels
+    // gives ≤ 40 grey levels/px at sigma 1): no edges, no features.
+    let v = json_of(&["features", path, "--json", "--high", "60", "--low", "30"]);
+    assert_eq!(v["edges"]["chains"], 0, "{v}");
+    assert!(v["lines"].as_array().unwrap().is_empty());
+    assert!(v["ellipses"].as_array().unwrap().is_empty());
+    // Wider smoothing still finds the disc and the bar.
+    let v = json_of(&["features", path, "--json", "--sigma", "2"]);
+    assert_eq!(v["edges"]["sigma"], 2.0);
+    assert_eq!(v["ellipses"].as_array().unwrap().len(), 1, "{v}");
+    assert_eq!(v["lines"].as_array().unwrap().len(), 4, "{v}");
+    // Relative thresholds: the absolute ones used come from the image.
+    let v = json_of(&[
+        "features",
+        path,
+        "--json",
+        "--relative",
+        "--high",
+        "0.95",
+        "--low",
+        "0.5",
+    ]);
+    let th = v["edges"]["thresholds_used"].as_array().unwrap();
+    let (lo, hi) = (th[0].as_f64().unwrap(), th[1].as_f64().unwrap());
+    assert!(hi > 1.0 && (lo - 0.5 * hi).abs() < 1e-3 * hi, "{th:?}");
+    // The bar's sides are 40 and 30 px long: none reaches 50 px.
+    let v = json_of(&["features", path, "--json", "--min-line-px", "50"]);
+    assert!(v["lines"].as_array().unwrap().is_empty(), "{v}");
+    assert_eq!(v["ellipses"].as_array().unwrap().len(), 1);
+}
+
+#[test]
+fn bad_canny_flags_are_one_line_errors() {
+    let dir = TempDir::new().unwrap();
+    let img = write_test_image(&dir);
+    let path = img.to_str().unwrap();
+    for (args, msg) in [
+        (
+            vec!["--low", "9", "--high", "5"],
+            "invalid Canny parameters",
+        ),
+        (vec!["--sigma", "25"], "invalid Canny parameters"),
+        (
+            vec!["--relative", "--high", "1.5"],
+            "invalid Canny parameters",
+        ),
+        (vec!["--min-line-px", "0"], "invalid feature parameters"),
+    ] {
+        let assert = bin()
+            .arg("features")
+            .arg(path)
+            .args(&args)
+            .assert()
+            .failure()
+            .stderr(predicate::str::contains(msg));
+        let err = String::from_utf8_lossy(&assert.get_output().stderr).to_string();
+        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err}");
+    }
+    bin()
+        .args(["features", path, "--sigma", "abc"])
+        .assert()
+        .failure();
+}

@@ -1,6 +1,14 @@
 //! Recall and accuracy of the feature stage against the simulator's ground truth.
 //!
-//! `cargo run --release -p fuzzyvision --example feature_recall -- [N_PER_KIND] [--list]`
+//! `cargo run --release -p fuzzyvision --example feature_recall -- [N_PER_KIND] [--list] [--why]`
+//!
+//! `--list` prints every missed primitive; `--why` sorts the missed lines by
+//! cause: merge (the unmerged line pieces — extraction with merging off —
+//! cover half the visible length, no merged line does; "polluted" when a
+//! merged line lies on it but fails the match test); otherwise edges missing
+//! (edge points within 1 px with a gradient within 20° of the normal cover
+//! less than half), broken chains (they do, but no single chain does), or
+//! segmentation (one chain does, its line pieces do not).
 //!
 //! Scenes: the three presets (scene1, scene2, scene3; noise seed 1) plus
 //! `N_PER_KIND` (default 20) random scenes of each kind (seeds 1..=N), so
@@ -27,7 +35,7 @@
 
 use std::time::Instant;
 
-use fuzzyvision::edges::canny_rgb;
+use fuzzyvision::edges::{canny_rgb, Edges};
 use fuzzyvision::features::{extract_from_edges, FeatureParams, Features};
 use fuzzyvision_sim::{render_scene, GroundTruth, Scene, SceneKind};
 
@@ -169,6 +177,191 @@ fn score(truth: &GroundTruth, f: &Features, t: &mut Tally, list: bool, name: &st
     }
 }
 
+/// Why missed lines were missed, in pipeline order (`--why`).
+#[derive(Default)]
+struct Why {
+    /// Fewer than half the visible length has edge points on the line.
+    edges: usize,
+    /// Edges are there, but split over chains too short to give lines.
+    chains: usize,
+    /// One chain covers the line, but the segmentation gives no line pieces covering it.
+    segmentation: usize,
+    /// Unmerged line pieces cover it, but no single merged line does.
+    merge: usize,
+    /// Of `merge`: a merged line lies on it but fails the angle/offset test (polluted merge).
+    merge_polluted: usize,
+}
+
+/// 1-px bins along a truth segment covered by `pts` (within 1 px, gradient ~normal when given).
+struct Probe {
+    p0: [f64; 2],
+    u: [f64; 2],
+    len: f64,
+}
+
+impl Probe {
+    fn bins(&self) -> Vec<bool> {
+        vec![false; self.len.ceil() as usize + 1]
+    }
+    fn mark(&self, bins: &mut [bool], x: f64, y: f64, g: Option<(f64, f64)>) {
+        let (dx, dy) = (x - self.p0[0], y - self.p0[1]);
+        let d = (dx * self.u[1] - dy * self.u[0]).abs();
+        let t = dx * self.u[0] + dy * self.u[1];
+        if d > 1.0 || t < 0.0 || t > self.len {
+            return;
+        }
+        if let Some((gx, gy)) = g {
+            let m = gx.hypot(gy);
+            // |cos(gradient, normal)| ≥ cos 20°.
+            if m <= 0.0 || ((gx * self.u[1] - gy * self.u[0]) / m).abs() < 0.94 {
+                return;
+            }
+        }
+        bins[t as usize] = true;
+    }
+    fn mark_segment(&self, bins: &mut [bool], a: [f64; 2], b: [f64; 2]) {
+        let ta = (a[0] - self.p0[0]) * self.u[0] + (a[1] - self.p0[1]) * self.u[1];
+        let tb = (b[0] - self.p0[0]) * self.u[0] + (b[1] - self.p0[1]) * self.u[1];
+        let (lo, hi) = (ta.min(tb).max(0.0), ta.max(tb).min(self.len));
+        let mut t = lo;
+        while t <= hi {
+            bins[t as usize] = true;
+            t += 1.0;
+        }
+    }
+    /// Line `g` passes the angle and offset test of a match.
+    fn agrees(&self, a: [f64; 2], b: [f64; 2]) -> bool {
+        let (gx, gy) = (b[0] - a[0], b[1] - a[1]);
+        let gl = gx.hypot(gy);
+        if gl <= 0.0 {
+            return false;
+        }
+        let ang = ((gx * self.u[0] + gy * self.u[1]) / gl)
+            .abs()
+            .min(1.0)
+            .acos()
+            .to_degrees();
+        let dist =
+            |p: [f64; 2]| ((p[0] - self.p0[0]) * self.u[1] - (p[1] - self.p0[1]) * self.u[0]).abs();
+        ang <= 2.0 && dist(a) <= 1.5 && dist(b) <= 1.5
+    }
+    /// Line `g` lies roughly on the segment (for the polluted-merge case).
+    fn near(&self, a: [f64; 2], b: [f64; 2]) -> bool {
+        let mut bins = self.bins();
+        self.mark_segment(&mut bins, a, b);
+        let dist =
+            |p: [f64; 2]| ((p[0] - self.p0[0]) * self.u[1] - (p[1] - self.p0[1]) * self.u[0]).abs();
+        let mid = [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
+        bins.iter().filter(|&&b| b).count() as f64 >= 0.5 * self.len.min(10.0) && dist(mid) <= 3.0
+    }
+}
+
+fn count(b: &[bool]) -> f64 {
+    b.iter().filter(|&&v| v).count() as f64
+}
+
+/// Classifies each missed line of `missed` (indices as in `score`'s walk).
+fn why(
+    truth: &GroundTruth,
+    edges: &Edges,
+    raw: &Features,
+    f: &Features,
+    w: &mut Why,
+    list: bool,
+    name: &str,
+) {
+    for inst in &truth.instances {
+        if inst.visible_fraction <= 0.0 {
+            continue;
+        }
+        for l in &inst.lines {
+            if l.visible_length_px < 15.0 || line_found(l, f) {
+                continue;
+            }
+            let (dx, dy) = (l.p1_px[0] - l.p0_px[0], l.p1_px[1] - l.p0_px[1]);
+            let len = dx.hypot(dy);
+            if len <= 0.0 {
+                continue;
+            }
+            let pr = Probe {
+                p0: l.p0_px,
+                u: [dx / len, dy / len],
+                len,
+            };
+            let need = 0.5 * l.visible_length_px;
+            let mut all = pr.bins();
+            let mut best_chain: f64 = 0.0;
+            for c in &edges.chains {
+                let mut b = pr.bins();
+                for p in &c.points {
+                    pr.mark(
+                        &mut b,
+                        p.x.into(),
+                        p.y.into(),
+                        Some((p.gx.into(), p.gy.into())),
+                    );
+                }
+                best_chain = best_chain.max(count(&b));
+                for (a, v) in all.iter_mut().zip(&b) {
+                    *a |= *v;
+                }
+            }
+            let mut pieces = pr.bins();
+            for g in raw.lines.iter().filter(|g| pr.agrees(g.p0, g.p1)) {
+                pr.mark_segment(&mut pieces, g.p0, g.p1);
+            }
+            let cause = if count(&pieces) >= need {
+                w.merge += 1;
+                if f.lines
+                    .iter()
+                    .any(|g| pr.near(g.p0, g.p1) && !pr.agrees(g.p0, g.p1))
+                {
+                    w.merge_polluted += 1;
+                    "merge(polluted)"
+                } else {
+                    "merge"
+                }
+            } else if count(&all) < need {
+                w.edges += 1;
+                "edges"
+            } else if best_chain < need {
+                w.chains += 1;
+                "chains"
+            } else {
+                w.segmentation += 1;
+                "segmentation"
+            };
+            if list {
+                println!(
+                    "  why {name} {} #{} {cause}: edges {:.0} best chain {:.0} pieces {:.0} of vis {:.0}",
+                    inst.part, l.index, count(&all), best_chain, count(&pieces), l.visible_length_px
+                );
+            }
+        }
+    }
+}
+
+fn line_found(l: &fuzzyvision_sim::LineTruth, f: &Features) -> bool {
+    let (dx, dy) = (l.p1_px[0] - l.p0_px[0], l.p1_px[1] - l.p0_px[1]);
+    let len = dx.hypot(dy);
+    if len <= 0.0 {
+        return false;
+    }
+    let pr = Probe {
+        p0: l.p0_px,
+        u: [dx / len, dy / len],
+        len,
+    };
+    f.lines.iter().any(|g| {
+        if !pr.agrees(g.p0, g.p1) {
+            return false;
+        }
+        let ta = (g.p0[0] - pr.p0[0]) * pr.u[0] + (g.p0[1] - pr.p0[1]) * pr.u[1];
+        let tb = (g.p1[0] - pr.p0[0]) * pr.u[0] + (g.p1[1] - pr.p0[1]) * pr.u[1];
+        (ta.max(tb).min(len) - ta.min(tb).max(0.0)).max(0.0) >= 0.5 * l.visible_length_px
+    })
+}
+
 fn report(name: &str, t: &Tally) {
     println!(
         "{name:9} scenes {:3} | lines {:4}/{:4} recall {:.3} | circles {:3}/{:3} recall {:.3} (holes {}/{}) | \
@@ -202,6 +395,7 @@ fn report(name: &str, t: &Tally) {
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let list = args.iter().any(|a| a == "--list");
+    let explain = args.iter().any(|a| a == "--why");
     let n: u64 = args
         .iter()
         .find(|a| !a.starts_with("--"))
@@ -233,6 +427,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut plain = Tally::default();
     let mut textured = Tally::default();
     let mut presets = Tally::default();
+    let mut why_plain = Why::default();
+    let mut why_tex = Why::default();
     for (name, scene, tex) in &scenes {
         let r = render_scene(scene)?;
         let mut edges_ms = f64::INFINITY;
@@ -249,6 +445,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             out = Some(f);
         }
         let f = out.expect("ran at least once");
+        if explain {
+            let edges = canny_rgb(&r.image, &params.canny)?;
+            let unmerged = FeatureParams {
+                merge_angle_deg: 0.0,
+                ..params
+            };
+            let raw = extract_from_edges(&edges, &unmerged)?;
+            let w = if *tex { &mut why_tex } else { &mut why_plain };
+            why(&r.truth, &edges, &raw, &f, w, list, name);
+        }
         let t = if *tex { &mut textured } else { &mut plain };
         t.scenes += 1;
         t.edges_ms.push(edges_ms);
@@ -272,5 +478,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     report("presets", &presets);
     report("plain", &plain);
     report("textured", &textured);
+    if explain {
+        for (name, w) in [("plain", &why_plain), ("textured", &why_tex)] {
+            println!(
+                "missed lines, {name}: edges missing {}, broken chains {}, segmentation {}, merge {} (of which polluted {})",
+                w.edges, w.chains, w.segmentation, w.merge, w.merge_polluted
+            );
+        }
+    }
     Ok(())
 }

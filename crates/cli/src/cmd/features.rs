@@ -6,6 +6,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
+use fuzzyvision::edges::{CannyParams, ThresholdMode};
 use fuzzyvision::features::{extract, FeatureParams, Features};
 use fuzzyvision::overlay::figure_panels;
 use serde_json::{json, Value};
@@ -22,6 +23,46 @@ pub struct FeaturesArgs {
     /// Print the features as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Canny: standard deviation of the Gaussian smoothing, pixels (0 = none, at most 20).
+    #[arg(long, value_name = "PX", default_value_t = CannyParams::default().sigma)]
+    pub sigma: f32,
+    /// Canny: hysteresis low threshold — gradient magnitude of the smoothed
+    /// image in grey levels per pixel (with --relative: a fraction in (0, 1]
+    /// of the high threshold).
+    #[arg(long, default_value_t = CannyParams::default().low)]
+    pub low: f32,
+    /// Canny: hysteresis high threshold (seeds) — grey levels per pixel (with
+    /// --relative: a quantile in (0, 1) of the image's gradient magnitudes).
+    #[arg(long, default_value_t = CannyParams::default().high)]
+    pub high: f32,
+    /// Read --low and --high as relative thresholds (e.g. --relative --high 0.9 --low 0.4).
+    #[arg(long)]
+    pub relative: bool,
+    /// Shortest reported line segment, pixels.
+    #[arg(long, value_name = "PX", default_value_t = FeatureParams::default().min_line_length_px)]
+    pub min_line_px: f64,
+}
+
+impl FeaturesArgs {
+    /// The feature parameters these flags select (defaults otherwise).
+    pub fn params(&self) -> FeatureParams {
+        let mode = if self.relative {
+            ThresholdMode::Relative
+        } else {
+            ThresholdMode::Absolute
+        };
+        FeatureParams {
+            canny: CannyParams {
+                sigma: self.sigma,
+                low: self.low,
+                high: self.high,
+                mode,
+                ..CannyParams::default()
+            },
+            min_line_length_px: self.min_line_px,
+            ..FeatureParams::default()
+        }
+    }
 }
 
 /// Runs `features`.
@@ -29,7 +70,7 @@ pub fn run(args: FeaturesArgs) -> anyhow::Result<()> {
     let img = image::open(&args.image)
         .with_context(|| format!("cannot read image {}", args.image.display()))?
         .to_rgb8();
-    let params = FeatureParams::default();
+    let params = args.params();
     let t0 = Instant::now();
     let (edges, features) = extract(&img, &params)
         .with_context(|| format!("feature extraction failed on {}", args.image.display()))?;
@@ -44,7 +85,12 @@ pub fn run(args: FeaturesArgs) -> anyhow::Result<()> {
             "image": args.image.display().to_string(),
             "width": img.width(),
             "height": img.height(),
-            "edges": { "chains": edges.chains.len(), "points": edges.num_points() },
+            "edges": {
+                "chains": edges.chains.len(),
+                "points": edges.num_points(),
+                "sigma": params.canny.sigma,
+                "thresholds_used": [edges.thresholds_used.0, edges.thresholds_used.1],
+            },
             "lines": lines_json(&features),
             "ellipses": ellipses_json(&features),
         });

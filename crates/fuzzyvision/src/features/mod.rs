@@ -384,6 +384,49 @@ mod tests {
     }
 
     #[test]
+    fn short_sides_between_rounded_corners_stay_lines() {
+        // Slat-like rounded rectangles: corner radius 9 px, so the short
+        // sides are 18 px straight between two quarter circles (a corner and
+        // the side fit one elongated ellipse within tolerance), at several
+        // rotations and sub-pixel positions.
+        let (hx, hy, r) = (60.0, 18.0, 9.0);
+        let mut missed = Vec::new();
+        for k in 0..12 {
+            let th = 0.13 * k as f64;
+            let (s, c) = th.sin_cos();
+            let (cx, cy) = (100.0 + 0.37 * k as f64, 70.0 + 0.21 * k as f64);
+            let inside = |x: f64, y: f64| {
+                let (dx, dy) = (x - cx, y - cy);
+                let (u, v) = ((c * dx + s * dy).abs(), (-s * dx + c * dy).abs());
+                let (qx, qy) = ((u - (hx - r)).max(0.0), (v - (hy - r)).max(0.0));
+                u <= hx && v <= hy && qx.hypot(qy) <= r
+            };
+            let img = render(200, 150, |x, y| if inside(x, y) { 200.0 } else { 60.0 });
+            let (_, f) = extract(&img, &FeatureParams::default()).unwrap();
+            // Short sides: direction θ + 90°, within 0.5°, at least 12 px.
+            let want = (th + std::f64::consts::FRAC_PI_2).rem_euclid(std::f64::consts::PI);
+            let n = f
+                .lines
+                .iter()
+                .filter(|l| {
+                    let a = l.angle_rad().rem_euclid(std::f64::consts::PI);
+                    let err = (a - want)
+                        .abs()
+                        .min(std::f64::consts::PI - (a - want).abs());
+                    l.length_px() > 12.0 && l.length_px() < 30.0 && err.to_degrees() < 0.5
+                })
+                .count();
+            if n != 2 {
+                missed.push((k, n));
+            }
+        }
+        assert!(
+            missed.is_empty(),
+            "(rotation, short sides found): {missed:?}"
+        );
+    }
+
+    #[test]
     fn occluded_circle_arcs_merge_and_cut_line_merges() {
         // A bright disc on a mid background, crossed by a dark vertical bar in
         // front of it; a long horizontal edge (step below y = 95) is also cut by the bar.

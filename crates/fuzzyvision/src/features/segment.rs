@@ -221,6 +221,28 @@ pub(super) fn split_chain(
     let Some(fitter) = SpanFitter::new(&seq) else {
         return;
     };
+    // Model choice between a line and an arc, per polyline segment: a
+    // segment long enough to be a line is straight for an ellipse fitted
+    // over it when its own line explains its points clearly better (RMS at
+    // most half the ellipse's); no arc may take a straight segment (a rounded
+    // corner and the straight side after it otherwise fit one elongated
+    // ellipse within tolerance, and the side is lost). The factor 2 leaves
+    // short pieces of large circles, where line and ellipse agree within
+    // noise, to the arc.
+    let seg_lines: Vec<Option<LineCand>> = (0..nseg)
+        .map(|k| {
+            let (a, b) = (seq[bp[k]], seq[bp[k + 1]]);
+            if (b[0] - a[0]).hypot(b[1] - a[1]) < p.min_line_length_px {
+                return None;
+            }
+            line_from(&seq[bp[k]..=bp[k + 1]], p)
+        })
+        .collect();
+    let straight = |k: usize, fit: &EllipseFit| -> bool {
+        seg_lines[k].as_ref().is_some_and(|l| {
+            sampson_stats(&fit.conic, &l.pts).is_none_or(|(rms, _)| 2.0 * l.fit.rms_px <= rms)
+        })
+    };
     let mut used = vec![false; npts];
     let mut free_from = 0usize; // first point not consumed by an arc
     let mut i = 0;
@@ -234,7 +256,11 @@ pub(super) fn split_chain(
             match fitter.fit(s0, bp[j]) {
                 Some(f) if f.rms_px <= p.ellipse_max_rms_px && f.max_px <= p.ellipse_max_dev_px => {
                     if let Some(a) = accept_arc(f, span, p, p.min_arc_deg) {
-                        found = Some((j, a));
+                        // The span holds segments i..j; a straight one stays
+                        // straight in any longer run.
+                        if !(i..j).any(|k| straight(k, &a.fit)) {
+                            found = Some((j, a));
+                        }
                         break;
                     }
                 }
@@ -251,21 +277,40 @@ pub(super) fn split_chain(
         // Grow by whole segments while the run stays convex and one ellipse fits.
         while j + 1 < nseg && in_arc(i, j + 1) {
             match fitter.arc(s0, bp[j + 1], p, p.min_arc_deg) {
-                Some(a) => {
+                // The new segment is j (the span now ends at its end).
+                Some(a) if !straight(j, &a.fit) => {
                     arc = a;
                     j += 1;
                 }
-                None => break,
+                _ => break,
             }
         }
         // Then point by point at both ends, while points stay on the ellipse.
         let (mut s, mut e) = (s0, bp[j]);
         let tol = (3.0 * arc.fit.rms_px).max(0.25);
         let on = |q: [f64; 2]| sampson_stats(&arc.fit.conic, &[q]).is_some_and(|(_, d)| d <= tol);
-        while e + 1 < npts && on(seq[e + 1]) {
+        // Into a straight segment (forwards j, backwards i − 1; judged by
+        // the ellipse fitted over it too) only while the ellipse explains a
+        // point better than the segment's line.
+        let line_of = |k: usize, fit: Option<EllipseFit>| {
+            let l = seg_lines[k].as_ref()?;
+            fit.is_none_or(|f| straight(k, &f)).then_some(l.fit.line)
+        };
+        let better = |q: [f64; 2], l: Option<nalgebra::Vector3<f64>>| match l {
+            None => true,
+            Some(l) => sampson_stats(&arc.fit.conic, &[q])
+                .is_some_and(|(_, d)| d < (l.x * q[0] + l.y * q[1] + l.z).abs()),
+        };
+        let fwd = (j < nseg)
+            .then(|| line_of(j, fitter.fit(s0, bp[j + 1])))
+            .flatten();
+        while e + 1 < npts && on(seq[e + 1]) && better(seq[e + 1], fwd) {
             e += 1;
         }
-        while s > free_from && on(seq[s - 1]) {
+        let bwd = (i > 0 && s0 == bp[i])
+            .then(|| line_of(i - 1, fitter.fit(bp[i - 1], bp[j])))
+            .flatten();
+        while s > free_from && on(seq[s - 1]) && better(seq[s - 1], bwd) {
             s -= 1;
         }
         if (s, e) != (s0, bp[j]) {
