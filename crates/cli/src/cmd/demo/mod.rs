@@ -92,10 +92,15 @@ pub struct DemoArgs {
     #[arg(long)]
     pub no_height_correction: bool,
     /// Clipping of the hand-camera images with the recogniser's outlines:
-    /// target (keep only the target's surroundings), others (paint over the
-    /// other recognised parts), none.
-    #[arg(long, value_enum, default_value = "target")]
+    /// isolate (the target's outline, and in it only the target's connected
+    /// region of its own colour), target (keep only the target's
+    /// surroundings), others (paint over the other recognised parts), none.
+    #[arg(long, value_enum, default_value = "isolate")]
     pub clip: run::ClipMode,
+    /// Run the fine-positioning loop unguarded (every step accepted, no bound
+    /// on the corrections), as the paper's loop.
+    #[arg(long)]
+    pub no_guard: bool,
     /// Run N random scenes with random targets instead of one scene, and report statistics.
     #[arg(long)]
     pub trials: Option<usize>,
@@ -115,6 +120,8 @@ pub struct Stages {
     verbose: bool,
     n: usize,
     times: Vec<(String, f64)>,
+    /// The stage that failed, if one did.
+    pub failed: Option<String>,
 }
 
 impl Stages {
@@ -124,10 +131,12 @@ impl Stages {
             verbose,
             n: 0,
             times: Vec::new(),
+            failed: None,
         }
     }
 
-    /// Runs one stage: `f` returns its value and a one-line summary.
+    /// Runs one stage: `f` returns its value and a one-line summary. A
+    /// failing stage is printed as such and remembered ([`Stages::failed`]).
     pub fn run<T>(
         &mut self,
         name: &str,
@@ -135,7 +144,22 @@ impl Stages {
     ) -> anyhow::Result<T> {
         self.n += 1;
         let t = Instant::now();
-        let (v, msg) = f()?;
+        let (v, msg) = match f() {
+            Ok(r) => r,
+            Err(e) => {
+                let ms = t.elapsed().as_secs_f64() * 1e3;
+                if self.verbose {
+                    println!(
+                        "[{}] {name:<17} {:>9}  FAILED: {e:#}",
+                        self.n,
+                        format_ms(ms)
+                    );
+                }
+                self.times.push((name.to_string(), ms));
+                self.failed = Some(name.to_string());
+                return Err(e);
+            }
+        };
         let ms = t.elapsed().as_secs_f64() * 1e3;
         if self.verbose {
             println!("[{}] {name:<17} {:>9}  {msg}", self.n, format_ms(ms));
@@ -313,6 +337,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             move_noise_deg: 0.1,
         },
         keep_images: trials.is_none(),
+        guard: !args.no_guard,
         clip: args.clip,
         seed: args.seed,
     };
@@ -322,7 +347,18 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     }
     let scene = scene.expect("a scene for a single run");
     let mut stages = Stages::new(verbose);
-    let outcome = run::run_scene(scene, &mut learned, &settings, &mut stages)?;
+    let mut partial = run::Partial::default();
+    let outcome = match run::run_scene(scene, &mut learned, &settings, &mut stages, &mut partial) {
+        Ok(o) => o,
+        Err(e) => {
+            // the run stopped early: the report says where and why
+            let stage = stages.failed.clone().unwrap_or_else(|| "learning".into());
+            let page =
+                report::write_stopped(&args.out, &partial, &stage, &format!("{e:#}"), &args)?;
+            println!("report: {}", page.display());
+            return Err(e);
+        }
+    };
     let total: f64 = outcome.stage_ms.iter().map(|(_, ms)| ms).sum();
     println!(
         "    whole run       {:>9}  (of which the simulator rendered the hand images for {})",
