@@ -19,6 +19,11 @@
 //! * [`choose_target`] — the stated target rule: a *graspable* instance (no
 //!   other recognised part lies on it) of the requested part, best
 //!   verification score first.
+//! * [`HandEye`], [`clip_image`], [`isolate_target`], [`register_outline`]
+//!   — the hand camera's side: where the gripper frame appears in the hand
+//!   image (learned from the training images), where the target's outline
+//!   really sits there, and the target alone (everything else painted as
+//!   table) for the fine-positioning controller, trained on the part alone.
 //!
 //! Units: pixels (x right, y down, origin at the top-left pixel's centre);
 //! table millimetres (the robot's frame, z up, the table at z = 0); angles in
