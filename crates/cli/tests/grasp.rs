@@ -220,13 +220,48 @@ fn bad_training_input_is_a_clear_error_and_writes_nothing() {
         "numeric offsets",
     );
     train_fails(d, "not json", &[], "manifest");
-    // Unknown channel.
+    // Unknown channel, bad robust switch or parameters.
     train_fails(
         d,
         r#"[{"image": "img000.png", "x_mm": 0, "y_mm": 0, "angle_deg": 0}]"#,
         &["--channels", "hue"],
         "unknown channel",
     );
+    train_fails(
+        d,
+        r#"[{"image": "img000.png", "x_mm": 0, "y_mm": 0, "angle_deg": 0}]"#,
+        &["--robust", "maybe"],
+        "--robust",
+    );
+    train_fails(
+        d,
+        r#"[{"image": "img000.png", "x_mm": 0, "y_mm": 0, "angle_deg": 0},
+            {"image": "img001.png", "x_mm": 1, "y_mm": 0, "angle_deg": 0},
+            {"image": "img002.png", "x_mm": 0, "y_mm": 1, "angle_deg": 5}]"#,
+        &["--components", "1", "--robust-stride", "0"],
+        "stride",
+    );
+}
+
+#[test]
+fn simulate_rejects_an_unknown_table() {
+    let out = bin()
+        .args([
+            "grasp",
+            "simulate",
+            "--part",
+            "cube",
+            "--background",
+            "marble",
+            "--trials",
+            "1",
+        ])
+        .output()
+        .unwrap();
+    let err = stderr_of(&out);
+    assert!(!out.status.success());
+    assert!(err.contains("marble"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
 }
 
 #[test]

@@ -13,6 +13,7 @@ use serde::Serialize;
 
 use super::model::{PositioningModel, Stage};
 use super::{PositioningError, Result};
+use crate::overlay::draw_label;
 
 /// Which controller of a model to interpret.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -115,26 +116,56 @@ pub fn rules(model: &PositioningModel, output: RuleOutput) -> Result<Vec<Rule>> 
         .collect())
 }
 
-/// The first channel of an image vector as a grey picture (min–max scaled).
-fn vector_picture(v: &[f32], w: usize, h: usize) -> RgbImage {
-    let plane = &v[..w * h];
-    let (lo, hi) = plane
-        .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &x| {
-            (a.min(x), b.max(x))
-        });
+/// The crop of the plane frame that shows the eigenspace (the bounding box
+/// of its support in the first channel, 4 px margin), `(x0, y0, w, h)`.
+fn crop_of(
+    space: &crate::eigenspace::Eigenspace,
+    w: usize,
+    h: usize,
+) -> (usize, usize, usize, usize) {
+    let (mut x0, mut y0, mut x1, mut y1) = (w, h, 0usize, 0usize);
+    for j in space.support().into_iter().filter(|&j| j < w * h) {
+        let (x, y) = (j % w, j / w);
+        (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+    }
+    if x0 > x1 || (x1 - x0 + 1) * (y1 - y0 + 1) >= w * h * 9 / 10 {
+        return (0, 0, w, h);
+    }
+    let (x0, y0) = (x0.saturating_sub(4), y0.saturating_sub(4));
+    let (x1, y1) = ((x1 + 4).min(w - 1), (y1 + 4).min(h - 1));
+    (x0, y0, x1 - x0 + 1, y1 - y0 + 1)
+}
+
+/// The first channel of an image vector, cropped and scaled up by `zoom`,
+/// as a grey picture: values `lo..hi` map to black..white (clamped), so
+/// pictures drawn with one range compare directly.
+fn cell_picture(
+    v: &[f32],
+    w: usize,
+    crop: (usize, usize, usize, usize),
+    zoom: usize,
+    lo: f32,
+    hi: f32,
+) -> RgbImage {
+    let (cx, cy, cw, ch) = crop;
     let span = (hi - lo).max(1e-12);
-    RgbImage::from_fn(w as u32, h as u32, |x, y| {
-        let g = ((plane[y as usize * w + x as usize] - lo) / span * 255.0) as u8;
+    RgbImage::from_fn((cw * zoom) as u32, (ch * zoom) as u32, |x, y| {
+        let (sx, sy) = (cx + x as usize / zoom, cy + y as usize / zoom);
+        let g = ((v[sy * w + sx] - lo) / span * 255.0).clamp(0.0, 255.0) as u8;
         Rgb([g, g, g])
     })
 }
 
-/// The picture of the rules: a first row with the mean image and the
-/// eigen-images, then one cell per rule (back-projected antecedent above its
-/// consequent's text), row-major over the terms.
+/// The picture of the rules of one controller (paper §3.5): a title; a
+/// header row with the mean image and the eigen-images the controller's
+/// inputs are coordinates along; then the rules. With two inputs the rules
+/// form a grid — row *i* is `c1 is Tᵢ`, column *j* is `c2 is Tⱼ` — each
+/// cell the antecedent back-projected into an image (the eigenspace point
+/// at the two terms' centres), labelled with its consequent. With more
+/// inputs the rules are listed row-major, each labelled with its terms.
+/// All back-projections share one grey scale (that of the mean image).
 pub fn render_rules(model: &PositioningModel, output: RuleOutput) -> Result<RgbImage> {
-    let (stage, _) = stage_of(model, output)?;
+    let (stage, k) = stage_of(model, output)?;
     let f = model.preprocess().downsample;
     let (iw, ih) = model.image_size();
     let (w, h) = ((iw / f) as usize, (ih / f) as usize);
@@ -145,105 +176,127 @@ pub fn render_rules(model: &PositioningModel, output: RuleOutput) -> Result<RgbI
         ));
     }
     let list = rules(model, output)?;
-    let terms_last = stage.controllers[0]
-        .bases()
-        .last()
-        .map(|b| b.terms())
-        .unwrap_or(1);
-    let cols = if list.len() == 16 {
-        4
-    } else {
-        (list.len() as f64).sqrt().ceil().max(terms_last as f64) as usize
-    };
-    let label_h = 16usize;
-    let pad = 4usize;
-    let cell_w = w + pad;
-    let cell_h = h + label_h + pad;
-    let header = 1 + space.components();
-    let cols = cols.max(header);
-    let rows = list.len().div_ceil(cols) + 1;
-    let mut out = RgbImage::from_pixel(
-        (cols * cell_w + pad) as u32,
-        (rows * cell_h + pad) as u32,
-        Rgb([255, 255, 255]),
+    let controller = &stage.controllers[k];
+    let inputs = controller.inputs();
+    let crop = crop_of(space, w, h);
+    let zoom = if crop.2.max(crop.3) <= 100 { 2 } else { 1 };
+    let (pw, ph) = (crop.2 * zoom, crop.3 * zoom);
+    let (lo, hi) = space.mean()[..w * h]
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
+    let black = Rgb([0, 0, 0]);
+    let text_h = 15.0f32;
+    let label_h = 22usize;
+    let pad = 8usize;
+    let row_head = 86usize; // width of the "c1 is T1" column
+    let grid = inputs == 2;
+    let (t1, t2) = (
+        controller.bases()[0].terms(),
+        controller.bases().get(1).map_or(1, |b| b.terms()),
     );
-    let mut blit = |pic: &RgbImage, cx: usize, cy: usize, text: &str| {
-        let (x0, y0) = (pad + cx * cell_w, pad + cy * cell_h);
+    let cols = if grid {
+        t2
+    } else {
+        (list.len() as f64).sqrt().ceil() as usize
+    };
+    let rule_rows = if grid { t1 } else { list.len().div_ceil(cols) };
+    let cell_w = pw + pad;
+    let cell_h = ph + label_h + pad;
+    let header_cols = 1 + inputs;
+    let title_h = 50usize;
+    let grid_top = title_h + cell_h + if grid { label_h } else { 0 };
+    let width = (row_head + cols.max(header_cols) * cell_w + pad).max(560);
+    let height = grid_top + rule_rows * cell_h + pad;
+    let mut out = RgbImage::from_pixel(width as u32, height as u32, Rgb([255, 255, 255]));
+    let what = match output {
+        RuleOutput::AngleMagnitude => "|Δα| (rotation stage, L_a)",
+        RuleOutput::Lb => "L_b (rotation stage)",
+        RuleOutput::X => "x (translation stage)",
+        RuleOutput::Y => "y (translation stage)",
+    };
+    let title = format!(
+        "Rules of the {what} controller, symmetry {}°: IF c1 is Ti AND c2 is Tj … THEN value",
+        model.symmetry_deg()
+    );
+    draw_label(&mut out, &title, pad as i32, 6, 17.0, black);
+    let sub = format!(
+        "{} inputs × {} terms = {} rules; antecedent = image back-projected from the eigenspace point at the terms' centres",
+        inputs,
+        t1,
+        list.len()
+    );
+    draw_label(&mut out, &sub, pad as i32, 28, 13.0, Rgb([60, 60, 60]));
+    let blit = |out: &mut RgbImage, pic: &RgbImage, x0: usize, y0: usize, text: &str| {
         for (x, y, p) in pic.enumerate_pixels() {
             out.put_pixel(x0 as u32 + x, y0 as u32 + y, *p);
         }
-        draw_text(&mut out, x0 + 1, y0 + h + 3, text);
+        draw_label(out, text, x0 as i32, (y0 + ph + 3) as i32, text_h, black);
     };
-    blit(&vector_picture(space.mean(), w, h), 0, 0, "mean");
-    for i in 0..space.components() {
+    // Header: mean and the inputs' eigen-images (each min–max scaled).
+    blit(
+        &mut out,
+        &cell_picture(space.mean(), w, crop, zoom, lo, hi),
+        row_head,
+        title_h,
+        "mean",
+    );
+    for i in 0..inputs.min(space.components()) {
+        let e = &space.component(i)[..w * h];
+        let m = e.iter().fold(0.0f32, |a, &x| a.max(x.abs())).max(1e-12);
         blit(
-            &vector_picture(space.component(i), w, h),
-            i + 1,
-            0,
-            &format!("e{}", i + 1),
+            &mut out,
+            &cell_picture(e, w, crop, zoom, -m, m),
+            row_head + (i + 1) * cell_w,
+            title_h,
+            &format!("e{} (c{})", i + 1, i + 1),
         );
+    }
+    if grid {
+        for j in 0..t2 {
+            let x = row_head + j * cell_w;
+            draw_label(
+                &mut out,
+                &format!("c2 is T{}", j + 1),
+                x as i32,
+                (grid_top - label_h) as i32,
+                text_h,
+                black,
+            );
+        }
+        for i in 0..t1 {
+            let y = grid_top + i * cell_h + ph / 2;
+            draw_label(
+                &mut out,
+                &format!("c1 is T{}", i + 1),
+                pad as i32,
+                y as i32 - 8,
+                text_h,
+                black,
+            );
+        }
     }
     for (r, rule) in list.iter().enumerate() {
         let v = space.reconstruct(&rule.coords);
+        let (row, col) = if grid {
+            (rule.terms[0], rule.terms[1])
+        } else {
+            (r / cols, r % cols)
+        };
+        let label = if grid {
+            rule.label.replace("da", "Δα")
+        } else {
+            let t: Vec<String> = rule.terms.iter().map(|t| format!("T{}", t + 1)).collect();
+            format!("{}: {}", t.join(","), rule.label.replace("da", "Δα"))
+        };
         blit(
-            &vector_picture(&v, w, h),
-            r % cols,
-            1 + r / cols,
-            &rule.label,
+            &mut out,
+            &cell_picture(&v, w, crop, zoom, lo, hi),
+            row_head + col * cell_w,
+            grid_top + row * cell_h,
+            &label,
         );
     }
     Ok(out)
-}
-
-/// A 3×5 pixel font, drawn at scale 2.
-fn glyph(c: char) -> [u8; 5] {
-    match c {
-        '0' => [0b111, 0b101, 0b101, 0b101, 0b111],
-        '1' => [0b010, 0b110, 0b010, 0b010, 0b111],
-        '2' => [0b111, 0b001, 0b111, 0b100, 0b111],
-        '3' => [0b111, 0b001, 0b111, 0b001, 0b111],
-        '4' => [0b101, 0b101, 0b111, 0b001, 0b001],
-        '5' => [0b111, 0b100, 0b111, 0b001, 0b111],
-        '6' => [0b111, 0b100, 0b111, 0b101, 0b111],
-        '7' => [0b111, 0b001, 0b010, 0b010, 0b010],
-        '8' => [0b111, 0b101, 0b111, 0b101, 0b111],
-        '9' => [0b111, 0b101, 0b111, 0b001, 0b111],
-        '.' => [0b000, 0b000, 0b000, 0b000, 0b010],
-        '-' => [0b000, 0b000, 0b111, 0b000, 0b000],
-        '=' => [0b000, 0b111, 0b000, 0b111, 0b000],
-        '|' => [0b010, 0b010, 0b010, 0b010, 0b010],
-        '°' => [0b111, 0b101, 0b111, 0b000, 0b000],
-        'a' => [0b000, 0b011, 0b101, 0b101, 0b011],
-        'b' => [0b100, 0b100, 0b111, 0b101, 0b111],
-        'd' => [0b001, 0b001, 0b111, 0b101, 0b111],
-        'e' => [0b111, 0b101, 0b111, 0b100, 0b111],
-        'l' => [0b110, 0b010, 0b010, 0b010, 0b111],
-        'm' => [0b000, 0b111, 0b111, 0b101, 0b101],
-        'n' => [0b000, 0b110, 0b101, 0b101, 0b101],
-        'x' => [0b000, 0b101, 0b010, 0b101, 0b101],
-        'y' => [0b101, 0b101, 0b111, 0b001, 0b111],
-        _ => [0; 5],
-    }
-}
-
-fn draw_text(img: &mut RgbImage, x0: usize, y0: usize, text: &str) {
-    let mut x = x0;
-    for c in text.chars() {
-        let g = glyph(c);
-        for (row, bits) in g.iter().enumerate() {
-            for col in 0..3 {
-                if bits & (0b100 >> col) != 0 {
-                    for dy in 0..2 {
-                        for dx in 0..2 {
-                            let (px, py) = (x + col * 2 + dx, y0 + row * 2 + dy);
-                            if (px as u32) < img.width() && (py as u32) < img.height() {
-                                img.put_pixel(px as u32, py as u32, Rgb([0, 0, 0]));
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        x += 8;
-    }
 }

@@ -14,7 +14,8 @@ use fuzzyvision::positioning::{
     plan, Offset, PlanParams, PositioningModel, ServoParams, TrainingSample,
 };
 use fuzzyvision_sim::{
-    find_part, offset_between, render_hand_view, Colour, HandShot, Light, Part, Scene, TablePose,
+    find_part, offset_between, render_hand_view, Background, Colour, HandShot, Light, Part, Scene,
+    TablePose,
 };
 use rayon::prelude::*;
 use serde::Serialize;
@@ -40,6 +41,11 @@ pub struct SimulateArgs {
     /// Fraction of the target's top face covered by another part during the trials.
     #[arg(long)]
     cover: Option<f64>,
+    /// The table surface in the hand view: plain, wood, cloth, clutter, or
+    /// all (each in turn). The robot trains on the table it works on, so
+    /// training and trials use the same one.
+    #[arg(long, default_value = "plain")]
+    background: String,
     /// Positioning sequences per scenario.
     #[arg(long, default_value_t = 50)]
     trials: usize,
@@ -108,6 +114,8 @@ struct Scenario {
     colour: Colour,
     cover: Option<f64>,
     light: Light,
+    /// The table surface.
+    background: Background,
     /// The paper's Table 2 values (x mm, y mm, α deg), if any.
     paper: Option<[f64; 3]>,
 }
@@ -225,14 +233,17 @@ pub fn plan_for(part: &Part, range_mm: f64, step_mm: f64, fine: bool, mixed: usi
     p
 }
 
-/// Renders the training images of `poses` for `part` under optimal light.
+/// Renders the training images of `poses` for `part` under optimal light
+/// on the table `background`.
 pub fn training_samples(
     part: &Part,
     poses: &[Offset],
+    background: Background,
     seed: u64,
 ) -> anyhow::Result<Vec<TrainingSample>> {
     let mut shot = HandShot::new(part.name)?;
     shot.light = Light::Optimal;
+    shot.background = background;
     let (scene, _) = shot.world()?;
     poses
         .par_iter()
@@ -266,6 +277,7 @@ fn scene_of(s: &Scenario) -> anyhow::Result<Scene> {
     shot.colour = s.colour;
     shot.cover = s.cover;
     shot.light = s.light;
+    shot.background = s.background;
     Ok(shot.world()?.0)
 }
 
@@ -481,57 +493,74 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
         model_options.fine_range_mm = None;
     }
     let mixed = if a.model.paper { 0 } else { a.mixed };
+    let backgrounds: Vec<Background> = if a.background == "all" {
+        Background::ALL.to_vec()
+    } else {
+        vec![a.background.parse::<Background>()?]
+    };
+    if a.controller.is_some() && backgrounds.len() > 1 {
+        bail!("--controller needs a single --background");
+    }
     let mut all_results = Vec::new();
     let mut training = Vec::new();
-    for (part, looks) in &groups {
-        let (model, n_images, seconds) = match &a.controller {
-            Some(path) => (super::read_model(path)?, 0, 0.0),
-            None => {
-                let params = model_options.params(part.symmetry_deg)?;
-                let poses = plan(&plan_for(part, a.range_mm, a.step_mm, hierarchy, mixed))?;
-                let samples = training_samples(part, &poses, a.seed)?;
-                let started = Instant::now();
-                let model = params.fit(&samples)?;
-                (model, samples.len(), started.elapsed().as_secs_f64())
+    for &background in &backgrounds {
+        for (part, looks) in &groups {
+            let (model, n_images, seconds) = match &a.controller {
+                Some(path) => (super::read_model(path)?, 0, 0.0),
+                None => {
+                    let params = model_options.params(part.symmetry_deg)?;
+                    let poses = plan(&plan_for(part, a.range_mm, a.step_mm, hierarchy, mixed))?;
+                    let samples = training_samples(part, &poses, background, a.seed)?;
+                    let started = Instant::now();
+                    let model = params.fit(&samples)?;
+                    (model, samples.len(), started.elapsed().as_secs_f64())
+                }
+            };
+            if let Some(path) = &a.save_controller {
+                write_atomically(path, model.to_json().as_bytes())?;
             }
-        };
-        if let Some(path) = &a.save_controller {
-            write_atomically(path, model.to_json().as_bytes())?;
-        }
-        training.push(serde_json::json!({
-            "part": part.name, "images": n_images, "train_seconds": seconds,
+            training.push(serde_json::json!({
+            "part": part.name, "background": background.name(), "images": n_images, "train_seconds": seconds,
         }));
-        let setup = TrialSetup {
-            start: Offset::new(
-                a.range_mm,
-                a.range_mm,
-                a.start_angle_fraction * part.symmetry_deg,
-            ),
-            noise_mm: a.noise_mm,
-            noise_deg: a.noise_deg,
-            servo,
-            seed: a.seed,
-        };
-        for (name, colour, cover) in looks {
-            for &light in &lights {
-                let s = Scenario {
-                    name: name.clone(),
-                    part,
-                    colour: *colour,
-                    cover: *cover,
-                    light,
-                    paper: paper_value(name, light),
-                };
-                let r = run_scenario(&model, &s, a.trials, &setup, a.export_ecc.is_some())
-                    .with_context(|| format!("scenario {name}, {} light", light.name()))?;
-                if !a.json {
-                    eprintln!(
+            let setup = TrialSetup {
+                start: Offset::new(
+                    a.range_mm,
+                    a.range_mm,
+                    a.start_angle_fraction * part.symmetry_deg,
+                ),
+                noise_mm: a.noise_mm,
+                noise_deg: a.noise_deg,
+                servo,
+                seed: a.seed,
+            };
+            for (name, colour, cover) in looks {
+                for &light in &lights {
+                    let s = Scenario {
+                        name: if background == Background::Plain {
+                            name.clone()
+                        } else {
+                            format!("{name} on {}", background.name())
+                        },
+                        part,
+                        colour: *colour,
+                        cover: *cover,
+                        light,
+                        background,
+                        paper: (background == Background::Plain)
+                            .then(|| paper_value(name, light))
+                            .flatten(),
+                    };
+                    let r = run_scenario(&model, &s, a.trials, &setup, a.export_ecc.is_some())
+                        .with_context(|| format!("scenario {}, {} light", s.name, light.name()))?;
+                    if !a.json {
+                        eprintln!(
                         "{:<24} {:<8} rms x {:.3} mm  y {:.3} mm  α {:.3}°  steps mean {:.2} median {:.1}  converged {}/{}",
                         r.scenario, r.light, r.rms_x_mm, r.rms_y_mm, r.rms_angle_deg,
                         r.mean_steps, r.median_steps, r.converged, r.trials
                     );
+                    }
+                    all_results.push((s, r));
                 }
-                all_results.push((s, r));
             }
         }
     }
@@ -548,7 +577,13 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
         println!("{table}");
     }
     if let Some(path) = &a.report {
-        let mut text = table.clone();
+        let args: Vec<String> = std::env::args().skip(1).collect();
+        let mut text = format!(
+            "Command: `fuzzyvision {}` ({} threads)\n\n",
+            args.join(" "),
+            rayon::current_num_threads()
+        );
+        text.push_str(&table);
         let _ = writeln!(text, "\nTraining: {}", serde_json::to_string(&training)?);
         write_atomically(path, text.as_bytes())?;
     }
@@ -770,7 +805,8 @@ fn export_ecc(dir: &Path, results: &[(Scenario, ScenarioResult)]) -> anyhow::Res
     for (k, (s, r)) in results.iter().enumerate() {
         let sub = format!("s{k:02}");
         std::fs::create_dir_all(dir.join(&sub))?;
-        let shot = HandShot::new(s.part.name)?;
+        let mut shot = HandShot::new(s.part.name)?;
+        shot.background = s.background;
         let reference = shot.render()?.image;
         save_png(&dir.join(&sub).join("reference.png"), &reference)?;
         let mut images = Vec::new();
