@@ -292,21 +292,26 @@ fn nms_hysteresis_impl(
     }
     cands.row_start[h] = cands.xs.len() as u32;
 
-    // Hysteresis; every accepted pixel is recorded once.
-    let mut pixels = stack.clone();
+    // Hysteresis.
+    let n_seeds = stack.len();
     let w_i = w as isize;
     let offs: [isize; 8] = [-w_i - 1, -w_i, -w_i + 1, -1, 1, w_i - 1, w_i, w_i + 1];
+    let mut accepted = n_seeds;
     while let Some(i) = stack.pop() {
         for &o in &offs {
             let j = (i as isize + o) as usize;
             if state[j] == WEAK {
                 state[j] = EDGE;
                 stack.push(j as u32);
-                pixels.push(j as u32);
+                accepted += 1;
             }
         }
     }
-    pixels.sort_unstable();
+    // The accepted pixels in raster order: one word-wise scan of the state
+    // (cheaper than sorting them).
+    let mut pixels = Vec::with_capacity(accepted);
+    push_seeds(&state, 0, &mut pixels);
+    debug_assert_eq!(pixels.len(), accepted);
     (state, pixels, cands)
 }
 

@@ -207,7 +207,7 @@ pub(super) fn link(
         }
     }
     // Raster order of the first pixel of each chain, deterministic.
-    chains.sort_by_key(|c: &EdgeChain| {
+    chains.sort_by_cached_key(|c: &EdgeChain| {
         let p = c.points[0];
         ((p.y.round() as i64), (p.x.round() as i64))
     });

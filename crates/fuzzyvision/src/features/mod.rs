@@ -252,13 +252,19 @@ pub fn extract_from_edges(edges: &Edges, params: &FeatureParams) -> Result<Featu
     params.validate()?;
     let mut lines = Vec::new();
     let mut arcs = Vec::new();
+    let mut pts: Vec<[f64; 2]> = Vec::new();
     for chain in &edges.chains {
-        let pts: Vec<[f64; 2]> = chain
-            .points
-            .iter()
-            .filter(|p| p.x.is_finite() && p.y.is_finite())
-            .map(|p| [f64::from(p.x), f64::from(p.y)])
-            .collect();
+        if chain.points.len() < segment::MIN_CHAIN_POINTS {
+            continue; // too short for any feature (split_chain ignores it)
+        }
+        pts.clear();
+        pts.extend(
+            chain
+                .points
+                .iter()
+                .filter(|p| p.x.is_finite() && p.y.is_finite())
+                .map(|p| [f64::from(p.x), f64::from(p.y)]),
+        );
         segment::split_chain(&pts, chain.closed, params, &mut lines, &mut arcs);
     }
     let arcs = segment::merge_arcs(arcs, params);

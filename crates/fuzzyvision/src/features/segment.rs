@@ -28,6 +28,9 @@ pub(super) struct ArcCand {
     pub pts: Vec<[f64; 2]>,
 }
 
+/// Chains with fewer points give no feature.
+pub(super) const MIN_CHAIN_POINTS: usize = 8;
+
 /// Largest gap (eccentric anomaly) counted as covered, degrees.
 pub(super) fn max_gap_deg(fit: &EllipseFit) -> f64 {
     // About 4 px of contour on the minor axis, at least 12°.
@@ -168,11 +171,11 @@ pub(super) fn split_chain(
     lines: &mut Vec<LineCand>,
     arcs: &mut Vec<ArcCand>,
 ) {
-    if pts.len() < 8 {
+    if pts.len() < MIN_CHAIN_POINTS {
         return;
     }
     // A closed chain may be one whole ellipse (an unoccluded hole or rim).
-    if closed && pts.len() >= 8 {
+    if closed {
         if let Some(arc) = try_arc(pts, p, 300.0) {
             arcs.push(arc);
             return;
@@ -436,12 +439,116 @@ pub(super) fn merge_arcs(mut arcs: Vec<ArcCand>, p: &FeatureParams) -> Vec<ArcCa
     out
 }
 
+/// Sums of a point set about a fixed origin: TLS fits of unions in O(1).
+#[derive(Debug, Clone, Copy, Default)]
+struct LineSums {
+    n: f64,
+    sx: f64,
+    sy: f64,
+    sxx: f64,
+    sxy: f64,
+    syy: f64,
+}
+
+impl LineSums {
+    fn of(pts: &[[f64; 2]], o: [f64; 2]) -> LineSums {
+        let mut s = LineSums::default();
+        for q in pts {
+            let (x, y) = (q[0] - o[0], q[1] - o[1]);
+            s.n += 1.0;
+            s.sx += x;
+            s.sy += y;
+            s.sxx += x * x;
+            s.sxy += x * y;
+            s.syy += y * y;
+        }
+        s
+    }
+
+    fn add(&self, o: &LineSums) -> LineSums {
+        LineSums {
+            n: self.n + o.n,
+            sx: self.sx + o.sx,
+            sy: self.sy + o.sy,
+            sxx: self.sxx + o.sxx,
+            sxy: self.sxy + o.sxy,
+            syy: self.syy + o.syy,
+        }
+    }
+
+    /// The TLS line of the points (as [`fit_line`] computes it) with the
+    /// direction oriented like `orient` and the extent of the projections of
+    /// `ends` (the endpoints of the merged segments); `max_px` is the RMS.
+    fn fit(&self, o: [f64; 2], ends: [[f64; 2]; 4], orient: [f64; 2]) -> Option<LineFit> {
+        if self.n < 2.0 {
+            return None;
+        }
+        let (mx, my) = (self.sx / self.n, self.sy / self.n);
+        let cxx = self.sxx / self.n - mx * mx;
+        let cxy = self.sxy / self.n - mx * my;
+        let cyy = self.syy / self.n - my * my;
+        if !(cxx + cyy > 1e-18 && (cxx + cyy).is_finite()) {
+            return None;
+        }
+        let theta = 0.5 * (2.0 * cxy).atan2(cxx - cyy);
+        let (sn, cs) = theta.sin_cos();
+        let mut dir = [cs, sn];
+        if dir[0] * orient[0] + dir[1] * orient[1] < 0.0 {
+            dir = [-dir[0], -dir[1]];
+        }
+        let centroid = [mx + o[0], my + o[1]];
+        let normal = [-dir[1], dir[0]];
+        let cc = -(normal[0] * centroid[0] + normal[1] * centroid[1]);
+        let (mut tmin, mut tmax) = (f64::INFINITY, f64::NEG_INFINITY);
+        for q in ends {
+            let t = (q[0] - centroid[0]) * dir[0] + (q[1] - centroid[1]) * dir[1];
+            tmin = tmin.min(t);
+            tmax = tmax.max(t);
+        }
+        let rms = self.tls_rms();
+        Some(LineFit {
+            line: nalgebra::Vector3::new(normal[0], normal[1], cc),
+            centroid,
+            direction: dir,
+            rms_px: rms,
+            max_px: rms,
+            extent: [tmin, tmax],
+        })
+    }
+
+    /// RMS orthogonal distance from the TLS line (the smaller eigenvalue of
+    /// the covariance), pixels; what [`fit_line`] reports as `rms_px`.
+    fn tls_rms(&self) -> f64 {
+        let (mx, my) = (self.sx / self.n, self.sy / self.n);
+        let cxx = self.sxx / self.n - mx * mx;
+        let cxy = self.sxy / self.n - mx * my;
+        let cyy = self.syy / self.n - my * my;
+        let lam = 0.5 * (cxx + cyy) - (0.25 * (cxx - cyy).powi(2) + cxy * cxy).sqrt();
+        lam.max(0.0).sqrt()
+    }
+}
+
 /// Merges collinear segments (greedy, longest first).
+///
+/// For each line (longest first), passes over the shorter ones absorb every
+/// segment that passes the angle, offset and gap gates and keeps the union's
+/// TLS RMS within `line_max_rms_px`, until a pass absorbs none. Candidates
+/// come from a grid of the segments' endpoints: every cell the strip
+/// `±merge_offset_px` around the current line, extended by `merge_gap_px`
+/// at both ends, may touch. A segment passing the gates has an endpoint in
+/// that strip (it is not longer than the current line), so the lookup loses
+/// nothing; the union's RMS is tested from point sums before a union is built.
 pub(super) fn merge_lines(mut lines: Vec<LineCand>, p: &FeatureParams) -> Vec<LineCand> {
     lines.sort_by(|a, b| b.fit.length_px().total_cmp(&a.fit.length_px()));
     let cos_max = p.merge_angle_deg.to_radians().cos();
+    let origin = lines.first().map_or([0.0, 0.0], |l| l.fit.centroid);
+    let sums: Vec<LineSums> = lines.iter().map(|l| LineSums::of(&l.pts, origin)).collect();
+    let grid = EndpointGrid::new(&lines);
     let mut taken = vec![false; lines.len()];
+    let mut seen = vec![u32::MAX; lines.len()];
+    let mut stamp = 0u32;
     let mut out: Vec<LineCand> = Vec::with_capacity(lines.len());
+    let mut cands: Vec<usize> = Vec::new();
     for i in 0..lines.len() {
         if taken[i] {
             continue;
@@ -451,9 +558,21 @@ pub(super) fn merge_lines(mut lines: Vec<LineCand>, p: &FeatureParams) -> Vec<Li
             fit: lines[i].fit,
             pts: std::mem::take(&mut lines[i].pts),
         };
+        let mut cur_sums = sums[i];
+        let mut absorbed = false;
         loop {
+            // Untaken segments with an endpoint near the strip, in length order.
+            cands.clear();
+            stamp = stamp.wrapping_add(1);
+            grid.near_strip(&cur.fit, p.merge_offset_px, p.merge_gap_px, |j| {
+                if !taken[j] && seen[j] != stamp {
+                    seen[j] = stamp;
+                    cands.push(j);
+                }
+            });
+            cands.sort_unstable();
             let mut merged_any = false;
-            for j in 0..lines.len() {
+            for &j in &cands {
                 if taken[j] {
                     continue;
                 }
@@ -487,29 +606,175 @@ pub(super) fn merge_lines(mut lines: Vec<LineCand>, p: &FeatureParams) -> Vec<Li
                 if gap > p.merge_gap_px {
                     continue;
                 }
-                let mut union = cur.pts.clone();
-                union.extend_from_slice(&lines[j].pts);
-                // Keep the support ordered along the line.
-                let dir = f.direction;
-                union.sort_by(|a, b| {
-                    (a[0] * dir[0] + a[1] * dir[1]).total_cmp(&(b[0] * dir[0] + b[1] * dir[1]))
-                });
-                if let Some(nf) = fit_line(&union) {
-                    if nf.rms_px <= p.line_max_rms_px {
-                        cur = LineCand {
-                            fit: nf,
-                            pts: union,
-                        };
-                        taken[j] = true;
-                        merged_any = true;
-                    }
+                // The union's RMS from the sums first (with a hair of slack
+                // for rounding; the exact fit below decides).
+                let union_sums = cur_sums.add(&sums[j]);
+                if union_sums.tls_rms() > p.line_max_rms_px {
+                    continue;
                 }
+                // Absorb: the fit from the sums (extent from the four
+                // endpoints); points are appended and ordered once at the end.
+                let [f0, f1] = f.endpoints();
+                let Some(nf) = union_sums.fit(origin, [f0, f1, g0, g1], f.direction) else {
+                    continue;
+                };
+                cur.fit = nf;
+                cur.pts.extend_from_slice(&lines[j].pts);
+                cur_sums = union_sums;
+                taken[j] = true;
+                merged_any = true;
+                absorbed = true;
             }
             if !merged_any {
                 break;
             }
         }
+        if absorbed {
+            // The exact fit of the union, its support ordered along the line.
+            let dir = cur.fit.direction;
+            cur.pts.sort_by(|a, b| {
+                (a[0] * dir[0] + a[1] * dir[1]).total_cmp(&(b[0] * dir[0] + b[1] * dir[1]))
+            });
+            if let Some(nf) = fit_line(&cur.pts) {
+                cur.fit = nf;
+            }
+        }
         out.push(cur);
     }
     out
+}
+
+/// Cells of segment endpoints, for the candidate lookup of [`merge_lines`].
+struct EndpointGrid {
+    cell: f64,
+    x0: f64,
+    y0: f64,
+    gw: usize,
+    gh: usize,
+    /// CSR: `start[c]..start[c + 1]` indexes `items` of cell `c`.
+    start: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl EndpointGrid {
+    const CELL_PX: f64 = 32.0;
+
+    fn new(lines: &[LineCand]) -> EndpointGrid {
+        let ends: Vec<[[f64; 2]; 2]> = lines.iter().map(|l| l.fit.endpoints()).collect();
+        let (mut x0, mut y0, mut x1, mut y1) = (
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        );
+        for e in ends.iter().flatten() {
+            x0 = x0.min(e[0]);
+            y0 = y0.min(e[1]);
+            x1 = x1.max(e[0]);
+            y1 = y1.max(e[1]);
+        }
+        let cell = Self::CELL_PX;
+        if ends.is_empty() || !(x1 - x0).is_finite() || !(y1 - y0).is_finite() {
+            return EndpointGrid {
+                cell,
+                x0: 0.0,
+                y0: 0.0,
+                gw: 1,
+                gh: 1,
+                start: vec![0, 0],
+                items: vec![],
+            };
+        }
+        // At most 4096 cells a side (larger spans get larger cells).
+        let cell = cell.max((x1 - x0).max(y1 - y0) / 4096.0);
+        let gw = ((x1 - x0) / cell) as usize + 1;
+        let gh = ((y1 - y0) / cell) as usize + 1;
+        let cell_of = |q: [f64; 2]| {
+            let cx = (((q[0] - x0) / cell) as usize).min(gw - 1);
+            let cy = (((q[1] - y0) / cell) as usize).min(gh - 1);
+            cy * gw + cx
+        };
+        let mut count = vec![0u32; gw * gh + 1];
+        for e in &ends {
+            let (a, b) = (cell_of(e[0]), cell_of(e[1]));
+            count[a] += 1;
+            if b != a {
+                count[b] += 1;
+            }
+        }
+        let mut start = vec![0u32; gw * gh + 1];
+        for c in 0..gw * gh {
+            start[c + 1] = start[c] + count[c];
+        }
+        let mut fill = start.clone();
+        let mut items = vec![0u32; start[gw * gh] as usize];
+        for (j, e) in ends.iter().enumerate() {
+            let (a, b) = (cell_of(e[0]), cell_of(e[1]));
+            items[fill[a] as usize] = j as u32;
+            fill[a] += 1;
+            if b != a {
+                items[fill[b] as usize] = j as u32;
+                fill[b] += 1;
+            }
+        }
+        EndpointGrid {
+            cell,
+            x0,
+            y0,
+            gw,
+            gh,
+            start,
+            items,
+        }
+    }
+
+    /// Calls `f` for every segment with an endpoint in a cell that may touch
+    /// the strip `|distance from line| ≤ off`, along the line within its
+    /// extent widened by `gap` at both ends (segments may repeat).
+    fn near_strip(&self, line: &LineFit, off: f64, gap: f64, mut f: impl FnMut(usize)) {
+        let (d, c) = (line.direction, line.centroid);
+        // A cell touches the strip only if its centre is within half its
+        // diagonal of it.
+        let r = self.cell * std::f64::consts::FRAC_1_SQRT_2;
+        let (lo, hi) = (line.extent[0] - gap - r, line.extent[1] + gap + r);
+        let pad = off + r;
+        let ext = |t: f64| [c[0] + t * d[0], c[1] + t * d[1]];
+        let (pa, pb) = (ext(lo), ext(hi));
+        let bx0 = pa[0].min(pb[0]) - pad;
+        let bx1 = pa[0].max(pb[0]) + pad;
+        let by0 = pa[1].min(pb[1]) - pad;
+        let by1 = pa[1].max(pb[1]) + pad;
+        let to_cell = |v: f64, o: f64, n: usize| -> Option<usize> {
+            let k = ((v - o) / self.cell).floor();
+            (k < n as f64).then(|| k.max(0.0) as usize)
+        };
+        let (Some(cx0), Some(cy0)) = (
+            to_cell(bx0.max(self.x0), self.x0, self.gw),
+            to_cell(by0.max(self.y0), self.y0, self.gh),
+        ) else {
+            return;
+        };
+        if bx1 < self.x0 || by1 < self.y0 {
+            return;
+        }
+        let cx1 = to_cell(bx1, self.x0, self.gw).unwrap_or(self.gw - 1);
+        let cy1 = to_cell(by1, self.y0, self.gh).unwrap_or(self.gh - 1);
+        for cy in cy0..=cy1 {
+            for cx in cx0..=cx1 {
+                let q = [
+                    self.x0 + (cx as f64 + 0.5) * self.cell,
+                    self.y0 + (cy as f64 + 0.5) * self.cell,
+                ];
+                let dist = (line.line.x * q[0] + line.line.y * q[1] + line.line.z).abs();
+                let t = (q[0] - c[0]) * d[0] + (q[1] - c[1]) * d[1];
+                if dist > pad || t < lo || t > hi {
+                    continue;
+                }
+                let k = cy * self.gw + cx;
+                for &j in &self.items[self.start[k] as usize..self.start[k + 1] as usize] {
+                    f(j as usize);
+                }
+            }
+        }
+    }
 }
