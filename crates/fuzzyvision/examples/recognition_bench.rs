@@ -7,16 +7,22 @@
 //! cargo run --release -p fuzzyvision --example recognition_bench -- /tmp/m.json 20
 //! ```
 //!
-//! Arguments: model base path, random scenes per kind (default 20). Each kind
+//! Arguments: model base path, random scenes per kind (default 20), first
+//! seed (default 1000; use another range, e.g. 5000, as a held-out check),
+//! `--quick` (only the default configuration, no batch run). Each kind
 //! is its preset (scene1/2/3, seed 1) plus `random{k}` scenes with seeds
-//! 1000.. . An instance counts for recall when at least 50 % of it is
+//! from the first seed on. Misses are broken down by cause (no hypothesis,
+//! rejected in verification, lost in conflict resolution, …) and false
+//! detections by what they lay on. An instance counts for recall when at least 50 % of it is
 //! visible; a detection is correct when a truth instance of the same part
 //! has its centre within 15 px.
 
 use std::time::Instant;
 
 use fuzzyvision::fuzzy::Inference;
-use fuzzyvision::recognition::{ModelBase, Recognition, RecognitionParams, Recognizer};
+use fuzzyvision::recognition::{
+    HypothesisOutcome, ModelBase, Recognition, RecognitionParams, Recognizer,
+};
 use fuzzyvision_sim::{render_scene, GroundTruth, Scene};
 use rayon::prelude::*;
 
@@ -109,6 +115,100 @@ fn score(t: &mut Tally, truth: &GroundTruth, r: &Recognition, ms: f64, known: &[
     }
 }
 
+/// Why each relevant instance was missed and what each false detection lay on.
+#[derive(Default)]
+struct Causes {
+    /// (part, cause) → count
+    misses: std::collections::BTreeMap<(String, &'static str), usize>,
+    /// (part, on what) → count
+    false_pos: std::collections::BTreeMap<(String, String), usize>,
+}
+
+/// Classifies the misses and false detections of one traced recognition.
+fn diagnose(c: &mut Causes, truth: &GroundTruth, r: &Recognition, known: &[String]) {
+    let trace = r.trace.as_ref().expect("traced");
+    let near = |a: [f64; 2], b: [f64; 2], tol: f64| dist(a, b) <= tol;
+    let mut used = vec![false; truth.instances.len()];
+    let mut matched = vec![false; r.detections.len()];
+    for (k, d) in r.detections.iter().enumerate() {
+        if let Some((i, _)) = truth.instances.iter().enumerate().find(|(i, inst)| {
+            !used[*i] && inst.part == d.part && near(inst.centre_px, d.center, CENTRE_TOL_PX)
+        }) {
+            used[i] = true;
+            matched[k] = true;
+        }
+    }
+    for (i, inst) in truth.instances.iter().enumerate() {
+        if used[i]
+            || !(inst.known && known.contains(&inst.part) && inst.visible_fraction >= MIN_VISIBLE)
+        {
+            continue;
+        }
+        let of_part = |h: &&fuzzyvision::recognition::TracedHypothesis| {
+            h.part == inst.part && near(h.center, inst.centre_px, 2.0 * CENTRE_TOL_PX)
+        };
+        let hyps: Vec<_> = trace.hypotheses.iter().filter(of_part).collect();
+        let cause = if hyps.is_empty() {
+            if trace
+                .hypotheses
+                .iter()
+                .any(|h| h.part == inst.part && h.center[0].is_nan())
+            {
+                "no hypothesis (or no homography)"
+            } else {
+                "no hypothesis"
+            }
+        } else if let Some(cand) = trace
+            .candidates
+            .iter()
+            .find(|cd| cd.part == inst.part && near(cd.center, inst.centre_px, CENTRE_TOL_PX))
+        {
+            if cand.accepted {
+                "accepted but off-centre"
+            } else {
+                "lost in conflict resolution"
+            }
+        } else if hyps
+            .iter()
+            .any(|h| h.outcome == HypothesisOutcome::Candidate)
+        {
+            "candidate off-centre"
+        } else if hyps
+            .iter()
+            .any(|h| h.outcome == HypothesisOutcome::Rejected)
+        {
+            "rejected in verification (score)"
+        } else if hyps
+            .iter()
+            .any(|h| h.outcome == HypothesisOutcome::Duplicate)
+        {
+            "skipped as duplicate"
+        } else {
+            "implausible homography"
+        };
+        *c.misses.entry((inst.part.clone(), cause)).or_default() += 1;
+    }
+    for (k, d) in r.detections.iter().enumerate() {
+        if matched[k] {
+            continue;
+        }
+        let on = truth
+            .instances
+            .iter()
+            .filter(|inst| near(inst.centre_px, d.center, 2.0 * CENTRE_TOL_PX))
+            .min_by(|a, b| dist(a.centre_px, d.center).total_cmp(&dist(b.centre_px, d.center)));
+        let what = match on {
+            None => "background".to_string(),
+            Some(inst) if inst.part == d.part => "duplicate / off-centre".to_string(),
+            Some(inst) if !inst.known || !known.contains(&inst.part) => {
+                format!("unknown {}", inst.part)
+            }
+            Some(inst) => format!("on {}", inst.part),
+        };
+        *c.false_pos.entry((d.part.clone(), what)).or_default() += 1;
+    }
+}
+
 fn median(v: &[f64]) -> f64 {
     let mut v = v.to_vec();
     v.sort_by(f64::total_cmp);
@@ -119,9 +219,14 @@ fn median(v: &[f64]) -> f64 {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let model_path = args.get(1).map(String::as_str).unwrap_or("/tmp/m.json");
-    let per_kind: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(20);
+    let all: Vec<String> = std::env::args().skip(1).collect();
+    // `--quick`: only the default configuration (fuzzy + colour)
+    let quick = all.iter().any(|a| a == "--quick");
+    let args: Vec<&String> = all.iter().filter(|a| !a.starts_with("--")).collect();
+    let model_path = args.first().map(|s| s.as_str()).unwrap_or("/tmp/m.json");
+    let per_kind: u64 = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(20);
+    // first seed of the random scenes (default 1000; another range is held out)
+    let seed0: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1000);
     let mb = match ModelBase::load(std::path::Path::new(model_path)) {
         Ok(m) => m,
         Err(e) => {
@@ -146,13 +251,13 @@ fn main() {
     for (k, kind) in ["scene1", "scene2", "scene3"].iter().enumerate() {
         let mut names: Vec<(String, u64)> = vec![(kind.to_string(), 1)];
         for s in 0..per_kind {
-            names.push((format!("random{}", k + 1), 1000 + s));
+            names.push((format!("random{}", k + 1), seed0 + s));
         }
         let rendered: Vec<_> = names
             .par_iter()
             .map(|(n, s)| render_scene(&Scene::preset(n, *s).expect("preset")).expect("render"))
             .collect();
-        for (label, inference, colour) in configs {
+        for (label, inference, colour) in configs.into_iter().take(if quick { 1 } else { 4 }) {
             let params = RecognitionParams {
                 inference,
                 use_colour: colour,
@@ -200,6 +305,31 @@ fn main() {
                 pp.join(", "),
                 fp.join(", ")
             );
+        }
+        // causes of misses and false detections (default configuration, traced, untimed)
+        let mut causes = Causes::default();
+        let params = RecognitionParams {
+            trace: true,
+            ..RecognitionParams::default()
+        };
+        for r in &rendered {
+            let out = rec.recognize(&r.image, &params).expect("recognize");
+            diagnose(&mut causes, &r.truth, &out, &known);
+        }
+        let ms: Vec<String> = causes
+            .misses
+            .iter()
+            .map(|((p, c), n)| format!("{p}: {c} {n}"))
+            .collect();
+        let fs: Vec<String> = causes
+            .false_pos
+            .iter()
+            .map(|((p, c), n)| format!("{p} {c} {n}"))
+            .collect();
+        println!("{kind:7} misses by cause: {}", ms.join("; "));
+        println!("{kind:7} false detections: {}", fs.join("; "));
+        if quick {
+            continue;
         }
         // batch scaling: the whole kind's images, 1 thread vs all cores
         let params = RecognitionParams::default();

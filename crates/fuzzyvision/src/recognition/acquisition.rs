@@ -2,15 +2,18 @@
 //!
 //! 1. Every view: edges, features, configurations and invariants.
 //! 2. **Registration without pose labels.** A reference view is chosen
-//!    (of up to three candidates — the views at the quartiles of the feature
-//!    count — the one the other views register to best). Each other view is
+//!    (of up to three candidates — among the views with at least the median
+//!    feature count, the most frontal ones, whose conics are roundest — the
+//!    one the other views register to best). Each other view is
 //!    registered to it by the recogniser's own machinery: the reference
 //!    view's configurations become provisional subrules with wide bells
 //!    (`β = max(8 %·|α|, 0.05)`), the view's configurations are indexed
 //!    against them, and the best verified hypothesis gives
 //!    `view_from_reference`. Views that do not register are left out.
 //! 3. **Correspondence.** Through each registration the reference features
-//!    are matched to the view's features (3 px, 5°). Features matched in at
+//!    are matched one-to-one to the view's features (3 px, 5°, closest pairs
+//!    first), so an off-plane contour next to a top-face one (a side wall's
+//!    bottom edge, a hole wall's far rim) cannot borrow its match. Features matched in at
 //!    least half of the registered views are *stable*; the model keeps only
 //!    those (clutter of the backgrounds falls away), in the reference
 //!    view's image frame.
@@ -32,7 +35,7 @@ use rayon::prelude::*;
 use super::colour;
 use super::configurations::{group, Configuration, Primitives};
 use super::model_base::{valid_name, ModelConfiguration, ModelLine, PartModel};
-use super::verification::{match_model, ImageEvidence, Recognizer};
+use super::verification::{match_model_exclusive, ImageEvidence, Recognizer};
 use super::{check_image, GroupingParams, ModelBase, RecognitionError, RecognitionParams, Result};
 use crate::edges::Edges;
 use crate::features::{FeatureParams, Features};
@@ -140,12 +143,16 @@ pub fn learn_part_from_features(
     if usable.is_empty() {
         return Err(RecognitionError::NoConfigurations(name.to_string()));
     }
+    // reference candidates: among the views with at least the median number
+    // of features, the three most frontal ones (roundest conics)
     usable.sort_by_key(|&i| evs[i].prims.lines.len() + evs[i].prims.conics.len());
-    let mut cands: Vec<usize> = [1, 2, 3]
-        .iter()
-        .map(|q| usable[(q * usable.len() / 4).min(usable.len() - 1)])
-        .collect();
-    cands.dedup();
+    let mut cands: Vec<usize> = usable[usable.len() / 2..].to_vec();
+    cands.sort_by(|&a, &b| {
+        frontality(&evs[b])
+            .total_cmp(&frontality(&evs[a]))
+            .then(a.cmp(&b))
+    });
+    cands.truncate(3);
     // Register every view to each candidate reference; keep the best reference.
     let regs: Vec<Registration> = cands
         .par_iter()
@@ -158,29 +165,30 @@ pub fn learn_part_from_features(
         .into_iter()
         .max_by(|a, b| a.2.total_cmp(&b.2).then(b.0.cmp(&a.0)))
         .ok_or_else(|| RecognitionError::NoConfigurations(name.to_string()))?;
+    // a part whose views cannot be put into correspondence has no stable
+    // features: with a few registered views, background clutter would pass
+    let need_registered = ((params.min_view_fraction * evs.len() as f64).ceil() as usize)
+        .max(params.min_views.min(evs.len()))
+        .max(1);
+    if regs.len() < need_registered {
+        return Err(RecognitionError::NoConfigurations(name.to_string()));
+    }
+    let (mut r, mut regs) = (r, regs);
+    let (mut matches, mut stable_conics, mut stable_lines) = correspond(r, &regs, &evs, params);
+    // Second pass: re-register to the most frontal view, judged on the
+    // part's own (stable) conics — clutter does not count.
+    if let Some(f) = most_frontal(&matches, &stable_conics, &evs) {
+        if f != r {
+            let (regs_f, _) = register_all(name, f, &evs, params);
+            if regs_f.len() * 10 >= regs.len() * 9 {
+                r = f;
+                regs = regs_f;
+                (matches, stable_conics, stable_lines) = correspond(r, &regs, &evs, params);
+            }
+        }
+    }
     let ref_ev = &evs[r];
     let n_reg = regs.len();
-    // Feature stability through the registrations.
-    let matches: Vec<ViewMatches> = regs
-        .iter()
-        .map(|(v, h)| {
-            if *v == r {
-                let c = (0..ref_ev.prims.conics.len()).map(Some).collect();
-                let l = (0..ref_ev.prims.lines.len()).map(Some).collect();
-                (*v, c, l)
-            } else {
-                let (c, l) = match_model(h, &ref_ev.prims, &evs[*v], 3.0, 5.0);
-                (*v, c, l)
-            }
-        })
-        .collect();
-    let need_stable = ((params.stable_fraction * n_reg as f64).ceil() as usize).max(1);
-    let stable_conics: Vec<usize> = (0..ref_ev.prims.conics.len())
-        .filter(|&k| matches.iter().filter(|m| m.1[k].is_some()).count() >= need_stable)
-        .collect();
-    let stable_lines: Vec<usize> = (0..ref_ev.prims.lines.len())
-        .filter(|&k| matches.iter().filter(|m| m.2[k].is_some()).count() >= need_stable)
-        .collect();
     let stable = Primitives {
         lines: stable_lines
             .iter()
@@ -286,6 +294,93 @@ fn colour_antecedent(samples: &[colour::ColourSample]) -> Option<Antecedent> {
         let s = FuzzySet::from_samples(&xs, BetaFloor { abs: 8.0, rel: 0.0 }).ok()?;
         Some(Antecedent::linear("intensity", s))
     }
+}
+
+/// Puts the registered views into correspondence with reference view `r`
+/// (one-to-one feature matching through each registration); returns the
+/// matches per view and the reference's stable conics and lines (matched in
+/// at least `stable_fraction` of the registered views).
+fn correspond(
+    r: usize,
+    regs: &[(usize, Homography)],
+    evs: &[ImageEvidence<'_>],
+    params: &LearnParams,
+) -> (Vec<ViewMatches>, Vec<usize>, Vec<usize>) {
+    let ref_ev = &evs[r];
+    let matches: Vec<ViewMatches> = regs
+        .iter()
+        .map(|(v, h)| {
+            if *v == r {
+                let c = (0..ref_ev.prims.conics.len()).map(Some).collect();
+                let l = (0..ref_ev.prims.lines.len()).map(Some).collect();
+                (*v, c, l)
+            } else {
+                let (c, l) = match_model_exclusive(h, &ref_ev.prims, &evs[*v], 3.0, 5.0);
+                (*v, c, l)
+            }
+        })
+        .collect();
+    let need_stable = ((params.stable_fraction * regs.len() as f64).ceil() as usize).max(1);
+    let stable_conics: Vec<usize> = (0..ref_ev.prims.conics.len())
+        .filter(|&k| matches.iter().filter(|m| m.1[k].is_some()).count() >= need_stable)
+        .collect();
+    let stable_lines: Vec<usize> = (0..ref_ev.prims.lines.len())
+        .filter(|&k| matches.iter().filter(|m| m.2[k].is_some()).count() >= need_stable)
+        .collect();
+    (matches, stable_conics, stable_lines)
+}
+
+/// The registered view that shows the part most frontally: the highest
+/// median minor-to-major axis ratio of its matches of the stable conics
+/// (circles on the part look roundest along the plane's normal), among the
+/// views where at least 80 % of the stable conics were matched.
+fn most_frontal(
+    matches: &[ViewMatches],
+    stable_conics: &[usize],
+    evs: &[ImageEvidence<'_>],
+) -> Option<usize> {
+    if stable_conics.is_empty() {
+        return None;
+    }
+    let mut best: Option<(f64, usize)> = None;
+    for (v, cm, _) in matches {
+        let mut r: Vec<f64> = stable_conics
+            .iter()
+            .filter_map(|&k| cm[k])
+            .map(|i| {
+                let e = &evs[*v].prims.conics[i].ellipse;
+                e.semi_axes[1] / e.semi_axes[0].max(1e-12)
+            })
+            .collect();
+        if r.len() * 5 < stable_conics.len() * 4 {
+            continue;
+        }
+        r.sort_by(f64::total_cmp);
+        let m = r[r.len() / 2];
+        if best.is_none_or(|b| m > b.0) {
+            best = Some((m, *v));
+        }
+    }
+    best.map(|b| b.1)
+}
+
+/// How frontally a view shows the part's plane, in [0, 1]: the median
+/// minor-to-major axis ratio of its conics (holes and round outlines are
+/// circles on the part, so they look roundest in a view along the plane's
+/// normal). Such a view also shows the least of the off-plane contours —
+/// side walls, hole walls — that do not move with the plane's homography.
+fn frontality(ev: &ImageEvidence<'_>) -> f64 {
+    let mut r: Vec<f64> = ev
+        .prims
+        .conics
+        .iter()
+        .map(|c| c.ellipse.semi_axes[1] / c.ellipse.semi_axes[0].max(1e-12))
+        .collect();
+    if r.is_empty() {
+        return 0.0;
+    }
+    r.sort_by(f64::total_cmp);
+    r[r.len() / 2]
 }
 
 /// Drops samples further than 3 median absolute deviations from the median

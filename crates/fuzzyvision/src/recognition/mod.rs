@@ -109,7 +109,9 @@ pub struct Detection {
     /// Centre of the part (its reference outline's centroid, projected), pixels.
     pub center: [f64; 2],
     /// In-plane angle of the part's principal axis in the image, degrees,
-    /// from the x axis towards y (clockwise on screen), in (−180, 180].
+    /// from the x axis towards y (clockwise on screen), in (−90, 90]: the
+    /// axis (the direction of the part's longest straight edge) is a line,
+    /// not a direction; `homography` holds the full orientation.
     pub angle_deg: f64,
     /// `image_from_model`, row-major, scaled so that the last entry is 1
     /// (when it is not 0); the model frame is the part's reference view.
@@ -156,6 +158,64 @@ pub struct Recognition {
     pub edges: Option<Edges>,
     /// The image's features (for overlays).
     pub features: Option<Features>,
+    /// What became of every hypothesis and candidate (with
+    /// [`RecognitionParams::trace`]), for diagnosing misses and false positives.
+    pub trace: Option<Trace>,
+}
+
+/// What became of one hypothesis in verification.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HypothesisOutcome {
+    /// No homography could be estimated from the configuration correspondence.
+    NoHomography,
+    /// The homography turns the part over or gives it an implausible size.
+    Implausible,
+    /// Skipped: an instance of the part was already verified there.
+    Duplicate,
+    /// Verified, but its score stayed below the acceptance threshold.
+    Rejected,
+    /// Verified and accepted as a candidate (or merged into one).
+    Candidate,
+}
+
+/// One hypothesis as traced through verification.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TracedHypothesis {
+    /// Part name.
+    pub part: String,
+    /// Credibility (Eq. 9).
+    pub credibility: f64,
+    /// Centre of the part under the initial homography, pixels (NaN without one).
+    pub center: [f64; 2],
+    /// Verification score (NaN when not verified).
+    pub score: f64,
+    /// What became of it.
+    pub outcome: HypothesisOutcome,
+}
+
+/// One candidate as traced through conflict resolution.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TracedCandidate {
+    /// Part name.
+    pub part: String,
+    /// Centre, pixels.
+    pub center: [f64; 2],
+    /// Score before conflict resolution.
+    pub score: f64,
+    /// Score without the evidence claimed by detections accepted before it.
+    pub rescored: f64,
+    /// Whether it became a detection.
+    pub accepted: bool,
+}
+
+/// The fate of every hypothesis and candidate of one image.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Trace {
+    /// Every hypothesis, in verification order.
+    pub hypotheses: Vec<TracedHypothesis>,
+    /// Every candidate, in conflict-resolution order.
+    pub candidates: Vec<TracedCandidate>,
 }
 
 /// Parameters of recognition.
@@ -183,6 +243,8 @@ pub struct RecognitionParams {
     /// a physical one: it rejects, say, a 14 mm ring of a printed background
     /// taken for a 64 mm tyre (the same invariants at a sixth of the size).
     pub scale_range: (f64, f64),
+    /// Record what became of every hypothesis and candidate ([`Recognition::trace`]).
+    pub trace: bool,
 }
 
 /// Default credibility threshold (`μ ≥ 0.1`: within ±2.15β on every antecedent).
@@ -205,6 +267,7 @@ impl Default for RecognitionParams {
             keep_intermediate: false,
             features: FeatureParams::default(),
             scale_range: DEFAULT_SCALE_RANGE,
+            trace: false,
         }
     }
 }

@@ -46,7 +46,8 @@ use super::configurations::{
 use super::index::RuleIndex;
 use super::model_base::{ModelBase, PartModel};
 use super::{
-    check_image, ms_since, Detection, Recognition, RecognitionError, RecognitionParams, Result,
+    check_image, ms_since, Detection, HypothesisOutcome, Recognition, RecognitionError,
+    RecognitionParams, Result, Trace, TracedCandidate, TracedHypothesis,
 };
 use crate::edges::Edges;
 use crate::features::Features;
@@ -496,8 +497,9 @@ impl Recognizer {
         let (hyps, evals) = self.hypotheses(&ev, params);
         let indexing_ms = ms_since(t0);
         let t1 = Instant::now();
-        let (cands, verified) = self.verify(&ev, &hyps, params);
-        let accepted = self.resolve(&ev, cands, params);
+        let mut trace = params.trace.then(Trace::default);
+        let (cands, verified) = self.verify_traced(&ev, &hyps, params, trace.as_mut());
+        let accepted = self.resolve_traced(&ev, cands, params, trace.as_mut());
         let detections = accepted.iter().map(|c| self.detection(c)).collect();
         let verification_ms = ms_since(t1);
         Recognition {
@@ -514,6 +516,7 @@ impl Recognizer {
             },
             edges: None,
             features: None,
+            trace,
         }
     }
 
@@ -584,6 +587,27 @@ impl Recognizer {
         hyps: &[Hypothesis],
         params: &RecognitionParams,
     ) -> (Vec<Candidate>, usize) {
+        self.verify_traced(ev, hyps, params, None)
+    }
+
+    fn verify_traced(
+        &self,
+        ev: &ImageEvidence<'_>,
+        hyps: &[Hypothesis],
+        params: &RecognitionParams,
+        mut trace: Option<&mut Trace>,
+    ) -> (Vec<Candidate>, usize) {
+        let mut note = |hy: &Hypothesis, center: Option<[f64; 2]>, score: f64, outcome| {
+            if let Some(t) = trace.as_deref_mut() {
+                t.hypotheses.push(TracedHypothesis {
+                    part: self.model.parts[hy.part].name.clone(),
+                    credibility: hy.credibility,
+                    center: center.unwrap_or([f64::NAN; 2]),
+                    score,
+                    outcome,
+                });
+            }
+        };
         let mut cands: Vec<Candidate> = Vec::new();
         let mut rejected: Vec<(usize, [f64; 2], f64)> = Vec::new();
         let mut verified = 0usize;
@@ -595,21 +619,17 @@ impl Recognizer {
             let measured = ev.measured[hy.measured].configuration.reordered(hy.order);
             let Some(h0) = initial_homography(&prep.prims, &mc.configuration, &ev.prims, &measured)
             else {
+                note(hy, None, f64::NAN, HypothesisOutcome::NoHomography);
                 continue;
             };
-            if !h0.keeps_front(&part.outline) {
-                continue;
-            }
             let Some(c0) = h0.apply_xy(part.center) else {
+                note(hy, None, f64::NAN, HypothesisOutcome::Implausible);
                 continue;
             };
-            let scale0 = projected_scale(&h0, part, prep);
-            if !(scale0.is_finite()
-                && scale0 >= params.scale_range.0
-                && scale0 <= params.scale_range.1)
-            {
+            let Some(scale0) = plausible(&h0, part, prep, params) else {
+                note(hy, Some(c0), f64::NAN, HypothesisOutcome::Implausible);
                 continue;
-            }
+            };
             let size0 = scale0 * prep.outline_area.sqrt();
             let near_accepted = cands
                 .iter()
@@ -619,12 +639,25 @@ impl Recognizer {
                 .filter(|r| r.0 == hy.part && dist(r.1, c0) < 0.1 * r.2.max(size0))
                 .count();
             if near_accepted || near_rejected >= 2 {
+                note(hy, Some(c0), f64::NAN, HypothesisOutcome::Duplicate);
                 continue;
             }
             verified += 1;
-            let h = refine(h0, prep, ev, &mut scratch);
+            let h = refine(h0, prep, ev, &mut scratch, |h| {
+                plausible(h, part, prep, params).is_some()
+            });
             let (score, pixels) = self.score(&h, hy.part, ev, None, params, &mut scratch);
             let center = h.apply_xy(part.center).unwrap_or(c0);
+            note(
+                hy,
+                Some(center),
+                score,
+                if score >= params.accept_score {
+                    HypothesisOutcome::Candidate
+                } else {
+                    HypothesisOutcome::Rejected
+                },
+            );
             if score >= params.accept_score {
                 // another hypothesis may land on an instance already found after refinement
                 if let Some(c) = cands
@@ -656,11 +689,12 @@ impl Recognizer {
     }
 
     /// Greedy conflict resolution over shared edge evidence.
-    pub(crate) fn resolve(
+    fn resolve_traced(
         &self,
         ev: &ImageEvidence<'_>,
         mut cands: Vec<Candidate>,
         params: &RecognitionParams,
+        mut trace: Option<&mut Trace>,
     ) -> Vec<Candidate> {
         cands.sort_by(|a, b| {
             b.score
@@ -673,6 +707,15 @@ impl Recognizer {
         let mut scratch = Scratch::default();
         for mut c in cands {
             let (score, _) = self.score(&c.h, c.part, ev, Some(&claimed), params, &mut scratch);
+            if let Some(t) = trace.as_deref_mut() {
+                t.candidates.push(TracedCandidate {
+                    part: self.model.parts[c.part].name.clone(),
+                    center: c.center,
+                    score: c.score,
+                    rescored: score,
+                    accepted: score >= params.accept_score,
+                });
+            }
             if score >= params.accept_score {
                 for &p in &scratch.hits {
                     claimed[p as usize] = true;
@@ -748,10 +791,14 @@ pub(crate) fn detection_of(
         credibility,
         score,
         center,
-        angle_deg: if angle_deg <= -180.0 {
-            angle_deg + 360.0
-        } else {
-            angle_deg
+        // the principal axis is a line, not a direction: its angle mod 180°
+        angle_deg: {
+            let a = (angle_deg + 90.0).rem_euclid(180.0) - 90.0;
+            if a <= -90.0 {
+                a + 180.0
+            } else {
+                a
+            }
         },
         homography: hm,
         outline,
@@ -856,6 +903,50 @@ fn score_samples(
         score = score.min(0.0);
     }
     (score, scratch.hits.len())
+}
+
+/// Largest ratio of the two principal scales of a plausible
+/// `image_from_model` at any outline vertex: a plane seen up to ~80° from its
+/// normal (1/cos 80° ≈ 5.8). Beyond it the map is (nearly) degenerate —
+/// squeezing the part onto a line, where one straight edge would "support"
+/// every projected contour sample.
+pub const MAX_ANISOTROPY: f64 = 6.0;
+
+/// Whether `h` can be a view of the part: it keeps the part in front
+/// ([`Homography::keeps_front`]), its area scale lies in
+/// [`RecognitionParams::scale_range`] and it is nowhere on the outline more
+/// anisotropic than [`MAX_ANISOTROPY`]. Returns the area scale.
+fn plausible(
+    h: &Homography,
+    part: &PartModel,
+    prep: &Prepared,
+    params: &RecognitionParams,
+) -> Option<f64> {
+    if !h.keeps_front(&part.outline) {
+        return None;
+    }
+    let scale = projected_scale(h, part, prep);
+    if !(scale.is_finite() && scale >= params.scale_range.0 && scale <= params.scale_range.1) {
+        return None;
+    }
+    let m = h.matrix();
+    for p in &part.outline {
+        let w = m[(2, 0)] * p[0] + m[(2, 1)] * p[1] + m[(2, 2)];
+        let x = (m[(0, 0)] * p[0] + m[(0, 1)] * p[1] + m[(0, 2)]) / w;
+        let y = (m[(1, 0)] * p[0] + m[(1, 1)] * p[1] + m[(1, 2)]) / w;
+        // Jacobian of the projective map at p (up to the common factor 1/w)
+        let (a, b) = (m[(0, 0)] - x * m[(2, 0)], m[(0, 1)] - x * m[(2, 1)]);
+        let (c, d) = (m[(1, 0)] - y * m[(2, 0)], m[(1, 1)] - y * m[(2, 1)]);
+        // singular values of [[a, b], [c, d]]: σ² = (t ± √(t² − 4δ²)) / 2
+        let t = a * a + b * b + c * c + d * d;
+        let det = (a * d - b * c).abs();
+        let disc = (t * t - 4.0 * det * det).max(0.0).sqrt();
+        let (s_max2, s_min2) = (0.5 * (t + disc), 0.5 * (t - disc));
+        if !(s_min2 > 0.0 && s_max2 <= MAX_ANISOTROPY * MAX_ANISOTROPY * s_min2) {
+            return None;
+        }
+    }
+    Some(scale)
 }
 
 /// Area scale of `h` over the part's outline (projected area / model area), square-rooted.
@@ -992,17 +1083,23 @@ fn affine_from_conic_pair(model: (&Conic, &Conic), image: (&Conic, &Conic)) -> O
 }
 
 /// Re-estimates `h` from model features matched to nearby image features.
+/// Each round's estimate must stay `plausible`, or refinement stops at the
+/// previous one.
 fn refine(
     h0: Homography,
     prep: &Prepared,
     ev: &ImageEvidence<'_>,
     scratch: &mut Scratch,
+    plausible: impl Fn(&Homography) -> bool,
 ) -> Homography {
     let mut h = h0;
     for (tol_px, tol_deg) in [(6.0, 10.0), (4.0, 6.0), (3.0, 4.0)] {
         let Some(next) = refine_once(&h, prep, ev, tol_px, tol_deg, scratch) else {
             break;
         };
+        if !plausible(&next) {
+            break;
+        }
         h = next;
     }
     h
@@ -1037,23 +1134,117 @@ fn refine_once(
     Homography::from_points_and_lines(&points, &lines).ok()
 }
 
-/// Matches every model feature projected by `h` to a nearby image feature:
-/// an ellipse whose centre is within `max(tol_px, 0.4·size)` and whose size
-/// is within 0.7–1.45 of the projected one (the nearest), a segment within
-/// `tol_deg` of the projected direction, within `tol_px` of the projected
-/// line and overlapping the projected segment (the longest). Returns the
-/// image index per model conic and per model line.
-pub(crate) fn match_model(
+/// Like [`match_model_with`], but one-to-one and stricter, for putting
+/// learning views into correspondence: every model feature is matched to at
+/// most one image feature and every image feature to at most one model
+/// feature, the closest pairs first. An ellipse matches when its centre is
+/// within `max(tol_px, 0.15·size)` of the projected one and its size within
+/// 0.8–1.25 of it; a segment as in [`match_model_with`], ranked by its mean
+/// distance from the projected line and how much of it the projection
+/// overlaps. Features off the part's plane (the bottom edge of a side wall,
+/// the far rim of a hole wall) thus cannot borrow the match of the top-face
+/// feature next to them.
+pub(crate) fn match_model_exclusive(
     h: &Homography,
     model: &Primitives,
     ev: &ImageEvidence<'_>,
     tol_px: f64,
     tol_deg: f64,
 ) -> (Vec<Option<usize>>, Vec<Option<usize>>) {
-    let mut scratch = Scratch::default();
-    match_model_with(h, model, ev, tol_px, tol_deg, &mut scratch)
+    let img = &ev.prims;
+    let mut ids = Vec::new();
+    let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+    for (ci, c) in model.conics.iter().enumerate() {
+        let e = &c.ellipse;
+        let (Some(pc), Some(pa), Some(pb)) = (
+            h.apply_xy(e.center),
+            h.apply_xy(e.point_at(0.0)),
+            h.apply_xy(e.point_at(std::f64::consts::FRAC_PI_2)),
+        ) else {
+            continue;
+        };
+        let size = (dist(pc, pa) * dist(pc, pb)).sqrt();
+        let reach = tol_px.max(0.15 * size);
+        ev.grid.conics_near(pc, &mut ids);
+        for &k in &ids {
+            let ic = &img.conics[k as usize];
+            let d = dist(ic.ellipse.center, pc);
+            let ratio = ic.size() / size.max(1e-9);
+            if d <= reach && (0.8..=1.25).contains(&ratio) {
+                pairs.push((
+                    d / reach + ratio.ln().abs() / 0.25f64.ln_1p(),
+                    ci,
+                    k as usize,
+                ));
+            }
+        }
+    }
+    let cm = assign(pairs, model.conics.len(), img.conics.len());
+    let tol_rad = tol_deg.to_radians();
+    let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+    for (li, l) in model.lines.iter().enumerate() {
+        let (Some(a), Some(b)) = (h.apply_xy(l.p0), h.apply_xy(l.p1)) else {
+            continue;
+        };
+        let Some(pl) = super::configurations::Segment::new(a, b) else {
+            continue;
+        };
+        ev.grid.lines_along(a, b, &mut ids);
+        for &k in &ids {
+            let il = &img.lines[k as usize];
+            let mut da = (il.angle_rad() - pl.angle_rad()).abs();
+            if da > std::f64::consts::FRAC_PI_2 {
+                da = std::f64::consts::PI - da;
+            }
+            if da > tol_rad {
+                continue;
+            }
+            let d0 = (pl.line[0] * il.p0[0] + pl.line[1] * il.p0[1] + pl.line[2]).abs();
+            let d1 = (pl.line[0] * il.p1[0] + pl.line[1] * il.p1[1] + pl.line[2]).abs();
+            if d0.max(d1) > tol_px + 0.02 * il.length {
+                continue;
+            }
+            // overlap of the image segment with the projected one, along it
+            let along = |p: [f64; 2]| {
+                ((p[0] - a[0]) * (b[0] - a[0]) + (p[1] - a[1]) * (b[1] - a[1])) / pl.length
+            };
+            let (t0, t1) = (along(il.p0), along(il.p1));
+            let overlap = (t0.max(t1).min(pl.length) - t0.min(t1).max(0.0)).max(0.0);
+            if overlap <= 0.0 {
+                continue;
+            }
+            let cost = 0.5 * (d0 + d1) / tol_px + (1.0 - overlap / pl.length);
+            pairs.push((cost, li, k as usize));
+        }
+    }
+    let lm = assign(pairs, model.lines.len(), img.lines.len());
+    (cm, lm)
 }
 
+/// Greedy one-to-one assignment of `(cost, model, image)` pairs, cheapest first.
+fn assign(
+    mut pairs: Vec<(f64, usize, usize)>,
+    n_model: usize,
+    n_image: usize,
+) -> Vec<Option<usize>> {
+    pairs.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let mut out = vec![None; n_model];
+    let mut taken = vec![false; n_image];
+    for (_, m, i) in pairs {
+        if out[m].is_none() && !taken[i] {
+            out[m] = Some(i);
+            taken[i] = true;
+        }
+    }
+    out
+}
+
+/// Matches every model feature projected by `h` to a nearby image feature:
+/// an ellipse whose centre is within `max(tol_px, 0.4·size)` and whose size
+/// is within 0.7–1.45 of the projected one (the nearest), a segment within
+/// `tol_deg` of the projected direction, within `tol_px` of the projected
+/// line and overlapping the projected segment (the longest). Returns the
+/// image index per model conic and per model line.
 fn match_model_with(
     h: &Homography,
     model: &Primitives,
