@@ -73,12 +73,6 @@ fn score(t: &mut Tally, truth: &GroundTruth, r: &Recognition, ms: f64, known: &[
             continue;
         }
         *t.false_by_part.entry(d.part.clone()).or_default() += 1;
-        if std::env::var_os("VERBOSE").is_some() {
-            eprintln!(
-                "  FP {} at {:?} score {:.2} cred {:.2}",
-                d.part, d.center, d.score, d.credibility
-            );
-        }
         // a false positive: on what?
         if let Some(inst) = truth
             .instances
@@ -105,11 +99,6 @@ fn score(t: &mut Tally, truth: &GroundTruth, r: &Recognition, ms: f64, known: &[
             if used[i] {
                 t.found += 1;
                 e.1 += 1;
-            } else if std::env::var_os("VERBOSE").is_some() {
-                eprintln!(
-                    "  MISS {} at {:?} visible {:.2}",
-                    inst.part, inst.centre_px, inst.visible_fraction
-                );
             }
         }
     }
@@ -186,6 +175,12 @@ fn diagnose(c: &mut Causes, truth: &GroundTruth, r: &Recognition, known: &[Strin
         } else {
             "implausible homography"
         };
+        if std::env::var_os("VERBOSE").is_some() {
+            eprintln!(
+                "  MISS {} at [{:.0}, {:.0}] visible {:.2}: {cause}",
+                inst.part, inst.centre_px[0], inst.centre_px[1], inst.visible_fraction
+            );
+        }
         *c.misses.entry((inst.part.clone(), cause)).or_default() += 1;
     }
     for (k, d) in r.detections.iter().enumerate() {
@@ -205,6 +200,12 @@ fn diagnose(c: &mut Causes, truth: &GroundTruth, r: &Recognition, known: &[Strin
             }
             Some(inst) => format!("on {}", inst.part),
         };
+        if std::env::var_os("VERBOSE").is_some() {
+            eprintln!(
+                "  FP {} at [{:.0}, {:.0}] score {:.2} cred {:.2}: {what}",
+                d.part, d.center[0], d.center[1], d.score, d.credibility
+            );
+        }
         *c.false_pos.entry((d.part.clone(), what)).or_default() += 1;
     }
 }
@@ -312,8 +313,11 @@ fn main() {
             trace: true,
             ..RecognitionParams::default()
         };
-        for r in &rendered {
+        for (r, (n, seed)) in rendered.iter().zip(&names) {
             let out = rec.recognize(&r.image, &params).expect("recognize");
+            if std::env::var_os("VERBOSE").is_some() {
+                eprintln!("{n} {seed}:");
+            }
             diagnose(&mut causes, &r.truth, &out, &known);
         }
         let ms: Vec<String> = causes

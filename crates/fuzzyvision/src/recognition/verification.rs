@@ -28,7 +28,10 @@
 //!    inside a 7-hole one. An occluded end shows neither and is not held
 //!    against the part.
 //! 4. **Conflict resolution**: candidates above threshold are taken in order
-//!    of the number of edge pixels they explain; each is re-scored without
+//!    of their description gain — edge pixels explained minus half the
+//!    model contour predicted but not seen — so that a part whose middle is
+//!    covered (explaining both visible ends) wins over a shorter part laid
+//!    over one end, and a longer part laid over a shorter one loses to it; each is re-scored without
 //!    the pixels already claimed by accepted detections and accepted if it
 //!    still passes. Duplicates of one instance and sub-shapes of a larger
 //!    accepted part thus fall away.
@@ -435,6 +438,21 @@ pub(crate) struct Candidate {
     pub(crate) center: [f64; 2],
 }
 
+/// Weight of a predicted but unsupported model contour sample against a
+/// supported one in [`Candidate::gain`].
+pub const MISSING_WEIGHT: f64 = 0.5;
+
+impl Candidate {
+    /// Description gain: edge pixels explained, minus [`MISSING_WEIGHT`]
+    /// times the (pixel-equivalent) model contour predicted but not seen —
+    /// `pixels · (1 + w − w / score)`, since `score` is the supported
+    /// fraction of the model's contour.
+    fn gain(&self) -> f64 {
+        let s = self.score.max(1e-6);
+        self.pixels as f64 * (1.0 + MISSING_WEIGHT - MISSING_WEIGHT / s)
+    }
+}
+
 /// A model base prepared for recognition: the invariant index and the
 /// sampled contours of every part.
 #[derive(Debug, Clone)]
@@ -696,10 +714,15 @@ impl Recognizer {
         params: &RecognitionParams,
         mut trace: Option<&mut Trace>,
     ) -> Vec<Candidate> {
+        // the candidate with the largest description gain first (see
+        // `Candidate::gain`): a part whose middle is covered explains both
+        // its visible ends and wins over a shorter part laid over one of
+        // them, while a longer part laid over a shorter one gains nothing
+        // for the contour it predicts in vain
         cands.sort_by(|a, b| {
-            b.score
-                .total_cmp(&a.score)
-                .then(b.pixels.cmp(&a.pixels))
+            b.gain()
+                .total_cmp(&a.gain())
+                .then(b.score.total_cmp(&a.score))
                 .then(b.credibility.total_cmp(&a.credibility))
         });
         let mut claimed = vec![false; ev.omap.width * ev.omap.height];
