@@ -16,7 +16,8 @@
 //!    bottom edge, a hole wall's far rim) cannot borrow its match. Features matched in at
 //!    least half of the registered views are *stable*; the model keeps only
 //!    those (clutter of the backgrounds falls away), in the reference
-//!    view's image frame.
+//!    view's image frame. Of two parallel stable lines within a few pixels
+//!    of each other, the outer one (a side wall's foot or a shadow) is dropped.
 //! 4. **Rules.** The stable features are grouped into configurations
 //!    (canonical order, see [`super::configurations`]); each configuration is
 //!    measured in every view where all its features were matched, in the
@@ -189,6 +190,7 @@ pub fn learn_part_from_features(
     }
     let ref_ev = &evs[r];
     let n_reg = regs.len();
+    drop_outer_doubles(&mut stable_lines, &stable_conics, &ref_ev.prims);
     let stable = Primitives {
         lines: stable_lines
             .iter()
@@ -294,6 +296,73 @@ fn colour_antecedent(samples: &[colour::ColourSample]) -> Option<Antecedent> {
         let s = FuzzySet::from_samples(&xs, BetaFloor { abs: 8.0, rel: 0.0 }).ok()?;
         Some(Antecedent::linear("intensity", s))
     }
+}
+
+/// Largest distance between two parallel contours taken for one edge seen
+/// twice (the top face's edge and the foot of its side wall, or a shadow), px.
+const DOUBLE_CONTOUR_PX: f64 = 6.0;
+
+/// Of two stable lines that run parallel (within 5°), overlap and lie within
+/// [`DOUBLE_CONTOUR_PX`] of each other, drops the one farther from the
+/// features' centre: seen from above, the foot of a side wall and a cast
+/// shadow lie outside the top face's edge, and they are not on the part's
+/// plane (their place relative to it changes with the viewpoint and light).
+fn drop_outer_doubles(lines: &mut Vec<usize>, conics: &[usize], prims: &Primitives) {
+    let mut pts: Vec<[f64; 2]> = lines.iter().map(|&k| prims.lines[k].midpoint()).collect();
+    pts.extend(conics.iter().map(|&k| prims.conics[k].ellipse.center));
+    if pts.is_empty() {
+        return;
+    }
+    let n = pts.len() as f64;
+    let c = pts
+        .iter()
+        .fold([0.0, 0.0], |a, p| [a[0] + p[0] / n, a[1] + p[1] / n]);
+    let mut drop = vec![false; lines.len()];
+    for i in 0..lines.len() {
+        for j in 0..lines.len() {
+            if i == j || drop[i] || drop[j] {
+                continue;
+            }
+            let (a, b) = (&prims.lines[lines[i]], &prims.lines[lines[j]]);
+            let mut da = (a.angle_rad() - b.angle_rad()).abs();
+            if da > std::f64::consts::FRAC_PI_2 {
+                da = std::f64::consts::PI - da;
+            }
+            if da > 5f64.to_radians() {
+                continue;
+            }
+            // distance of b's endpoints from a's line, and overlap along a
+            let off = |p: [f64; 2]| a.line[0] * p[0] + a.line[1] * p[1] + a.line[2];
+            let (d0, d1) = (off(b.p0), off(b.p1));
+            if d0.abs().max(d1.abs()) > DOUBLE_CONTOUR_PX || d0 * d1 < 0.0 && b.length > a.length {
+                continue;
+            }
+            let t = |p: [f64; 2]| {
+                ((p[0] - a.p0[0]) * (a.p1[0] - a.p0[0]) + (p[1] - a.p0[1]) * (a.p1[1] - a.p0[1]))
+                    / a.length
+            };
+            let (t0, t1) = (t(b.p0), t(b.p1));
+            if t0.max(t1) <= 0.0 || t0.min(t1) >= a.length {
+                continue;
+            }
+            // the outer one goes
+            let da_c = off(c).abs();
+            let db_c = {
+                let o = |p: [f64; 2]| b.line[0] * p[0] + b.line[1] * p[1] + b.line[2];
+                o(c).abs()
+            };
+            if db_c > da_c {
+                drop[j] = true;
+            } else {
+                drop[i] = true;
+            }
+        }
+    }
+    let mut k = 0;
+    lines.retain(|_| {
+        k += 1;
+        !drop[k - 1]
+    });
 }
 
 /// Puts the registered views into correspondence with reference view `r`
@@ -615,6 +684,33 @@ mod tests {
         assert_eq!(h.len(), 4);
         let c = polygon_centroid(&h);
         assert!((c[0] - 1.0).abs() < 1e-12 && (c[1] - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_outer_of_two_close_parallel_lines_is_dropped() {
+        use super::super::configurations::{Conic, Segment};
+        use crate::geometry::Ellipse;
+        // a slat's top edge at y = 0, the foot of its side wall 4 px outside
+        // (y = -4), the other side at y = 40, a hole in the middle
+        let prims = Primitives {
+            lines: vec![
+                Segment::new([0.0, 0.0], [100.0, 0.0]).unwrap(),
+                Segment::new([60.0, -4.0], [95.0, -4.5]).unwrap(),
+                Segment::new([100.0, 40.0], [0.0, 40.0]).unwrap(),
+                // parallel but far: kept
+                Segment::new([0.0, -20.0], [100.0, -20.0]).unwrap(),
+            ],
+            conics: vec![Conic::new(
+                Ellipse::new([50.0, 20.0], 6.0, 6.0, 0.0).unwrap(),
+            )],
+        };
+        let mut lines = vec![0, 1, 2, 3];
+        drop_outer_doubles(&mut lines, &[0], &prims);
+        assert_eq!(lines, vec![0, 2, 3]);
+        // the inner one is kept whichever comes first
+        let mut lines = vec![1, 0, 2];
+        drop_outer_doubles(&mut lines, &[0], &prims);
+        assert_eq!(lines, vec![0, 2]);
     }
 
     #[test]

@@ -936,7 +936,8 @@ fn score_samples(
 pub const MAX_ANISOTROPY: f64 = 6.0;
 
 /// Whether `h` can be a view of the part: it keeps the part in front
-/// ([`Homography::keeps_front`]), its area scale lies in
+/// ([`Homography::keeps_front`]) and keeps its orientation (the top face is
+/// seen from above, never mirrored), its area scale lies in
 /// [`RecognitionParams::scale_range`] and it is nowhere on the outline more
 /// anisotropic than [`MAX_ANISOTROPY`]. Returns the area scale.
 fn plausible(
@@ -962,7 +963,11 @@ fn plausible(
         let (c, d) = (m[(1, 0)] - y * m[(2, 0)], m[(1, 1)] - y * m[(2, 1)]);
         // singular values of [[a, b], [c, d]]: σ² = (t ± √(t² − 4δ²)) / 2
         let t = a * a + b * b + c * c + d * d;
-        let det = (a * d - b * c).abs();
+        let det = a * d - b * c;
+        // the top face is seen from above: the map keeps the orientation
+        if det <= 0.0 {
+            return None;
+        }
         let disc = (t * t - 4.0 * det * det).max(0.0).sqrt();
         let (s_max2, s_min2) = (0.5 * (t + disc), 0.5 * (t - disc));
         if !(s_min2 > 0.0 && s_max2 <= MAX_ANISOTROPY * MAX_ANISOTROPY * s_min2) {
@@ -1349,6 +1354,43 @@ mod tests {
     use super::super::configurations::Segment;
     use super::*;
     use crate::geometry::Ellipse;
+
+    #[test]
+    fn a_degenerate_homography_is_not_a_plausible_view() {
+        let part = super::super::model_base::tests::toy_part("toy");
+        let prep = prepare(&part);
+        let params = RecognitionParams::default();
+        let similar = synthetic::similarity(30.0, 1.5, 100.0, 50.0);
+        assert!(plausible(&similar, &part, &prep, &params).is_some());
+        // a strong but real perspective (a plane seen at ~60°) is plausible
+        let tilted =
+            Homography::new(Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 1.0)).unwrap();
+        assert!(plausible(&tilted, &part, &prep, &params).is_some());
+        // squeezing the part onto (nearly) a line is not
+        let squeezed =
+            Homography::new(Matrix3::new(2.0, 2.0, 0.0, 1.0, 1.02, 0.0, 0.0, 0.0, 1.0)).unwrap();
+        assert!(plausible(&squeezed, &part, &prep, &params).is_none());
+        // nor is mirroring it (the top face seen from below)
+        let mirrored =
+            Homography::new(Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0)).unwrap();
+        assert!(plausible(&mirrored, &part, &prep, &params).is_none());
+    }
+
+    #[test]
+    fn the_axis_angle_is_reported_mod_180() {
+        let part = super::super::model_base::tests::toy_part("toy");
+        for (rot, want) in [
+            (0.0, 0.0),
+            (100.0, -80.0),
+            (-100.0, 80.0),
+            (180.0, 0.0),
+            (90.0, 90.0),
+        ] {
+            let h = synthetic::similarity(rot, 1.0, 0.0, 0.0);
+            let d = detection_of(&part, &h, 1.0, 1.0);
+            assert!((d.angle_deg - want).abs() < 1e-6, "{rot}: {}", d.angle_deg);
+        }
+    }
 
     #[test]
     fn affine_from_a_conic_pair_recovers_a_similarity() {
