@@ -1,10 +1,15 @@
 //! Acquisition (offline learning): a part model and its fuzzy rules from views of the part alone, without pose labels.
 //!
 //! 1. Every view: edges, features, configurations and invariants.
-//! 2. **Registration without pose labels.** A reference view is chosen
-//!    (of up to three candidates — among the views with at least the median
-//!    feature count, the most frontal ones, whose conics are roundest — the
-//!    one the other views register to best). Each other view is
+//! 2. **Registration without pose labels.** A first reference view is chosen
+//!    (of up to three candidates — the views at the quartiles of the feature
+//!    count — the one the other views register to best); after a first
+//!    correspondence (step 3) the views are registered again to the most
+//!    frontal view, the one whose matches of the stable conics are roundest
+//!    (circles on the part look round along the plane's normal, and such a
+//!    view shows the least of the off-plane contours: side walls, hole walls).
+//!    With fewer than `max(min_views, min_view_fraction · views)` registered
+//!    views the part is not learnable. Each other view is
 //!    registered to it by the recogniser's own machinery: the reference
 //!    view's configurations become provisional subrules with wide bells
 //!    (`β = max(8 %·|α|, 0.05)`), the view's configurations are indexed
@@ -144,16 +149,16 @@ pub fn learn_part_from_features(
     if usable.is_empty() {
         return Err(RecognitionError::NoConfigurations(name.to_string()));
     }
-    // reference candidates: among the views with at least the median number
-    // of features, the three most frontal ones (roundest conics)
+    // first-pass reference candidates: the views at the quartiles of the
+    // feature count (the most frontal view is chosen in a second pass, on
+    // the part's own conics — a view's conics of background clutter would
+    // mislead any choice made before correspondence)
     usable.sort_by_key(|&i| evs[i].prims.lines.len() + evs[i].prims.conics.len());
-    let mut cands: Vec<usize> = usable[usable.len() / 2..].to_vec();
-    cands.sort_by(|&a, &b| {
-        frontality(&evs[b])
-            .total_cmp(&frontality(&evs[a]))
-            .then(a.cmp(&b))
-    });
-    cands.truncate(3);
+    let mut cands: Vec<usize> = [1, 2, 3]
+        .iter()
+        .map(|q| usable[(q * usable.len() / 4).min(usable.len() - 1)])
+        .collect();
+    cands.dedup();
     // Register every view to each candidate reference; keep the best reference.
     let regs: Vec<Registration> = cands
         .par_iter()
@@ -431,25 +436,6 @@ fn most_frontal(
         }
     }
     best.map(|b| b.1)
-}
-
-/// How frontally a view shows the part's plane, in [0, 1]: the median
-/// minor-to-major axis ratio of its conics (holes and round outlines are
-/// circles on the part, so they look roundest in a view along the plane's
-/// normal). Such a view also shows the least of the off-plane contours —
-/// side walls, hole walls — that do not move with the plane's homography.
-fn frontality(ev: &ImageEvidence<'_>) -> f64 {
-    let mut r: Vec<f64> = ev
-        .prims
-        .conics
-        .iter()
-        .map(|c| c.ellipse.semi_axes[1] / c.ellipse.semi_axes[0].max(1e-12))
-        .collect();
-    if r.is_empty() {
-        return 0.0;
-    }
-    r.sort_by(f64::total_cmp);
-    r[r.len() / 2]
 }
 
 /// Drops samples further than 3 median absolute deviations from the median
