@@ -1,19 +1,28 @@
 //! Acquisition (offline learning): a part model and its fuzzy rules from views of the part alone, without pose labels.
 //!
 //! 1. Every view: edges, features, configurations and invariants.
-//! 2. **Registration without pose labels.** A reference view is chosen
+//! 2. **Registration without pose labels.** A first reference view is chosen
 //!    (of up to three candidates — the views at the quartiles of the feature
-//!    count — the one the other views register to best). Each other view is
+//!    count — the one the other views register to best); after a first
+//!    correspondence (step 3) the views are registered again to the most
+//!    frontal view, the one whose matches of the stable conics are roundest
+//!    (circles on the part look round along the plane's normal, and such a
+//!    view shows the least of the off-plane contours: side walls, hole walls).
+//!    With fewer than `max(min_views, min_view_fraction · views)` registered
+//!    views the part is not learnable. Each other view is
 //!    registered to it by the recogniser's own machinery: the reference
 //!    view's configurations become provisional subrules with wide bells
 //!    (`β = max(8 %·|α|, 0.05)`), the view's configurations are indexed
 //!    against them, and the best verified hypothesis gives
 //!    `view_from_reference`. Views that do not register are left out.
 //! 3. **Correspondence.** Through each registration the reference features
-//!    are matched to the view's features (3 px, 5°). Features matched in at
+//!    are matched one-to-one to the view's features (3 px, 5°, closest pairs
+//!    first), so an off-plane contour next to a top-face one (a side wall's
+//!    bottom edge, a hole wall's far rim) cannot borrow its match. Features matched in at
 //!    least half of the registered views are *stable*; the model keeps only
 //!    those (clutter of the backgrounds falls away), in the reference
-//!    view's image frame.
+//!    view's image frame. Of two parallel stable lines within a few pixels
+//!    of each other, the outer one (a side wall's foot or a shadow) is dropped.
 //! 4. **Rules.** The stable features are grouped into configurations
 //!    (canonical order, see [`super::configurations`]); each configuration is
 //!    measured in every view where all its features were matched, in the
@@ -32,7 +41,7 @@ use rayon::prelude::*;
 use super::colour;
 use super::configurations::{group, Configuration, Primitives};
 use super::model_base::{valid_name, ModelConfiguration, ModelLine, PartModel};
-use super::verification::{match_model, ImageEvidence, Recognizer};
+use super::verification::{match_model_exclusive, ImageEvidence, Recognizer};
 use super::{check_image, GroupingParams, ModelBase, RecognitionError, RecognitionParams, Result};
 use crate::edges::Edges;
 use crate::features::{FeatureParams, Features};
@@ -140,6 +149,10 @@ pub fn learn_part_from_features(
     if usable.is_empty() {
         return Err(RecognitionError::NoConfigurations(name.to_string()));
     }
+    // first-pass reference candidates: the views at the quartiles of the
+    // feature count (the most frontal view is chosen in a second pass, on
+    // the part's own conics — a view's conics of background clutter would
+    // mislead any choice made before correspondence)
     usable.sort_by_key(|&i| evs[i].prims.lines.len() + evs[i].prims.conics.len());
     let mut cands: Vec<usize> = [1, 2, 3]
         .iter()
@@ -158,29 +171,31 @@ pub fn learn_part_from_features(
         .into_iter()
         .max_by(|a, b| a.2.total_cmp(&b.2).then(b.0.cmp(&a.0)))
         .ok_or_else(|| RecognitionError::NoConfigurations(name.to_string()))?;
+    // a part whose views cannot be put into correspondence has no stable
+    // features: with a few registered views, background clutter would pass
+    let need_registered = ((params.min_view_fraction * evs.len() as f64).ceil() as usize)
+        .max(params.min_views.min(evs.len()))
+        .max(1);
+    if regs.len() < need_registered {
+        return Err(RecognitionError::NoConfigurations(name.to_string()));
+    }
+    let (mut r, mut regs) = (r, regs);
+    let (mut matches, mut stable_conics, mut stable_lines) = correspond(r, &regs, &evs, params);
+    // Second pass: re-register to the most frontal view, judged on the
+    // part's own (stable) conics — clutter does not count.
+    if let Some(f) = most_frontal(&matches, &stable_conics, &evs) {
+        if f != r {
+            let (regs_f, _) = register_all(name, f, &evs, params);
+            if regs_f.len() * 10 >= regs.len() * 9 {
+                r = f;
+                regs = regs_f;
+                (matches, stable_conics, stable_lines) = correspond(r, &regs, &evs, params);
+            }
+        }
+    }
     let ref_ev = &evs[r];
     let n_reg = regs.len();
-    // Feature stability through the registrations.
-    let matches: Vec<ViewMatches> = regs
-        .iter()
-        .map(|(v, h)| {
-            if *v == r {
-                let c = (0..ref_ev.prims.conics.len()).map(Some).collect();
-                let l = (0..ref_ev.prims.lines.len()).map(Some).collect();
-                (*v, c, l)
-            } else {
-                let (c, l) = match_model(h, &ref_ev.prims, &evs[*v], 3.0, 5.0);
-                (*v, c, l)
-            }
-        })
-        .collect();
-    let need_stable = ((params.stable_fraction * n_reg as f64).ceil() as usize).max(1);
-    let stable_conics: Vec<usize> = (0..ref_ev.prims.conics.len())
-        .filter(|&k| matches.iter().filter(|m| m.1[k].is_some()).count() >= need_stable)
-        .collect();
-    let stable_lines: Vec<usize> = (0..ref_ev.prims.lines.len())
-        .filter(|&k| matches.iter().filter(|m| m.2[k].is_some()).count() >= need_stable)
-        .collect();
+    drop_outer_doubles(&mut stable_lines, &stable_conics, &ref_ev.prims);
     let stable = Primitives {
         lines: stable_lines
             .iter()
@@ -286,6 +301,141 @@ fn colour_antecedent(samples: &[colour::ColourSample]) -> Option<Antecedent> {
         let s = FuzzySet::from_samples(&xs, BetaFloor { abs: 8.0, rel: 0.0 }).ok()?;
         Some(Antecedent::linear("intensity", s))
     }
+}
+
+/// Largest distance between two parallel contours taken for one edge seen
+/// twice (the top face's edge and the foot of its side wall, or a shadow), px.
+const DOUBLE_CONTOUR_PX: f64 = 6.0;
+
+/// Of two stable lines that run parallel (within 5°), overlap and lie within
+/// [`DOUBLE_CONTOUR_PX`] of each other, drops the one farther from the
+/// features' centre: seen from above, the foot of a side wall and a cast
+/// shadow lie outside the top face's edge, and they are not on the part's
+/// plane (their place relative to it changes with the viewpoint and light).
+fn drop_outer_doubles(lines: &mut Vec<usize>, conics: &[usize], prims: &Primitives) {
+    let mut pts: Vec<[f64; 2]> = lines.iter().map(|&k| prims.lines[k].midpoint()).collect();
+    pts.extend(conics.iter().map(|&k| prims.conics[k].ellipse.center));
+    if pts.is_empty() {
+        return;
+    }
+    let n = pts.len() as f64;
+    let c = pts
+        .iter()
+        .fold([0.0, 0.0], |a, p| [a[0] + p[0] / n, a[1] + p[1] / n]);
+    let mut drop = vec![false; lines.len()];
+    for i in 0..lines.len() {
+        for j in 0..lines.len() {
+            if i == j || drop[i] || drop[j] {
+                continue;
+            }
+            let (a, b) = (&prims.lines[lines[i]], &prims.lines[lines[j]]);
+            let mut da = (a.angle_rad() - b.angle_rad()).abs();
+            if da > std::f64::consts::FRAC_PI_2 {
+                da = std::f64::consts::PI - da;
+            }
+            if da > 5f64.to_radians() {
+                continue;
+            }
+            // distance of b's endpoints from a's line, and overlap along a
+            let off = |p: [f64; 2]| a.line[0] * p[0] + a.line[1] * p[1] + a.line[2];
+            let (d0, d1) = (off(b.p0), off(b.p1));
+            if d0.abs().max(d1.abs()) > DOUBLE_CONTOUR_PX || d0 * d1 < 0.0 && b.length > a.length {
+                continue;
+            }
+            let t = |p: [f64; 2]| {
+                ((p[0] - a.p0[0]) * (a.p1[0] - a.p0[0]) + (p[1] - a.p0[1]) * (a.p1[1] - a.p0[1]))
+                    / a.length
+            };
+            let (t0, t1) = (t(b.p0), t(b.p1));
+            if t0.max(t1) <= 0.0 || t0.min(t1) >= a.length {
+                continue;
+            }
+            // the outer one goes
+            let da_c = off(c).abs();
+            let db_c = {
+                let o = |p: [f64; 2]| b.line[0] * p[0] + b.line[1] * p[1] + b.line[2];
+                o(c).abs()
+            };
+            if db_c > da_c {
+                drop[j] = true;
+            } else {
+                drop[i] = true;
+            }
+        }
+    }
+    let mut k = 0;
+    lines.retain(|_| {
+        k += 1;
+        !drop[k - 1]
+    });
+}
+
+/// Puts the registered views into correspondence with reference view `r`
+/// (one-to-one feature matching through each registration); returns the
+/// matches per view and the reference's stable conics and lines (matched in
+/// at least `stable_fraction` of the registered views).
+fn correspond(
+    r: usize,
+    regs: &[(usize, Homography)],
+    evs: &[ImageEvidence<'_>],
+    params: &LearnParams,
+) -> (Vec<ViewMatches>, Vec<usize>, Vec<usize>) {
+    let ref_ev = &evs[r];
+    let matches: Vec<ViewMatches> = regs
+        .iter()
+        .map(|(v, h)| {
+            if *v == r {
+                let c = (0..ref_ev.prims.conics.len()).map(Some).collect();
+                let l = (0..ref_ev.prims.lines.len()).map(Some).collect();
+                (*v, c, l)
+            } else {
+                let (c, l) = match_model_exclusive(h, &ref_ev.prims, &evs[*v], 3.0, 5.0);
+                (*v, c, l)
+            }
+        })
+        .collect();
+    let need_stable = ((params.stable_fraction * regs.len() as f64).ceil() as usize).max(1);
+    let stable_conics: Vec<usize> = (0..ref_ev.prims.conics.len())
+        .filter(|&k| matches.iter().filter(|m| m.1[k].is_some()).count() >= need_stable)
+        .collect();
+    let stable_lines: Vec<usize> = (0..ref_ev.prims.lines.len())
+        .filter(|&k| matches.iter().filter(|m| m.2[k].is_some()).count() >= need_stable)
+        .collect();
+    (matches, stable_conics, stable_lines)
+}
+
+/// The registered view that shows the part most frontally: the highest
+/// median minor-to-major axis ratio of its matches of the stable conics
+/// (circles on the part look roundest along the plane's normal), among the
+/// views where at least 80 % of the stable conics were matched.
+fn most_frontal(
+    matches: &[ViewMatches],
+    stable_conics: &[usize],
+    evs: &[ImageEvidence<'_>],
+) -> Option<usize> {
+    if stable_conics.is_empty() {
+        return None;
+    }
+    let mut best: Option<(f64, usize)> = None;
+    for (v, cm, _) in matches {
+        let mut r: Vec<f64> = stable_conics
+            .iter()
+            .filter_map(|&k| cm[k])
+            .map(|i| {
+                let e = &evs[*v].prims.conics[i].ellipse;
+                e.semi_axes[1] / e.semi_axes[0].max(1e-12)
+            })
+            .collect();
+        if r.len() * 5 < stable_conics.len() * 4 {
+            continue;
+        }
+        r.sort_by(f64::total_cmp);
+        let m = r[r.len() / 2];
+        if best.is_none_or(|b| m > b.0) {
+            best = Some((m, *v));
+        }
+    }
+    best.map(|b| b.1)
 }
 
 /// Drops samples further than 3 median absolute deviations from the median
@@ -520,6 +670,33 @@ mod tests {
         assert_eq!(h.len(), 4);
         let c = polygon_centroid(&h);
         assert!((c[0] - 1.0).abs() < 1e-12 && (c[1] - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_outer_of_two_close_parallel_lines_is_dropped() {
+        use super::super::configurations::{Conic, Segment};
+        use crate::geometry::Ellipse;
+        // a slat's top edge at y = 0, the foot of its side wall 4 px outside
+        // (y = -4), the other side at y = 40, a hole in the middle
+        let prims = Primitives {
+            lines: vec![
+                Segment::new([0.0, 0.0], [100.0, 0.0]).unwrap(),
+                Segment::new([60.0, -4.0], [95.0, -4.5]).unwrap(),
+                Segment::new([100.0, 40.0], [0.0, 40.0]).unwrap(),
+                // parallel but far: kept
+                Segment::new([0.0, -20.0], [100.0, -20.0]).unwrap(),
+            ],
+            conics: vec![Conic::new(
+                Ellipse::new([50.0, 20.0], 6.0, 6.0, 0.0).unwrap(),
+            )],
+        };
+        let mut lines = vec![0, 1, 2, 3];
+        drop_outer_doubles(&mut lines, &[0], &prims);
+        assert_eq!(lines, vec![0, 2, 3]);
+        // the inner one is kept whichever comes first
+        let mut lines = vec![1, 0, 2];
+        drop_outer_doubles(&mut lines, &[0], &prims);
+        assert_eq!(lines, vec![0, 2]);
     }
 
     #[test]
