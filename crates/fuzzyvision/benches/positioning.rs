@@ -1,9 +1,13 @@
-//! Positioning speed: one servo step (preprocess → eigenspaces → controllers)
-//! on a 192 × 156 hand image, and training on 100 images, on one thread.
+//! Positioning speed on one thread: the eigenspace fit of 100 image vectors
+//! of 192 × 156 pixels; one servo step (preprocess → eigenspaces →
+//! controllers) on a 192 × 156 hand image and training on 100 images, for
+//! the paper's configuration, the recommended one (occlusion-robust) and the
+//! recommended one with plain projections.
 //!
 //! `cargo bench -p fuzzyvision --bench positioning`
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use fuzzyvision::eigenspace::Eigenspace;
 use fuzzyvision::positioning::model::FineStage;
 use fuzzyvision::positioning::{Offset, PositioningModel, PositioningParams, TrainingSample};
 use fuzzyvision_sim::{render_hand_view, HandShot, Light, TablePose};
@@ -52,6 +56,10 @@ fn configs() -> Vec<(&'static str, PositioningParams)> {
         ("paper", PositioningModel::params(90.0)),
         ("recommended", PositioningModel::recommended(90.0)),
         (
+            "recommended-plain",
+            PositioningModel::recommended(90.0).robust(None),
+        ),
+        (
             "recommended+fine",
             PositioningModel::recommended(90.0).fine(Some(FineStage {
                 range_mm: 3.0,
@@ -72,6 +80,18 @@ fn bench(c: &mut Criterion) {
     let probe = render_hand_view(&scene, TablePose::new(1.0, -0.5, 2.0), Light::Poor, 5).unwrap();
     let mut group = c.benchmark_group("positioning");
     group.sample_size(10);
+    // The eigenspace alone: 100 image vectors of 192 × 156 = 29 952 pixels
+    // (the paper's intensity channel), 3 components, Gram-matrix PCA.
+    let pre = PositioningModel::params(90.0).preprocess;
+    let vectors: Vec<Vec<f32>> = samples
+        .iter()
+        .map(|s| pre.vectors(&s.image, None).unwrap().0)
+        .collect();
+    assert_eq!(vectors[0].len(), 192 * 156);
+    group.throughput(Throughput::Elements(vectors.len() as u64));
+    group.bench_function("eigenspace_fit_100x29952", |b| {
+        b.iter(|| pool.install(|| Eigenspace::params(3).fit(&vectors).unwrap()))
+    });
     for (name, params) in configs() {
         let model = pool.install(|| params.fit(&samples)).unwrap();
         group.throughput(Throughput::Elements(1));
