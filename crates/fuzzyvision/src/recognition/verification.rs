@@ -69,6 +69,33 @@ pub struct OrientationMap {
     bins: Vec<u8>,
 }
 
+/// `atan2(y, x)` to within 2e-5 rad (a degree-9 odd minimax polynomial on
+/// [0, 1] and the octant symmetries): orientation bins are 11.25° wide.
+fn fast_atan2(y: f64, x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    let (mn, mx) = if ax < ay { (ax, ay) } else { (ay, ax) };
+    if mx == 0.0 {
+        return 0.0;
+    }
+    let t = mn / mx;
+    let t2 = t * t;
+    let mut r = t
+        * (0.999_866_0
+            + t2 * (-0.330_299_5 + t2 * (0.180_141_0 + t2 * (-0.085_133_0 + t2 * 0.020_835_1))));
+    if ay > ax {
+        r = FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    if y < 0.0 {
+        -r
+    } else {
+        r
+    }
+}
+
 fn orientation_bin(angle_rad: f64) -> u8 {
     let a = angle_rad.rem_euclid(std::f64::consts::PI);
     let b = (a / std::f64::consts::PI * BINS as f64).floor() as i32;
@@ -859,7 +886,7 @@ fn score_samples(
     let at = |s: &Sample| -> Option<([f64; 2], u8)> {
         let a = proj(s.p)?;
         let b = proj([s.p[0] + s.t[0], s.p[1] + s.t[1]])?;
-        let normal = (b[1] - a[1]).atan2(b[0] - a[0]) + std::f64::consts::FRAC_PI_2;
+        let normal = fast_atan2(b[1] - a[1], b[0] - a[0]) + std::f64::consts::FRAC_PI_2;
         Some((a, orientation_bin(normal)))
     };
     let check = |s: &Sample| -> Option<u32> {
@@ -881,14 +908,14 @@ fn score_samples(
             scratch.hits.dedup();
             return ((supported + total - k) as f64 / n, scratch.hits.len());
         }
-        let hit = check(s).is_some();
+        let projected = at(s);
+        let hit =
+            projected.is_some_and(|(a, bin)| omap.support(a[0], a[1], bin, claimed).is_some());
         scratch.sample_hit.push(hit);
-        if hit {
+        if let (true, Some((a, bin))) = (hit, projected) {
             supported += 1;
             // claim every compatible pixel around the sample
-            if let Some((a, bin)) = at(s) {
-                omap.support_all(a[0], a[1], bin, &mut scratch.hits);
-            }
+            omap.support_all(a[0], a[1], bin, &mut scratch.hits);
         }
     }
     let mut contradicted = 0usize;
@@ -1374,6 +1401,20 @@ mod tests {
         let mirrored =
             Homography::new(Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0)).unwrap();
         assert!(plausible(&mirrored, &part, &prep, &params).is_none());
+    }
+
+    #[test]
+    fn fast_atan2_is_within_its_bound() {
+        for k in 0..3600 {
+            let a = (k as f64 / 10.0 - 180.0).to_radians();
+            for r in [1e-3, 1.0, 250.0] {
+                let (y, x) = (r * a.sin(), r * a.cos());
+                let d = (fast_atan2(y, x) - y.atan2(x)).abs();
+                let d = d.min((d - std::f64::consts::TAU).abs());
+                assert!(d < 2e-5, "{a} {r}: {d}");
+            }
+        }
+        assert_eq!(fast_atan2(0.0, 0.0), 0.0);
     }
 
     #[test]
