@@ -661,27 +661,11 @@ pub fn clip_image(
     // label per pixel: 0 table, 1 erase, 2 keep
     let mut label = vec![0u8; w * h];
     let mark = |poly: &[[f64; 2]], value: u8, label: &mut Vec<u8>| {
-        if poly.len() < 3 || poly.iter().any(|p| !(p[0].abs() < 1e5 && p[1].abs() < 1e5)) {
+        let Some((xs, ys)) = pixel_box(poly, margin_px, w, h) else {
             return;
-        }
-        let (mut x0, mut y0, mut x1, mut y1) = (
-            f64::INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::NEG_INFINITY,
-        );
-        for p in poly {
-            x0 = x0.min(p[0]);
-            y0 = y0.min(p[1]);
-            x1 = x1.max(p[0]);
-            y1 = y1.max(p[1]);
-        }
-        let xa = (x0 - margin_px).floor().max(0.0) as usize;
-        let ya = (y0 - margin_px).floor().max(0.0) as usize;
-        let xb = ((x1 + margin_px).ceil().max(-1.0) as i64).min(w as i64 - 1);
-        let yb = ((y1 + margin_px).ceil().max(-1.0) as i64).min(h as i64 - 1);
-        for y in ya as i64..=yb {
-            for x in xa as i64..=xb {
+        };
+        for y in ys {
+            for x in xs.clone() {
                 let i = y as usize * w + x as usize;
                 if label[i] == 2 || label[i] == value {
                     continue;
@@ -815,32 +799,46 @@ fn is_coloured(p: [u8; 3], min_saturation: f32) -> bool {
     (sum - 3.0 * r.min(g).min(b)) / (sum + 24.0) >= min_saturation
 }
 
-/// Pixels inside a polygon (label 2) and within `margin_px` of it (label 1).
-fn polygon_labels(w: usize, h: usize, outline: &[[f64; 2]], margin_px: f64) -> Vec<u8> {
-    let mut region = vec![0u8; w * h];
-    let usable = outline.len() >= 3 && outline.iter().all(|p| p[0].abs() < 1e5 && p[1].abs() < 1e5);
-    if !usable || w == 0 || h == 0 {
-        return region;
+/// The pixel columns and rows of a `w × h` image within `margin_px` of the
+/// polygon's bounding box, or `None` for a polygon too small or too far out to
+/// rasterise (fewer than 3 vertices, or a vertex beyond ±1e5 px).
+fn pixel_box(
+    poly: &[[f64; 2]],
+    margin_px: f64,
+    w: usize,
+    h: usize,
+) -> Option<(std::ops::RangeInclusive<i64>, std::ops::RangeInclusive<i64>)> {
+    if poly.len() < 3 || poly.iter().any(|p| !(p[0].abs() < 1e5 && p[1].abs() < 1e5)) {
+        return None;
     }
-    let m = margin_px.max(0.0);
     let (mut x0, mut y0, mut x1, mut y1) = (
         f64::INFINITY,
         f64::INFINITY,
         f64::NEG_INFINITY,
         f64::NEG_INFINITY,
     );
-    for p in outline {
+    for p in poly {
         x0 = x0.min(p[0]);
         y0 = y0.min(p[1]);
         x1 = x1.max(p[0]);
         y1 = y1.max(p[1]);
     }
-    let xa = (x0 - m).floor().max(0.0) as i64;
-    let ya = (y0 - m).floor().max(0.0) as i64;
-    let xb = ((x1 + m).ceil() as i64).min(w as i64 - 1);
-    let yb = ((y1 + m).ceil() as i64).min(h as i64 - 1);
-    for y in ya..=yb {
-        for x in xa..=xb {
+    let xa = (x0 - margin_px).floor().max(0.0) as i64;
+    let ya = (y0 - margin_px).floor().max(0.0) as i64;
+    let xb = ((x1 + margin_px).ceil() as i64).min(w as i64 - 1);
+    let yb = ((y1 + margin_px).ceil() as i64).min(h as i64 - 1);
+    Some((xa..=xb, ya..=yb))
+}
+
+/// Pixels inside a polygon (label 2) and within `margin_px` of it (label 1).
+fn polygon_labels(w: usize, h: usize, outline: &[[f64; 2]], margin_px: f64) -> Vec<u8> {
+    let mut region = vec![0u8; w * h];
+    let m = margin_px.max(0.0);
+    let Some((xs, ys)) = pixel_box(outline, m, w, h) else {
+        return region;
+    };
+    for y in ys {
+        for x in xs.clone() {
             let p = [x as f64, y as f64];
             let i = y as usize * w + x as usize;
             if inside(outline, p) {

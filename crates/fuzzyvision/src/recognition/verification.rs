@@ -44,7 +44,7 @@ use nalgebra::{Matrix3, Vector3};
 
 use super::colour;
 use super::configurations::{
-    dist, group, reorder_invariants, Configuration, Conic, Measured, Primitives,
+    dist, group, reorder_invariants, Configuration, Conic, Measured, Primitives, Segment,
 };
 use super::index::RuleIndex;
 use super::model_base::{ModelBase, PartModel};
@@ -1241,24 +1241,15 @@ pub(crate) fn match_model_exclusive(
         let (Some(a), Some(b)) = (h.apply_xy(l.p0), h.apply_xy(l.p1)) else {
             continue;
         };
-        let Some(pl) = super::configurations::Segment::new(a, b) else {
+        let Some(pl) = Segment::new(a, b) else {
             continue;
         };
         ev.grid.lines_along(a, b, &mut ids);
         for &k in &ids {
             let il = &img.lines[k as usize];
-            let mut da = (il.angle_rad() - pl.angle_rad()).abs();
-            if da > std::f64::consts::FRAC_PI_2 {
-                da = std::f64::consts::PI - da;
-            }
-            if da > tol_rad {
+            let Some((d0, d1)) = lies_along(il, &pl, tol_rad, tol_px) else {
                 continue;
-            }
-            let d0 = (pl.line[0] * il.p0[0] + pl.line[1] * il.p0[1] + pl.line[2]).abs();
-            let d1 = (pl.line[0] * il.p1[0] + pl.line[1] * il.p1[1] + pl.line[2]).abs();
-            if d0.max(d1) > tol_px + 0.02 * il.length {
-                continue;
-            }
+            };
             // overlap of the image segment with the projected one, along it
             let along = |p: [f64; 2]| {
                 ((p[0] - a[0]) * (b[0] - a[0]) + (p[1] - a[1]) * (b[1] - a[1])) / pl.length
@@ -1274,6 +1265,20 @@ pub(crate) fn match_model_exclusive(
     }
     let lm = assign(pairs, model.lines.len(), img.lines.len());
     (cm, lm)
+}
+
+/// The distances of image segment `il`'s endpoints from the projected model
+/// segment `pl`'s line when `il` lies along it — direction within `tol_rad`
+/// (lines are undirected) and both endpoints within `tol_px` (plus 2 % of its
+/// length for slight bends) — otherwise `None`.
+fn lies_along(il: &Segment, pl: &Segment, tol_rad: f64, tol_px: f64) -> Option<(f64, f64)> {
+    let mut da = (il.angle_rad() - pl.angle_rad()).abs();
+    if da > std::f64::consts::FRAC_PI_2 {
+        da = std::f64::consts::PI - da;
+    }
+    let d0 = (pl.line[0] * il.p0[0] + pl.line[1] * il.p0[1] + pl.line[2]).abs();
+    let d1 = (pl.line[0] * il.p1[0] + pl.line[1] * il.p1[1] + pl.line[2]).abs();
+    (da <= tol_rad && d0.max(d1) <= tol_px + 0.02 * il.length).then_some((d0, d1))
 }
 
 /// Greedy one-to-one assignment of `(cost, model, image)` pairs, cheapest first.
@@ -1341,23 +1346,14 @@ fn match_model_with(
         let (Some(a), Some(b)) = (h.apply_xy(l.p0), h.apply_xy(l.p1)) else {
             continue;
         };
-        let Some(pl) = super::configurations::Segment::new(a, b) else {
+        let Some(pl) = Segment::new(a, b) else {
             continue;
         };
         ev.grid.lines_along(a, b, &mut scratch.ids);
         let mut best: Option<(f64, usize)> = None;
         for &k in &scratch.ids {
             let il = &img.lines[k as usize];
-            let mut da = (il.angle_rad() - pl.angle_rad()).abs();
-            if da > std::f64::consts::FRAC_PI_2 {
-                da = std::f64::consts::PI - da;
-            }
-            if da > tol_rad {
-                continue;
-            }
-            let d0 = (pl.line[0] * il.p0[0] + pl.line[1] * il.p0[1] + pl.line[2]).abs();
-            let d1 = (pl.line[0] * il.p1[0] + pl.line[1] * il.p1[1] + pl.line[2]).abs();
-            if d0.max(d1) > tol_px + 0.02 * il.length {
+            if lies_along(il, &pl, tol_rad, tol_px).is_none() {
                 continue;
             }
             let mid = il.midpoint();
@@ -1378,7 +1374,6 @@ fn match_model_with(
 #[cfg(test)]
 mod tests {
     use super::super::configurations::tests::slat_prims;
-    use super::super::configurations::Segment;
     use super::*;
     use crate::geometry::Ellipse;
 
@@ -1459,7 +1454,6 @@ mod tests {
             let b = est.apply_xy(p).unwrap();
             assert!(dist(a, b) < 1e-6, "{a:?} vs {b:?}");
         }
-        let _ = Segment::new([0.0, 0.0], [1.0, 0.0]);
     }
 }
 
@@ -1477,9 +1471,7 @@ pub(crate) mod synthetic {
             lines: p
                 .lines
                 .iter()
-                .filter_map(|l| {
-                    super::super::configurations::Segment::new(h.apply_xy(l.p0)?, h.apply_xy(l.p1)?)
-                })
+                .filter_map(|l| super::Segment::new(h.apply_xy(l.p0)?, h.apply_xy(l.p1)?))
                 .collect(),
             conics: p
                 .conics

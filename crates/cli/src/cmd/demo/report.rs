@@ -17,6 +17,19 @@ use super::run::{Learned, Outcome, Partial, Settings};
 use super::DemoArgs;
 use fuzzyvision::robot::{SeenPart, Touch};
 
+/// The scene-camera section: each `(file, caption)` as a linked figure.
+fn push_figures(html: &mut String, figures: &[(String, String)]) {
+    html.push_str("<h2>Scene camera and recognition</h2>");
+    for (file, caption) in figures {
+        let _ = write!(
+            html,
+            r#"<figure><a href="{f}"><img src="{f}" alt="{c}"></a><figcaption>{c}</figcaption></figure>"#,
+            f = esc(file),
+            c = esc(caption)
+        );
+    }
+}
+
 fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
@@ -454,15 +467,7 @@ Command: <code>fuzzyvision demo --scene {} --seed {}{}</code></p>
     );
 
     // pictures
-    html.push_str("<h2>Scene camera and recognition</h2>");
-    for (file, caption) in &figures {
-        let _ = write!(
-            html,
-            r#"<figure><a href="{f}"><img src="{f}" alt="{c}"></a><figcaption>{c}</figcaption></figure>"#,
-            f = esc(file),
-            c = esc(caption)
-        );
-    }
+    push_figures(&mut html, &figures);
     html.push_str("<h2>Hand-camera images</h2><p>One column per fine-positioning step (like the paper's Fig. 14), taken before the step's correction. Top: the raw hand-camera image; bottom: the image the controller saw, clipped to the target — the target's recognised outline, mapped from the scene image through the table mapping into the hand camera, and (with <code>--clip isolate</code>, the default) inside it only the connected region of the target's own colour; everything else (neighbouring and underlying parts, the background) painted with the table's colour, so the image looks like the controller's training images of the part alone.</p><div class=\"hand\"><table><tr>");
     for (k, (file, _)) in hand_files.iter().enumerate() {
         let e = o.steps[k].error_before;
@@ -621,15 +626,7 @@ figcaption{{font-size:.9em;max-width:520px}} table{{border-collapse:collapse}} t
     }
     html.push_str("</table>");
     if !figures.is_empty() {
-        html.push_str("<h2>Scene camera and recognition</h2>");
-        for (file, caption) in &figures {
-            let _ = write!(
-                html,
-                r#"<figure><a href="{f}"><img src="{f}" alt="{c}"></a><figcaption>{c}</figcaption></figure>"#,
-                f = esc(file),
-                c = esc(caption)
-            );
-        }
+        push_figures(&mut html, &figures);
     }
     html.push_str(
         "<p>Machine-readable summary: <a href=\"run.json\">run.json</a>.</p></body></html>\n",
