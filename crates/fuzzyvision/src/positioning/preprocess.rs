@@ -295,37 +295,20 @@ impl Plane {
     /// Samples the plane shifted by `(dx, dy)`: `out(x, y) = in(x + dx, y + dy)`,
     /// bilinear, clamped at the border.
     fn shifted(&self, dx: f64, dy: f64) -> Plane {
-        let mut out = Plane::new(self.width, self.height);
-        let ix = dx.floor();
-        let iy = dy.floor();
-        let fx = (dx - ix) as f32;
-        let fy = (dy - iy) as f32;
-        let (ix, iy) = (ix as isize, iy as isize);
-        let (w, h) = (self.width as isize, self.height as isize);
-        for y in 0..h {
-            let sy = y + iy;
-            let row_inside = sy >= 0 && sy + 1 < h;
-            for x in 0..w {
-                let sx = x + ix;
-                if row_inside && sx >= 0 && sx + 1 < w {
-                    let i = (sy * w + sx) as usize;
-                    let (a, b) = (self.data[i], self.data[i + 1]);
-                    let (c, d) = (self.data[i + w as usize], self.data[i + w as usize + 1]);
-                    let top = a + (b - a) * fx;
-                    let bottom = c + (d - c) * fx;
-                    out.data[(y * w + x) as usize] = top + (bottom - top) * fy;
-                    continue;
-                }
-                let a = self.at_clamped(sx, sy);
-                let b = self.at_clamped(sx + 1, sy);
-                let c = self.at_clamped(sx, sy + 1);
-                let d = self.at_clamped(sx + 1, sy + 1);
-                let top = a + (b - a) * fx;
-                let bottom = c + (d - c) * fx;
-                out.data[y as usize * self.width + x as usize] = top + (bottom - top) * fy;
-            }
+        let whole = Window {
+            x0: 0,
+            y0: 0,
+            width: self.width,
+            height: self.height,
+            step: 1,
+        };
+        let mut data = Vec::with_capacity(self.width * self.height);
+        self.sample_window(dx, dy, &whole, &mut data);
+        Plane {
+            width: self.width,
+            height: self.height,
+            data,
         }
-        out
     }
 }
 
