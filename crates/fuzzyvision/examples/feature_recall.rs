@@ -51,6 +51,9 @@ struct Tally {
     centre_err_px: Vec<f64>,
     edges_ms: Vec<f64>,
     features_ms: Vec<f64>,
+    /// Fitted lines and ellipses per image.
+    n_lines: Vec<f64>,
+    n_ellipses: Vec<f64>,
     scenes: usize,
 }
 
@@ -366,7 +369,8 @@ fn report(name: &str, t: &Tally) {
     println!(
         "{name:9} scenes {:3} | lines {:4}/{:4} recall {:.3} | circles {:3}/{:3} recall {:.3} (holes {}/{}) | \
          median angle err {:.3} deg (p90 {:.3}) | median centre err {:.3} px (p90 {:.3}) | \
-         median edges {:.2} ms, features {:.2} ms, total {:.2} ms",
+         median edges {:.2} ms, features {:.2} ms, total {:.2} ms | \
+         per image: {:.0} lines, {:.0} ellipses (mean)",
         t.scenes,
         t.lines_found,
         t.lines,
@@ -389,7 +393,13 @@ fn report(name: &str, t: &Tally) {
                 .map(|(a, b)| a + b)
                 .collect::<Vec<_>>()
         ),
+        mean(&t.n_lines),
+        mean(&t.n_ellipses),
     );
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -449,6 +459,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let edges = canny_rgb(&r.image, &params.canny)?;
             let unmerged = FeatureParams {
                 merge_angle_deg: 0.0,
+                merge_piece_gap_px: 0.0,
+
                 ..params
             };
             let raw = extract_from_edges(&edges, &unmerged)?;
@@ -459,16 +471,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         t.scenes += 1;
         t.edges_ms.push(edges_ms);
         t.features_ms.push(feat_ms);
+        t.n_lines.push(f.lines.len() as f64);
+        t.n_ellipses.push(f.ellipses.len() as f64);
         score(&r.truth, &f, t, list, name);
         if !name.contains('/') {
             presets.scenes += 1;
             presets.edges_ms.push(edges_ms);
             presets.features_ms.push(feat_ms);
+            presets.n_lines.push(f.lines.len() as f64);
+            presets.n_ellipses.push(f.ellipses.len() as f64);
             score(&r.truth, &f, &mut presets, false, name);
             let mut one = Tally {
                 scenes: 1,
                 edges_ms: vec![edges_ms],
                 features_ms: vec![feat_ms],
+                n_lines: vec![f.lines.len() as f64],
+                n_ellipses: vec![f.ellipses.len() as f64],
                 ..Tally::default()
             };
             score(&r.truth, &f, &mut one, false, name);

@@ -147,6 +147,33 @@ pub(super) struct Candidates {
     pub xs: Vec<u16>,
     /// Sub-pixel point and gradient of each candidate.
     pub points: Vec<EdgePoint>,
+    /// Per pixel (row-major, `w·h`): the gradient direction of the candidate
+    /// there in [`DIR_SECTORS`] sectors ([`dir_code`]); 0 where there is none.
+    pub dir: Vec<u8>,
+}
+
+/// Number of gradient direction sectors of [`dir_code`] (11.25° each).
+pub(super) const DIR_SECTORS: u8 = 32;
+
+/// Sector of the gradient direction `atan2(gy, gx)` in `0..DIR_SECTORS`
+/// (rational arctangent approximation, error < 0.25°; no `atan2`).
+#[inline(always)]
+pub(super) fn dir_code(gx: f32, gy: f32) -> u8 {
+    use std::f32::consts::{FRAC_PI_2, FRAC_PI_4, PI, TAU};
+    let (ax, ay) = (gx.abs(), gy.abs());
+    let (lo, hi) = (ax.min(ay), ax.max(ay));
+    let r = if hi > 0.0 { lo / hi } else { 0.0 };
+    let mut a = FRAC_PI_4 * r + 0.273 * r * (1.0 - r);
+    if ay > ax {
+        a = FRAC_PI_2 - a;
+    }
+    if gx < 0.0 {
+        a = PI - a;
+    }
+    if gy < 0.0 {
+        a = TAU - a;
+    }
+    ((a * (f32::from(DIR_SECTORS) / TAU)) as u8) % DIR_SECTORS
 }
 
 impl Candidates {
@@ -268,6 +295,7 @@ fn nms_hysteresis_impl(
         row_start: vec![0; h + 1],
         xs: Vec::new(),
         points: Vec::new(),
+        dir: vec![0; w * h],
     };
     let mut rows = [GradRow::new(w), GradRow::new(w), GradRow::new(w)];
     let mut tmp = GradRow::new(w);
@@ -342,6 +370,7 @@ fn row_candidates(
             0.0
         };
         let (ox, oy) = if horiz { (off, 0.0) } else { (0.0, off) };
+        cands.dir[y * cands.w + x] = dir_code(gx, gy);
         cands.xs.push(x as u16);
         cands.points.push(EdgePoint {
             x: x as f32 + ox,

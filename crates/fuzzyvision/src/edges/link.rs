@@ -1,6 +1,6 @@
 //! Thinning, junction splitting, linking into ordered chains, sub-pixel positions.
 
-use super::detect::{Candidates, EDGE, NONE};
+use super::detect::{Candidates, DIR_SECTORS, EDGE, NONE};
 use super::{EdgeChain, EdgePoint};
 
 /// Pixel state: junction pixel (3 or more edge neighbours), left out of chains.
@@ -111,12 +111,41 @@ fn ring_offsets(w: usize) -> [isize; 8] {
     RING.map(|(dx, dy)| dy * w as isize + dx)
 }
 
-/// Neighbour mask of pixel `i`: bit `k` set when `RING[k]` is an `EDGE` pixel.
+/// Largest difference of gradient direction between two linked neighbours,
+/// in sectors of [`DIR_SECTORS`] (5 × 11.25° ≈ 56°, ± one sector of
+/// quantisation). Edge pixels whose gradients differ more do not connect:
+/// where a texture edge meets a part contour (a T junction, gradients ~90°
+/// apart) or two parallel edges of opposite polarity run a pixel apart, the
+/// contour is not cut into pieces at every contact but passes through, and
+/// the other edge ends there. A contour turning a corner still links, its
+/// gradient turns gradually over the smoothed corner.
+const MAX_DIR_STEP: u8 = 5;
+
+/// Gradient directions (sector codes) close enough to link.
+#[inline(always)]
+fn compatible(a: u8, b: u8) -> bool {
+    let d = a.wrapping_sub(b) % DIR_SECTORS;
+    d.min(DIR_SECTORS - d) <= MAX_DIR_STEP
+}
+
+/// Gradient orientations (directions modulo 180°) close enough to link: a
+/// contour whose polarity flips (the max-channel colour gradient where the
+/// background's colour changes) continues across the flip when it has no
+/// other continuation.
+#[inline(always)]
+fn compatible_flipped(a: u8, b: u8) -> bool {
+    compatible(a, b.wrapping_add(DIR_SECTORS / 2) % DIR_SECTORS)
+}
+
+/// Neighbour mask of pixel `i`: bit `k` set when `RING[k]` is an `EDGE`
+/// pixel whose gradient direction is [`compatible`] with that of `i`.
 #[inline]
-fn ring_mask(state: &[u8], i: usize, offs: &[isize; 8]) -> u8 {
+fn ring_mask(state: &[u8], dir: &[u8], i: usize, offs: &[isize; 8]) -> u8 {
     let mut m = 0u8;
+    let di = dir[i];
     for (b, &o) in offs.iter().enumerate() {
-        m |= u8::from(state[(i as isize + o) as usize] == EDGE) << b;
+        let j = (i as isize + o) as usize;
+        m |= u8::from(state[j] == EDGE && compatible(di, dir[j])) << b;
     }
     m
 }
@@ -130,6 +159,7 @@ pub(super) fn link(
     min_chain_points: usize,
 ) -> Vec<EdgeChain> {
     let w = cands.w;
+    let dir = &cands.dir[..];
     let offs = ring_offsets(w);
 
     // Thinning: remove simple points that are not chain ends, so that the
@@ -142,7 +172,7 @@ pub(super) fn link(
             if state[i] != EDGE {
                 continue;
             }
-            let m = ring_mask(state, i, &offs);
+            let m = ring_mask(state, dir, i, &offs);
             if m.count_ones() >= 2 && SIMPLE[m as usize] {
                 state[i] = NONE;
                 changed = true;
@@ -160,7 +190,7 @@ pub(super) fn link(
         .copied()
         .filter(|&p| {
             let i = p as usize;
-            state[i] == EDGE && ring_mask(state, i, &offs).count_ones() >= 3
+            state[i] == EDGE && ring_mask(state, dir, i, &offs).count_ones() >= 3
         })
         .collect();
     for &p in &junctions {
@@ -178,7 +208,7 @@ pub(super) fn link(
         for &p in pixels {
             let start = p as usize;
             if state[start] != EDGE
-                || (pass == 0 && ring_mask(state, start, &offs).count_ones() > 1)
+                || (pass == 0 && ring_mask(state, dir, start, &offs).count_ones() > 1)
             {
                 continue;
             }
@@ -187,10 +217,16 @@ pub(super) fn link(
             loop {
                 state[cur] = LINKED;
                 path.push(cur);
+                let dc = dir[cur];
                 let next = walk
                     .iter()
                     .map(|&o| (cur as isize + o) as usize)
-                    .find(|&j| state[j] == EDGE);
+                    .find(|&j| state[j] == EDGE && compatible(dc, dir[j]))
+                    .or_else(|| {
+                        walk.iter()
+                            .map(|&o| (cur as isize + o) as usize)
+                            .find(|&j| state[j] == EDGE && compatible_flipped(dc, dir[j]))
+                    });
                 match next {
                     Some(j) => cur = j,
                     None => break,
@@ -201,7 +237,9 @@ pub(super) fn link(
             }
             let closed = pass == 1 && path.len() >= 3 && {
                 let (a, b) = (path[0], path[path.len() - 1]);
-                (a % w).abs_diff(b % w) <= 1 && (a / w).abs_diff(b / w) <= 1
+                (a % w).abs_diff(b % w) <= 1
+                    && (a / w).abs_diff(b / w) <= 1
+                    && (compatible(dir[a], dir[b]) || compatible_flipped(dir[a], dir[b]))
             };
             chains.push(build_chain(cands, &path, closed));
         }
@@ -236,6 +274,97 @@ fn build_chain(cands: &Candidates, path: &[usize], closed: bool) -> EdgeChain {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::edges::detect::dir_code;
+
+    /// Candidates and an all-`EDGE` state for the given pixels with their gradients.
+    fn setup(
+        w: usize,
+        h: usize,
+        px: &[(usize, usize, f32, f32)],
+    ) -> (Candidates, Vec<u8>, Vec<u32>) {
+        let mut sorted = px.to_vec();
+        sorted.sort_by_key(|&(x, y, _, _)| (y, x));
+        let mut c = Candidates {
+            w,
+            row_start: vec![0; h + 1],
+            xs: Vec::new(),
+            points: Vec::new(),
+            dir: vec![0; w * h],
+        };
+        let mut state = vec![NONE; w * h];
+        for &(x, y, gx, gy) in &sorted {
+            c.xs.push(x as u16);
+            c.points.push(EdgePoint {
+                x: x as f32,
+                y: y as f32,
+                gx,
+                gy,
+            });
+            c.dir[y * w + x] = dir_code(gx, gy);
+            state[y * w + x] = EDGE;
+        }
+        for y in 0..h {
+            c.row_start[y + 1] = sorted.iter().filter(|p| p.1 <= y).count() as u32;
+        }
+        let pixels = sorted
+            .iter()
+            .map(|&(x, y, _, _)| (y * w + x) as u32)
+            .collect();
+        (c, state, pixels)
+    }
+
+    #[test]
+    fn perpendicular_spur_does_not_cut_a_contour() {
+        // A horizontal contour (gradient down) at y = 10 and a texture edge
+        // (gradient right) coming down from above, ending on the contour at
+        // x = 15: one chain along the contour, the spur a chain of its own.
+        let mut px: Vec<_> = (3..28).map(|x| (x, 10, 0.0, 20.0)).collect();
+        px.extend((3..10).map(|y| (15, y, 20.0, 0.0)));
+        let (c, mut state, pixels) = setup(32, 16, &px);
+        let chains = link(&c, &mut state, &pixels, 3);
+        let along: Vec<usize> = chains
+            .iter()
+            .map(|ch| ch.points.iter().filter(|p| p.y == 10.0).count())
+            .collect();
+        assert!(along.contains(&25), "contour pieces {along:?}");
+        assert_eq!(chains.len(), 2, "{chains:?}");
+    }
+
+    #[test]
+    fn spur_of_the_same_direction_still_makes_a_junction() {
+        // Gradients of the spur parallel to the contour's: a real junction.
+        let mut px: Vec<_> = (3..28).map(|x| (x, 10, 0.0, 20.0)).collect();
+        px.extend((3..10).map(|y| (15, y, 0.0, 20.0)));
+        let (c, mut state, pixels) = setup(32, 16, &px);
+        let chains = link(&c, &mut state, &pixels, 3);
+        assert!(chains.iter().all(|ch| ch.len() < 25), "{chains:?}");
+    }
+
+    #[test]
+    fn direction_compatibility() {
+        let c = |deg: f32| {
+            let r = deg.to_radians();
+            dir_code(r.cos(), r.sin())
+        };
+        assert_eq!(c(0.0), 0);
+        assert_eq!(c(90.0), 8);
+        assert_eq!(c(180.0), 16);
+        assert_eq!(c(-90.0), 24);
+        assert_eq!(c(359.0), 31);
+        for deg in (0..360).step_by(7) {
+            let r = (deg as f32).to_radians();
+            let want = ((deg as f32 / 11.25) as u8) % DIR_SECTORS;
+            let got = dir_code(r.cos(), r.sin());
+            let d = got.abs_diff(want).min(DIR_SECTORS - got.abs_diff(want));
+            assert!(d <= 1, "{deg}°: {got} vs {want}");
+        }
+        assert!(compatible(c(10.0), c(50.0)));
+        assert!(compatible(c(350.0), c(20.0)));
+        assert!(!compatible(c(0.0), c(90.0)));
+        assert!(!compatible(c(0.0), c(180.0)));
+        assert!(compatible_flipped(c(0.0), c(175.0)));
+        assert!(!compatible_flipped(c(0.0), c(90.0)));
+    }
 
     #[test]
     fn simple_point_table_basics() {

@@ -504,3 +504,44 @@ fn random_small_and_odd_images_never_panic() {
         }
     }
 }
+
+/// Points of `e` within `tol` of the line `y = y0 + slope·x`, per chain.
+fn chain_points_on_line(e: &Edges, y0: f32, slope: f32, tol: f32) -> Vec<usize> {
+    e.chains
+        .iter()
+        .map(|c| {
+            c.points
+                .iter()
+                .filter(|p| (p.y - (y0 + slope * p.x)).abs() < tol)
+                .count()
+        })
+        .collect()
+}
+
+#[test]
+fn contour_continues_across_a_polarity_flip() {
+    // Colour edge at y = 30.5: the red contrast across it goes from +100
+    // (left) to −100 (right), the green contrast is +60 throughout, so the
+    // max-channel gradient points up on the left and down on the right.
+    let img = RgbImage::from_fn(120, 60, |x, y| {
+        if y <= 30 {
+            let r = 200.0 - 200.0 * x as f32 / 119.0;
+            Rgb([r.round() as u8, 160, 100])
+        } else {
+            Rgb([100, 100, 100])
+        }
+    });
+    let e = canny_rgb(&img, &CannyParams::default()).unwrap();
+    let flips = e
+        .chains
+        .iter()
+        .flat_map(|c| c.points.windows(2))
+        .filter(|w| w[0].gy * w[1].gy < 0.0)
+        .count();
+    assert!(flips >= 1, "the test image should flip polarity");
+    let best = chain_points_on_line(&e, 30.5, 0.0, 0.6)
+        .into_iter()
+        .max()
+        .unwrap_or(0);
+    assert!(best >= 110, "longest chain on the edge has {best} points");
+}

@@ -106,6 +106,13 @@ pub struct FeatureParams {
     pub merge_offset_px: f64,
     /// Collinear merge: largest gap between the segments along the line, pixels.
     pub merge_gap_px: f64,
+    /// Collinear merge of short pieces (straight runs shorter than
+    /// `min_line_length_px`, e.g. a contour cut by texture junctions): largest
+    /// gap along the line, pixels; 0 disables it. A piece joins a line or
+    /// another piece only with both end points within 1 px of its line;
+    /// pieces that merge into nothing of at least `min_line_length_px` are
+    /// dropped.
+    pub merge_piece_gap_px: f64,
 }
 
 impl Default for FeatureParams {
@@ -125,6 +132,7 @@ impl Default for FeatureParams {
             merge_angle_deg: 1.5,
             merge_offset_px: 1.5,
             merge_gap_px: 80.0,
+            merge_piece_gap_px: 6.0,
         }
     }
 }
@@ -160,6 +168,7 @@ impl FeatureParams {
             ),
             ("merge_angle_deg", self.merge_angle_deg, 0.0, 90.0),
             ("merge_gap_px", self.merge_gap_px, 0.0, f64::MAX),
+            ("merge_piece_gap_px", self.merge_piece_gap_px, 0.0, f64::MAX),
         ];
         for (name, v, lo, hi) in ranges {
             if !(v.is_finite() && v >= lo && v <= hi) {
@@ -254,8 +263,8 @@ pub fn extract_from_edges(edges: &Edges, params: &FeatureParams) -> Result<Featu
     let mut arcs = Vec::new();
     let mut pts: Vec<[f64; 2]> = Vec::new();
     for chain in &edges.chains {
-        if chain.points.len() < segment::MIN_CHAIN_POINTS {
-            continue; // too short for any feature (split_chain ignores it)
+        if chain.points.len() < segment::MIN_PIECE_POINTS {
+            continue; // too short for any feature
         }
         pts.clear();
         pts.extend(
@@ -265,14 +274,28 @@ pub fn extract_from_edges(edges: &Edges, params: &FeatureParams) -> Result<Featu
                 .filter(|p| p.x.is_finite() && p.y.is_finite())
                 .map(|p| [f64::from(p.x), f64::from(p.y)]),
         );
+        if pts.len() < segment::MIN_CHAIN_POINTS {
+            // At most a short piece, for the collinear merge.
+            if params.merge_piece_gap_px > 0.0 {
+                lines.extend(segment::short_chain_piece(&pts, params));
+            }
+            continue;
+        }
         segment::split_chain(&pts, chain.closed, params, &mut lines, &mut arcs);
     }
     let arcs = segment::merge_arcs(arcs, params);
-    let lines = segment::merge_lines(lines, params);
+    let mut lines = segment::merge_lines(lines, params);
+    // Pieces that merged into no line are dropped. Lines that pieces made
+    // (cut at texture junctions, ≥ `min_line_length_px` only once merged)
+    // had no collinear partner across a larger gap during the first pass:
+    // a second pass lets them merge as lines.
+    lines.retain(|l| l.fit.length_px() >= params.min_line_length_px);
+    if params.merge_piece_gap_px > 0.0 {
+        lines = segment::merge_lines(lines, params);
+    }
     let mut features = Features {
         lines: lines
             .into_iter()
-            .filter(|l| l.fit.length_px() >= params.min_line_length_px)
             .map(|l| LineFeature::from_fit(&l.fit, to_f32(&l.pts)))
             .collect(),
         ellipses: arcs
@@ -482,6 +505,119 @@ mod tests {
             horiz.iter().map(|l| (l.p0, l.p1)).collect::<Vec<_>>()
         );
         assert!(horiz[0].length_px() > 130.0, "{}", horiz[0].length_px());
+    }
+
+    /// Renders a colour image by 4×4 supersampling of `colour(x, y)`.
+    fn render_rgb(w: u32, h: u32, colour: impl Fn(f64, f64) -> [f64; 3]) -> RgbImage {
+        RgbImage::from_fn(w, h, |x, y| {
+            let mut s = [0.0; 3];
+            for i in 0..4 {
+                for j in 0..4 {
+                    let (dx, dy) = ((i as f64 + 0.5) / 4.0 - 0.5, (j as f64 + 0.5) / 4.0 - 0.5);
+                    let c = colour(x as f64 + dx, y as f64 + dy);
+                    for k in 0..3 {
+                        s[k] += c[k];
+                    }
+                }
+            }
+            image::Rgb(s.map(|v| (v / 16.0).round().clamp(0.0, 255.0) as u8))
+        })
+    }
+
+    #[test]
+    fn contour_cut_by_texture_into_short_pieces_is_one_line() {
+        // A green part below a slightly tilted edge; above it a light table
+        // with dark green bars (2 px wide, every 9 px) that abut the edge, as
+        // in the clutter background: the bars' edges meet the contour every
+        // 9 px and cut it into pieces shorter than a line.
+        let (y0, slope) = (50.3, 0.04);
+        let img = render_rgb(240, 100, |x, y| {
+            let e = y0 + slope * x;
+            if y > e {
+                [70.0, 150.0, 80.0]
+            } else if y > 20.0 && x > 10.0 && x < 230.0 && (x - 10.0).rem_euclid(9.0) < 2.0 {
+                [85.0, 135.0, 95.0]
+            } else {
+                [200.0, 200.0, 190.0]
+            }
+        });
+        let p = FeatureParams::default();
+        let (edges, f) = extract(&img, &p).unwrap();
+        // The contour really is in short pieces.
+        let on = |x: f32, y: f32| (f64::from(y) - (y0 + slope * f64::from(x))).abs() < 1.0;
+        let longest = edges
+            .chains
+            .iter()
+            .map(|c| c.points.iter().filter(|q| on(q.x, q.y)).count())
+            .max()
+            .unwrap_or(0);
+        assert!(
+            longest < 40,
+            "longest chain on the contour: {longest} points"
+        );
+        let want = slope.atan();
+        let hits: Vec<_> = f
+            .lines
+            .iter()
+            .filter(|l| {
+                let d = |q: [f64; 2]| (q[1] - (y0 + slope * q[0])).abs();
+                let a = l.angle_rad().rem_euclid(std::f64::consts::PI);
+                let err = (a - want)
+                    .abs()
+                    .min(std::f64::consts::PI - (a - want).abs());
+                d(l.p0) < 1.0 && d(l.p1) < 1.0 && err.to_degrees() < 0.5
+            })
+            .map(|l| l.length_px())
+            .collect();
+        assert!(
+            hits.iter().any(|&len| len > 180.0),
+            "lines on the contour: {hits:?}"
+        );
+    }
+
+    #[test]
+    fn short_junk_pieces_give_no_lines() {
+        // Dense short dashes (3–6 px, 2.4 px thick) at random angles and
+        // places: their sides are short pieces, none is a line, and no merge
+        // of pieces of different dashes makes one.
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut centres: Vec<[f64; 2]> = Vec::new();
+        let mut dashes: Vec<([f64; 2], [f64; 2])> = Vec::new();
+        for _ in 0..400 {
+            let c = [rng.random_range(8.0..192.0), rng.random_range(8.0..152.0)];
+            // Apart, so that no two dashes touch.
+            if centres
+                .iter()
+                .any(|d| (d[0] - c[0]).hypot(d[1] - c[1]) < 11.0)
+            {
+                continue;
+            }
+            centres.push(c);
+            let a: f64 = rng.random_range(0.0..std::f64::consts::PI);
+            let half = rng.random_range(1.5..3.0);
+            let (dx, dy) = (half * a.cos(), half * a.sin());
+            dashes.push(([c[0] - dx, c[1] - dy], [c[0] + dx, c[1] + dy]));
+        }
+        assert!(dashes.len() > 100);
+        let img = render_rgb(200, 160, |x, y| {
+            let near = dashes.iter().any(|(a, b)| {
+                let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+                let t = (((x - a[0]) * dx + (y - a[1]) * dy) / (dx * dx + dy * dy)).clamp(0.0, 1.0);
+                (x - a[0] - t * dx).hypot(y - a[1] - t * dy) < 1.2
+            });
+            if near {
+                [60.0, 60.0, 150.0]
+            } else {
+                [210.0, 205.0, 195.0]
+            }
+        });
+        let (_, f) = extract(&img, &FeatureParams::default()).unwrap();
+        assert!(
+            f.lines.is_empty(),
+            "{:?}",
+            f.lines.iter().map(|l| (l.p0, l.p1)).collect::<Vec<_>>()
+        );
     }
 
     #[test]

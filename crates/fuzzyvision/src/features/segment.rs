@@ -28,8 +28,28 @@ pub(super) struct ArcCand {
     pub pts: Vec<[f64; 2]>,
 }
 
-/// Chains with fewer points give no feature.
+/// Chains with fewer points give no arc and no line of their own (but may
+/// give a short piece, see [`MIN_PIECE_POINTS`]).
 pub(super) const MIN_CHAIN_POINTS: usize = 8;
+
+/// Fewest points of a short piece: a straight run shorter than a line, which
+/// takes part in the collinear merge only.
+pub(super) const MIN_PIECE_POINTS: usize = 4;
+
+/// Shortest short piece (distance between its end points), pixels.
+const MIN_PIECE_PX: f64 = 3.0;
+
+/// Largest distance of a short piece's end points from the line that absorbs it, pixels.
+const PIECE_OFFSET_PX: f64 = 1.0;
+
+/// Largest angle between a short piece and the line that absorbs it (the
+/// direction of a few points is poorly determined; the offset test decides), degrees.
+const PIECE_ANGLE_DEG: f64 = 20.0;
+
+/// Short pieces of chains too short to be split: a line piece when straight.
+pub(super) fn short_chain_piece(pts: &[[f64; 2]], p: &FeatureParams) -> Option<LineCand> {
+    line_from(pts, p, MIN_PIECE_PX)
+}
 
 /// Largest gap (eccentric anomaly) counted as covered, degrees.
 pub(super) fn max_gap_deg(fit: &EllipseFit) -> f64 {
@@ -238,7 +258,7 @@ pub(super) fn split_chain(
             if (b[0] - a[0]).hypot(b[1] - a[1]) < p.min_line_length_px {
                 return None;
             }
-            line_from(&seq[bp[k]..=bp[k + 1]], p)
+            line_from(&seq[bp[k]..=bp[k + 1]], p, p.min_line_length_px)
         })
         .collect();
     let straight = |k: usize, fit: &EllipseFit| -> bool {
@@ -352,7 +372,10 @@ pub(super) fn split_chain(
             }
         }
         if best.1 > best.0 {
-            if let Some(l) = line_from(&seq[best.0..best.1], p) {
+            // Pieces shorter than a line are kept too: they only take part in
+            // the collinear merge (texture junctions cut part contours into
+            // short pieces), and are dropped unless merged into a line.
+            if let Some(l) = line_from(&seq[best.0..best.1], p, MIN_PIECE_PX) {
                 lines.push(l);
             }
         }
@@ -360,10 +383,13 @@ pub(super) fn split_chain(
 }
 
 /// TLS line over a span, ends trimmed of points that bend away; `None` when
-/// too short or too rough.
-fn line_from(span: &[[f64; 2]], p: &FeatureParams) -> Option<LineCand> {
+/// shorter than `min_len` or too rough.
+fn line_from(span: &[[f64; 2]], p: &FeatureParams, min_len: f64) -> Option<LineCand> {
+    if span.len() < MIN_PIECE_POINTS {
+        return None;
+    }
     let (a, b) = (span[0], span[span.len() - 1]);
-    if (b[0] - a[0]).hypot(b[1] - a[1]) < p.min_line_length_px || span.len() < 4 {
+    if (b[0] - a[0]).hypot(b[1] - a[1]) < min_len {
         return None;
     }
     let mut lo = 0;
@@ -384,7 +410,7 @@ fn line_from(span: &[[f64; 2]], p: &FeatureParams) -> Option<LineCand> {
         }
         fit = fit_line(&span[lo..hi])?;
     }
-    (fit.rms_px <= p.line_max_rms_px && fit.length_px() >= p.min_line_length_px).then(|| LineCand {
+    (fit.rms_px <= p.line_max_rms_px && fit.length_px() >= min_len).then(|| LineCand {
         fit,
         pts: span[lo..hi].to_vec(),
     })
@@ -541,9 +567,12 @@ impl LineSums {
 pub(super) fn merge_lines(mut lines: Vec<LineCand>, p: &FeatureParams) -> Vec<LineCand> {
     lines.sort_by(|a, b| b.fit.length_px().total_cmp(&a.fit.length_px()));
     let cos_max = p.merge_angle_deg.to_radians().cos();
+    let cos_piece = PIECE_ANGLE_DEG.to_radians().cos();
+    let is_piece = |l: &LineFit| l.length_px() < p.min_line_length_px;
     let origin = lines.first().map_or([0.0, 0.0], |l| l.fit.centroid);
     let sums: Vec<LineSums> = lines.iter().map(|l| LineSums::of(&l.pts, origin)).collect();
     let grid = EndpointGrid::new(&lines);
+    let search_gap = p.merge_gap_px.max(p.merge_piece_gap_px);
     let mut taken = vec![false; lines.len()];
     let mut seen = vec![u32::MAX; lines.len()];
     let mut stamp = 0u32;
@@ -564,7 +593,7 @@ pub(super) fn merge_lines(mut lines: Vec<LineCand>, p: &FeatureParams) -> Vec<Li
             // Untaken segments with an endpoint near the strip, in length order.
             cands.clear();
             stamp = stamp.wrapping_add(1);
-            grid.near_strip(&cur.fit, p.merge_offset_px, p.merge_gap_px, |j| {
+            grid.near_strip(&cur.fit, p.merge_offset_px, search_gap, |j| {
                 if !taken[j] && seen[j] != stamp {
                     seen[j] = stamp;
                     cands.push(j);
@@ -577,20 +606,32 @@ pub(super) fn merge_lines(mut lines: Vec<LineCand>, p: &FeatureParams) -> Vec<Li
                     continue;
                 }
                 let (f, g) = (&cur.fit, &lines[j].fit);
-                let cosang =
-                    (f.direction[0] * g.direction[0] + f.direction[1] * g.direction[1]).abs();
-                if cosang < cos_max {
-                    continue;
-                }
+                let dot = f.direction[0] * g.direction[0] + f.direction[1] * g.direction[1];
                 let dist =
                     |l: &LineFit, q: [f64; 2]| (l.line.x * q[0] + l.line.y * q[1] + l.line.z).abs();
                 let [g0, g1] = g.endpoints();
                 let [f0, f1] = f.endpoints();
-                if dist(f, g0) > p.merge_offset_px
-                    || dist(f, g1) > p.merge_offset_px
-                    || dist(g, f0) > p.merge_offset_px
-                    || dist(g, f1) > p.merge_offset_px
-                {
+                // A short piece (either side) joins only with its end points
+                // close to the other line, across a small gap. (Not by
+                // polarity: the max-channel colour gradient flips along a
+                // contour where the background's colour changes.)
+                let pieces = is_piece(f) || is_piece(g);
+                let (max_gap, off) = if pieces {
+                    if dot.abs() < cos_piece || p.merge_piece_gap_px <= 0.0 {
+                        continue;
+                    }
+                    (p.merge_piece_gap_px, PIECE_OFFSET_PX.min(p.merge_offset_px))
+                } else {
+                    if dot.abs() < cos_max {
+                        continue;
+                    }
+                    (p.merge_gap_px, p.merge_offset_px)
+                };
+                if dist(f, g0) > off || dist(f, g1) > off {
+                    continue;
+                }
+                // The reverse test only for a line whose direction is well determined.
+                if !is_piece(g) && (dist(g, f0) > off || dist(g, f1) > off) {
                     continue;
                 }
                 // Gap along the current line's direction.
@@ -603,7 +644,7 @@ pub(super) fn merge_lines(mut lines: Vec<LineCand>, p: &FeatureParams) -> Vec<Li
                     (a.min(b), a.max(b))
                 };
                 let gap = (ga - f.extent[1]).max(f.extent[0] - gb);
-                if gap > p.merge_gap_px {
+                if gap > max_gap {
                     continue;
                 }
                 // The union's RMS from the sums first (with a hair of slack
