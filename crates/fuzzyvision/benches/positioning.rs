@@ -2,15 +2,58 @@
 //! of 192 × 156 pixels; one servo step (preprocess → eigenspaces →
 //! controllers) on a 192 × 156 hand image and training on 100 images, for
 //! the paper's configuration, the recommended one (occlusion-robust) and the
-//! recommended one with plain projections.
+//! recommended one with plain projections; and one servo step of the
+//! Table-2 cube controller (`grasp simulate`'s plan and configuration: 650
+//! images, fine level) on the yellow cube and the 20 % covered cube, at the
+//! remote start and near the optimum.
 //!
 //! `cargo bench -p fuzzyvision --bench positioning`
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use fuzzyvision::eigenspace::Eigenspace;
 use fuzzyvision::positioning::model::FineStage;
-use fuzzyvision::positioning::{Offset, PositioningModel, PositioningParams, TrainingSample};
+use fuzzyvision::positioning::plan::FinePlan;
+use fuzzyvision::positioning::{
+    plan, Offset, PlanParams, PositioningModel, PositioningParams, TrainingSample,
+};
 use fuzzyvision_sim::{render_hand_view, HandShot, Light, TablePose};
+
+/// The cube controller of `grasp simulate --part cube` (Table 2): its
+/// training plan (±10 mm grid in 2.5 mm, the paper's angles, the dense
+/// near-optimum grid, 100 mixed poses) and its configuration (recommended,
+/// fine level ±3 mm / ±6° with 4 components).
+fn table2_cube() -> PositioningModel {
+    let mut p = PlanParams::new(90.0);
+    p.translation_range_mm = 10.0;
+    p.translation_step_mm = 2.5;
+    p.fine = Some(FinePlan::default());
+    p.mixed = 100;
+    let poses = plan(&p).unwrap();
+    let (scene, _) = HandShot::new("cube").unwrap().world().unwrap();
+    let samples: Vec<TrainingSample> = poses
+        .iter()
+        .enumerate()
+        .map(|(i, o)| TrainingSample {
+            image: render_hand_view(
+                &scene,
+                TablePose::new(o.x_mm, o.y_mm, o.angle_deg),
+                Light::Optimal,
+                1u64.wrapping_mul(1_000_003).wrapping_add(i as u64),
+            )
+            .unwrap(),
+            offset: *o,
+            part_px: None,
+        })
+        .collect();
+    PositioningModel::recommended(90.0)
+        .fine(Some(FineStage {
+            range_mm: 3.0,
+            angle_range_deg: 6.0,
+            components: Some(4),
+        }))
+        .fit(&samples)
+        .unwrap()
+}
 
 /// 100 cube images: a 7 × 7 translation grid at 0°, 25 angles at the
 /// optimum and 26 mixed poses (deterministic).
@@ -101,6 +144,24 @@ fn bench(c: &mut Criterion) {
         group.bench_function(format!("train_100_images/{name}"), |b| {
             b.iter(|| pool.install(|| params.fit(&samples).unwrap()))
         });
+    }
+    // The Table-2 cube controller on the trials' images: yellow cube and
+    // 20 % covered cube, optimal light, at the remote start (coarse level
+    // only) and near the optimum (coarse + fine level).
+    let model = table2_cube();
+    for (look, cover) in [("cube", None), ("covered_cube", Some(0.2))] {
+        let mut shot = HandShot::new("cube").unwrap();
+        shot.cover = cover;
+        let (scene, _) = shot.world().unwrap();
+        for (at, pose) in [
+            ("start", TablePose::new(10.0, -10.0, 36.0)),
+            ("near", TablePose::new(0.3, -0.2, 0.5)),
+        ] {
+            let image = render_hand_view(&scene, pose, Light::Optimal, 7).unwrap();
+            group.bench_function(format!("step_192x156/table2/{look}/{at}"), |b| {
+                b.iter(|| pool.install(|| model.predict(&image).unwrap()))
+            });
+        }
     }
     group.finish();
 }

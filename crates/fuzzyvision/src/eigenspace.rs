@@ -153,6 +153,144 @@ fn dot(a: &[f32], b: &[f32]) -> f64 {
     total
 }
 
+/// `(Σ |x|, Σ x²)`: f32 in eight lanes per block of 1024 entries (vectorises),
+/// f64 across blocks.
+fn abs_and_square_sums(x: &[f32]) -> (f64, f64) {
+    let (mut s1, mut s2) = (0.0f64, 0.0f64);
+    for block in x.chunks(1024) {
+        let (mut a, mut b) = ([0.0f32; 8], [0.0f32; 8]);
+        let mut lanes = block.chunks_exact(8);
+        for c in &mut lanes {
+            for l in 0..8 {
+                a[l] += c[l].abs();
+                b[l] += c[l] * c[l];
+            }
+        }
+        for &v in lanes.remainder() {
+            a[0] += v.abs();
+            b[0] += v * v;
+        }
+        s1 += a.iter().map(|&v| v as f64).sum::<f64>();
+        s2 += b.iter().map(|&v| v as f64).sum::<f64>();
+    }
+    (s1, s2)
+}
+
+/// Entries per block of [`weighted_gram`]: sums within a block are f32 (8
+/// lanes, 64 terms each), across blocks f64.
+const GRAM_BLOCK: usize = 512;
+
+/// The upper triangle, row by row (`(p, q)` for `p ≤ q`), of the weighted
+/// Gram matrix `Σⱼ wⱼ·rows[p][j]·rows[q][j]` — the normal equations of a
+/// weighted least-squares fit in one blocked pass over the entries, the
+/// weighted rows of a block staying in the L1 cache. Every row has `w`'s
+/// length. Compiled for AVX2 with FMA when the CPU has them (the same sums
+/// up to rounding).
+fn weighted_gram(rows: &[&[f32]], w: &[f32]) -> Vec<f64> {
+    assert!(rows.iter().all(|r| r.len() == w.len()), "row lengths");
+    #[cfg(target_arch = "x86_64")]
+    {
+        if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU supports AVX2 and FMA, checked just above;
+            // every row has `w.len()` entries, asserted above.
+            return unsafe { weighted_gram_avx2(rows, w) };
+        }
+    }
+    weighted_gram_portable(rows, w)
+}
+
+/// Index of `(p, q)`, `p ≤ q`, in a `k × k` upper triangle stored row by row.
+fn triangle_index(k: usize, p: usize, q: usize) -> usize {
+    p * k - p * (p + 1) / 2 + q
+}
+
+/// The rows of one block multiplied by the weights, into `wb` (`k` slots of
+/// [`GRAM_BLOCK`]).
+#[inline(always)]
+fn weigh_block(rows: &[&[f32]], w: &[f32], start: usize, len: usize, wb: &mut [f32]) {
+    let ws = &w[start..start + len];
+    for (p, row) in rows.iter().enumerate() {
+        let dst = &mut wb[p * GRAM_BLOCK..p * GRAM_BLOCK + len];
+        for ((d, &r), &wj) in dst.iter_mut().zip(&row[start..start + len]).zip(ws) {
+            *d = r * wj;
+        }
+    }
+}
+
+fn weighted_gram_portable(rows: &[&[f32]], w: &[f32]) -> Vec<f64> {
+    let (k, n) = (rows.len(), w.len());
+    let mut out = vec![0.0f64; k * (k + 1) / 2];
+    let mut wb = vec![0.0f32; k * GRAM_BLOCK];
+    let mut start = 0;
+    while start < n {
+        let len = GRAM_BLOCK.min(n - start);
+        weigh_block(rows, w, start, len, &mut wb);
+        for p in 0..k {
+            let a = &wb[p * GRAM_BLOCK..p * GRAM_BLOCK + len];
+            for (q, row) in rows.iter().enumerate().skip(p) {
+                out[triangle_index(k, p, q)] += dot(a, &row[start..start + len]);
+            }
+        }
+        start += len;
+    }
+    out
+}
+
+/// [`weighted_gram`] with AVX2/FMA: per weighted row, four rows at a time
+/// (four independent 8-lane accumulators).
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA; every row must have `w.len()` entries.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn weighted_gram_avx2(rows: &[&[f32]], w: &[f32]) -> Vec<f64> {
+    use std::arch::x86_64::*;
+    let (k, n) = (rows.len(), w.len());
+    let mut out = vec![0.0f64; k * (k + 1) / 2];
+    let mut wb = vec![0.0f32; k * GRAM_BLOCK];
+    let hsum = |v: __m256| -> f32 {
+        let mut lanes = [0.0f32; 8];
+        _mm256_storeu_ps(lanes.as_mut_ptr(), v);
+        lanes.iter().sum()
+    };
+    let mut start = 0;
+    while start < n {
+        let len = GRAM_BLOCK.min(n - start);
+        let full = len / 8 * 8;
+        weigh_block(rows, w, start, len, &mut wb);
+        for p in 0..k {
+            let a = &wb[p * GRAM_BLOCK..p * GRAM_BLOCK + len];
+            let mut q = p;
+            while q < k {
+                let g = (k - q).min(4);
+                // Groups of fewer than four repeat the last row (discarded).
+                let b: [&[f32]; 4] =
+                    std::array::from_fn(|t| &rows[(q + t).min(k - 1)][start..start + len]);
+                let mut acc = [_mm256_setzero_ps(); 4];
+                let mut i = 0;
+                while i < full {
+                    // SAFETY: i + 8 <= full <= len, the length of `a` and of every `b[t]`.
+                    let av = _mm256_loadu_ps(a.as_ptr().add(i));
+                    for t in 0..4 {
+                        acc[t] = _mm256_fmadd_ps(av, _mm256_loadu_ps(b[t].as_ptr().add(i)), acc[t]);
+                    }
+                    i += 8;
+                }
+                for t in 0..g {
+                    let mut s = hsum(acc[t]) as f64;
+                    for i in full..len {
+                        s += (a[i] * b[t][i]) as f64;
+                    }
+                    out[triangle_index(k, p, q + t)] += s;
+                }
+                q += g;
+            }
+        }
+        start += len;
+    }
+    out
+}
+
 /// An eigenspace's mean and components restricted to some entries
 /// ([`Eigenspace::restricted`]): the robust fit on those entries only.
 #[derive(Debug, Clone, PartialEq)]
@@ -186,9 +324,7 @@ impl Restricted {
                 "robust epsilon must be positive, got {epsilon}"
             )));
         }
-        let (s1, s2) = x.iter().fold((0.0f64, 0.0f64), |(a, b), &v| {
-            (a + v.abs() as f64, b + (v as f64) * (v as f64))
-        });
+        let (s1, s2) = abs_and_square_sums(x);
         let eps = (epsilon * s2 / s1.max(1e-300)).max(1e-12) as f32;
         self.fit_robust_with_eps(x, weights, iterations, eps)
     }
@@ -215,18 +351,23 @@ impl Restricted {
         };
         let mut beta = vec![0.0f64; m];
         let mut res = x.to_vec();
-        let mut wb = vec![0.0f32; n];
+        // The basis and the vector: one weighted Gram matrix gives the
+        // normal equations and their right-hand side.
+        let rows: Vec<&[f32]> = basis
+            .iter()
+            .map(Vec::as_slice)
+            .chain(std::iter::once(x))
+            .collect();
+        let k = m + 1;
+        let at = |p: usize, q: usize| triangle_index(k, p, q);
         for _ in 0..iterations.max(1) {
-            // Weighted normal equations (vectorised passes, f64 accumulation).
+            let g = weighted_gram(&rows, &w);
             let mut a = DMatrix::<f64>::zeros(m, m);
             let mut rhs = nalgebra::DVector::<f64>::zeros(m);
             for p in 0..m {
-                for (o, (&b, &wj)) in wb.iter_mut().zip(basis[p].iter().zip(&w)) {
-                    *o = b * wj;
-                }
-                rhs[p] = dot(&wb, x);
+                rhs[p] = g[at(p, m)];
                 for q in p..m {
-                    let v = dot(&wb, &basis[q]);
+                    let v = g[at(p, q)];
                     a[(p, q)] = v;
                     a[(q, p)] = v;
                 }
@@ -390,9 +531,7 @@ impl Eigenspace {
                 "robust epsilon must be positive, got {epsilon}"
             )));
         }
-        let (s1, s2) = vector.iter().fold((0.0f64, 0.0f64), |(a, b), &x| {
-            (a + x.abs() as f64, b + (x as f64) * (x as f64))
-        });
+        let (s1, s2) = abs_and_square_sums(vector);
         let eps = (epsilon * s2 / s1.max(1e-300)).max(1e-12) as f32;
         // The fit only involves the entries where some basis vector is
         // non-zero (the part's neighbourhood, for a silhouette channel);
@@ -628,6 +767,39 @@ mod tests {
             .project_robust(&occluded[..10], None, 3, 0.05)
             .is_err());
         assert!(space.project_robust(&occluded, None, 3, 0.0).is_err());
+    }
+
+    #[test]
+    fn weighted_gram_matches_the_direct_sums() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        // Lengths across block and lane boundaries; 1 to 10 rows.
+        for (k, n) in [(1, 5), (3, 8), (6, 513), (10, 1300), (9, 4900)] {
+            let rows: Vec<Vec<f32>> = (0..k)
+                .map(|_| (0..n).map(|_| rng.random_range(-1.0..1.0f32)).collect())
+                .collect();
+            let w: Vec<f32> = (0..n).map(|_| rng.random_range(0.0..5.0f32)).collect();
+            let refs: Vec<&[f32]> = rows.iter().map(Vec::as_slice).collect();
+            let fast = weighted_gram(&refs, &w);
+            let portable = weighted_gram_portable(&refs, &w);
+            assert_eq!(fast.len(), k * (k + 1) / 2);
+            for p in 0..k {
+                for q in p..k {
+                    let direct: f64 = (0..n)
+                        .map(|j| w[j] as f64 * rows[p][j] as f64 * rows[q][j] as f64)
+                        .sum();
+                    let tol = 1e-5 * (1.0 + direct.abs()) + 1e-6 * n as f64;
+                    for got in [
+                        fast[triangle_index(k, p, q)],
+                        portable[triangle_index(k, p, q)],
+                    ] {
+                        assert!(
+                            (got - direct).abs() < tol,
+                            "k {k} n {n} ({p},{q}): {got} vs {direct}"
+                        );
+                    }
+                }
+            }
+        }
     }
 
     #[test]

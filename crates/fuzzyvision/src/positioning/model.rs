@@ -848,28 +848,47 @@ fn align_step(
         return None;
     }
     let (mut hxx, mut hxy, mut hyy, mut gx_e, mut gy_e) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    // The reconstruction, then per interior row the five sums in eight
+    // f32 lanes (vectorised), flushed to f64 per row.
+    let t: Vec<f32> = r.iter().zip(residual).map(|(a, b)| a - b).collect();
+    const L: usize = 8;
     for b in 0..r.len() / block {
         let o = b * block;
-        let t = |i: usize| r[o + i] - residual[o + i];
         for y in 1..h - 1 {
-            let (mut a, mut bxy, mut c, mut d, mut e) = (0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32);
-            for x in 1..w - 1 {
-                let i = y * w + x;
-                let gx = 0.5 * (t(i + 1) - t(i - 1));
-                let gy = 0.5 * (t(i + w) - t(i - w));
-                let wt = weights[o + i];
-                let res = residual[o + i];
-                a += wt * gx * gx;
-                bxy += wt * gx * gy;
-                c += wt * gy * gy;
-                d += wt * gx * res;
-                e += wt * gy * res;
+            let row = o + y * w;
+            let n = w - 2;
+            let left = &t[row..row + n];
+            let right = &t[row + 2..row + 2 + n];
+            let up = &t[row - w + 1..row - w + 1 + n];
+            let down = &t[row + w + 1..row + w + 1 + n];
+            let wt = &weights[row + 1..row + 1 + n];
+            let res = &residual[row + 1..row + 1 + n];
+            let mut acc = [[0.0f32; L]; 5];
+            let add = |acc: &mut [[f32; L]; 5], l: usize, i: usize| {
+                let gx = 0.5 * (right[i] - left[i]);
+                let gy = 0.5 * (down[i] - up[i]);
+                let (wx, wy) = (wt[i] * gx, wt[i] * gy);
+                acc[0][l] += wx * gx;
+                acc[1][l] += wx * gy;
+                acc[2][l] += wy * gy;
+                acc[3][l] += wx * res[i];
+                acc[4][l] += wy * res[i];
+            };
+            let full = n / L * L;
+            for base in (0..full).step_by(L) {
+                for l in 0..L {
+                    add(&mut acc, l, base + l);
+                }
             }
-            hxx += a as f64;
-            hxy += bxy as f64;
-            hyy += c as f64;
-            gx_e += d as f64;
-            gy_e += e as f64;
+            for i in full..n {
+                add(&mut acc, 0, i);
+            }
+            let sum = |k: usize| acc[k].iter().map(|&v| v as f64).sum::<f64>();
+            hxx += sum(0);
+            hxy += sum(1);
+            hyy += sum(2);
+            gx_e += sum(3);
+            gy_e += sum(4);
         }
     }
     let det = hxx * hyy - hxy * hxy;

@@ -264,31 +264,49 @@ impl Plane {
         let (ix, iy) = (ix as isize, iy as isize);
         let (w, h) = (self.width as isize, self.height as isize);
         let step = window.step as isize;
+        let width = window.width as isize;
+        let blend = |a: f32, b: f32, c: f32, d: f32| {
+            let top = a + (b - a) * fx;
+            let bottom = c + (d - c) * fx;
+            top + (bottom - top) * fy
+        };
+        let clamped = |sx: isize, sy: isize| {
+            blend(
+                self.at_clamped(sx, sy),
+                self.at_clamped(sx + 1, sy),
+                self.at_clamped(sx, sy + 1),
+                self.at_clamped(sx + 1, sy + 1),
+            )
+        };
+        let x_base = window.x0 as isize + ix;
+        // The window columns whose 2 × 2 neighbourhood lies inside the plane
+        // (sx in 0..=w-2): no clamping there.
+        let lo = if x_base >= 0 {
+            0
+        } else {
+            (-x_base + step - 1) / step
+        }
+        .min(width);
+        let hi = if w - 2 - x_base < 0 {
+            0
+        } else {
+            ((w - 2 - x_base) / step + 1).min(width)
+        }
+        .max(lo);
         for j in 0..window.height as isize {
             let sy = window.y0 as isize + j * step + iy;
-            let row_inside = sy >= 0 && sy + 1 < h;
-            for i in 0..window.width as isize {
-                let sx = window.x0 as isize + i * step + ix;
-                let (a, b, c, d) = if row_inside && sx >= 0 && sx + 1 < w {
-                    let i = (sy * w + sx) as usize;
-                    (
-                        self.data[i],
-                        self.data[i + 1],
-                        self.data[i + w as usize],
-                        self.data[i + w as usize + 1],
-                    )
-                } else {
-                    (
-                        self.at_clamped(sx, sy),
-                        self.at_clamped(sx + 1, sy),
-                        self.at_clamped(sx, sy + 1),
-                        self.at_clamped(sx + 1, sy + 1),
-                    )
-                };
-                let top = a + (b - a) * fx;
-                let bottom = c + (d - c) * fx;
-                out.push(top + (bottom - top) * fy);
+            if !(sy >= 0 && sy + 1 < h) {
+                out.extend((0..width).map(|i| clamped(x_base + i * step, sy)));
+                continue;
             }
+            out.extend((0..lo).map(|i| clamped(x_base + i * step, sy)));
+            let r0 = &self.data[(sy * w) as usize..((sy + 2) * w) as usize];
+            let (r0, r1) = r0.split_at(w as usize);
+            out.extend((lo..hi).map(|i| {
+                let sx = (x_base + i * step) as usize;
+                blend(r0[sx], r0[sx + 1], r1[sx], r1[sx + 1])
+            }));
+            out.extend((hi..width).map(|i| clamped(x_base + i * step, sy)));
         }
     }
 
@@ -721,17 +739,47 @@ fn box_filter(p: &Plane, k: usize) -> Plane {
 fn saturation_weight(image: &RgbImage, low: f32, high: f32, smooth: usize) -> Plane {
     let (w, h) = (image.width() as usize, image.height() as usize);
     let mut sat = Plane::new(w, h);
-    for (o, p) in sat.data.iter_mut().zip(image.as_raw().chunks_exact(3)) {
-        let (r, g, b) = (p[0] as f32, p[1] as f32, p[2] as f32);
-        let sum = r + g + b;
-        *o = (sum - 3.0 * r.min(g).min(b)) / (sum + 24.0);
-    }
+    saturation_into(image.as_raw(), &mut sat.data);
     let mut out = box_filter(&sat, smooth);
     let inv = 1.0 / (high - low);
     for v in out.data.iter_mut() {
         *v = ((*v - low) * inv).clamp(0.0, 1.0);
     }
     out
+}
+
+/// The regularised HSI saturation `(Σ − 3·min) / (Σ + 24)` of each RGB
+/// pixel of `raw` into `out` (compiled for AVX2 when the CPU has it: the
+/// stride-3 de-interleave and the division vectorise; same values).
+fn saturation_into(raw: &[u8], out: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            unsafe { saturation_avx2(raw, out) };
+            return;
+        }
+    }
+    saturation_impl(raw, out)
+}
+
+/// [`saturation_impl`] compiled for AVX2.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn saturation_avx2(raw: &[u8], out: &mut [f32]) {
+    saturation_impl(raw, out)
+}
+
+#[inline(always)]
+fn saturation_impl(raw: &[u8], out: &mut [f32]) {
+    for (o, p) in out.iter_mut().zip(raw.chunks_exact(3)) {
+        let (r, g, b) = (p[0] as f32, p[1] as f32, p[2] as f32);
+        let sum = r + g + b;
+        *o = (sum - 3.0 * r.min(g).min(b)) / (sum + 24.0);
+    }
 }
 
 /// Σ v², eight lanes (vectorises; a plain iterator sum is latency-bound).
@@ -778,6 +826,58 @@ mod tests {
                 Rgb([90, 90, 90])
             }
         })
+    }
+
+    #[test]
+    fn window_sampling_matches_clamped_bilinear_everywhere() {
+        let (w, h) = (23usize, 17usize);
+        let mut plane = Plane::new(w, h);
+        for (i, v) in plane.data.iter_mut().enumerate() {
+            *v = ((i * 7919) % 101) as f32 / 10.0;
+        }
+        let reference = |x: f64, y: f64| {
+            let (ix, iy) = (x.floor(), y.floor());
+            let (fx, fy) = ((x - ix) as f32, (y - iy) as f32);
+            let (ix, iy) = (ix as isize, iy as isize);
+            let p = |x, y| plane.at_clamped(x, y);
+            let top = p(ix, iy) + (p(ix + 1, iy) - p(ix, iy)) * fx;
+            let bottom = p(ix, iy + 1) + (p(ix + 1, iy + 1) - p(ix, iy + 1)) * fx;
+            top + (bottom - top) * fy
+        };
+        let mut out = Vec::new();
+        for step in 1..=3 {
+            for (x0, y0) in [(0, 0), (3, 2), (10, 9)] {
+                let window = Window {
+                    x0,
+                    y0,
+                    width: (w - x0 - 1) / step + 1,
+                    height: (h - y0 - 1) / step + 1,
+                    step,
+                };
+                // Shifts inside, across and far outside the plane's border.
+                for (dx, dy) in [
+                    (0.0, 0.0),
+                    (0.3, -0.7),
+                    (-4.6, 2.2),
+                    (7.9, 5.5),
+                    (-30.0, 40.0),
+                ] {
+                    plane.sample_window(dx, dy, &window, &mut out);
+                    assert_eq!(out.len(), window.width * window.height);
+                    for j in 0..window.height {
+                        for i in 0..window.width {
+                            let x = (x0 + i * step) as f64 + dx;
+                            let y = (y0 + j * step) as f64 + dy;
+                            assert_eq!(
+                                out[j * window.width + i],
+                                reference(x, y),
+                                "{step} {x0} {dx} {dy}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
     }
 
     #[test]
