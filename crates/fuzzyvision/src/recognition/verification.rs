@@ -676,9 +676,14 @@ impl Recognizer {
                 continue;
             };
             let size0 = scale0 * prep.outline_area.sqrt();
-            let near_accepted = cands
-                .iter()
-                .any(|c| c.part == hy.part && dist(c.center, c0) < 0.2 * size0);
+            // a duplicate only when it would put the part where a candidate
+            // already lies — not merely near it: a hypothesis shifted by one
+            // hole must not shadow the correct one
+            let near_accepted = cands.iter().any(|c| {
+                c.part == hy.part
+                    && dist(c.center, c0) < 0.2 * size0
+                    && pose_distance(&c.h, &h0, &part.outline) < DUPLICATE_POSE * size0
+            });
             let near_rejected = rejected
                 .iter()
                 .filter(|r| r.0 == hy.part && dist(r.1, c0) < 0.1 * r.2.max(size0))
@@ -953,6 +958,22 @@ fn score_samples(
         score = score.min(0.0);
     }
     (score, scratch.hits.len())
+}
+
+/// A hypothesis whose initial pose puts every outline vertex within this
+/// fraction of the part's size of an accepted candidate's is its duplicate.
+const DUPLICATE_POSE: f64 = 0.1;
+
+/// Largest distance between the images of the outline vertices under `a` and
+/// under `b`, pixels (infinite when a vertex cannot be mapped).
+fn pose_distance(a: &Homography, b: &Homography, outline: &[[f64; 2]]) -> f64 {
+    outline
+        .iter()
+        .map(|&p| match (a.apply_xy(p), b.apply_xy(p)) {
+            (Some(u), Some(v)) => dist(u, v),
+            _ => f64::INFINITY,
+        })
+        .fold(0.0, f64::max)
 }
 
 /// Largest ratio of the two principal scales of a plausible
