@@ -35,6 +35,13 @@
 //!    the pixels already claimed by accepted detections and accepted if it
 //!    still passes. Duplicates of one instance and sub-shapes of a larger
 //!    accepted part thus fall away.
+//!
+//! Hypotheses are verified best first; one is skipped as a duplicate only
+//! when its initial pose puts the part's outline within a tenth of the
+//! part's size of a candidate's (or of two rejected hypotheses') — a nearby
+//! hypothesis in another pose (shifted by one hole, or mirrored by a bad
+//! conic-pair correspondence) is still verified, so it cannot shadow the
+//! correct pose.
 
 use std::collections::HashMap;
 use std::time::Instant;
@@ -654,7 +661,7 @@ impl Recognizer {
             }
         };
         let mut cands: Vec<Candidate> = Vec::new();
-        let mut rejected: Vec<(usize, [f64; 2], f64)> = Vec::new();
+        let mut rejected: Vec<(usize, [f64; 2], f64, Homography)> = Vec::new();
         let mut verified = 0usize;
         let mut scratch = Scratch::default();
         for hy in hyps {
@@ -686,7 +693,11 @@ impl Recognizer {
             });
             let near_rejected = rejected
                 .iter()
-                .filter(|r| r.0 == hy.part && dist(r.1, c0) < 0.1 * r.2.max(size0))
+                .filter(|r| {
+                    r.0 == hy.part
+                        && dist(r.1, c0) < 0.1 * r.2.max(size0)
+                        && pose_distance(&r.3, &h0, &part.outline) < DUPLICATE_POSE * size0
+                })
                 .count();
             if near_accepted || near_rejected >= 2 {
                 note(hy, Some(c0), f64::NAN, HypothesisOutcome::Duplicate);
@@ -732,7 +743,7 @@ impl Recognizer {
                     center,
                 });
             } else {
-                rejected.push((hy.part, c0, size0));
+                rejected.push((hy.part, c0, size0, h0));
             }
         }
         (cands, verified)
