@@ -35,6 +35,13 @@
 //!    the pixels already claimed by accepted detections and accepted if it
 //!    still passes. Duplicates of one instance and sub-shapes of a larger
 //!    accepted part thus fall away.
+//!
+//! Hypotheses are verified best first; one is skipped as a duplicate only
+//! when its initial pose puts the part's outline within a tenth of the
+//! part's size of a candidate's (or of two rejected hypotheses') — a nearby
+//! hypothesis in another pose (shifted by one hole, or mirrored by a bad
+//! conic-pair correspondence) is still verified, so it cannot shadow the
+//! correct pose.
 
 use std::collections::HashMap;
 use std::time::Instant;
@@ -654,7 +661,7 @@ impl Recognizer {
             }
         };
         let mut cands: Vec<Candidate> = Vec::new();
-        let mut rejected: Vec<(usize, [f64; 2], f64)> = Vec::new();
+        let mut rejected: Vec<(usize, [f64; 2], f64, Homography)> = Vec::new();
         let mut verified = 0usize;
         let mut scratch = Scratch::default();
         for hy in hyps {
@@ -676,12 +683,21 @@ impl Recognizer {
                 continue;
             };
             let size0 = scale0 * prep.outline_area.sqrt();
-            let near_accepted = cands
-                .iter()
-                .any(|c| c.part == hy.part && dist(c.center, c0) < 0.2 * size0);
+            // a duplicate only when it would put the part where a candidate
+            // already lies — not merely near it: a hypothesis shifted by one
+            // hole must not shadow the correct one
+            let near_accepted = cands.iter().any(|c| {
+                c.part == hy.part
+                    && dist(c.center, c0) < 0.2 * size0
+                    && pose_distance(&c.h, &h0, &part.outline) < DUPLICATE_POSE * size0
+            });
             let near_rejected = rejected
                 .iter()
-                .filter(|r| r.0 == hy.part && dist(r.1, c0) < 0.1 * r.2.max(size0))
+                .filter(|r| {
+                    r.0 == hy.part
+                        && dist(r.1, c0) < 0.1 * r.2.max(size0)
+                        && pose_distance(&r.3, &h0, &part.outline) < DUPLICATE_POSE * size0
+                })
                 .count();
             if near_accepted || near_rejected >= 2 {
                 note(hy, Some(c0), f64::NAN, HypothesisOutcome::Duplicate);
@@ -727,7 +743,7 @@ impl Recognizer {
                     center,
                 });
             } else {
-                rejected.push((hy.part, c0, size0));
+                rejected.push((hy.part, c0, size0, h0));
             }
         }
         (cands, verified)
@@ -953,6 +969,22 @@ fn score_samples(
         score = score.min(0.0);
     }
     (score, scratch.hits.len())
+}
+
+/// A hypothesis whose initial pose puts every outline vertex within this
+/// fraction of the part's size of an accepted candidate's is its duplicate.
+const DUPLICATE_POSE: f64 = 0.1;
+
+/// Largest distance between the images of the outline vertices under `a` and
+/// under `b`, pixels (infinite when a vertex cannot be mapped).
+fn pose_distance(a: &Homography, b: &Homography, outline: &[[f64; 2]]) -> f64 {
+    outline
+        .iter()
+        .map(|&p| match (a.apply_xy(p), b.apply_xy(p)) {
+            (Some(u), Some(v)) => dist(u, v),
+            _ => f64::INFINITY,
+        })
+        .fold(0.0, f64::max)
 }
 
 /// Largest ratio of the two principal scales of a plausible
