@@ -326,3 +326,140 @@ fn closed_loop_converges_in_the_simulator_under_optimal_light() {
     }
     assert!(r["rms_angle_deg"].as_f64().unwrap() < 1.0, "{r}");
 }
+
+/// Runs `grasp simulate --peer-loop` on the cube with `extra` arguments,
+/// answering each image request with `reply` (None: close the connection).
+/// Returns the messages received, whether the run succeeded, and its stderr.
+fn peer_loop(
+    extra: &[&str],
+    mut reply: impl FnMut(&Value) -> Option<String>,
+) -> (Vec<Value>, bool, String) {
+    use std::io::{BufRead, BufReader, Write};
+    use std::process::Stdio;
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = std::process::Command::new(assert_cmd::cargo::cargo_bin("fuzzyvision"))
+        .args(["grasp", "simulate", "--part", "cube", "--peer-loop"])
+        .arg(dir.path())
+        .args(extra)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = Some(child.stdin.take().unwrap());
+    let stdout = BufReader::new(child.stdout.take().unwrap());
+    let mut messages = Vec::new();
+    for line in stdout.lines() {
+        let msg: Value = serde_json::from_str(&line.unwrap()).unwrap();
+        if msg["type"] == "image" {
+            let path = msg["image"].as_str().unwrap();
+            let img = image::open(path).unwrap();
+            assert_eq!((img.width(), img.height()), (192, 156));
+            match reply(&msg) {
+                Some(text) => {
+                    let s = stdin.as_mut().unwrap();
+                    writeln!(s, "{text}").unwrap();
+                    s.flush().unwrap();
+                }
+                None => drop(stdin.take()),
+            }
+        } else if msg["type"] == "scenario" {
+            assert!(Path::new(msg["reference"].as_str().unwrap()).exists());
+        }
+        messages.push(msg);
+    }
+    drop(stdin);
+    let out = child.wait_with_output().unwrap();
+    (messages, out.status.success(), stderr_of(&out))
+}
+
+#[test]
+fn peer_loop_speaks_json_lines_and_runs_the_same_loop() {
+    let args = ["--trials", "2", "--max-steps", "3", "--light", "optimal"];
+    // A peer that always says "at the grasp pose": every sequence stops
+    // after one image, where it started (±10 mm, ±36°).
+    let (msgs, ok, err) = peer_loop(&args, |_| {
+        Some(r#"{"x_mm": 0.0, "y_mm": 0.0, "angle_deg": 0.0, "ms": 2.5}"#.into())
+    });
+    assert!(ok, "{err}");
+    let kinds: Vec<&str> = msgs.iter().map(|m| m["type"].as_str().unwrap()).collect();
+    assert_eq!(kinds, ["scenario", "image", "image", "result", "done"]);
+    assert_eq!(msgs[0]["symmetry_deg"], 90.0);
+    assert!(msgs[0]["px_per_mm"].as_f64().unwrap() > 1.0);
+    assert_eq!(
+        (msgs[1]["trial"].as_u64(), msgs[1]["step"].as_u64()),
+        (Some(0), Some(0))
+    );
+    let r = &msgs[3]["result"];
+    assert_eq!(r["converged"], 2, "{r}");
+    assert_eq!(r["failed"], 0, "{r}");
+    assert_eq!(r["mean_steps"], 1.0, "{r}");
+    assert!(
+        (r["predict_ms_per_step"].as_f64().unwrap() - 2.5).abs() < 1e-9,
+        "{r}"
+    );
+    for k in ["rms_x_mm", "rms_y_mm"] {
+        let v = r[k].as_f64().unwrap();
+        assert!((v - 10.0).abs() < 0.5, "{k} {v}");
+    }
+    assert!(
+        (r["rms_angle_deg"].as_f64().unwrap() - 36.0).abs() < 1.0,
+        "{r}"
+    );
+    // A peer that fails ends every sequence at its first image.
+    let (msgs, ok, err) = peer_loop(&args, |_| Some(r#"{"failed": "no"}"#.into()));
+    assert!(ok, "{err}");
+    let r = &msgs.iter().find(|m| m["type"] == "result").unwrap()["result"];
+    assert_eq!(
+        (r["converged"].as_u64(), r["failed"].as_u64()),
+        (Some(0), Some(2)),
+        "{r}"
+    );
+    // A peer that keeps saying "10 mm off in x" is obeyed: the loop runs to
+    // its step limit, unconverged.
+    let (msgs, ok, err) = peer_loop(&args, |_| {
+        Some(r#"{"x_mm": 10.0, "y_mm": 0.0, "angle_deg": 0.0}"#.into())
+    });
+    assert!(ok, "{err}");
+    let r = &msgs.iter().find(|m| m["type"] == "result").unwrap()["result"];
+    assert_eq!(
+        (r["converged"].as_u64(), r["mean_steps"].as_f64()),
+        (Some(0), Some(3.0)),
+        "{r}"
+    );
+}
+
+#[test]
+fn peer_loop_bad_replies_are_clear_errors() {
+    let args = ["--trials", "1", "--max-steps", "2"];
+    for (reply, expect) in [
+        (Some("not json"), "bad peer reply"),
+        (Some(r#"{"x_mm": 1.0, "y_mm": 2.0}"#), "angle_deg"),
+        (
+            Some(r#"{"x_mm": 1.0, "y_mm": 2.0, "angle_deg": 0, "z": 1}"#),
+            "bad peer reply",
+        ),
+        (
+            Some(r#"{"x_mm": 1.0, "y_mm": 2.0, "angle_deg": 0, "ms": -1}"#),
+            "ms",
+        ),
+        (None, "closed"),
+    ] {
+        let (msgs, ok, err) = peer_loop(&args, |_| reply.map(String::from));
+        assert!(!ok, "{reply:?} accepted");
+        assert!(err.contains(expect), "{reply:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(msgs.iter().all(|m| m["type"] != "done"));
+    }
+    // The peer loop trains nothing and owns stdout.
+    let out = bin()
+        .args(["grasp", "simulate", "--peer-loop", "/tmp/x", "--json"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(
+        stderr_of(&out).contains("--peer-loop"),
+        "{}",
+        stderr_of(&out)
+    );
+}

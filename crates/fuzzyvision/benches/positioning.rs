@@ -19,8 +19,9 @@ use fuzzyvision::positioning::{
 use fuzzyvision_sim::{render_hand_view, HandShot, Light, TablePose};
 
 /// The cube controller of `grasp simulate --part cube` (Table 2): its
-/// training plan (±10 mm grid in 2.5 mm, the paper's angles, the dense
-/// near-optimum grid, 100 mixed poses) and its configuration (recommended,
+/// training plan (±10 mm grid in 2.5 mm extended to the disk of radius
+/// 10·√2 mm, the paper's angles, the dense near-optimum grid, 100 mixed
+/// poses) and its configuration (recommended,
 /// fine level ±3 mm / ±6° with 4 components).
 fn table2_cube() -> PositioningModel {
     let mut p = PlanParams::new(90.0);
@@ -28,6 +29,7 @@ fn table2_cube() -> PositioningModel {
     p.translation_step_mm = 2.5;
     p.fine = Some(FinePlan::default());
     p.mixed = 100;
+    p.translation_disk = true;
     let poses = plan(&p).unwrap();
     let (scene, _) = HandShot::new("cube").unwrap().world().unwrap();
     let samples: Vec<TrainingSample> = poses

@@ -59,6 +59,10 @@ struct PlanArgs {
     /// Add this many quasi-random poses mixing translation and rotation.
     #[arg(long, default_value_t = 0)]
     mixed: usize,
+    /// Extend the translation grid at 0° to the disk of radius √2·range
+    /// (the gripper-frame translations of the range's rotated poses).
+    #[arg(long)]
+    translation_disk: bool,
 }
 
 /// The preprocessing and controller options shared by `train` and `simulate`.
@@ -317,6 +321,7 @@ fn run_plan(a: PlanArgs) -> anyhow::Result<()> {
     p.translation_step_mm = a.step_mm;
     p.fine = a.fine.then(FinePlan::default);
     p.mixed = a.mixed;
+    p.translation_disk = a.translation_disk;
     let poses = plan(&p)?;
     println!("{}", serde_json::to_string(&poses)?);
     Ok(())

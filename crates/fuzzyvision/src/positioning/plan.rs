@@ -121,6 +121,14 @@ pub struct PlanParams {
     /// Number of extra quasi-random poses over the whole translation range
     /// and symmetry period (Halton sequence), mixing translation and rotation.
     pub mixed: usize,
+    /// Beyond the paper: the translation grid at 0° also covers the grid
+    /// points within `√2 ·` the range of the optimum (not only the square).
+    /// Controllers that learn the gripper-frame translation `R(−α)·t` see,
+    /// for a pose at the corner of the range turned by α, a translation of
+    /// up to `√2 ·` the range along any direction; the square grid leaves
+    /// those beyond its edges to the sparse mixed poses.
+    #[serde(default)]
+    pub translation_disk: bool,
 }
 
 impl PlanParams {
@@ -136,6 +144,7 @@ impl PlanParams {
             translation_step_mm: 2.5,
             fine: None,
             mixed: 0,
+            translation_disk: false,
         }
     }
 }
@@ -193,6 +202,17 @@ pub fn plan(params: &PlanParams) -> Result<Vec<Offset>> {
     for &x in &g {
         for &y in &g {
             push(Offset::new(x, y, 0.0));
+        }
+    }
+    if params.translation_disk {
+        let r = params.translation_range_mm * std::f64::consts::SQRT_2;
+        let g = grid(r, params.translation_step_mm);
+        for &x in &g {
+            for &y in &g {
+                if x.hypot(y) <= r + 1e-9 {
+                    push(Offset::new(x, y, 0.0));
+                }
+            }
         }
     }
     if let Some(f) = params.fine {
@@ -295,5 +315,37 @@ mod tests {
         let mut bad = PlanParams::new(90.0);
         bad.translation_step_mm = 0.0;
         assert!(plan(&bad).is_err());
+    }
+
+    #[test]
+    fn the_disk_grid_covers_the_rotated_range() {
+        let square = plan(&PlanParams::new(90.0)).unwrap();
+        let mut p = PlanParams::new(90.0);
+        p.translation_disk = true;
+        let disk = plan(&p).unwrap();
+        assert!(square.iter().all(|o| disk.contains(o)));
+        let extra: Vec<&Offset> = disk.iter().filter(|o| !square.contains(o)).collect();
+        // Grid points (2.5 mm) beyond the ±10 mm square within 10·√2 mm:
+        // x or y = ±12.5 with the other in {0, ±2.5, ±5}.
+        assert_eq!(extra.len(), 4 * 5, "{extra:?}");
+        assert!(extra.iter().all(|o| o.angle_deg == 0.0
+            && o.x_mm.hypot(o.y_mm) <= 10.0 * std::f64::consts::SQRT_2
+            && (o.x_mm.abs() > 10.0 || o.y_mm.abs() > 10.0)));
+        assert!(disk.contains(&Offset::new(12.5, -5.0, 0.0)));
+        assert!(!disk.contains(&Offset::new(12.5, 7.5, 0.0)));
+        // Every gripper-frame translation R(−α)·t of the range is within
+        // one grid step of a translation image.
+        for k in 0..200 {
+            let (t, a) = (k as f64 * 0.37, (k as f64 * 0.61).sin() * 45.0);
+            let (x, y) = (10.0 * t.cos().signum(), 10.0 * t.sin().signum());
+            let (sn, cs) = (-a).to_radians().sin_cos();
+            let u = (cs * x - sn * y, sn * x + cs * y);
+            let nearest = disk
+                .iter()
+                .filter(|o| o.angle_deg == 0.0)
+                .map(|o| (o.x_mm - u.0).hypot(o.y_mm - u.1))
+                .fold(f64::INFINITY, f64::min);
+            assert!(nearest <= 2.5, "{u:?}: {nearest}");
+        }
     }
 }

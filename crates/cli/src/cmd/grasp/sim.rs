@@ -1,9 +1,33 @@
 //! `grasp simulate`: training and closed-loop positioning trials in the simulated world,
 //! and the paper's Table 2 (all five parts × three lights) with a trajectory plot and
 //! an export of the start images for the OpenCV ECC peer (`bench/opencv_ecc.py`).
+//!
+//! **Peer loop** (`--peer-loop DIR`): the same closed loop — same scenarios,
+//! start offsets, sensor noise, execution noise, convergence test and step
+//! limit, the same code — with an external estimator in place of our
+//! controller (nothing is trained). JSON lines, one object per line:
+//!
+//! - stdout → peer: `{"type": "scenario", "index": I, "scenario": NAME,
+//!   "light": L, "background": B, "symmetry_deg": S, "px_per_mm": F,
+//!   "reference": PNG, "trials": N}` (the reference image: the part in its
+//!   own colour at the grasp pose, optimal light, on the scenario's table);
+//!   then per step `{"type": "image", "index": I, "trial": T, "step": K,
+//!   "image": PNG}`, which the peer must answer; after the scenario's trials
+//!   `{"type": "result", "index": I, "result": {…}}` (as `--json`'s
+//!   results), and at the end `{"type": "done"}`.
+//! - peer → stdin, one line per image: `{"x_mm": F, "y_mm": F, "angle_deg":
+//!   F}` — the estimated offset, as `grasp predict` prints it (the loop
+//!   commands its correction) — or `{"failed": "why"}`: no estimate, the
+//!   sequence ends there unconverged. Either may carry `"ms": F`, the
+//!   peer's own time for the estimate, which the time per step reports
+//!   (otherwise the round trip is timed).
+//!
+//! Paths are absolute; the image file of a step is overwritten by the next.
 
 use std::fmt::Write as _;
+use std::io::{BufRead, Write as _};
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 use std::time::Instant;
 
 use anyhow::{bail, Context};
@@ -18,7 +42,7 @@ use fuzzyvision_sim::{
     TablePose,
 };
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::{write_atomically, ModelOptions};
 
@@ -68,6 +92,12 @@ pub struct SimulateArgs {
     /// plan (beyond the paper; none with --paper).
     #[arg(long, default_value_t = 100)]
     mixed: usize,
+    /// Translation grid at 0° only over the square ±range (the paper's),
+    /// not over the disk of radius √2·range that the gripper-frame
+    /// translations of the range's rotated poses reach (see
+    /// `PlanParams::translation_disk`; the square with --paper).
+    #[arg(long)]
+    square_grid: bool,
     /// Robot execution noise per move (standard deviation), mm.
     #[arg(long, default_value_t = 0.05)]
     noise_mm: f64,
@@ -99,6 +129,12 @@ pub struct SimulateArgs {
     /// Print the results as one JSON object instead of text.
     #[arg(long)]
     json: bool,
+    /// Peer loop: an external estimator on stdin/stdout (JSON lines, see
+    /// the module docs of `grasp/sim.rs` and `bench/opencv_ecc.py`) drives
+    /// the same closed loop instead of our controller; its images are
+    /// written into this folder. Nothing is trained.
+    #[arg(long)]
+    peer_loop: Option<PathBuf>,
     #[command(flatten)]
     model: ModelOptions,
 }
@@ -129,9 +165,17 @@ struct ScenarioResult {
     rms_x_mm: f64,
     rms_y_mm: f64,
     rms_angle_deg: f64,
+    /// RMS x, y (mm), α (°) over the converged sequences only.
+    rms_converged: [f64; 3],
     mean_steps: f64,
     median_steps: f64,
     converged: usize,
+    /// Sequences whose final *true* offset is within the loop's tolerance
+    /// (|x|, |y| < 0.5 mm, |α| < 1°): "converged" only says the estimator
+    /// stopped, which a wrong estimator can do far from the target.
+    reached: usize,
+    /// Sequences that ended because the estimator gave no estimate (a peer's `failed`).
+    failed: usize,
     predict_ms_per_step: f64,
     first_step_rms: [f64; 3],
     paper: Option<[f64; 3]>,
@@ -222,8 +266,16 @@ fn to_offset(p: &TablePose) -> Offset {
 }
 
 /// The training plan used for a part in the simulator.
-pub fn plan_for(part: &Part, range_mm: f64, step_mm: f64, fine: bool, mixed: usize) -> PlanParams {
+pub fn plan_for(
+    part: &Part,
+    range_mm: f64,
+    step_mm: f64,
+    fine: bool,
+    mixed: usize,
+    disk: bool,
+) -> PlanParams {
     let mut p = PlanParams::new(part.symmetry_deg);
+    p.translation_disk = disk;
     let b = part.bbox_mm();
     p.long_part = (b[2] - b[0]).max(b[3] - b[1]) > 60.0;
     p.translation_range_mm = range_mm;
@@ -264,6 +316,139 @@ pub fn training_samples(
         .collect()
 }
 
+/// CPU time of the calling thread, seconds (wall time where unavailable):
+/// what a step costs on one core, not what waiting for a core on a loaded
+/// machine adds.
+fn thread_cpu_seconds() -> Option<f64> {
+    #[cfg(unix)]
+    {
+        let mut ts = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: `ts` is a valid, writable timespec; the call only writes it.
+        let ok = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0;
+        ok.then_some(ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9)
+    }
+    #[cfg(not(unix))]
+    {
+        None
+    }
+}
+
+/// What estimates the offset from a hand image in the loop.
+enum Estimator<'a> {
+    /// Our controller.
+    Model(&'a PositioningModel),
+    /// An external process (peer loop), one request at a time.
+    Peer(&'a Mutex<Peer>),
+}
+
+/// The peer-loop connection: requests on `output`, replies on `input`.
+pub struct Peer {
+    dir: PathBuf,
+    index: usize,
+    input: Box<dyn BufRead + Send>,
+    output: Box<dyn std::io::Write + Send>,
+}
+
+/// A peer's reply to an image.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PeerReply {
+    x_mm: Option<f64>,
+    y_mm: Option<f64>,
+    angle_deg: Option<f64>,
+    failed: Option<String>,
+    ms: Option<f64>,
+}
+
+impl Peer {
+    fn send(&mut self, message: &serde_json::Value) -> anyhow::Result<()> {
+        writeln!(self.output, "{message}")
+            .and_then(|_| self.output.flush())
+            .context("cannot write to the peer")
+    }
+
+    fn scenario_dir(&self) -> PathBuf {
+        self.dir.join(format!("s{:02}", self.index))
+    }
+
+    /// Sends the image of step `k` of trial `t`; the peer's estimate (or
+    /// `None` if it failed) and the seconds it took.
+    fn ask(
+        &mut self,
+        image: &image::RgbImage,
+        t: usize,
+        k: usize,
+    ) -> anyhow::Result<(Option<Offset>, f64)> {
+        let path = self.scenario_dir().join("step.png");
+        save_png(&path, image)?;
+        let started = Instant::now();
+        self.send(&serde_json::json!({
+            "type": "image", "index": self.index, "trial": t, "step": k, "image": path,
+        }))?;
+        let mut line = String::new();
+        let n = self
+            .input
+            .read_line(&mut line)
+            .context("cannot read the peer's reply")?;
+        let round_trip = started.elapsed().as_secs_f64();
+        if n == 0 {
+            bail!("the peer closed its output before answering trial {t} step {k}");
+        }
+        let reply: PeerReply = serde_json::from_str(line.trim()).with_context(|| {
+            format!(
+                "bad peer reply {:?}: expected {{\"x_mm\": F, \"y_mm\": F, \"angle_deg\": F}} or {{\"failed\": \"why\"}}",
+                line.trim()
+            )
+        })?;
+        let seconds = match reply.ms {
+            Some(ms) if ms.is_finite() && ms >= 0.0 => ms / 1e3,
+            Some(ms) => bail!("bad peer reply: \"ms\" must be a non-negative number, got {ms}"),
+            None => round_trip,
+        };
+        if reply.failed.is_some() {
+            return Ok((None, seconds));
+        }
+        match (reply.x_mm, reply.y_mm, reply.angle_deg) {
+            (Some(x), Some(y), Some(a)) if x.is_finite() && y.is_finite() && a.is_finite() => {
+                Ok((Some(Offset::new(x, y, a)), seconds))
+            }
+            _ => bail!(
+                "bad peer reply {:?}: needs finite x_mm, y_mm and angle_deg, or \"failed\"",
+                line.trim()
+            ),
+        }
+    }
+}
+
+impl Estimator<'_> {
+    fn estimate(
+        &self,
+        image: &image::RgbImage,
+        t: usize,
+        k: usize,
+    ) -> anyhow::Result<(Option<Offset>, f64)> {
+        match self {
+            Estimator::Model(model) => {
+                // One thread: `predict` does not fan out.
+                let (started, cpu) = (Instant::now(), thread_cpu_seconds());
+                let estimate = model.predict(image)?;
+                let seconds = match (cpu, thread_cpu_seconds()) {
+                    (Some(a), Some(b)) => b - a,
+                    _ => started.elapsed().as_secs_f64(),
+                };
+                Ok((Some(estimate), seconds))
+            }
+            Estimator::Peer(peer) => peer
+                .lock()
+                .map_err(|_| anyhow::anyhow!("peer connection poisoned"))?
+                .ask(image, t, k),
+        }
+    }
+}
+
 struct TrialSetup {
     start: Offset,
     noise_mm: f64,
@@ -284,7 +469,7 @@ fn scene_of(s: &Scenario) -> anyhow::Result<Scene> {
 /// Runs `trials` closed-loop sequences; start signs cycle over the 8
 /// combinations of (±x, ±y, ±α) — all equally remote.
 fn run_scenario(
-    model: &PositioningModel,
+    estimator: &Estimator,
     s: &Scenario,
     trials: usize,
     setup: &TrialSetup,
@@ -298,91 +483,109 @@ fn run_scenario(
         converged: bool,
         predict_s: f64,
         path: Vec<Offset>,
-        first_error: Offset,
+        first_error: Option<Offset>,
+        failed: bool,
         start: Option<(image::RgbImage, Offset, Offset)>,
     }
-    let results: Vec<Trial> = (0..trials)
-        .into_par_iter()
-        .map(|t| -> anyhow::Result<Trial> {
-            let signs = [
-                if t & 1 == 0 { 1.0 } else { -1.0 },
-                if t & 2 == 0 { 1.0 } else { -1.0 },
-                if t & 4 == 0 { 1.0 } else { -1.0 },
-            ];
-            let commanded = Offset::new(
-                setup.start.x_mm * signs[0],
-                setup.start.y_mm * signs[1],
-                setup.start.angle_deg * signs[2],
-            );
-            let mut noise = Noise(setup.seed ^ (t as u64).wrapping_mul(0x5851_f42d_4c95_7f2d));
-            let jitter = |o: Offset, noise: &mut Noise| {
-                Offset::new(
-                    o.x_mm + setup.noise_mm * noise.gaussian(),
-                    o.y_mm + setup.noise_mm * noise.gaussian(),
-                    o.angle_deg + setup.noise_deg * noise.gaussian(),
-                )
-            };
-            // `truth`: the reached gripper pose as an offset from the grasp pose.
-            let mut truth = jitter(commanded, &mut noise);
-            let mut path = vec![canonical(&truth, symmetry)];
-            let mut steps = 0;
-            let mut converged = false;
-            let mut predict_s = 0.0;
-            let mut first_error = Offset::default();
-            let mut start = None;
-            for k in 0..setup.servo.max_steps {
-                let gripper = TablePose::identity().compose(&to_pose(&truth));
-                let image = render_hand_view(
-                    &scene,
-                    gripper,
-                    s.light,
-                    setup.seed ^ ((t as u64) << 20) ^ (k as u64 + 1).wrapping_mul(0x9e37),
-                )?;
-                let started = Instant::now();
-                let estimate = model.predict(&image)?;
-                predict_s += started.elapsed().as_secs_f64();
-                let reached = to_offset(&offset_between(&TablePose::identity(), &gripper));
-                if k == 0 {
-                    let c = canonical(&reached, symmetry);
-                    first_error = Offset::new(
-                        estimate.x_mm - c.x_mm,
-                        estimate.y_mm - c.y_mm,
-                        fuzzyvision::positioning::wrap_angle(
-                            estimate.angle_deg - c.angle_deg,
-                            symmetry,
-                        ),
-                    );
-                    if keep_starts {
-                        start = Some((image.clone(), c, estimate));
-                    }
-                }
-                // The robot moves by the correction from where it actually is.
-                let commanded = truth.compose(&estimate.correction());
-                truth = jitter(commanded, &mut noise);
+    let trial = |t: usize| -> anyhow::Result<Trial> {
+        let signs = [
+            if t & 1 == 0 { 1.0 } else { -1.0 },
+            if t & 2 == 0 { 1.0 } else { -1.0 },
+            if t & 4 == 0 { 1.0 } else { -1.0 },
+        ];
+        let commanded = Offset::new(
+            setup.start.x_mm * signs[0],
+            setup.start.y_mm * signs[1],
+            setup.start.angle_deg * signs[2],
+        );
+        let mut noise = Noise(setup.seed ^ (t as u64).wrapping_mul(0x5851_f42d_4c95_7f2d));
+        let jitter = |o: Offset, noise: &mut Noise| {
+            Offset::new(
+                o.x_mm + setup.noise_mm * noise.gaussian(),
+                o.y_mm + setup.noise_mm * noise.gaussian(),
+                o.angle_deg + setup.noise_deg * noise.gaussian(),
+            )
+        };
+        // `truth`: the reached gripper pose as an offset from the grasp pose.
+        let mut truth = jitter(commanded, &mut noise);
+        let mut path = vec![canonical(&truth, symmetry)];
+        let mut steps = 0;
+        let mut converged = false;
+        let mut predict_s = 0.0;
+        let mut first_error = None;
+        let mut failed = false;
+        let mut start = None;
+        for k in 0..setup.servo.max_steps {
+            let gripper = TablePose::identity().compose(&to_pose(&truth));
+            let image = render_hand_view(
+                &scene,
+                gripper,
+                s.light,
+                setup.seed ^ ((t as u64) << 20) ^ (k as u64 + 1).wrapping_mul(0x9e37),
+            )?;
+            let (estimate, seconds) = estimator.estimate(&image, t, k)?;
+            predict_s += seconds;
+            let Some(estimate) = estimate else {
+                // No estimate: no move, the sequence ends unconverged.
                 steps += 1;
-                path.push(canonical(&truth, symmetry));
-                if estimate.x_mm.abs() < setup.servo.tolerance_mm
-                    && estimate.y_mm.abs() < setup.servo.tolerance_mm
-                    && estimate.angle_deg.abs() < setup.servo.tolerance_deg
-                {
-                    converged = true;
-                    break;
+                failed = true;
+                break;
+            };
+            let reached = to_offset(&offset_between(&TablePose::identity(), &gripper));
+            if k == 0 {
+                let c = canonical(&reached, symmetry);
+                first_error = Some(Offset::new(
+                    estimate.x_mm - c.x_mm,
+                    estimate.y_mm - c.y_mm,
+                    fuzzyvision::positioning::wrap_angle(
+                        estimate.angle_deg - c.angle_deg,
+                        symmetry,
+                    ),
+                ));
+                if keep_starts {
+                    start = Some((image.clone(), c, estimate));
                 }
             }
-            Ok(Trial {
-                final_offset: canonical(&truth, symmetry),
-                steps,
-                converged,
-                predict_s,
-                path,
-                first_error,
-                start,
-            })
+            // The robot moves by the correction from where it actually is.
+            let commanded = truth.compose(&estimate.correction());
+            truth = jitter(commanded, &mut noise);
+            steps += 1;
+            path.push(canonical(&truth, symmetry));
+            if estimate.x_mm.abs() < setup.servo.tolerance_mm
+                && estimate.y_mm.abs() < setup.servo.tolerance_mm
+                && estimate.angle_deg.abs() < setup.servo.tolerance_deg
+            {
+                converged = true;
+                break;
+            }
+        }
+        Ok(Trial {
+            final_offset: canonical(&truth, symmetry),
+            steps,
+            converged,
+            predict_s,
+            path,
+            first_error,
+            failed,
+            start,
         })
-        .collect::<anyhow::Result<_>>()?;
+    };
+    // A peer answers one request at a time: its trials run in order.
+    let results: Vec<Trial> = match estimator {
+        Estimator::Model(_) => (0..trials)
+            .into_par_iter()
+            .map(trial)
+            .collect::<anyhow::Result<_>>()?,
+        Estimator::Peer(_) => (0..trials).map(trial).collect::<anyhow::Result<_>>()?,
+    };
     let n = results.len().max(1) as f64;
     let rms =
         |f: &dyn Fn(&Trial) -> f64| (results.iter().map(|r| f(r).powi(2)).sum::<f64>() / n).sqrt();
+    // The first step's error over the sequences that had a first estimate.
+    let first: Vec<Offset> = results.iter().filter_map(|r| r.first_error).collect();
+    let first_rms = |f: &dyn Fn(&Offset) -> f64| {
+        (first.iter().map(|o| f(o).powi(2)).sum::<f64>() / first.len() as f64).sqrt()
+    };
     let mut steps: Vec<usize> = results.iter().map(|r| r.steps).collect();
     steps.sort_unstable();
     let median = if steps.is_empty() {
@@ -400,15 +603,36 @@ fn run_scenario(
         rms_x_mm: rms(&|r| r.final_offset.x_mm),
         rms_y_mm: rms(&|r| r.final_offset.y_mm),
         rms_angle_deg: rms(&|r| r.final_offset.angle_deg),
+        rms_converged: {
+            let ok: Vec<&Offset> = results
+                .iter()
+                .filter(|r| r.converged)
+                .map(|r| &r.final_offset)
+                .collect();
+            let m = ok.len() as f64;
+            let f = |g: &dyn Fn(&Offset) -> f64| {
+                (ok.iter().map(|o| g(o).powi(2)).sum::<f64>() / m).sqrt()
+            };
+            [f(&|o| o.x_mm), f(&|o| o.y_mm), f(&|o| o.angle_deg)]
+        },
         mean_steps: total_steps as f64 / n,
         median_steps: median,
         converged: results.iter().filter(|r| r.converged).count(),
+        failed: results.iter().filter(|r| r.failed).count(),
+        reached: results
+            .iter()
+            .filter(|r| {
+                r.final_offset.x_mm.abs() < setup.servo.tolerance_mm
+                    && r.final_offset.y_mm.abs() < setup.servo.tolerance_mm
+                    && r.final_offset.angle_deg.abs() < setup.servo.tolerance_deg
+            })
+            .count(),
         predict_ms_per_step: 1e3 * results.iter().map(|r| r.predict_s).sum::<f64>()
             / total_steps.max(1) as f64,
         first_step_rms: [
-            rms(&|r| r.first_error.x_mm),
-            rms(&|r| r.first_error.y_mm),
-            rms(&|r| r.first_error.angle_deg),
+            first_rms(&|o| o.x_mm),
+            first_rms(&|o| o.y_mm),
+            first_rms(&|o| o.angle_deg),
         ],
         paper: s.paper,
         trajectories: results.iter().take(8).map(|r| r.path.clone()).collect(),
@@ -501,27 +725,60 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
     if a.controller.is_some() && backgrounds.len() > 1 {
         bail!("--controller needs a single --background");
     }
+    let peer = match &a.peer_loop {
+        None => None,
+        Some(dir) => {
+            if a.controller.is_some()
+                || a.save_controller.is_some()
+                || a.export_ecc.is_some()
+                || a.json
+            {
+                bail!("--peer-loop trains nothing and speaks JSON lines on stdout: it cannot be combined with --controller, --save-controller, --export-ecc or --json");
+            }
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+            let dir = dir
+                .canonicalize()
+                .with_context(|| format!("cannot resolve {}", dir.display()))?;
+            Some(Mutex::new(Peer {
+                dir,
+                index: 0,
+                input: Box::new(std::io::BufReader::new(std::io::stdin())),
+                output: Box::new(std::io::stdout()),
+            }))
+        }
+    };
     let mut all_results = Vec::new();
     let mut training = Vec::new();
     for &background in &backgrounds {
         for (part, looks) in &groups {
             let (model, n_images, seconds) = match &a.controller {
-                Some(path) => (super::read_model(path)?, 0, 0.0),
+                _ if peer.is_some() => (None, 0, 0.0),
+                Some(path) => (Some(super::read_model(path)?), 0, 0.0),
                 None => {
                     let params = model_options.params(part.symmetry_deg)?;
-                    let poses = plan(&plan_for(part, a.range_mm, a.step_mm, hierarchy, mixed))?;
+                    let poses = plan(&plan_for(
+                        part,
+                        a.range_mm,
+                        a.step_mm,
+                        hierarchy,
+                        mixed,
+                        !a.model.paper && !a.square_grid,
+                    ))?;
                     let samples = training_samples(part, &poses, background, a.seed)?;
                     let started = Instant::now();
                     let model = params.fit(&samples)?;
-                    (model, samples.len(), started.elapsed().as_secs_f64())
+                    (Some(model), samples.len(), started.elapsed().as_secs_f64())
                 }
             };
-            if let Some(path) = &a.save_controller {
+            if let (Some(path), Some(model)) = (&a.save_controller, &model) {
                 write_atomically(path, model.to_json().as_bytes())?;
             }
-            training.push(serde_json::json!({
-            "part": part.name, "background": background.name(), "images": n_images, "train_seconds": seconds,
-        }));
+            if model.is_some() {
+                training.push(serde_json::json!({
+                    "part": part.name, "background": background.name(), "images": n_images, "train_seconds": seconds,
+                }));
+            }
             let setup = TrialSetup {
                 start: Offset::new(
                     a.range_mm,
@@ -550,8 +807,21 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
                             .then(|| paper_value(name, light))
                             .flatten(),
                     };
-                    let r = run_scenario(&model, &s, a.trials, &setup, a.export_ecc.is_some())
+                    let estimator = match (&model, &peer) {
+                        (Some(m), _) => Estimator::Model(m),
+                        (None, Some(p)) => {
+                            start_peer_scenario(p, all_results.len(), &s, a.trials)?;
+                            Estimator::Peer(p)
+                        }
+                        (None, None) => unreachable!("a model or a peer"),
+                    };
+                    let r = run_scenario(&estimator, &s, a.trials, &setup, a.export_ecc.is_some())
                         .with_context(|| format!("scenario {}, {} light", s.name, light.name()))?;
+                    if let Some(p) = &peer {
+                        lock(p)?.send(&serde_json::json!({
+                            "type": "result", "index": all_results.len(), "result": &r,
+                        }))?;
+                    }
                     if !a.json {
                         eprintln!(
                         "{:<24} {:<8} rms x {:.3} mm  y {:.3} mm  α {:.3}°  steps mean {:.2} median {:.1}  converged {}/{}",
@@ -565,7 +835,11 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
         }
     }
     let table = markdown_table(&all_results, &a);
-    if a.json {
+    if let Some(p) = &peer {
+        lock(p)?.send(&serde_json::json!({ "type": "done" }))?;
+        // stdout is the protocol's: the table goes to stderr.
+        eprintln!("{table}");
+    } else if a.json {
         let results: Vec<&ScenarioResult> = all_results.iter().map(|(_, r)| r).collect();
         println!(
             "{}",
@@ -591,18 +865,101 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
         write_atomically(path, trajectory_svg(&all_results).as_bytes())?;
     }
     if let Some(dir) = &a.export_ecc {
-        export_ecc(dir, &all_results)?;
+        export_ecc(dir, &all_results, &loop_args(&a))?;
     }
     Ok(())
+}
+
+/// The arguments that fix this run's closed loop (what `--peer-loop`
+/// needs to repeat it with another estimator).
+fn loop_args(a: &SimulateArgs) -> Vec<String> {
+    let mut v: Vec<String> = vec![
+        "--part".into(),
+        a.part.clone(),
+        "--light".into(),
+        a.light.clone(),
+        "--background".into(),
+        a.background.clone(),
+        "--trials".into(),
+        a.trials.to_string(),
+        "--range-mm".into(),
+        a.range_mm.to_string(),
+        "--start-angle-fraction".into(),
+        a.start_angle_fraction.to_string(),
+        "--noise-mm".into(),
+        a.noise_mm.to_string(),
+        "--noise-deg".into(),
+        a.noise_deg.to_string(),
+        "--max-steps".into(),
+        a.max_steps.to_string(),
+        "--seed".into(),
+        a.seed.to_string(),
+    ];
+    if let Some(c) = &a.colour {
+        v.extend(["--colour".into(), c.clone()]);
+    }
+    if let Some(c) = a.cover {
+        v.extend(["--cover".into(), c.to_string()]);
+    }
+    v
+}
+
+fn lock(peer: &Mutex<Peer>) -> anyhow::Result<std::sync::MutexGuard<'_, Peer>> {
+    peer.lock()
+        .map_err(|_| anyhow::anyhow!("peer connection poisoned"))
+}
+
+/// Writes the scenario's reference image and tells the peer about the scenario.
+fn start_peer_scenario(
+    peer: &Mutex<Peer>,
+    index: usize,
+    s: &Scenario,
+    trials: usize,
+) -> anyhow::Result<()> {
+    let mut p = lock(peer)?;
+    p.index = index;
+    let dir = p.scenario_dir();
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let reference = dir.join("reference.png");
+    save_png(&reference, &reference_image(s)?)?;
+    p.send(&serde_json::json!({
+        "type": "scenario",
+        "index": index,
+        "scenario": s.name,
+        "light": s.light.name(),
+        "background": s.background.name(),
+        "symmetry_deg": s.part.symmetry_deg,
+        "px_per_mm": px_per_mm(s.part),
+        "reference": reference,
+        "trials": trials,
+    }))
+}
+
+/// The direct-alignment peer's reference: the part in its own colour at the
+/// grasp pose under optimal light, on the scenario's table.
+fn reference_image(s: &Scenario) -> anyhow::Result<image::RgbImage> {
+    let mut shot = HandShot::new(s.part.name)?;
+    shot.background = s.background;
+    Ok(shot.render()?.image)
+}
+
+/// The hand image's scale at the part's top face, pixels per mm.
+fn px_per_mm(part: &Part) -> f64 {
+    let f_px =
+        192.0 * fuzzyvision_sim::camera::HAND_HEIGHT_MM / fuzzyvision_sim::camera::HAND_VIEW_MM;
+    f_px / (fuzzyvision_sim::camera::HAND_HEIGHT_MM - part.height_mm)
 }
 
 fn markdown_table(results: &[(Scenario, ScenarioResult)], a: &SimulateArgs) -> String {
     let mut t = String::new();
     let _ = writeln!(
         t,
-        "| object | light | x [mm] | y [mm] | α [°] | paper x | paper y | paper α | steps mean | steps median | converged | 1st-step x/y/α | predict ms/step |"
+        "| object | light | x [mm] | y [mm] | α [°] | paper x | paper y | paper α | steps mean | steps median | converged | reached | 1st-step x/y/α | predict ms/step |"
     );
-    let _ = writeln!(t, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        t,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
     for (_, r) in results {
         let p = r
             .paper
@@ -616,7 +973,7 @@ fn markdown_table(results: &[(Scenario, ScenarioResult)], a: &SimulateArgs) -> S
             .unwrap_or_else(|| ["–".into(), "–".into(), "–".into()]);
         let _ = writeln!(
             t,
-            "| {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {:.2} | {:.1} | {}/{} | {:.2}/{:.2}/{:.2} | {:.3} |",
+            "| {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {} | {:.2} | {:.1} | {}/{} | {}/{} | {:.2}/{:.2}/{:.2} | {:.3} |",
             r.scenario,
             r.light,
             r.rms_x_mm,
@@ -629,6 +986,8 @@ fn markdown_table(results: &[(Scenario, ScenarioResult)], a: &SimulateArgs) -> S
             r.median_steps,
             r.converged,
             r.trials,
+            r.reached,
+            r.trials,
             r.first_step_rms[0],
             r.first_step_rms[1],
             r.first_step_rms[2],
@@ -637,10 +996,11 @@ fn markdown_table(results: &[(Scenario, ScenarioResult)], a: &SimulateArgs) -> S
     }
     let _ = writeln!(
         t,
-        "\nRMS over {} sequences per scenario of the final offset (x, y in the part's frame, α modulo the symmetry); start at (±{r}, ±{r}) mm and ±{f}·S, execution noise σ = {} mm / {}° per move; stop when the estimate is below 0.5 mm / 1° (that last correction is applied). Training under optimal light only.",
+        "\nRMS over {} sequences per scenario of the final offset (x, y in the part's frame, α modulo the symmetry); start at (±{r}, ±{r}) mm and ±{f}·S, execution noise σ = {} mm / {}° per move; stop when the estimate is below 0.5 mm / 1° (that last correction is applied) — \"converged\" — or after {} steps; \"reached\": the final true offset is below 0.5 mm / 1°. Training under optimal light only. predict ms/step: the CPU time of the thread running `predict` (one thread per trial; not the waiting for a core on a loaded machine).",
         a.trials,
         a.noise_mm,
         a.noise_deg,
+        a.max_steps,
         r = a.range_mm,
         f = a.start_angle_fraction,
     );
@@ -777,6 +1137,10 @@ struct EccScenario {
     reference: String,
     px_per_mm: f64,
     ours: ScenarioSummary,
+    /// The `grasp simulate` arguments of this run's closed loop (scenarios,
+    /// starts, noise, step limit, seed): `--peer-loop` with these runs a
+    /// peer through the same loop.
+    loop_args: Vec<String>,
     images: Vec<EccImage>,
 }
 
@@ -788,6 +1152,10 @@ struct ScenarioSummary {
     first_step_rms: [f64; 3],
     predict_ms_per_step: f64,
     mean_steps: f64,
+    median_steps: f64,
+    converged: usize,
+    reached: usize,
+    trials: usize,
 }
 
 fn save_png(path: &Path, image: &image::RgbImage) -> anyhow::Result<()> {
@@ -799,16 +1167,17 @@ fn save_png(path: &Path, image: &image::RgbImage) -> anyhow::Result<()> {
 /// Writes, per scenario, the start images with their true offsets and our
 /// single-shot estimates, plus the reference image (the part's own colour at
 /// the grasp pose, optimal light) and the image scale at the part's top face.
-fn export_ecc(dir: &Path, results: &[(Scenario, ScenarioResult)]) -> anyhow::Result<()> {
+fn export_ecc(
+    dir: &Path,
+    results: &[(Scenario, ScenarioResult)],
+    loop_args: &[String],
+) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let mut index = Vec::new();
     for (k, (s, r)) in results.iter().enumerate() {
         let sub = format!("s{k:02}");
         std::fs::create_dir_all(dir.join(&sub))?;
-        let mut shot = HandShot::new(s.part.name)?;
-        shot.background = s.background;
-        let reference = shot.render()?.image;
-        save_png(&dir.join(&sub).join("reference.png"), &reference)?;
+        save_png(&dir.join(&sub).join("reference.png"), &reference_image(s)?)?;
         let mut images = Vec::new();
         for (i, (img, truth, est)) in r.starts.iter().enumerate() {
             let file = format!("{sub}/start{i:03}.png");
@@ -819,14 +1188,12 @@ fn export_ecc(dir: &Path, results: &[(Scenario, ScenarioResult)]) -> anyhow::Res
                 ours_single_shot: *est,
             });
         }
-        let f_px =
-            192.0 * fuzzyvision_sim::camera::HAND_HEIGHT_MM / fuzzyvision_sim::camera::HAND_VIEW_MM;
         index.push(EccScenario {
             scenario: s.name.clone(),
             light: s.light.name(),
             symmetry_deg: s.part.symmetry_deg,
             reference: format!("{sub}/reference.png"),
-            px_per_mm: f_px / (fuzzyvision_sim::camera::HAND_HEIGHT_MM - s.part.height_mm),
+            px_per_mm: px_per_mm(s.part),
             ours: ScenarioSummary {
                 rms_x_mm: r.rms_x_mm,
                 rms_y_mm: r.rms_y_mm,
@@ -834,7 +1201,12 @@ fn export_ecc(dir: &Path, results: &[(Scenario, ScenarioResult)]) -> anyhow::Res
                 first_step_rms: r.first_step_rms,
                 predict_ms_per_step: r.predict_ms_per_step,
                 mean_steps: r.mean_steps,
+                median_steps: r.median_steps,
+                converged: r.converged,
+                reached: r.reached,
+                trials: r.trials,
             },
+            loop_args: loop_args.to_vec(),
             images,
         });
     }
