@@ -299,6 +299,16 @@ pub struct GroupingParams {
     pub min_semi_minor_px: f64,
     /// Minimum normalised tangency of a grouped line (see [`invariants::tangency`]).
     pub min_tangency: f64,
+    /// Concentric completion ([`Primitives::complete_concentric`]): around
+    /// each conic, concentric conics up to this ratio of sizes (either way)
+    /// are searched for in the edge points; ≤ 1 switches it off.
+    #[serde(default = "default_concentric_max_ratio")]
+    pub concentric_max_ratio: f64,
+}
+
+fn default_concentric_max_ratio() -> f64 {
+    // the catalogue's largest is a rim's 5.5 (outer edge / hole)
+    6.5
 }
 
 impl Default for GroupingParams {
@@ -312,6 +322,7 @@ impl Default for GroupingParams {
             max_pairs_per_conic: 4,
             min_semi_minor_px: 2.0,
             min_tangency: 1e-4,
+            concentric_max_ratio: default_concentric_max_ratio(),
         }
     }
 }

@@ -22,6 +22,7 @@
 
 pub mod acquisition;
 pub mod colour;
+mod concentric;
 pub mod configurations;
 pub mod index;
 pub mod model_base;

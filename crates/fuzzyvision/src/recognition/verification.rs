@@ -430,7 +430,8 @@ impl<'a> ImageEvidence<'a> {
         features: &Features,
         grouping: &super::GroupingParams,
     ) -> ImageEvidence<'a> {
-        let prims = Primitives::from_features(features);
+        let mut prims = Primitives::from_features(features);
+        prims.complete_concentric(edges, grouping.concentric_max_ratio);
         let measured = group(&prims, grouping);
         let grid = FeatureGrid::new(&prims);
         ImageEvidence {
