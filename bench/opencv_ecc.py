@@ -87,16 +87,18 @@ def grey(path):
 
 
 def ecc(ref, img, px_per_mm, s):
-    """ECC's offset estimate (or None if it raises) and the seconds it took."""
+    """ECC's offset estimate (or None if it raises) and the CPU seconds of this thread it
+    took (OpenCV runs on the calling thread with setNumThreads(1); CPU time, as for ours,
+    so that a loaded machine does not inflate it)."""
     warp = np.eye(2, 3, dtype=np.float32)
-    start = time.perf_counter()
+    start = time.thread_time()
     try:
         _, warp = cv2.findTransformECC(ref, img, warp, cv2.MOTION_EUCLIDEAN,
                                        CRITERIA, None, GAUSS_FILT)
         est = offset_from_warp(warp, ref.shape, px_per_mm, s)
     except cv2.error:
         est = None
-    return est, time.perf_counter() - start
+    return est, time.thread_time() - start
 
 
 def rms(values):
@@ -283,8 +285,8 @@ def main():
             "estimate\"). \"no worse\": ours reached the target at least as often and each "
             "RMS is at most ECC's times 1 + 2/√(2n) (two standard errors of an RMS over n "
             "sequences); steps differing by more than 0.1 on average are named. "
-            "ms/step: ours the thread CPU time of `predict` (from the export run), ECC the "
-            "wall time of `findTransformECC`. "
+            "ms/step: thread CPU time, ours of `predict` (from the export run), ECC of "
+            "`findTransformECC` and the warp's conversion. "
             f"Times: one thread; ECC OpenCV {cv2.__version__} (`findTransformECC`, "
             f"Euclidean, {CRITERIA[1]} iterations / ε {CRITERIA[2]}, Gaussian {GAUSS_FILT}).",
             "",
@@ -306,7 +308,8 @@ def main():
         "",
         f"Same start images (most remote start of the training range). ECC fails when it "
         f"raises or is off by more than {args.fail_mm} mm / {args.fail_deg}°. mm and ° "
-        f"errors; the angle modulo the part's symmetry. A single shot includes no move, so "
+        f"errors; the angle modulo the part's symmetry; ms: thread CPU time. A single shot "
+        f"includes no move, so "
         f"it is not limited by the robot's execution noise; the closed loop above is.",
     ]
     text = "\n".join(lines)

@@ -3,12 +3,20 @@
 //! controllers) on a 192 × 156 hand image and training on 100 images, for
 //! the paper's configuration, the recommended one (occlusion-robust) and the
 //! recommended one with plain projections; and one servo step of the
-//! Table-2 cube controller (`grasp simulate`'s plan and configuration: 650
+//! Table-2 cube controller (`grasp simulate`'s plan and configuration: 680
 //! images, fine level) on the yellow cube and the 20 % covered cube, at the
 //! remote start and near the optimum.
 //!
+//! The servo steps are measured twice: wall time (`positioning/…`) and the
+//! CPU time of the bench thread (`positioning_cpu/…`; `predict` runs on the
+//! calling thread), which a loaded machine inflates far less — the 2-core
+//! development machine is shared.
+//!
 //! `cargo bench -p fuzzyvision --bench positioning`
 
+use std::sync::OnceLock;
+
+use criterion::measurement::{Measurement, ValueFormatter};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use fuzzyvision::eigenspace::Eigenspace;
 use fuzzyvision::positioning::model::FineStage;
@@ -115,14 +123,141 @@ fn configs() -> Vec<(&'static str, PositioningParams)> {
     ]
 }
 
+/// CPU time of the calling thread, in nanoseconds.
+struct ThreadCpu;
+
+fn thread_cpu_ns() -> f64 {
+    #[cfg(unix)]
+    {
+        let mut ts = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: `ts` is a valid, writable timespec; the call only writes it.
+        let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+        assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID)");
+        ts.tv_sec as f64 * 1e9 + ts.tv_nsec as f64
+    }
+    #[cfg(not(unix))]
+    {
+        unimplemented!("thread CPU time needs a unix")
+    }
+}
+
+impl Measurement for ThreadCpu {
+    type Intermediate = f64;
+    type Value = f64;
+    fn start(&self) -> f64 {
+        thread_cpu_ns()
+    }
+    fn end(&self, start: f64) -> f64 {
+        thread_cpu_ns() - start
+    }
+    fn add(&self, a: &f64, b: &f64) -> f64 {
+        a + b
+    }
+    fn zero(&self) -> f64 {
+        0.0
+    }
+    fn to_f64(&self, v: &f64) -> f64 {
+        *v
+    }
+    fn formatter(&self) -> &dyn ValueFormatter {
+        &CpuFormatter
+    }
+}
+
+/// Nanoseconds of CPU time shown as ns / µs / ms.
+struct CpuFormatter;
+
+impl ValueFormatter for CpuFormatter {
+    fn scale_values(&self, typical: f64, values: &mut [f64]) -> &'static str {
+        let (div, unit) = if typical < 1e3 {
+            (1.0, "ns (cpu)")
+        } else if typical < 1e6 {
+            (1e3, "µs (cpu)")
+        } else {
+            (1e6, "ms (cpu)")
+        };
+        values.iter_mut().for_each(|v| *v /= div);
+        unit
+    }
+    fn scale_throughputs(&self, _: f64, t: &Throughput, values: &mut [f64]) -> &'static str {
+        let n = match t {
+            Throughput::Elements(n) | Throughput::Bytes(n) | Throughput::BytesDecimal(n) => {
+                *n as f64
+            }
+        };
+        values.iter_mut().for_each(|v| *v = n * 1e9 / *v);
+        "elem/s (cpu)"
+    }
+    fn scale_for_machines(&self, _: &mut [f64]) -> &'static str {
+        "ns"
+    }
+}
+
+/// The models and probe images of the servo-step benches (trained once).
+struct Steps {
+    /// (name, model, probe)
+    cases: Vec<(String, PositioningModel, image::RgbImage)>,
+}
+
+fn steps() -> &'static Steps {
+    static STEPS: OnceLock<Steps> = OnceLock::new();
+    STEPS.get_or_init(|| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let samples = samples();
+        let (scene, _) = HandShot::new("cube").unwrap().world().unwrap();
+        let probe =
+            render_hand_view(&scene, TablePose::new(1.0, -0.5, 2.0), Light::Poor, 5).unwrap();
+        let mut cases = Vec::new();
+        for (name, params) in configs() {
+            let model = pool.install(|| params.fit(&samples)).unwrap();
+            cases.push((name.to_string(), model, probe.clone()));
+        }
+        // The Table-2 cube controller on the trials' images: yellow cube and
+        // 20 % covered cube, optimal light, at the remote start (coarse
+        // level only) and near the optimum (coarse + fine level).
+        let model = table2_cube();
+        for (look, cover) in [("cube", None), ("covered_cube", Some(0.2))] {
+            let mut shot = HandShot::new("cube").unwrap();
+            shot.cover = cover;
+            let (scene, _) = shot.world().unwrap();
+            for (at, pose) in [
+                ("start", TablePose::new(10.0, -10.0, 36.0)),
+                ("near", TablePose::new(0.3, -0.2, 0.5)),
+            ] {
+                let image = render_hand_view(&scene, pose, Light::Optimal, 7).unwrap();
+                cases.push((format!("table2/{look}/{at}"), model.clone(), image));
+            }
+        }
+        Steps { cases }
+    })
+}
+
+/// One servo step per case, called on the bench thread (`predict` does
+/// not fan out).
+fn bench_steps<M: Measurement>(c: &mut Criterion<M>, group: &str) {
+    let mut g = c.benchmark_group(group);
+    g.sample_size(20);
+    g.throughput(Throughput::Elements(1));
+    for (name, model, probe) in &steps().cases {
+        g.bench_function(format!("step_192x156/{name}"), |b| {
+            b.iter(|| model.predict(probe).unwrap())
+        });
+    }
+    g.finish();
+}
+
 fn bench(c: &mut Criterion) {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()
         .unwrap();
     let samples = samples();
-    let (scene, _) = HandShot::new("cube").unwrap().world().unwrap();
-    let probe = render_hand_view(&scene, TablePose::new(1.0, -0.5, 2.0), Light::Poor, 5).unwrap();
     let mut group = c.benchmark_group("positioning");
     group.sample_size(10);
     // The eigenspace alone: 100 image vectors of 192 × 156 = 29 952 pixels
@@ -138,35 +273,22 @@ fn bench(c: &mut Criterion) {
         b.iter(|| pool.install(|| Eigenspace::params(3).fit(&vectors).unwrap()))
     });
     for (name, params) in configs() {
-        let model = pool.install(|| params.fit(&samples)).unwrap();
-        group.throughput(Throughput::Elements(1));
-        group.bench_function(format!("step_192x156/{name}"), |b| {
-            b.iter(|| pool.install(|| model.predict(&probe).unwrap()))
-        });
         group.bench_function(format!("train_100_images/{name}"), |b| {
             b.iter(|| pool.install(|| params.fit(&samples).unwrap()))
         });
     }
-    // The Table-2 cube controller on the trials' images: yellow cube and
-    // 20 % covered cube, optimal light, at the remote start (coarse level
-    // only) and near the optimum (coarse + fine level).
-    let model = table2_cube();
-    for (look, cover) in [("cube", None), ("covered_cube", Some(0.2))] {
-        let mut shot = HandShot::new("cube").unwrap();
-        shot.cover = cover;
-        let (scene, _) = shot.world().unwrap();
-        for (at, pose) in [
-            ("start", TablePose::new(10.0, -10.0, 36.0)),
-            ("near", TablePose::new(0.3, -0.2, 0.5)),
-        ] {
-            let image = render_hand_view(&scene, pose, Light::Optimal, 7).unwrap();
-            group.bench_function(format!("step_192x156/table2/{look}/{at}"), |b| {
-                b.iter(|| pool.install(|| model.predict(&image).unwrap()))
-            });
-        }
-    }
     group.finish();
+    bench_steps(c, "positioning");
+}
+
+fn bench_cpu(c: &mut Criterion<ThreadCpu>) {
+    bench_steps(c, "positioning_cpu");
 }
 
 criterion_group!(benches, bench);
-criterion_main!(benches);
+criterion_group! {
+    name = cpu;
+    config = Criterion::default().with_measurement(ThreadCpu);
+    targets = bench_cpu
+}
+criterion_main!(benches, cpu);
