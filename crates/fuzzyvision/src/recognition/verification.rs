@@ -34,7 +34,15 @@
 //!    over one end, and a longer part laid over a shorter one loses to it; each is re-scored without
 //!    the pixels already claimed by accepted detections and accepted if it
 //!    still passes. Duplicates of one instance and sub-shapes of a larger
-//!    accepted part thus fall away.
+//!    accepted part thus fall away. A candidate that passes is also checked
+//!    for a *shorter part's end inside it*: at an end of an elongated part
+//!    whose predicted end contour is not seen, the same end contour shifted
+//!    inward (10–70 % of the line's length) is seen, no edge there continues
+//!    beyond the part's sides (an occluder's edge crossing the part would),
+//!    the model's holes beyond it are unseen and that rest is not under a
+//!    candidate seen whole (score ≥ 0.9) — then the image shows a shorter
+//!    part (a 5-hole slat taken for a 7-hole one running on into plain
+//!    background, texture or off the image) and the candidate is rejected.
 //!
 //! Hypotheses are verified best first; one is skipped as a duplicate only
 //! when its initial pose puts the part's outline within a tenth of the
@@ -169,6 +177,24 @@ impl OrientationMap {
         }
     }
 
+    /// Whether an edge pixel within one pixel of `(x, y)` has an orientation
+    /// more than one bin away from `bin` (an edge crossing a line whose
+    /// normal is `bin`, not running along it).
+    fn crossing(&self, x: f64, y: f64, bin: u8) -> bool {
+        let (xi, yi) = (x.round() as i64, y.round() as i64);
+        if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
+            return false;
+        }
+        let b = bin as i32;
+        (-1i64..=1).any(|dy| {
+            (-1i64..=1).any(|dx| {
+                let e = self.bins[(yi + dy) as usize * self.width + (xi + dx) as usize] as i32;
+                let d = (e - b).rem_euclid(BINS);
+                e != 0 && d > 1 && d < BINS - 1
+            })
+        })
+    }
+
     /// Number of edge pixels.
     pub fn count(&self) -> usize {
         self.bins.iter().filter(|&&b| b != 0).count()
@@ -218,6 +244,11 @@ struct Prepared {
     /// One per end of every long line: its extension samples and the model's
     /// end contour there.
     ends: Vec<EndCheck>,
+    /// Points of the part's top face away from every model contour, where a
+    /// visible part shows no edge (see [`interior_probes`]).
+    interior: Vec<[f64; 2]>,
+    /// `samples[..line_samples]` are the lines', the rest the conics'.
+    line_samples: usize,
     outline_area: f64,
 }
 
@@ -229,7 +260,27 @@ struct Prepared {
 struct EndCheck {
     ext: (usize, usize),
     end: Vec<usize>,
+    /// Where the line ends and the outward direction there, reference frame.
+    at: [f64; 2],
+    out: [f64; 2],
+    /// The long line's length, reference pixels.
+    length: f64,
 }
+
+/// A part at least this many times longer than its end is wide can be a
+/// longer version of a shorter part (a 7-hole slat of a 5-hole one): its
+/// ends are checked for a shorter part's end inside it ([`shorter_end_inside`]).
+const ELONGATED: f64 = 3.0;
+/// An end contour counts as seen at a shifted place when at least this
+/// fraction of its samples is supported there…
+const SHIFTED_END_SUPPORTED: f64 = 0.6;
+/// The rest of a part beyond a shorter part's end is explained as occluded
+/// when more than this fraction of it lies under parts found whole.
+const OCCLUDED_FACE: f64 = 0.25;
+/// A candidate scoring at least this is seen whole: it may occlude others.
+const WHOLE_SCORE: f64 = 0.9;
+/// Farthest inward shift of an end contour, fraction of the line's length.
+const MAX_END_SHIFT: f64 = 0.7;
 
 /// An end is contradicted when at least this fraction of its extension is supported…
 const END_EXTENSION_SUPPORTED: f64 = 0.5;
@@ -302,7 +353,13 @@ fn prepare(part: &PartModel) -> Prepared {
                         && across <= 0.5 * longest
                 })
                 .collect();
-            EndCheck { ext: (a, b), end }
+            EndCheck {
+                ext: (a, b),
+                end,
+                at: e,
+                out,
+                length: len,
+            }
         })
         .collect();
     for c in &prims.conics {
@@ -326,13 +383,97 @@ fn prepare(part: &PartModel) -> Prepared {
             });
         }
     }
+    let interior = interior_probes(part, &prims);
     Prepared {
+        line_samples,
         prims,
         samples,
         extensions,
         ends,
+        interior,
         outline_area: polygon_area(&part.outline).abs().max(1e-9),
     }
+}
+
+/// Clearance of an interior probe from the model's contours and outline,
+/// reference pixels.
+const INTERIOR_MARGIN: f64 = 4.0;
+/// Spacing of the interior probes, reference pixels.
+const INTERIOR_STEP: f64 = 3.0;
+
+fn inside_polygon(poly: &[[f64; 2]], p: [f64; 2]) -> bool {
+    let n = poly.len();
+    let mut inside = false;
+    for i in 0..n {
+        let (a, b) = (poly[i], poly[(i + 1) % n]);
+        if (a[1] > p[1]) != (b[1] > p[1]) {
+            let x = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
+            if p[0] < x {
+                inside = !inside;
+            }
+        }
+    }
+    inside
+}
+
+fn segment_distance(a: [f64; 2], b: [f64; 2], p: [f64; 2]) -> f64 {
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let l2 = d[0] * d[0] + d[1] * d[1];
+    let t = if l2 > 0.0 {
+        (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    dist(p, [a[0] + t * d[0], a[1] + t * d[1]])
+}
+
+/// A grid of points on the part's top face: inside the outline, at least
+/// [`INTERIOR_MARGIN`] from the outline, from every model line and outside
+/// every model ellipse grown by the margin (a hole shows what lies beneath).
+fn interior_probes(part: &PartModel, prims: &Primitives) -> Vec<[f64; 2]> {
+    let o = &part.outline;
+    if o.len() < 3 {
+        return Vec::new();
+    }
+    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    for p in o {
+        x0 = x0.min(p[0]);
+        y0 = y0.min(p[1]);
+        x1 = x1.max(p[0]);
+        y1 = y1.max(p[1]);
+    }
+    let mut out = Vec::new();
+    let m = INTERIOR_MARGIN;
+    let mut y = y0 + 0.5 * INTERIOR_STEP;
+    while y < y1 {
+        let mut x = x0 + 0.5 * INTERIOR_STEP;
+        while x < x1 {
+            let p = [x, y];
+            x += INTERIOR_STEP;
+            if !inside_polygon(o, p) {
+                continue;
+            }
+            if (0..o.len()).any(|i| segment_distance(o[i], o[(i + 1) % o.len()], p) < m) {
+                continue;
+            }
+            if prims.lines.iter().any(|l| segment_distance(l.p0, l.p1, p) < m) {
+                continue;
+            }
+            let near_conic = prims.conics.iter().any(|c| {
+                let e = &c.ellipse;
+                let (s, co) = e.angle_rad.sin_cos();
+                let d = [p[0] - e.center[0], p[1] - e.center[1]];
+                let u = (co * d[0] + s * d[1]) / (e.semi_axes[0] + m);
+                let v = (-s * d[0] + co * d[1]) / (e.semi_axes[1] + m);
+                u * u + v * v <= 1.0
+            });
+            if !near_conic {
+                out.push(p);
+            }
+        }
+        y += INTERIOR_STEP;
+    }
+    out
 }
 
 /// Spatial buckets of an image's features, for matching projected model features.
@@ -768,11 +909,29 @@ impl Recognizer {
                 .then(b.score.total_cmp(&a.score))
                 .then(b.credibility.total_cmp(&a.credibility))
         });
+        // parts seen whole may lie over others and explain their missing rest
+        let whole: Vec<(usize, Vec<[f64; 2]>)> = cands
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.score >= WHOLE_SCORE)
+            .map(|(i, c)| (i, detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline))
+            .collect();
         let mut claimed = vec![false; ev.omap.width * ev.omap.height];
         let mut out = Vec::new();
         let mut scratch = Scratch::default();
-        for mut c in cands {
-            let (score, _) = self.score(&c.h, c.part, ev, Some(&claimed), params, &mut scratch);
+        for (ci, mut c) in cands.into_iter().enumerate() {
+            let (mut score, _) =
+                self.score(&c.h, c.part, ev, Some(&claimed), params, &mut scratch);
+            if score >= params.accept_score && params.contradiction_weight > 0.0 {
+                let occluded = |q: [f64; 2]| {
+                    whole
+                        .iter()
+                        .any(|(i, poly)| *i != ci && inside_polygon(poly, q))
+                };
+                if shorter_part(&c.h, &self.parts[c.part], &ev.omap, &occluded) {
+                    score = 0.0;
+                }
+            }
             if let Some(t) = trace.as_deref_mut() {
                 t.candidates.push(TracedCandidate {
                     part: self.model.parts[c.part].name.clone(),
@@ -985,6 +1144,163 @@ fn pose_distance(a: &Homography, b: &Homography, outline: &[[f64; 2]]) -> f64 {
             _ => f64::INFINITY,
         })
         .fold(0.0, f64::max)
+}
+
+/// Whether the image shows part `prep` under `h` ending earlier than the
+/// model at one of its ends ([`shorter_end_inside`]); `occluded(q)`: image
+/// point `q` lies under another part found whole.
+fn shorter_part(
+    h: &Homography,
+    prep: &Prepared,
+    omap: &OrientationMap,
+    occluded: &dyn Fn([f64; 2]) -> bool,
+) -> bool {
+    let m = h.matrix();
+    let proj = |p: [f64; 2]| -> Option<[f64; 2]> {
+        let w = m[(2, 0)] * p[0] + m[(2, 1)] * p[1] + m[(2, 2)];
+        if w.abs() < 1e-12 {
+            return None;
+        }
+        Some([
+            (m[(0, 0)] * p[0] + m[(0, 1)] * p[1] + m[(0, 2)]) / w,
+            (m[(1, 0)] * p[0] + m[(1, 1)] * p[1] + m[(1, 2)]) / w,
+        ])
+    };
+    let at = |p: [f64; 2], t: [f64; 2]| -> Option<([f64; 2], u8)> {
+        let a = proj(p)?;
+        let b = proj([p[0] + t[0], p[1] + t[1]])?;
+        let normal = fast_atan2(b[1] - a[1], b[0] - a[0]) + std::f64::consts::FRAC_PI_2;
+        Some((a, orientation_bin(normal)))
+    };
+    let supported_at = |p: [f64; 2], t: [f64; 2]| {
+        at(p, t).is_some_and(|(a, bin)| omap.support(a[0], a[1], bin, None).is_some())
+    };
+    let crossing_at =
+        |p: [f64; 2], t: [f64; 2]| at(p, t).is_some_and(|(a, bin)| omap.crossing(a[0], a[1], bin));
+    let hit: Vec<bool> = prep
+        .samples
+        .iter()
+        .map(|s| supported_at(s.p, s.t))
+        .collect();
+    prep.ends.iter().any(|e| {
+        shorter_end_inside(e, prep, &hit, &supported_at, &crossing_at, &proj, occluded)
+    })
+}
+
+/// Whether, at end `e`, the image shows the part ending *earlier*: the
+/// predicted end contour is not seen, but the same contour shifted inward
+/// along the line is (at least [`SHIFTED_END_SUPPORTED`] of it), it does not
+/// continue beyond the part's width on either side (an occluder's edge
+/// crossing the part would), and the line's own samples between there and
+/// the predicted end are mostly unsupported. That is a shorter part's end
+/// (a 5-hole slat taken for a 7-hole one whose rest lies off the image or
+/// in a plain region), not an occlusion. `supported_at(p, t)`: an edge at
+/// model point `p` agreeing with tangent `t`; `crossing_at(p, t)`: any edge
+/// there not parallel to `t`.
+fn shorter_end_inside(
+    e: &EndCheck,
+    prep: &Prepared,
+    sample_hit: &[bool],
+    supported_at: &dyn Fn([f64; 2], [f64; 2]) -> bool,
+    crossing_at: &dyn Fn([f64; 2], [f64; 2]) -> bool,
+    at_image: &dyn Fn([f64; 2]) -> Option<[f64; 2]>,
+    occluded: &dyn Fn([f64; 2]) -> bool,
+) -> bool {
+    if e.end.len() < 3 {
+        return false;
+    }
+    let frac = |k: usize, n: usize| k as f64 / n.max(1) as f64;
+    // the end is seen where predicted: nothing to explain
+    let seen = e.end.iter().filter(|&&k| sample_hit[k]).count();
+    if frac(seen, e.end.len()) >= END_CONTOUR_UNSUPPORTED {
+        return false;
+    }
+    // the end contour's extent across the line (its two extreme samples)
+    let across = |p: [f64; 2]| (p[0] - e.at[0]) * e.out[1] - (p[1] - e.at[1]) * e.out[0];
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for &k in &e.end {
+        let a = across(prep.samples[k].p);
+        lo = lo.min(a);
+        hi = hi.max(a);
+    }
+    let width = hi - lo;
+    if width <= 0.0 || e.length < ELONGATED * width {
+        return false;
+    }
+    // the crosswise direction (unit, from `lo` to `hi`)
+    let cross = [e.out[1], -e.out[0]];
+    let along_in = |p: [f64; 2]| -((p[0] - e.at[0]) * e.out[0] + (p[1] - e.at[1]) * e.out[1]);
+    let mut d = 2.0 * SAMPLE_STEP + 0.1 * e.length;
+    while d <= MAX_END_SHIFT * e.length {
+        let shift = [-d * e.out[0], -d * e.out[1]];
+        let at = |p: [f64; 2]| [p[0] + shift[0], p[1] + shift[1]];
+        let hits = e
+            .end
+            .iter()
+            .filter(|&&k| {
+                let s = &prep.samples[k];
+                supported_at(at(s.p), s.t)
+            })
+            .count();
+        if frac(hits, e.end.len()) >= SHIFTED_END_SUPPORTED {
+            // does the edge continue outside the part? an occluder's edge
+            // crossing it shows just beyond either side, near where the
+            // shifted end lies (any edge not parallel to the part's sides)
+            let mid = at([
+                e.at[0] + 0.5 * (lo + hi) * cross[0],
+                e.at[1] + 0.5 * (lo + hi) * cross[1],
+            ]);
+            let outside = |sign: f64| {
+                let radii = [3.0, 6.0, 9.0];
+                radii
+                    .iter()
+                    .filter(|&&r| {
+                        let r = 0.5 * width + r;
+                        [-6.0, -3.0, 0.0, 3.0, 6.0].iter().any(|&a: &f64| {
+                            crossing_at(
+                                [
+                                    mid[0] + sign * r * cross[0] + a * e.out[0],
+                                    mid[1] + sign * r * cross[1] + a * e.out[1],
+                                ],
+                                e.out,
+                            )
+                        })
+                    })
+                    .count()
+                    >= 2
+            };
+            if !outside(1.0) && !outside(-1.0) {
+                // the model's conic samples (holes) between the shifted and
+                // the predicted end: a longer part visible there shows them
+                let (mut n, mut k) = (0usize, 0usize);
+                for i in prep.line_samples..prep.samples.len() {
+                    let a = along_in(prep.samples[i].p);
+                    if a >= 0.0 && a < d - 2.0 * SAMPLE_STEP {
+                        n += 1;
+                        k += usize::from(sample_hit[i]);
+                    }
+                }
+                // and the face there is not under another part found whole
+                // (a fully seen part lying over it explains the missing rest)
+                let (mut probes, mut covered) = (0usize, 0usize);
+                for &p in &prep.interior {
+                    let a = along_in(p);
+                    if a >= 0.0 && a < d - 2.0 * SAMPLE_STEP {
+                        if let Some(q) = at_image(p) {
+                            probes += 1;
+                            covered += usize::from(occluded(q));
+                        }
+                    }
+                }
+                let explained = covered as f64 > OCCLUDED_FACE * probes as f64;
+                if frac(k, n) < END_CONTOUR_UNSUPPORTED && !explained {
+                    return true;
+                }
+            }
+        }
+        d += SAMPLE_STEP;
+    }
+    false
 }
 
 /// Largest ratio of the two principal scales of a plausible
@@ -1719,5 +2035,109 @@ mod end_to_end {
         let r3 = rec.recognize_features(None, &e3, &f3, &params);
         assert_eq!(r3.detections.len(), 1, "{:?}", r3.detections);
         assert!(dist(r3.detections[0].center, [320.0, 240.0]) < 3.0);
+    }
+}
+
+#[cfg(test)]
+mod shorter_part {
+    use super::super::acquisition::{learn_part_from_features, LearnParams, ViewFeatures};
+    use super::super::configurations::tests::slat_prims;
+    use super::synthetic::*;
+    use super::*;
+
+    fn slat7_recognizer() -> (Recognizer, Homography) {
+        let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+        let hs: Vec<Homography> = (0..4)
+            .map(|k| similarity(25.0 * k as f64, 1.0 + 0.05 * k as f64, 320.0, 240.0))
+            .collect();
+        let views: Vec<ViewFeatures> = hs
+            .iter()
+            .map(|h| {
+                let (edges, features) = view_of(&map_prims(&slat7, h), 640, 480);
+                ViewFeatures {
+                    image: None,
+                    edges,
+                    features,
+                }
+            })
+            .collect();
+        let m7 = learn_part_from_features("slat7", &views, &LearnParams::default()).unwrap();
+        let reference = hs[m7.reference_view];
+        let mut mb = ModelBase::new();
+        mb.upsert(m7);
+        (Recognizer::new(mb), reference)
+    }
+
+    #[test]
+    fn a_slat5_is_not_taken_for_a_slat7_running_on_into_nothing() {
+        // only the 7-hole slat is known; the scene holds a 5-hole slat: a
+        // slat7 laid over it from either end is supported by all of it, but
+        // the slat5's own end shows inside the slat7 and no edge there
+        // continues past the slat's sides, nor does anything lie beyond
+        let (rec, reference) = slat7_recognizer();
+        let params = RecognitionParams::default();
+        let slat5 = slat_prims(5, 7.5, 50.0, 40.0, [0.0, 0.0]);
+        let h5 = similarity(10.0, 1.0, 300.0, 240.0);
+        let (edges, features) = view_of(&map_prims(&slat5, &h5), 640, 480);
+        // the slat7 aligned with the slat5's left end scores well on edge support alone
+        let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+        let shift = similarity(0.0, 1.0, 50.0, 0.0);
+        let h = Homography::new(
+            h5.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap(),
+        )
+        .unwrap();
+        let (score, _) = rec.score(&h, 0, &ev, None, &params, &mut Scratch::default());
+        assert!(score >= params.accept_score, "{score}");
+        assert!(shorter_part(&h, &rec.parts[0], &ev.omap, &|_| false));
+        let r = rec.recognize_features(None, &edges, &features, &params);
+        assert!(r.hypotheses > 0);
+        assert!(r.detections.is_empty(), "{:?}", r.detections);
+    }
+
+    #[test]
+    fn a_slat7_with_its_end_covered_is_still_found() {
+        // the same visible five holes, but the slat ends under an occluder
+        // whose edge crosses it and runs on beyond its sides
+        let (rec, _) = slat7_recognizer();
+        let params = RecognitionParams::default();
+        let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+        // keep what lies left of x = 80 (five holes at −150…50)
+        let cut = 80.0;
+        let mut visible = Primitives::default();
+        for l in &slat7.lines {
+            let (a, b) = (l.p0, l.p1);
+            if a[0] >= cut && b[0] >= cut {
+                continue;
+            }
+            let clip = |p: [f64; 2]| [p[0].min(cut), p[1]];
+            if let Some(s) = Segment::new(clip(a), clip(b)) {
+                visible.lines.push(s);
+            }
+        }
+        visible
+            .conics
+            .extend(slat7.conics.iter().filter(|c| c.ellipse.center[0] < cut).cloned());
+        // the occluder: a square whose left edge is at the cut
+        let sq = [
+            [cut, -80.0],
+            [cut + 160.0, -80.0],
+            [cut + 160.0, 80.0],
+            [cut, 80.0],
+        ];
+        for i in 0..4 {
+            visible
+                .lines
+                .push(Segment::new(sq[i], sq[(i + 1) % 4]).unwrap());
+        }
+        let h = similarity(10.0, 1.0, 300.0, 240.0);
+        let (edges, features) = view_of(&map_prims(&visible, &h), 640, 480);
+        let r = rec.recognize_features(None, &edges, &features, &params);
+        assert_eq!(r.detections.len(), 1, "{:?}", r.detections);
+        let want = h.apply_xy([0.0, 0.0]).unwrap();
+        assert!(
+            dist(r.detections[0].center, want) < 3.0,
+            "{:?} vs {want:?}",
+            r.detections[0].center
+        );
     }
 }
