@@ -456,7 +456,11 @@ fn interior_probes(part: &PartModel, prims: &Primitives) -> Vec<[f64; 2]> {
             if (0..o.len()).any(|i| segment_distance(o[i], o[(i + 1) % o.len()], p) < m) {
                 continue;
             }
-            if prims.lines.iter().any(|l| segment_distance(l.p0, l.p1, p) < m) {
+            if prims
+                .lines
+                .iter()
+                .any(|l| segment_distance(l.p0, l.p1, p) < m)
+            {
                 continue;
             }
             let near_conic = prims.conics.iter().any(|c| {
@@ -915,14 +919,18 @@ impl Recognizer {
             .iter()
             .enumerate()
             .filter(|(_, c)| c.score >= WHOLE_SCORE)
-            .map(|(i, c)| (i, detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline))
+            .map(|(i, c)| {
+                (
+                    i,
+                    detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline,
+                )
+            })
             .collect();
         let mut claimed = vec![false; ev.omap.width * ev.omap.height];
         let mut out = Vec::new();
         let mut scratch = Scratch::default();
         for (ci, mut c) in cands.into_iter().enumerate() {
-            let (mut score, _) =
-                self.score(&c.h, c.part, ev, Some(&claimed), params, &mut scratch);
+            let (mut score, _) = self.score(&c.h, c.part, ev, Some(&claimed), params, &mut scratch);
             if score >= params.accept_score && params.contradiction_weight > 0.0 {
                 let occluded = |q: [f64; 2]| {
                     whole
@@ -1183,9 +1191,9 @@ fn shorter_part(
         .iter()
         .map(|s| supported_at(s.p, s.t))
         .collect();
-    prep.ends.iter().any(|e| {
-        shorter_end_inside(e, prep, &hit, &supported_at, &crossing_at, &proj, occluded)
-    })
+    prep.ends
+        .iter()
+        .any(|e| shorter_end_inside(e, prep, &hit, &supported_at, &crossing_at, &proj, occluded))
 }
 
 /// Whether, at end `e`, the image shows the part ending *earlier*: the
@@ -1274,11 +1282,12 @@ fn shorter_end_inside(
                 // the model's conic samples (holes) between the shifted and
                 // the predicted end: a longer part visible there shows them
                 let (mut n, mut k) = (0usize, 0usize);
-                for i in prep.line_samples..prep.samples.len() {
-                    let a = along_in(prep.samples[i].p);
+                let conics = prep.samples.iter().zip(sample_hit).skip(prep.line_samples);
+                for (s, &hit) in conics {
+                    let a = along_in(s.p);
                     if a >= 0.0 && a < d - 2.0 * SAMPLE_STEP {
                         n += 1;
-                        k += usize::from(sample_hit[i]);
+                        k += usize::from(hit);
                     }
                 }
                 // and the face there is not under another part found whole
@@ -2115,9 +2124,13 @@ mod shorter_part {
                 visible.lines.push(s);
             }
         }
-        visible
-            .conics
-            .extend(slat7.conics.iter().filter(|c| c.ellipse.center[0] < cut).cloned());
+        visible.conics.extend(
+            slat7
+                .conics
+                .iter()
+                .filter(|c| c.ellipse.center[0] < cut)
+                .cloned(),
+        );
         // the occluder: a square whose left edge is at the cut
         let sq = [
             [cut, -80.0],
