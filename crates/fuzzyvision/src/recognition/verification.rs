@@ -44,12 +44,13 @@
 //!    part (a 5-hole slat taken for a 7-hole one running on into plain
 //!    background, texture or off the image) and the candidate is rejected.
 //!
-//! Hypotheses are verified best first; one is skipped as a duplicate only
-//! when its initial pose puts the part's outline within a tenth of the
-//! part's size of a candidate's (or of two rejected hypotheses') — a nearby
-//! hypothesis in another pose (shifted by one hole, or mirrored by a bad
-//! conic-pair correspondence) is still verified, so it cannot shadow the
-//! correct pose.
+//! Hypotheses are verified best first; one is skipped as a duplicate when
+//! its initial pose puts the part's outline within a fifth of the part's
+//! size of a hypothesis verified already or of a candidate's refined pose,
+//! when it lies near a candidate seen whole (score ≥ 0.9), or after three
+//! rejections around the same place — a nearby hypothesis in another pose
+//! (shifted by one hole, or mirrored by a bad conic-pair correspondence) is
+//! still verified, so a poor first pose cannot shadow the correct one.
 
 use std::collections::HashMap;
 use std::time::Instant;
@@ -807,8 +808,9 @@ impl Recognizer {
             }
         };
         let mut cands: Vec<Candidate> = Vec::new();
-        let mut rejected: Vec<(usize, [f64; 2], f64, Homography)> = Vec::new();
+        let mut rejected: Vec<(usize, [f64; 2], f64)> = Vec::new();
         let mut verified = 0usize;
+        let mut verified_poses: Vec<(usize, [f64; 2], Homography)> = Vec::new();
         let mut scratch = Scratch::default();
         for hy in hyps {
             let part = &self.model.parts[hy.part];
@@ -832,24 +834,30 @@ impl Recognizer {
             // a duplicate only when it would put the part where a candidate
             // already lies — not merely near it: a hypothesis shifted by one
             // hole must not shadow the correct one
+            // (a candidate seen whole cannot be bettered: anything near it is
+            // a duplicate)
             let near_accepted = cands.iter().any(|c| {
                 c.part == hy.part
                     && dist(c.center, c0) < 0.2 * size0
-                    && pose_distance(&c.h, &h0, &part.outline) < DUPLICATE_POSE * size0
+                    && (c.score >= WHOLE_SCORE
+                        || pose_distance(&c.h, &h0, &part.outline) < DUPLICATE_POSE * size0)
             });
-            let near_rejected = rejected
+            let any_pose = rejected
                 .iter()
-                .filter(|r| {
-                    r.0 == hy.part
-                        && dist(r.1, c0) < 0.1 * r.2.max(size0)
-                        && pose_distance(&r.3, &h0, &part.outline) < DUPLICATE_POSE * size0
-                })
+                .filter(|r| r.0 == hy.part && dist(r.1, c0) < 0.1 * r.2.max(size0))
                 .count();
-            if near_accepted || near_rejected >= 2 {
+            // a hypothesis in the pose of one verified already refines the same
+            let seen_pose = verified_poses.iter().any(|(p, c, h)| {
+                *p == hy.part
+                    && dist(*c, c0) < 0.2 * size0
+                    && pose_distance(h, &h0, &part.outline) < DUPLICATE_POSE * size0
+            });
+            if near_accepted || seen_pose || any_pose >= MAX_REJECTED_AROUND {
                 note(hy, Some(c0), f64::NAN, HypothesisOutcome::Duplicate);
                 continue;
             }
             verified += 1;
+            verified_poses.push((hy.part, c0, h0));
             let h = refine(h0, prep, ev, &mut scratch, |h| {
                 plausible(h, part, prep, params).is_some()
             });
@@ -889,7 +897,7 @@ impl Recognizer {
                     center,
                 });
             } else {
-                rejected.push((hy.part, c0, size0, h0));
+                rejected.push((hy.part, c0, size0));
             }
         }
         (cands, verified)
@@ -1139,9 +1147,13 @@ fn score_samples(
     (score, scratch.hits.len())
 }
 
+/// After this many rejected hypotheses of a part around one place, in any
+/// poses, further ones there are skipped.
+const MAX_REJECTED_AROUND: usize = 3;
+
 /// A hypothesis whose initial pose puts every outline vertex within this
 /// fraction of the part's size of an accepted candidate's is its duplicate.
-const DUPLICATE_POSE: f64 = 0.1;
+const DUPLICATE_POSE: f64 = 0.2;
 
 /// Largest distance between the images of the outline vertices under `a` and
 /// under `b`, pixels (infinite when a vertex cannot be mapped).
