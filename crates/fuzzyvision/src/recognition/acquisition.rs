@@ -72,7 +72,13 @@ pub struct LearnParams {
 impl Default for LearnParams {
     fn default() -> Self {
         LearnParams {
-            grouping: GroupingParams::default(),
+            // No concentric completion: a part is learned from the contours
+            // its clean views show (completion recovers those contours in
+            // cluttered scenes; in views it only adds wall and shadow edges).
+            grouping: GroupingParams {
+                concentric_max_ratio: 0.0,
+                ..GroupingParams::default()
+            },
             min_view_fraction: 0.4,
             min_views: 2,
             stable_fraction: 0.5,

@@ -19,7 +19,7 @@
 //! exactly what is recovered.
 
 use crate::edges::Edges;
-use crate::features::{coverage_deg, fit_ellipse, refine_ellipse, sampson_stats};
+use crate::features::{coverage_deg, fit_ellipse, refine_ellipse};
 use crate::geometry::Ellipse;
 
 use super::configurations::{Conic, Primitives};
@@ -44,6 +44,12 @@ const MIN_COS: f64 = 0.9;
 const MAX_SEMI_AXIS_PX: f64 = 100.0;
 /// Smallest searched semi-minor axis, pixels.
 const MIN_SEMI_AXIS_PX: f64 = 3.0;
+/// Half-width of a radius window: this fraction of the radius plus [`WINDOW_PX`].
+const WINDOW_REL: f64 = 0.03;
+/// See [`WINDOW_REL`], pixels.
+const WINDOW_PX: f64 = 0.8;
+/// At most this many of the added conics are searched around in turn.
+const MAX_SECOND_GENERATION: usize = 64;
 /// Cell of the edge-point grid, pixels.
 const CELL: f64 = 8.0;
 
@@ -127,18 +133,28 @@ impl Primitives {
             return 0;
         }
         let grid = PointGrid::new(edges);
-        let seeds = self.conics.len();
+        // The original conics, then once the ones they gave (a hole narrowed
+        // by its wall gives the outer edge, which gives the hole's top edge).
+        let first = self.conics.len();
         let mut added = 0;
-        for si in 0..seeds {
+        let mut end = first;
+        let mut si = 0;
+        while si < end {
             let seed = self.conics[si].ellipse;
-            if seed.semi_axes[1] < MIN_SEMI_AXIS_PX || seed.semi_axes[0] > MAX_SEMI_AXIS_PX {
-                continue;
-            }
-            for e in around(&grid, &seed, max_ratio) {
-                if !self.has_conic_like(&e) {
-                    self.conics.push(Conic::new(e));
-                    added += 1;
+            si += 1;
+            if seed.semi_axes[1] >= MIN_SEMI_AXIS_PX
+                && seed.semi_axes[0] <= MAX_SEMI_AXIS_PX
+                && self_sectors(&grid, &seed) >= MIN_SECTORS
+            {
+                for e in around(&grid, &seed, max_ratio) {
+                    if !self.has_conic_like(&e) {
+                        self.conics.push(Conic::new(e));
+                        added += 1;
+                    }
                 }
+            }
+            if si == first {
+                end = self.conics.len().min(first + MAX_SECOND_GENERATION);
             }
         }
         added
@@ -146,14 +162,88 @@ impl Primitives {
 
     /// A conic with about this centre and size is already there.
     fn has_conic_like(&self, e: &Ellipse) -> bool {
-        self.conics.iter().any(|c| {
-            let o = &c.ellipse;
-            let tol = 0.1 * e.semi_axes[0] + 2.0;
-            (o.center[0] - e.center[0]).hypot(o.center[1] - e.center[1]) <= tol
-                && (o.semi_axes[0] - e.semi_axes[0]).abs() <= 0.06 * e.semi_axes[0] + 1.0
-                && (o.semi_axes[1] - e.semi_axes[1]).abs() <= 0.06 * e.semi_axes[1] + 1.0
-        })
+        self.conics.iter().any(|c| same(&c.ellipse, e))
     }
+}
+
+/// The 10° sector (0–35) of the direction `(u, v)`; a polynomial atan2
+/// (error about 1e-5 rad), as this runs for every edge point searched.
+fn sector(u: f64, v: f64) -> u32 {
+    let (ax, ay) = (u.abs(), v.abs());
+    let (lo, hi) = if ax < ay { (ax, ay) } else { (ay, ax) };
+    if hi <= 0.0 {
+        return 0;
+    }
+    let t = lo / hi;
+    let t2 = t * t;
+    let mut r = ((-0.046_496_474_9 * t2 + 0.159_314_22) * t2 - 0.327_622_764) * t2 * t + t;
+    if ay > ax {
+        r = std::f64::consts::FRAC_PI_2 - r;
+    }
+    if u < 0.0 {
+        r = std::f64::consts::PI - r;
+    }
+    if v < 0.0 {
+        r = std::f64::consts::TAU - r;
+    }
+    ((r.to_degrees() / 10.0) as u32).min(35)
+}
+
+/// Sampson distance of `q` from a conic, with the conic's normalisation
+/// done once (as [`sampson_stats`] computes it for one point).
+fn sampson_fn(conic: &nalgebra::Matrix3<f64>) -> Option<impl Fn([f64; 2]) -> f64> {
+    let n = conic.norm();
+    if !(n.is_finite() && n > 0.0) {
+        return None;
+    }
+    let k = conic / n;
+    let (a, b, c) = (k[(0, 0)], 0.5 * (k[(0, 1)] + k[(1, 0)]), k[(1, 1)]);
+    let (d, e, f) = (
+        0.5 * (k[(0, 2)] + k[(2, 0)]),
+        0.5 * (k[(1, 2)] + k[(2, 1)]),
+        k[(2, 2)],
+    );
+    Some(move |q: [f64; 2]| {
+        let (x, y) = (q[0], q[1]);
+        let gx = a * x + b * y + d;
+        let gy = b * x + c * y + e;
+        let v = gx * x + gy * y + d * x + e * y + f;
+        let g2 = gx * gx + gy * gy;
+        if g2 <= 1e-300 {
+            f64::INFINITY
+        } else {
+            v.abs() / (2.0 * g2.sqrt())
+        }
+    })
+}
+
+/// Of 36 sectors around `seed`, how many hold an edge point on it (within
+/// the radius window, gradient along its normal): a seed that is only a
+/// short arc has a shape too uncertain to search with.
+fn self_sectors(grid: &PointGrid, seed: &Ellipse) -> usize {
+    let (a, b) = (seed.semi_axes[0], seed.semi_axes[1]);
+    let (s, c) = seed.angle_rad.sin_cos();
+    let size = (a * b).sqrt();
+    let tol = (WINDOW_REL * size + WINDOW_PX) / size;
+    let (lo2, hi2) = ((1.0 - tol).max(0.0).powi(2), (1.0 + tol).powi(2));
+    let mut mask = 0u64;
+    grid.for_box(seed.center, a * (1.0 + tol) + 1.0, |p| {
+        let (dx, dy) = (p[0] as f64 - seed.center[0], p[1] as f64 - seed.center[1]);
+        let u = (c * dx + s * dy) / a;
+        let v = (-s * dx + c * dy) / b;
+        let r2 = u * u + v * v;
+        if !(r2 >= lo2 && r2 <= hi2) {
+            return;
+        }
+        let (nu, nv) = (u / a, v / b);
+        let (nx, ny) = (c * nu - s * nv, s * nu + c * nv);
+        let (gx, gy) = (p[2] as f64, p[3] as f64);
+        let dot = nx * gx + ny * gy;
+        if dot * dot >= MIN_COS * MIN_COS * (nx * nx + ny * ny) * (gx * gx + gy * gy) {
+            mask |= 1 << sector(u, v);
+        }
+    });
+    mask.count_ones() as usize
 }
 
 /// The concentric conics of the same shape as `seed` in the edge points.
@@ -193,32 +283,46 @@ fn around(grid: &PointGrid, seed: &Ellipse, max_ratio: f64) -> Vec<Ellipse> {
         if k >= nbins {
             return;
         }
-        let sector = ((v.atan2(u).to_degrees().rem_euclid(360.0) / 10.0) as usize).min(35);
         counts[k] += 1;
-        masks[k] |= 1 << sector;
+        masks[k] |= 1 << sector(u, v);
         members.push((k, [p[0] as f64, p[1] as f64]));
     });
-    // Windows of three bins, best first; non-maximum suppression over ±3 bins.
-    let mut wins: Vec<(usize, usize)> = (1..nbins - 1)
+    // Windows of ±(3 % + 0.8 px) of the radius (edge noise, and the seed's
+    // shape measured a little off), best first; non-maximum suppression
+    // over the window.
+    let size = (a * b).sqrt();
+    let half = |k: usize| -> usize {
+        let r = ((k as f64 + 0.5) * BIN + ln_min).exp() * size;
+        (((WINDOW_REL * r + WINDOW_PX) / r).ln_1p() / BIN)
+            .round()
+            .max(1.0) as usize
+    };
+    let mut prefix = vec![0usize; nbins + 1];
+    for k in 0..nbins {
+        prefix[k + 1] = prefix[k] + counts[k];
+    }
+    let mut wins: Vec<(usize, usize, usize)> = (0..nbins)
         .filter_map(|k| {
-            let n = counts[k - 1] + counts[k] + counts[k + 1];
-            let sectors = (masks[k - 1] | masks[k] | masks[k + 1]).count_ones() as usize;
+            let h = half(k);
+            let (lo, hi) = (k.saturating_sub(h), (k + h).min(nbins - 1));
+            let n = prefix[hi + 1] - prefix[lo];
+            let sectors = masks[lo..=hi].iter().fold(0u64, |m, x| m | x).count_ones() as usize;
             let rho = ((k as f64 + 0.5) * BIN + ln_min).exp();
-            let perimeter = std::f64::consts::TAU * rho * (a * b).sqrt();
-            (sectors >= MIN_SECTORS && n as f64 >= MIN_DENSITY * perimeter).then_some((k, n))
+            let perimeter = std::f64::consts::TAU * rho * size;
+            (sectors >= MIN_SECTORS && n as f64 >= MIN_DENSITY * perimeter).then_some((k, n, h))
         })
         .collect();
     wins.sort_by(|x, y| y.1.cmp(&x.1).then(x.0.cmp(&y.0)));
     let mut out: Vec<Ellipse> = Vec::new();
-    let mut taken: Vec<usize> = Vec::new();
-    for (k, _) in wins {
-        if taken.iter().any(|&t| t.abs_diff(k) <= 3) {
+    let mut taken: Vec<(usize, usize)> = Vec::new();
+    for (k, _, h) in wins {
+        if taken.iter().any(|&(t, th)| t.abs_diff(k) <= h.max(th)) {
             continue;
         }
-        taken.push(k);
+        taken.push((k, h));
         let pts: Vec<[f64; 2]> = members
             .iter()
-            .filter(|(m, _)| m.abs_diff(k) <= 1)
+            .filter(|(m, _)| m.abs_diff(k) <= h)
             .map(|(_, q)| *q)
             .collect();
         if let Some(e) = fit_concentric(&pts, seed) {
@@ -230,9 +334,13 @@ fn around(grid: &PointGrid, seed: &Ellipse, max_ratio: f64) -> Vec<Ellipse> {
     out
 }
 
+/// About the same conic: centres within 10 % + 2 px, both axes within 3 % + 0.4 px
+/// (a hole's opening narrowed by its wall is *not* the same as its top edge).
 fn same(o: &Ellipse, e: &Ellipse) -> bool {
+    let near = |x: f64, y: f64| (x - y).abs() <= 0.03 * y + 0.4;
     (o.center[0] - e.center[0]).hypot(o.center[1] - e.center[1]) <= 0.1 * e.semi_axes[0] + 2.0
-        && (o.semi_axes[0] - e.semi_axes[0]).abs() <= 0.06 * e.semi_axes[0] + 1.0
+        && near(o.semi_axes[0], e.semi_axes[0])
+        && near(o.semi_axes[1], e.semi_axes[1])
 }
 
 /// Fits the window's points; `None` unless a tight, well-covered conic
@@ -241,19 +349,34 @@ fn fit_concentric(pts: &[[f64; 2]], seed: &Ellipse) -> Option<Ellipse> {
     if pts.len() < 12 {
         return None;
     }
+    // concentric with the seed, of its shape, of another size
+    let plausible = |e: &Ellipse| {
+        let ratio = (e.semi_axes[0] / seed.semi_axes[0]).max(seed.semi_axes[0] / e.semi_axes[0]);
+        (e.center[0] - seed.center[0]).hypot(e.center[1] - seed.center[1])
+            <= 0.1 * e.semi_axes[0] + 2.0
+            && (e.semi_axes[1] / e.semi_axes[0] - seed.semi_axes[1] / seed.semi_axes[0]).abs()
+                <= 0.12
+            && ratio >= MIN_RATIO
+            && e.semi_axes[1] >= MIN_SEMI_AXIS_PX
+    };
     let mut fit = fit_ellipse(pts)?;
-    let mut inliers: Vec<[f64; 2]> = pts.to_vec();
+    let mut inliers: Vec<[f64; 2]> = Vec::with_capacity(pts.len());
     for _ in 0..2 {
-        let next: Vec<[f64; 2]> = pts
-            .iter()
-            .copied()
-            .filter(|q| sampson_stats(&fit.conic, &[*q]).is_some_and(|(_, d)| d <= INLIER_PX))
-            .collect();
-        if next.len() < 12 {
+        let dist = sampson_fn(&fit.conic)?;
+        inliers.clear();
+        inliers.extend(pts.iter().copied().filter(|q| dist(*q) <= INLIER_PX));
+        if inliers.len() < 12 {
             return None;
         }
-        fit = fit_ellipse(&next)?;
-        inliers = next;
+        fit = fit_ellipse(&inliers)?;
+    }
+    // cheap tests first: the refinement only polishes a conic that passes them
+    let max_gap = |e: &Ellipse| (4.0 / e.semi_axes[1]).to_degrees().clamp(12.0, 45.0);
+    if !plausible(&fit.ellipse)
+        || fit.rms_px > 2.0 * MAX_RMS_PX
+        || coverage_deg(&fit.ellipse, &inliers, max_gap(&fit.ellipse)) < 150.0
+    {
+        return None;
     }
     if let Some(r) = refine_ellipse(&fit.ellipse, &inliers, 10) {
         if r.rms_px <= fit.rms_px {
@@ -261,18 +384,7 @@ fn fit_concentric(pts: &[[f64; 2]], seed: &Ellipse) -> Option<Ellipse> {
         }
     }
     let e = fit.ellipse;
-    let max_gap = (4.0 / e.semi_axes[1]).to_degrees().clamp(12.0, 45.0);
-    let cov = coverage_deg(&e, &inliers, max_gap);
-    let concentric = (e.center[0] - seed.center[0]).hypot(e.center[1] - seed.center[1])
-        <= 0.1 * e.semi_axes[0] + 2.0;
-    let shape = (e.semi_axes[1] / e.semi_axes[0] - seed.semi_axes[1] / seed.semi_axes[0]).abs();
-    let ratio = (e.semi_axes[0] / seed.semi_axes[0]).max(seed.semi_axes[0] / e.semi_axes[0]);
-    (fit.rms_px <= MAX_RMS_PX
-        && cov >= 150.0
-        && concentric
-        && shape <= 0.12
-        && ratio >= MIN_RATIO
-        && e.semi_axes[1] >= MIN_SEMI_AXIS_PX)
+    (fit.rms_px <= MAX_RMS_PX && plausible(&e) && coverage_deg(&e, &inliers, max_gap(&e)) >= 150.0)
         .then_some(e)
 }
 
@@ -393,6 +505,22 @@ mod tests {
         assert_eq!(prims.complete_concentric(&rim_edges(c), 5.0), 0);
         assert_eq!(prims.complete_concentric(&rim_edges(c), 1.0), 0);
         assert_eq!(prims.conics.len(), 1);
+    }
+
+    #[test]
+    fn sectors_and_sampson_distances_agree_with_the_exact_ones() {
+        for k in 0..3600 {
+            let t = (k as f64 * 0.1 + 0.05).to_radians();
+            let (v, u) = (2.5 * t.sin(), 2.5 * t.cos());
+            let exact = ((v.atan2(u).to_degrees().rem_euclid(360.0) / 10.0) as u32).min(35);
+            assert_eq!(sector(u, v), exact, "at {:.2}°", t.to_degrees());
+        }
+        let e = Ellipse::new([10.0, -4.0], 7.0, 3.0, 0.4).unwrap();
+        let d = sampson_fn(&e.to_conic()).unwrap();
+        for q in [[0.0, 0.0], [17.5, -4.0], [12.0, 1.0]] {
+            let (_, exact) = crate::features::sampson_stats(&e.to_conic(), &[q]).unwrap();
+            assert!((d(q) - exact).abs() < 1e-9);
+        }
     }
 
     #[test]

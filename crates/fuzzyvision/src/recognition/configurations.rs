@@ -307,8 +307,9 @@ pub struct GroupingParams {
 }
 
 fn default_concentric_max_ratio() -> f64 {
-    // the catalogue's largest is a rim's 5.5 (outer edge / hole)
-    6.5
+    // the catalogue's largest is a rim's 5.5 (outer edge / hole), up to
+    // about 6.9 measured when the hole's wall narrows its opening
+    7.0
 }
 
 impl Default for GroupingParams {
