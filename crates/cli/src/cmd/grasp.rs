@@ -143,6 +143,10 @@ pub struct ModelOptions {
     /// Inlier threshold of the robust fit's final coordinates, relative to the foreground level.
     #[arg(long)]
     pub robust_trim: Option<f64>,
+    /// At most this many grid points per channel in the coarse level's
+    /// robust window (its spacing widens beyond the stride; 0: no limit).
+    #[arg(long)]
+    pub robust_max_window: Option<usize>,
 }
 
 impl ModelOptions {
@@ -220,6 +224,9 @@ impl ModelOptions {
             }
             if let Some(t) = self.robust_trim {
                 r.trim = t;
+            }
+            if let Some(m) = self.robust_max_window {
+                r.max_window = m;
             }
             r
         });

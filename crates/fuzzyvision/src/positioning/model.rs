@@ -157,6 +157,14 @@ pub struct Robust {
     /// foreground level (weight tapering to 0 at twice that); 0 < trim.
     #[serde(default = "default_trim")]
     pub trim: f64,
+    /// At most this many grid points per channel in the coarse level's
+    /// window: its spacing widens beyond `stride` until the window fits (0:
+    /// no limit; the fine level always samples every pixel). Bounds a step's
+    /// cost for long parts, whose rotation eigenspace's support — the part
+    /// swept through every angle — covers nearly the whole image (the
+    /// 3-hole slat: 96 × 78 points at stride 2, 48 × 39 at the default).
+    #[serde(default)]
+    pub max_window: usize,
 }
 
 fn default_trim() -> f64 {
@@ -176,6 +184,7 @@ impl Default for Robust {
             components: 8,
             stride: 2,
             trim: default_trim(),
+            max_window: 2500,
         }
     }
 }
@@ -183,7 +192,11 @@ impl Default for Robust {
 impl Robust {
     /// The parameters of the fine level: every pixel.
     fn fine(&self) -> Robust {
-        Robust { stride: 1, ..*self }
+        Robust {
+            stride: 1,
+            max_window: 0,
+            ..*self
+        }
     }
 
     fn validate(&self) -> Result<()> {
@@ -447,6 +460,7 @@ impl RobustWindow {
         plane: (usize, usize),
         channels: usize,
         step: usize,
+        max_window: usize,
     ) -> Result<Self> {
         let (w, h) = plane;
         let block = w * h;
@@ -464,7 +478,18 @@ impl RobustWindow {
         if x0 > x1 {
             (x0, y0, x1, y1) = (0, 0, w - 1, h - 1);
         }
-        let step = step.max(1);
+        let mut step = step.max(1);
+        if max_window > 0 {
+            // Widen the spacing until the window (with its margin) fits.
+            let points = |s: usize| {
+                let (a, b) = (x0.saturating_sub(s), y0.saturating_sub(s));
+                let (c, d) = ((x1 + s).min(w - 1), (y1 + s).min(h - 1));
+                ((c - a) / s + 1) * ((d - b) / s + 1)
+            };
+            while points(step) > max_window && step < 8 {
+                step += 1;
+            }
+        }
         let (x0, y0) = (x0.saturating_sub(step), y0.saturating_sub(step));
         let (x1, y1) = ((x1 + step).min(w - 1), (y1 + step).min(h - 1));
         let window = Window {
@@ -520,13 +545,19 @@ impl Stage {
         &self,
         plane: (usize, usize),
         channels: usize,
-        step: usize,
+        robust: &Robust,
     ) -> Result<&RobustWindow> {
         // One model has one stride (`with_robust` starts a new cache).
         if let Some(w) = self.window.0.get() {
             return Ok(w);
         }
-        let w = RobustWindow::new(&self.eigenspace, plane, channels, step)?;
+        let w = RobustWindow::new(
+            &self.eigenspace,
+            plane,
+            channels,
+            robust.stride,
+            robust.max_window,
+        )?;
         Ok(self.window.0.get_or_init(|| w))
     }
 }
@@ -544,7 +575,7 @@ fn align(
     robust: &Robust,
 ) -> Result<(Vec<f64>, (f64, f64))> {
     let f = preprocess.downsample as f64;
-    let win = stage.robust_window(planes.size(), planes.planes.len(), robust.stride)?;
+    let win = stage.robust_window(planes.size(), planes.planes.len(), robust)?;
     let f = f * win.window.step as f64;
     let mut c = start;
     let mut weights: Option<Vec<f32>> = None;
@@ -1228,6 +1259,7 @@ mod tests {
         // A small image: every pixel (no stride).
         let params = params.robust(Some(Robust {
             stride: 1,
+            max_window: 0,
             ..Robust::default()
         }));
         let robust = params.fit(&samples).unwrap();
