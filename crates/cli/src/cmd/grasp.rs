@@ -59,6 +59,10 @@ struct PlanArgs {
     /// Add this many quasi-random poses mixing translation and rotation.
     #[arg(long, default_value_t = 0)]
     mixed: usize,
+    /// Extend the translation grid at 0° to the disk of radius √2·range
+    /// (the gripper-frame translations of the range's rotated poses).
+    #[arg(long)]
+    translation_disk: bool,
 }
 
 /// The preprocessing and controller options shared by `train` and `simulate`.
@@ -139,6 +143,10 @@ pub struct ModelOptions {
     /// Inlier threshold of the robust fit's final coordinates, relative to the foreground level.
     #[arg(long)]
     pub robust_trim: Option<f64>,
+    /// At most this many grid points per channel in the coarse level's
+    /// robust window (its spacing widens beyond the stride; 0: no limit).
+    #[arg(long)]
+    pub robust_max_window: Option<usize>,
 }
 
 impl ModelOptions {
@@ -216,6 +224,9 @@ impl ModelOptions {
             }
             if let Some(t) = self.robust_trim {
                 r.trim = t;
+            }
+            if let Some(m) = self.robust_max_window {
+                r.max_window = m;
             }
             r
         });
@@ -317,6 +328,7 @@ fn run_plan(a: PlanArgs) -> anyhow::Result<()> {
     p.translation_step_mm = a.step_mm;
     p.fine = a.fine.then(FinePlan::default);
     p.mixed = a.mixed;
+    p.translation_disk = a.translation_disk;
     let poses = plan(&p)?;
     println!("{}", serde_json::to_string(&poses)?);
     Ok(())

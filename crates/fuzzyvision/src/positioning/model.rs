@@ -157,6 +157,14 @@ pub struct Robust {
     /// foreground level (weight tapering to 0 at twice that); 0 < trim.
     #[serde(default = "default_trim")]
     pub trim: f64,
+    /// At most this many grid points per channel in the coarse level's
+    /// window: its spacing widens beyond `stride` until the window fits (0:
+    /// no limit; the fine level always samples every pixel). Bounds a step's
+    /// cost for long parts, whose rotation eigenspace's support — the part
+    /// swept through every angle — covers nearly the whole image (the
+    /// 3-hole slat: 96 × 78 points at stride 2, 48 × 39 at the default).
+    #[serde(default)]
+    pub max_window: usize,
 }
 
 fn default_trim() -> f64 {
@@ -176,6 +184,7 @@ impl Default for Robust {
             components: 8,
             stride: 2,
             trim: default_trim(),
+            max_window: 2500,
         }
     }
 }
@@ -183,7 +192,11 @@ impl Default for Robust {
 impl Robust {
     /// The parameters of the fine level: every pixel.
     fn fine(&self) -> Robust {
-        Robust { stride: 1, ..*self }
+        Robust {
+            stride: 1,
+            max_window: 0,
+            ..*self
+        }
     }
 
     fn validate(&self) -> Result<()> {
@@ -447,6 +460,7 @@ impl RobustWindow {
         plane: (usize, usize),
         channels: usize,
         step: usize,
+        max_window: usize,
     ) -> Result<Self> {
         let (w, h) = plane;
         let block = w * h;
@@ -464,7 +478,18 @@ impl RobustWindow {
         if x0 > x1 {
             (x0, y0, x1, y1) = (0, 0, w - 1, h - 1);
         }
-        let step = step.max(1);
+        let mut step = step.max(1);
+        if max_window > 0 {
+            // Widen the spacing until the window (with its margin) fits.
+            let points = |s: usize| {
+                let (a, b) = (x0.saturating_sub(s), y0.saturating_sub(s));
+                let (c, d) = ((x1 + s).min(w - 1), (y1 + s).min(h - 1));
+                ((c - a) / s + 1) * ((d - b) / s + 1)
+            };
+            while points(step) > max_window && step < 8 {
+                step += 1;
+            }
+        }
         let (x0, y0) = (x0.saturating_sub(step), y0.saturating_sub(step));
         let (x1, y1) = ((x1 + step).min(w - 1), (y1 + step).min(h - 1));
         let window = Window {
@@ -520,13 +545,19 @@ impl Stage {
         &self,
         plane: (usize, usize),
         channels: usize,
-        step: usize,
+        robust: &Robust,
     ) -> Result<&RobustWindow> {
         // One model has one stride (`with_robust` starts a new cache).
         if let Some(w) = self.window.0.get() {
             return Ok(w);
         }
-        let w = RobustWindow::new(&self.eigenspace, plane, channels, step)?;
+        let w = RobustWindow::new(
+            &self.eigenspace,
+            plane,
+            channels,
+            robust.stride,
+            robust.max_window,
+        )?;
         Ok(self.window.0.get_or_init(|| w))
     }
 }
@@ -544,7 +575,7 @@ fn align(
     robust: &Robust,
 ) -> Result<(Vec<f64>, (f64, f64))> {
     let f = preprocess.downsample as f64;
-    let win = stage.robust_window(planes.size(), planes.planes.len(), robust.stride)?;
+    let win = stage.robust_window(planes.size(), planes.planes.len(), robust)?;
     let f = f * win.window.step as f64;
     let mut c = start;
     let mut weights: Option<Vec<f32>> = None;
@@ -848,28 +879,47 @@ fn align_step(
         return None;
     }
     let (mut hxx, mut hxy, mut hyy, mut gx_e, mut gy_e) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    // The reconstruction, then per interior row the five sums in eight
+    // f32 lanes (vectorised), flushed to f64 per row.
+    let t: Vec<f32> = r.iter().zip(residual).map(|(a, b)| a - b).collect();
+    const L: usize = 8;
     for b in 0..r.len() / block {
         let o = b * block;
-        let t = |i: usize| r[o + i] - residual[o + i];
         for y in 1..h - 1 {
-            let (mut a, mut bxy, mut c, mut d, mut e) = (0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32);
-            for x in 1..w - 1 {
-                let i = y * w + x;
-                let gx = 0.5 * (t(i + 1) - t(i - 1));
-                let gy = 0.5 * (t(i + w) - t(i - w));
-                let wt = weights[o + i];
-                let res = residual[o + i];
-                a += wt * gx * gx;
-                bxy += wt * gx * gy;
-                c += wt * gy * gy;
-                d += wt * gx * res;
-                e += wt * gy * res;
+            let row = o + y * w;
+            let n = w - 2;
+            let left = &t[row..row + n];
+            let right = &t[row + 2..row + 2 + n];
+            let up = &t[row - w + 1..row - w + 1 + n];
+            let down = &t[row + w + 1..row + w + 1 + n];
+            let wt = &weights[row + 1..row + 1 + n];
+            let res = &residual[row + 1..row + 1 + n];
+            let mut acc = [[0.0f32; L]; 5];
+            let add = |acc: &mut [[f32; L]; 5], l: usize, i: usize| {
+                let gx = 0.5 * (right[i] - left[i]);
+                let gy = 0.5 * (down[i] - up[i]);
+                let (wx, wy) = (wt[i] * gx, wt[i] * gy);
+                acc[0][l] += wx * gx;
+                acc[1][l] += wx * gy;
+                acc[2][l] += wy * gy;
+                acc[3][l] += wx * res[i];
+                acc[4][l] += wy * res[i];
+            };
+            let full = n / L * L;
+            for base in (0..full).step_by(L) {
+                for l in 0..L {
+                    add(&mut acc, l, base + l);
+                }
             }
-            hxx += a as f64;
-            hxy += bxy as f64;
-            hyy += c as f64;
-            gx_e += d as f64;
-            gy_e += e as f64;
+            for i in full..n {
+                add(&mut acc, 0, i);
+            }
+            let sum = |k: usize| acc[k].iter().map(|&v| v as f64).sum::<f64>();
+            hxx += sum(0);
+            hxy += sum(1);
+            hyy += sum(2);
+            gx_e += sum(3);
+            gy_e += sum(4);
         }
     }
     let det = hxx * hyy - hxy * hxy;
@@ -1209,6 +1259,7 @@ mod tests {
         // A small image: every pixel (no stride).
         let params = params.robust(Some(Robust {
             stride: 1,
+            max_window: 0,
             ..Robust::default()
         }));
         let robust = params.fit(&samples).unwrap();
