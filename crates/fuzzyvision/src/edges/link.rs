@@ -139,7 +139,7 @@ fn compatible_flipped(a: u8, b: u8) -> bool {
 
 /// Neighbour mask of pixel `i`: bit `k` set when `RING[k]` is an `EDGE`
 /// pixel whose gradient direction is [`compatible`] with that of `i`.
-#[inline]
+#[inline(always)]
 fn ring_mask(state: &[u8], dir: &[u8], i: usize, offs: &[isize; 8]) -> u8 {
     let mut m = 0u8;
     let di = dir[i];

@@ -593,7 +593,14 @@ pub(super) fn merge_lines(mut lines: Vec<LineCand>, p: &FeatureParams) -> Vec<Li
             // Untaken segments with an endpoint near the strip, in length order.
             cands.clear();
             stamp = stamp.wrapping_add(1);
-            grid.near_strip(&cur.fit, p.merge_offset_px, search_gap, |j| {
+            // A piece merges only across the piece gap (a line left over
+            // that could take it across more was a seed before it).
+            let gap = if is_piece(&cur.fit) {
+                p.merge_piece_gap_px
+            } else {
+                search_gap
+            };
+            grid.near_strip(&cur.fit, p.merge_offset_px, gap, |j| {
                 if !taken[j] && seen[j] != stamp {
                     seen[j] = stamp;
                     cands.push(j);
