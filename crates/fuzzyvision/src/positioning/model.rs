@@ -263,6 +263,26 @@ impl PositioningParams {
 
     /// Fits a model to the samples (at least `components + 1`, all of one size).
     pub fn fit(&self, samples: &[TrainingSample]) -> Result<PositioningModel> {
+        self.fit_with_fine_only(samples, &[])
+    }
+
+    /// As [`PositioningParams::fit`], where the samples marked in
+    /// `fine_only` (same length as `samples`, or empty: none) train only the
+    /// fine level, not the coarse one — e.g. extra near-optimum angles that
+    /// sharpen the final estimate without shifting the coarse level's
+    /// weighting towards the optimum.
+    pub fn fit_with_fine_only(
+        &self,
+        samples: &[TrainingSample],
+        fine_only: &[bool],
+    ) -> Result<PositioningModel> {
+        if !fine_only.is_empty() && fine_only.len() != samples.len() {
+            return Err(PositioningError::InvalidParameter(format!(
+                "fine-only marks: {} for {} samples",
+                fine_only.len(),
+                samples.len()
+            )));
+        }
         check_symmetry(self.symmetry_deg)?;
         self.preprocess.validate()?;
         if let Some(r) = &self.robust {
@@ -297,7 +317,15 @@ impl PositioningParams {
             .map(|s| self.preprocess.planes(&s.image, s.part_px))
             .collect::<Result<_>>()?;
         let offsets: Vec<Offset> = samples.iter().map(|s| s.offset).collect();
-        let all: Vec<usize> = (0..samples.len()).collect();
+        let all: Vec<usize> = (0..samples.len())
+            .filter(|&i| !fine_only.get(i).copied().unwrap_or(false))
+            .collect();
+        if all.len() < self.components + 1 {
+            return Err(PositioningError::TooFewSamples {
+                samples: all.len(),
+                needed: self.components + 1,
+            });
+        }
         let coarse = Level::fit(self, self.coarse_translation, &planes, &offsets, &all)?;
         let fine = match self.fine {
             None => None,
@@ -1290,6 +1318,50 @@ mod tests {
         assert_eq!(back.robust_prediction(), robust.robust_prediction());
         let off = back.with_robust(None).unwrap();
         assert!(off.robust_prediction().is_none());
+    }
+
+    #[test]
+    fn fine_only_samples_train_the_fine_level_only() {
+        let sample = |o: Offset| TrainingSample {
+            image: view(&o),
+            offset: o,
+            part_px: None,
+        };
+        let mut samples = Vec::new();
+        for i in -2..=2 {
+            for j in -2..=2 {
+                for a in [-6.0, 0.0, 6.0] {
+                    samples.push(sample(Offset::new(i as f64, j as f64, a)));
+                }
+            }
+        }
+        let n = samples.len();
+        for a in [-3.0, 3.0] {
+            for i in -1..=1 {
+                samples.push(sample(Offset::new(i as f64, 0.0, a)));
+            }
+        }
+        let marks: Vec<bool> = (0..samples.len()).map(|i| i >= n).collect();
+        let p = PositioningModel::params(180.0).fine(Some(FineStage {
+            range_mm: 3.0,
+            angle_range_deg: 6.0,
+            components: None,
+        }));
+        let base = p.fit(&samples[..n]).unwrap();
+        let split = p.fit_with_fine_only(&samples, &marks).unwrap();
+        let all = p.fit(&samples).unwrap();
+        let json = |l: &Level| serde_json::to_string(l).unwrap();
+        assert_eq!(json(base.coarse()), json(split.coarse()));
+        assert_ne!(json(base.coarse()), json(all.coarse()));
+        assert_eq!(json(&split.fine().unwrap().1), json(&all.fine().unwrap().1));
+        assert!(matches!(
+            p.fit_with_fine_only(&samples, &marks[1..]),
+            Err(PositioningError::InvalidParameter(_))
+        ));
+        assert!(matches!(
+            p.fit_with_fine_only(&samples, &vec![true; samples.len()]),
+            Err(PositioningError::TooFewSamples { .. })
+        ));
     }
 
     #[test]

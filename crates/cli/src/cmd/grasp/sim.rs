@@ -88,6 +88,12 @@ pub struct SimulateArgs {
     /// and off with --paper).
     #[arg(long)]
     no_fine: bool,
+    /// Angle step of the dense near-optimum training grid (±6°), degrees.
+    /// 1° by default (the fine stage gives the final estimate; 3° — the
+    /// `FinePlan` default — left the screw head's α at 0.19° RMS, 1° gives
+    /// 0.14°, see docs/positioning/README.md).
+    #[arg(long, default_value_t = 1.0)]
+    fine_angle_step_deg: f64,
     /// Add this many quasi-random mixed translation/rotation poses to the
     /// plan (beyond the paper; none with --paper).
     #[arg(long, default_value_t = 100)]
@@ -273,6 +279,7 @@ pub fn plan_for(
     fine: bool,
     mixed: usize,
     disk: bool,
+    fine_angle_step_deg: f64,
 ) -> PlanParams {
     let mut p = PlanParams::new(part.symmetry_deg);
     p.translation_disk = disk;
@@ -280,7 +287,10 @@ pub fn plan_for(
     p.long_part = (b[2] - b[0]).max(b[3] - b[1]) > 60.0;
     p.translation_range_mm = range_mm;
     p.translation_step_mm = step_mm;
-    p.fine = fine.then(FinePlan::default);
+    p.fine = fine.then(|| FinePlan {
+        angle_step_deg: fine_angle_step_deg,
+        ..FinePlan::default()
+    });
     p.mixed = mixed;
     p
 }
@@ -764,10 +774,25 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
                         hierarchy,
                         mixed,
                         !a.model.paper && !a.square_grid,
+                        a.fine_angle_step_deg,
                     ))?;
                     let samples = training_samples(part, &poses, background, a.seed)?;
                     let started = Instant::now();
-                    let model = params.fit(&samples)?;
+                    // The dense near-optimum angles finer than the
+                    // `FinePlan` default's step train the fine level only:
+                    // the coarse level keeps the default plan's samples.
+                    let coarse_step = FinePlan::default().angle_step_deg;
+                    let fine_only: Vec<bool> = poses
+                        .iter()
+                        .map(|o| {
+                            let k = o.angle_deg / coarse_step;
+                            o.angle_deg.abs() < FinePlan::default().angle_range_deg + 1e-9
+                                && o.x_mm.abs() <= FinePlan::default().range_mm + 1e-9
+                                && o.y_mm.abs() <= FinePlan::default().range_mm + 1e-9
+                                && (k - k.round()).abs() > 1e-6
+                        })
+                        .collect();
+                    let model = params.fit_with_fine_only(&samples, &fine_only)?;
                     (Some(model), samples.len(), started.elapsed().as_secs_f64())
                 }
             };
