@@ -29,7 +29,8 @@
 //!    against the part.
 //! 4. **Conflict resolution**: candidates above threshold are taken in order
 //!    of their description gain — edge pixels explained minus half the
-//!    model contour predicted but not seen — so that a part whose middle is
+//!    model contour predicted but not seen (contour unseen under another
+//!    candidate seen whole, score ≥ 0.9, is occluded, not missing) — so that a part whose middle is
 //!    covered (explaining both visible ends) wins over a shorter part laid
 //!    over one end, and a longer part laid over a shorter one loses to it; each is re-scored without
 //!    the pixels already claimed by accepted detections and accepted if it
@@ -620,17 +621,21 @@ pub(crate) struct Candidate {
 }
 
 /// Weight of a predicted but unsupported model contour sample against a
-/// supported one in [`Candidate::gain`].
+/// supported one in [`Candidate::gain_with_occlusion`].
 pub const MISSING_WEIGHT: f64 = 0.5;
 
 impl Candidate {
     /// Description gain: edge pixels explained, minus [`MISSING_WEIGHT`]
     /// times the (pixel-equivalent) model contour predicted but not seen —
-    /// `pixels · (1 + w − w / score)`, since `score` is the supported
-    /// fraction of the model's contour.
-    fn gain(&self) -> f64 {
+    /// `pixels · (1 − w · (1/score − 1 − occluded/score))`, since `score` is
+    /// the supported fraction of the model's contour — where the fraction
+    /// `occluded` of the model's contour is unseen because another candidate
+    /// seen whole (score ≥ 0.9) lies over it: that is explained by
+    /// occlusion, not counted as missing.
+    fn gain_with_occlusion(&self, occluded: f64) -> f64 {
         let s = self.score.max(1e-6);
-        self.pixels as f64 * (1.0 + MISSING_WEIGHT - MISSING_WEIGHT / s)
+        let missing = (1.0 / s - 1.0 - occluded / s).max(0.0);
+        self.pixels as f64 * (1.0 - MISSING_WEIGHT * missing)
     }
 }
 
@@ -907,21 +912,48 @@ impl Recognizer {
     fn resolve_traced(
         &self,
         ev: &ImageEvidence<'_>,
-        mut cands: Vec<Candidate>,
+        cands: Vec<Candidate>,
         params: &RecognitionParams,
         mut trace: Option<&mut Trace>,
     ) -> Vec<Candidate> {
         // the candidate with the largest description gain first (see
-        // `Candidate::gain`): a part whose middle is covered explains both
+        // `Candidate::gain_with_occlusion`): a part whose middle is covered explains both
         // its visible ends and wins over a shorter part laid over one of
         // them, while a longer part laid over a shorter one gains nothing
         // for the contour it predicts in vain
-        cands.sort_by(|a, b| {
-            b.gain()
-                .total_cmp(&a.gain())
+        // model contour predicted but unseen under another candidate seen
+        // whole is explained by occlusion and not held against the gain
+        let outlines: Vec<Option<Vec<[f64; 2]>>> = cands
+            .iter()
+            .map(|c| {
+                (c.score >= WHOLE_SCORE)
+                    .then(|| detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline)
+            })
+            .collect();
+        let mut keyed: Vec<(f64, Candidate)> = cands
+            .into_iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let prep = &self.parts[c.part];
+                let unseen = unseen_samples(&c.h, prep, &ev.omap);
+                let occluded = unseen
+                    .iter()
+                    .filter(|&&q| {
+                        outlines.iter().enumerate().any(|(j, o)| {
+                            j != i && o.as_ref().is_some_and(|poly| inside_polygon(poly, q))
+                        })
+                    })
+                    .count();
+                let occ = occluded as f64 / prep.samples.len().max(1) as f64;
+                (c.gain_with_occlusion(occ), c)
+            })
+            .collect();
+        keyed.sort_by(|(ga, a), (gb, b)| {
+            gb.total_cmp(ga)
                 .then(b.score.total_cmp(&a.score))
                 .then(b.credibility.total_cmp(&a.credibility))
         });
+        let cands: Vec<Candidate> = keyed.into_iter().map(|(_, c)| c).collect();
         // parts seen whole may lie over others and explain their missing rest
         let whole: Vec<(usize, Vec<[f64; 2]>)> = cands
             .iter()
@@ -1165,6 +1197,25 @@ fn pose_distance(a: &Homography, b: &Homography, outline: &[[f64; 2]]) -> f64 {
             _ => f64::INFINITY,
         })
         .fold(0.0, f64::max)
+}
+
+/// Image positions of the model contour samples of `prep` under `h` that no
+/// edge supports.
+fn unseen_samples(h: &Homography, prep: &Prepared, omap: &OrientationMap) -> Vec<[f64; 2]> {
+    let mut out = Vec::new();
+    for s in &prep.samples {
+        let (Some(a), Some(b)) = (
+            h.apply_xy(s.p),
+            h.apply_xy([s.p[0] + s.t[0], s.p[1] + s.t[1]]),
+        ) else {
+            continue;
+        };
+        let normal = fast_atan2(b[1] - a[1], b[0] - a[0]) + std::f64::consts::FRAC_PI_2;
+        if omap.support(a[0], a[1], orientation_bin(normal), None).is_none() {
+            out.push(a);
+        }
+    }
+    out
 }
 
 /// Whether the image shows part `prep` under `h` ending earlier than the
@@ -1766,6 +1817,27 @@ mod tests {
         let mirrored =
             Homography::new(Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0)).unwrap();
         assert!(plausible(&mirrored, &part, &prep, &params).is_none());
+    }
+
+    #[test]
+    fn contour_unseen_under_a_part_seen_whole_is_not_missing() {
+        let c = Candidate {
+            part: 0,
+            h: synthetic::similarity(0.0, 1.0, 0.0, 0.0),
+            score: 0.6,
+            credibility: 1.0,
+            pixels: 600,
+            center: [0.0; 2],
+        };
+        // 40 % of the contour unseen: half of it held against the candidate
+        let open = c.gain_with_occlusion(0.0);
+        assert!((open - 600.0 * (1.0 - MISSING_WEIGHT * (1.0 / 0.6 - 1.0))).abs() < 1e-9);
+        // all of the unseen 40 % (of the model, = 0.4 / 0.6 of the seen) under
+        // another part: nothing is missing
+        assert!((c.gain_with_occlusion(0.4) - 600.0).abs() < 1e-9);
+        // part of it: in between
+        let half = c.gain_with_occlusion(0.2);
+        assert!(open < half && half < 600.0, "{open} {half}");
     }
 
     #[test]
