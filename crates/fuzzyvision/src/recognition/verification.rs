@@ -1211,7 +1211,10 @@ fn unseen_samples(h: &Homography, prep: &Prepared, omap: &OrientationMap) -> Vec
             continue;
         };
         let normal = fast_atan2(b[1] - a[1], b[0] - a[0]) + std::f64::consts::FRAC_PI_2;
-        if omap.support(a[0], a[1], orientation_bin(normal), None).is_none() {
+        if omap
+            .support(a[0], a[1], orientation_bin(normal), None)
+            .is_none()
+        {
             out.push(a);
         }
     }
