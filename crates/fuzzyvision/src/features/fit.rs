@@ -424,8 +424,22 @@ pub fn fit_ellipse_refined(pts: &[[f64; 2]]) -> Option<EllipseFit> {
 
 /// RMS and max Sampson distance of points from a conic.
 pub fn sampson_stats(conic: &Matrix3<f64>, pts: &[[f64; 2]]) -> Option<(f64, f64)> {
+    let dist = sampson_fn(conic)?;
+    let (mut ss, mut mx) = (0.0, 0.0f64);
+    for &p in pts {
+        let d = dist(p);
+        ss += d * d;
+        mx = mx.max(d);
+    }
+    let rms = (ss / pts.len().max(1) as f64).sqrt();
+    (rms.is_finite() && mx.is_finite()).then_some((rms, mx))
+}
+
+/// Sampson distance of `q` from a conic, with the conic's normalisation
+/// done once.
+pub(crate) fn sampson_fn(conic: &Matrix3<f64>) -> Option<impl Fn([f64; 2]) -> f64> {
     let n = conic.norm();
-    if !n.is_finite() || n <= 0.0 {
+    if !(n.is_finite() && n > 0.0) {
         return None;
     }
     let k = conic / n;
@@ -435,22 +449,18 @@ pub fn sampson_stats(conic: &Matrix3<f64>, pts: &[[f64; 2]]) -> Option<(f64, f64
         0.5 * (k[(1, 2)] + k[(2, 1)]),
         k[(2, 2)],
     );
-    let (mut ss, mut mx) = (0.0, 0.0f64);
-    for p in pts {
-        let (x, y) = (p[0], p[1]);
+    Some(move |q: [f64; 2]| {
+        let (x, y) = (q[0], q[1]);
         let gx = a * x + b * y + d;
         let gy = b * x + c * y + e;
         let v = gx * x + gy * y + d * x + e * y + f;
         let g2 = gx * gx + gy * gy;
         if g2 <= 1e-300 {
-            return None;
+            f64::INFINITY
+        } else {
+            v.abs() / (2.0 * g2.sqrt())
         }
-        let dist = v.abs() / (2.0 * g2.sqrt());
-        ss += dist * dist;
-        mx = mx.max(dist);
-    }
-    let rms = (ss / pts.len().max(1) as f64).sqrt();
-    (rms.is_finite() && mx.is_finite()).then_some((rms, mx))
+    })
 }
 
 /// Real eigenvalues of a 3×3 matrix, from its characteristic cubic.

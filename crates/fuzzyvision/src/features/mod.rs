@@ -49,6 +49,7 @@ pub struct Features {
 mod fit;
 mod segment;
 
+pub(crate) use fit::sampson_fn;
 pub use fit::{
     coverage_deg, fit_ellipse, fit_ellipse_refined, fit_line, refine_ellipse, sampson_stats,
     EllipseFit, LineFit,

@@ -19,6 +19,7 @@
 //! exactly what is recovered.
 
 use crate::edges::Edges;
+use crate::features::sampson_fn;
 use crate::features::{coverage_deg, fit_ellipse, refine_ellipse};
 use crate::geometry::Ellipse;
 
@@ -187,34 +188,6 @@ fn sector(u: f64, v: f64) -> u32 {
         r = std::f64::consts::TAU - r;
     }
     ((r.to_degrees() / 10.0) as u32).min(35)
-}
-
-/// Sampson distance of `q` from a conic, with the conic's normalisation
-/// done once (as [`sampson_stats`] computes it for one point).
-fn sampson_fn(conic: &nalgebra::Matrix3<f64>) -> Option<impl Fn([f64; 2]) -> f64> {
-    let n = conic.norm();
-    if !(n.is_finite() && n > 0.0) {
-        return None;
-    }
-    let k = conic / n;
-    let (a, b, c) = (k[(0, 0)], 0.5 * (k[(0, 1)] + k[(1, 0)]), k[(1, 1)]);
-    let (d, e, f) = (
-        0.5 * (k[(0, 2)] + k[(2, 0)]),
-        0.5 * (k[(1, 2)] + k[(2, 1)]),
-        k[(2, 2)],
-    );
-    Some(move |q: [f64; 2]| {
-        let (x, y) = (q[0], q[1]);
-        let gx = a * x + b * y + d;
-        let gy = b * x + c * y + e;
-        let v = gx * x + gy * y + d * x + e * y + f;
-        let g2 = gx * gx + gy * gy;
-        if g2 <= 1e-300 {
-            f64::INFINITY
-        } else {
-            v.abs() / (2.0 * g2.sqrt())
-        }
-    })
 }
 
 /// Of 36 sectors around `seed`, how many hold an edge point on it (within
