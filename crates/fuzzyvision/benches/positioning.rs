@@ -140,7 +140,13 @@ fn thread_cpu_ns() -> f64 {
     }
     #[cfg(not(unix))]
     {
-        unimplemented!("thread CPU time needs a unix")
+        // No per-thread CPU clock without libc: wall time since first use
+        // (the `positioning_cpu` figures then equal the wall-time ones).
+        static START: std::sync::OnceLock<std::time::Instant> = std::sync::OnceLock::new();
+        START
+            .get_or_init(std::time::Instant::now)
+            .elapsed()
+            .as_nanos() as f64
     }
 }
 
