@@ -1087,6 +1087,21 @@ struct Scratch {
     ext_hit: Vec<bool>,
 }
 
+/// `x' = Hx` on a Euclidean point, written out for the scoring loops
+/// (`None` where the point goes to infinity).
+fn projector(m: &Matrix3<f64>) -> impl Fn([f64; 2]) -> Option<[f64; 2]> + '_ {
+    move |p| {
+        let w = m[(2, 0)] * p[0] + m[(2, 1)] * p[1] + m[(2, 2)];
+        if w.abs() < 1e-12 {
+            return None;
+        }
+        Some([
+            (m[(0, 0)] * p[0] + m[(0, 1)] * p[1] + m[(0, 2)]) / w,
+            (m[(1, 0)] * p[0] + m[(1, 1)] * p[1] + m[(1, 2)]) / w,
+        ])
+    }
+}
+
 fn score_samples(
     h: &Homography,
     prep: &Prepared,
@@ -1096,17 +1111,7 @@ fn score_samples(
     accept_score: f64,
     scratch: &mut Scratch,
 ) -> (f64, usize) {
-    let m = h.matrix();
-    let proj = |p: [f64; 2]| -> Option<[f64; 2]> {
-        let w = m[(2, 0)] * p[0] + m[(2, 1)] * p[1] + m[(2, 2)];
-        if w.abs() < 1e-12 {
-            return None;
-        }
-        Some([
-            (m[(0, 0)] * p[0] + m[(0, 1)] * p[1] + m[(0, 2)]) / w,
-            (m[(1, 0)] * p[0] + m[(1, 1)] * p[1] + m[(1, 2)]) / w,
-        ])
-    };
+    let proj = projector(h.matrix());
     let at = |s: &Sample| -> Option<([f64; 2], u8)> {
         let a = proj(s.p)?;
         let b = proj([s.p[0] + s.t[0], s.p[1] + s.t[1]])?;
@@ -1230,17 +1235,7 @@ fn shorter_part(
     omap: &OrientationMap,
     occluded: &dyn Fn([f64; 2]) -> bool,
 ) -> bool {
-    let m = h.matrix();
-    let proj = |p: [f64; 2]| -> Option<[f64; 2]> {
-        let w = m[(2, 0)] * p[0] + m[(2, 1)] * p[1] + m[(2, 2)];
-        if w.abs() < 1e-12 {
-            return None;
-        }
-        Some([
-            (m[(0, 0)] * p[0] + m[(0, 1)] * p[1] + m[(0, 2)]) / w,
-            (m[(1, 0)] * p[0] + m[(1, 1)] * p[1] + m[(1, 2)]) / w,
-        ])
-    };
+    let proj = projector(h.matrix());
     let at = |p: [f64; 2], t: [f64; 2]| -> Option<([f64; 2], u8)> {
         let a = proj(p)?;
         let b = proj([p[0] + t[0], p[1] + t[1]])?;
