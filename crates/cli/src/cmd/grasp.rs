@@ -13,7 +13,7 @@ use fuzzyvision::positioning::plan::FinePlan;
 use fuzzyvision::positioning::preprocess::Foreground;
 use fuzzyvision::positioning::rules::{render_rules, rules, RuleOutput};
 use fuzzyvision::positioning::{
-    plan, Channel, Offset, PlanParams, PositioningModel, Preprocess, TrainingSample,
+    plan, Channel, Offset, PlanParams, PositioningModel, Preprocess, RefineParams, TrainingSample,
 };
 use serde::{Deserialize, Serialize};
 
@@ -147,6 +147,24 @@ pub struct ModelOptions {
     /// robust window (its spacing widens beyond the stride; 0: no limit).
     #[arg(long)]
     pub robust_max_window: Option<usize>,
+    /// Sub-step angle refinement of the final estimate (direct alignment
+    /// with the learned grasp-angle appearance, see
+    /// `positioning::refine`): on or off [default: on; with --paper: off].
+    #[arg(long)]
+    pub refine: Option<String>,
+    /// Channels the angle refinement aligns, comma-separated (as
+    /// --channels) [default: the model's].
+    #[arg(long)]
+    pub refine_channels: Option<String>,
+    /// Angle range of the refinement's gain fit and of its use, degrees.
+    #[arg(long)]
+    pub refine_range_deg: Option<f64>,
+    /// Largest change of the angle the refinement may make, degrees.
+    #[arg(long)]
+    pub refine_max_change_deg: Option<f64>,
+    /// Huber threshold of the refinement's residuals (0: least squares).
+    #[arg(long)]
+    pub refine_huber: Option<f64>,
 }
 
 impl ModelOptions {
@@ -230,6 +248,34 @@ impl ModelOptions {
             }
             r
         });
+        let refine = match self.refine.as_deref() {
+            None if self.paper => None,
+            None | Some("on") => Some(RefineParams::default()),
+            Some("off") => None,
+            Some(other) => bail!("unknown --refine {other:?} (on, off)"),
+        };
+        let refine = match refine {
+            None => None,
+            Some(mut r) => {
+                if let Some(c) = &self.refine_channels {
+                    r.channels = c
+                        .split(',')
+                        .map(|c| c.trim().parse::<Channel>())
+                        .collect::<Result<Vec<_>, _>>()?;
+                }
+                if let Some(v) = self.refine_range_deg {
+                    r.fit_range_deg = v;
+                }
+                if let Some(v) = self.refine_max_change_deg {
+                    r.max_change_deg = v;
+                }
+                if let Some(v) = self.refine_huber {
+                    r.huber = v;
+                }
+                r.validate()?;
+                Some(r)
+            }
+        };
         let controller = ControllerParams::default()
             .order(self.order)
             .terms(self.terms);
@@ -240,6 +286,7 @@ impl ModelOptions {
             .controller(controller)
             .robust(robust)
             .fine_translation(fine_translation)
+            .refine(refine)
             .fine(self.fine_range_mm.map(|r| FineStage {
                 range_mm: r,
                 angle_range_deg: self.fine_angle_deg,

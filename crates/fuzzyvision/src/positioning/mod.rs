@@ -13,6 +13,7 @@
 //! * [`angle`] — the continuous, symmetry-aware encoding `L_a`, `L_b`;
 //! * [`preprocess`] — image vectors: channels, clipping, normalisation, shift;
 //! * [`model`] — [`PositioningModel`]: params → fit → `predict(&image)`;
+//! * [`refine`] — the sub-step angle refinement of the final estimate;
 //! * [`servo`] — the closed loop until the correction is below tolerance.
 //!
 //! **Offset convention.** An [`Offset`] is the gripper pose relative to the
@@ -26,6 +27,7 @@ pub mod angle;
 pub mod model;
 pub mod plan;
 pub mod preprocess;
+pub mod refine;
 pub mod rules;
 pub mod servo;
 
@@ -35,6 +37,7 @@ pub use angle::{decode_angle, encode_angle, AngleCode};
 pub use model::{PositioningModel, PositioningParams, TrainingSample};
 pub use plan::{effective_symmetry, plan, training_angles, PlanParams};
 pub use preprocess::{Channel, Preprocess};
+pub use refine::{AngleRefinement, RefineParams};
 pub use servo::{servo, ServoOutcome, ServoParams, ServoStep};
 
 /// Errors of the positioning area (eigenspace, B-spline controllers, positioning).

@@ -34,6 +34,7 @@ use serde::{Deserialize, Serialize};
 use super::angle::{decode_angle, encode_angle, AngleCode};
 use super::plan::check_symmetry;
 use super::preprocess::{ImageVectors, Planes, Preprocess, Window};
+use super::refine::{AngleRefinement, RefineParams, View};
 use super::{wrap_angle, Offset, PositioningError, Result};
 use crate::bspline::{Controller, ControllerParams};
 use crate::eigenspace::{Eigenspace, Restricted};
@@ -117,6 +118,11 @@ pub struct PositioningParams {
     /// The fine level's translation source (default: its eigenspace).
     #[serde(default)]
     pub fine_translation: TranslationSource,
+    /// Sub-step angle refinement of the final estimate (`None`: off), see
+    /// [`super::refine`]: trained on the fine level's samples (all samples
+    /// without a fine stage).
+    #[serde(default)]
+    pub refine: Option<RefineParams>,
 }
 
 /// Occlusion-robust prediction: every eigenspace projection is an L1 fit
@@ -255,6 +261,12 @@ impl PositioningParams {
         self
     }
 
+    /// Sets the sub-step angle refinement (`None`: off).
+    pub fn refine(mut self, refine: Option<RefineParams>) -> Self {
+        self.refine = refine;
+        self
+    }
+
     /// Adds a fine stage.
     pub fn fine(mut self, fine: Option<FineStage>) -> Self {
         self.fine = fine;
@@ -379,6 +391,12 @@ impl PositioningParams {
                 ))
             }
         };
+        let refine = match &self.refine {
+            None => None,
+            Some(r) => {
+                Some(self.fit_refinement(r, samples, &planes, &offsets, &all, &coarse, &fine)?)
+            }
+        };
         Ok(PositioningModel {
             format: MODEL_FORMAT.to_string(),
             symmetry_deg: self.symmetry_deg,
@@ -388,8 +406,78 @@ impl PositioningParams {
             coarse,
             fine,
             robust: self.robust,
+            refine,
         })
     }
+
+    /// Trains the angle refinement on the last level's samples within its
+    /// fit range, at the part positions that level's prediction uses.
+    #[allow(clippy::too_many_arguments)]
+    fn fit_refinement(
+        &self,
+        params: &RefineParams,
+        samples: &[TrainingSample],
+        planes: &[Planes],
+        offsets: &[Offset],
+        all: &[usize],
+        coarse: &Level,
+        fine: &Option<(FineStage, Level)>,
+    ) -> Result<AngleRefinement> {
+        let in_range = |i: &usize| {
+            canonical(&offsets[*i], self.symmetry_deg).angle_deg.abs()
+                <= params.fit_range_deg + 1e-9
+        };
+        let (level, robust, subset): (&Level, Option<Robust>, Vec<usize>) = match fine {
+            Some((f, level)) => (
+                level,
+                self.robust.map(|r| r.fine()),
+                (0..samples.len())
+                    .filter(|&i| f.contains(&canonical(&offsets[i], self.symmetry_deg)))
+                    .filter(in_range)
+                    .collect(),
+            ),
+            None => (
+                coarse,
+                self.robust,
+                all.iter().copied().filter(in_range).collect(),
+            ),
+        };
+        let pre = &self.preprocess;
+        let own = refine_preprocess(pre, params);
+        let fitted: Vec<(Option<Planes>, (f64, f64), f64)> = subset
+            .par_iter()
+            .map(|&i| {
+                let at = match &robust {
+                    Some(r) => align(&level.rotation, pre, &planes[i], planes[i].part_px, r)?.1,
+                    None => planes[i].part_px,
+                };
+                let own_planes = match &own {
+                    Some(p) => Some(p.planes(&samples[i].image, Some(planes[i].part_px))?),
+                    None => None,
+                };
+                let angle = canonical(&offsets[i], self.symmetry_deg).angle_deg;
+                Ok((own_planes, at, angle))
+            })
+            .collect::<Result<_>>()?;
+        let views: Vec<View<'_>> = subset
+            .iter()
+            .zip(&fitted)
+            .map(|(&i, (own_planes, at, angle))| View {
+                planes: own_planes.as_ref().unwrap_or(&planes[i]),
+                part: pre.to_plane_px(*at),
+                angle_deg: *angle,
+            })
+            .collect();
+        AngleRefinement::fit(params.clone(), &views)
+    }
+}
+
+/// The preprocessing of the refinement's own channels, if they differ from the model's.
+fn refine_preprocess(pre: &Preprocess, params: &RefineParams) -> Option<Preprocess> {
+    (!params.channels.is_empty() && params.channels != pre.channels).then(|| Preprocess {
+        channels: params.channels.clone(),
+        ..pre.clone()
+    })
 }
 
 /// The canonical form of an offset for symmetry `S`: the angle in
@@ -974,6 +1062,9 @@ pub struct PositioningModel {
     fine: Option<(FineStage, Level)>,
     #[serde(default)]
     robust: Option<Robust>,
+    /// The sub-step angle refinement of the final estimate, if trained.
+    #[serde(default)]
+    refine: Option<AngleRefinement>,
 }
 
 impl PositioningModel {
@@ -990,6 +1081,7 @@ impl PositioningModel {
             coarse_translation: TranslationSource::Eigenspace,
             robust: None,
             fine_translation: TranslationSource::Eigenspace,
+            refine: None,
         }
     }
 
@@ -1058,14 +1150,28 @@ impl PositioningModel {
         if let Some(robust) = &self.robust {
             return self.predict_robust(image, part_px, robust);
         }
-        let v = self.preprocess.image_vectors(image, part_px)?;
+        let planes = self.preprocess.planes(image, part_px)?;
+        let v = ImageVectors {
+            translation: self.preprocess.translation_vector(&planes, planes.part_px),
+            rotation: self.preprocess.rotation_vector(&planes, planes.part_px),
+            part_px: planes.part_px,
+        };
+        if v.translation
+            .iter()
+            .chain(&v.rotation)
+            .any(|x| !x.is_finite())
+        {
+            return Err(PositioningError::NonFinite("image vector".into()));
+        }
         let coarse = self.coarse.estimate(&v, self.symmetry_deg)?;
         if let Some((region, fine)) = &self.fine {
             if region.contains(&coarse) {
-                return fine.estimate(&v, self.symmetry_deg);
+                let o = fine.estimate(&v, self.symmetry_deg)?;
+                return self.refined(image, &planes, planes.part_px, o);
             }
+            return Ok(coarse);
         }
-        Ok(coarse)
+        self.refined(image, &planes, planes.part_px, coarse)
     }
 
     /// Whether predictions are occlusion-robust, and how.
@@ -1102,18 +1208,58 @@ impl PositioningModel {
         )?;
         if let Some((region, fine)) = &self.fine {
             if region.contains(&coarse) {
-                return Ok(fine
-                    .estimate_robust(
-                        &self.preprocess,
-                        &planes,
-                        at,
-                        &robust.fine(),
-                        self.symmetry_deg,
-                    )?
-                    .0);
+                let (o, at) = fine.estimate_robust(
+                    &self.preprocess,
+                    &planes,
+                    at,
+                    &robust.fine(),
+                    self.symmetry_deg,
+                )?;
+                return self.refined(image, &planes, at, o);
             }
+            return Ok(coarse);
         }
-        Ok(coarse)
+        self.refined(image, &planes, at, coarse)
+    }
+
+    /// `o` with its angle refined (if the model has a refinement and it
+    /// applies), the gripper-frame translation kept; the part at `at`
+    /// (full-resolution pixels).
+    fn refined(
+        &self,
+        image: &RgbImage,
+        planes: &Planes,
+        at: (f64, f64),
+        o: Offset,
+    ) -> Result<Offset> {
+        let Some(r) = &self.refine else {
+            return Ok(o);
+        };
+        if o.angle_deg.is_nan() || o.angle_deg.abs() > r.params.fit_range_deg {
+            return Ok(o);
+        }
+        let own = refine_preprocess(&self.preprocess, &r.params);
+        let local = match &own {
+            Some(p) => Some(r.local_planes(p, image, at)?),
+            None => None,
+        };
+        let (planes, part) = match &local {
+            Some((p, part)) => (p, *part),
+            None => (planes, self.preprocess.to_plane_px(at)),
+        };
+        let Some(angle) = r.refine(planes, part, o.angle_deg) else {
+            return Ok(o);
+        };
+        // u = R(−α̂)·(x, y), the gripper-frame translation, turned by the refined angle.
+        let (s, c) = (-o.angle_deg).to_radians().sin_cos();
+        let u = (c * o.x_mm - s * o.y_mm, s * o.x_mm + c * o.y_mm);
+        let (s, c) = angle.to_radians().sin_cos();
+        Ok(Offset::new(c * u.0 - s * u.1, s * u.0 + c * u.1, angle))
+    }
+
+    /// The angle refinement, if trained.
+    pub fn angle_refinement(&self) -> Option<&AngleRefinement> {
+        self.refine.as_ref()
     }
 
     /// The model from its JSON text, checked for consistency.
@@ -1155,6 +1301,9 @@ impl PositioningModel {
                 return Err(PositioningError::NonFinite("fine region".into()));
             }
             fine.validate(dim)?;
+        }
+        if let Some(r) = &self.refine {
+            r.validate()?;
         }
         Ok(())
     }
@@ -1361,6 +1510,98 @@ mod tests {
         assert!(matches!(
             p.fit_with_fine_only(&samples, &vec![true; samples.len()]),
             Err(PositioningError::TooFewSamples { .. })
+        ));
+    }
+
+    /// `view` through the camera's defocus: a 3 × 3 box blur.
+    fn blurred(o: &Offset) -> RgbImage {
+        let img = view(o);
+        let (w, h) = img.dimensions();
+        RgbImage::from_fn(w, h, |x, y| {
+            let mut acc = [0u32; 3];
+            for dy in -1i64..=1 {
+                for dx in -1i64..=1 {
+                    let xx = (x as i64 + dx).clamp(0, w as i64 - 1) as u32;
+                    let yy = (y as i64 + dy).clamp(0, h as i64 - 1) as u32;
+                    for (a, v) in acc.iter_mut().zip(img.get_pixel(xx, yy).0) {
+                        *a += v as u32;
+                    }
+                }
+            }
+            Rgb(acc.map(|a| ((a + 4) / 9) as u8))
+        })
+    }
+
+    #[test]
+    fn angle_refinement_sharpens_the_final_angle_and_round_trips() {
+        let view = blurred;
+        let sample = |o: Offset| TrainingSample {
+            image: view(&o),
+            offset: o,
+            part_px: None,
+        };
+        let mut samples = Vec::new();
+        for i in -2..=2 {
+            for j in -2..=2 {
+                for a in -3..=3 {
+                    samples.push(sample(Offset::new(i as f64, j as f64, a as f64)));
+                }
+            }
+        }
+        for a in (-84..=84).step_by(12) {
+            samples.push(sample(Offset::new(0.0, 0.0, a as f64)));
+        }
+        let p = PositioningModel::params(180.0).fine(Some(FineStage {
+            range_mm: 2.0,
+            angle_range_deg: 3.0,
+            components: None,
+        }));
+        let plain = p.fit(&samples).unwrap();
+        assert!(plain.angle_refinement().is_none());
+        let refined = p
+            .clone()
+            .refine(Some(RefineParams::default()))
+            .fit(&samples)
+            .unwrap();
+        let (rms, n) = refined.angle_refinement().unwrap().fit_rms_deg();
+        assert!(n >= 100 && rms < 0.1, "gain fit: {rms}° on {n} images");
+        // Between the training angles and positions.
+        let (mut worst, mut worst_plain): (f64, f64) = (0.0, 0.0);
+        for truth in [
+            Offset::new(0.3, -0.4, 0.6),
+            Offset::new(-0.7, 0.2, -1.4),
+            Offset::new(0.1, 0.5, 2.3),
+        ] {
+            let e = refined.predict(&view(&truth)).unwrap();
+            worst = worst.max((e.angle_deg - truth.angle_deg).abs());
+            let u = plain.predict(&view(&truth)).unwrap();
+            worst_plain = worst_plain.max((u.angle_deg - truth.angle_deg).abs());
+            assert!((e.x_mm - u.x_mm).abs() < 0.05 && (e.y_mm - u.y_mm).abs() < 0.05);
+        }
+        // A small part (24 × 12 px): the controllers are off by up to ~0.6°.
+        assert!(
+            worst < 0.15 && worst < 0.5 * worst_plain,
+            "refined angle off by {worst}°, unrefined {worst_plain}°"
+        );
+        // Far from the optimum (coarse level only): unchanged.
+        let far = view(&Offset::new(0.0, 0.0, 40.0));
+        assert_eq!(refined.predict(&far).unwrap(), plain.predict(&far).unwrap());
+        // The refinement survives a JSON round trip; a corrupt one is an error.
+        let back = PositioningModel::from_json(&refined.to_json()).unwrap();
+        assert_eq!(back.angle_refinement(), refined.angle_refinement());
+        let json = refined
+            .to_json()
+            .replace("\"gain\":", "\"gain\":0.0,\"x\":");
+        assert!(PositioningModel::from_json(&json).is_err());
+        // Without training images at α = 0 the refinement cannot be trained.
+        let no_zero: Vec<TrainingSample> = samples
+            .iter()
+            .filter(|s| s.offset.angle_deg != 0.0)
+            .cloned()
+            .collect();
+        assert!(matches!(
+            p.refine(Some(RefineParams::default())).fit(&no_zero),
+            Err(PositioningError::Degenerate(_))
         ));
     }
 

@@ -310,6 +310,28 @@ impl Plane {
         }
     }
 
+    /// The bilinear value at `(x, y)` (plane pixels, clamped at the border).
+    #[inline]
+    pub fn sample(&self, x: f64, y: f64) -> f32 {
+        let (ix, iy) = (x.floor(), y.floor());
+        let (fx, fy) = ((x - ix) as f32, (y - iy) as f32);
+        let (ix, iy) = (ix as isize, iy as isize);
+        let (w, h) = (self.width as isize, self.height as isize);
+        if ix >= 0 && iy >= 0 && ix + 1 < w && iy + 1 < h {
+            let k = (iy * w + ix) as usize;
+            let (a, b) = (self.data[k], self.data[k + 1]);
+            let (c, d) = (self.data[k + self.width], self.data[k + self.width + 1]);
+            let top = a + (b - a) * fx;
+            let bottom = c + (d - c) * fx;
+            return top + (bottom - top) * fy;
+        }
+        let (a, b) = (self.at_clamped(ix, iy), self.at_clamped(ix + 1, iy));
+        let (c, d) = (self.at_clamped(ix, iy + 1), self.at_clamped(ix + 1, iy + 1));
+        let top = a + (b - a) * fx;
+        let bottom = c + (d - c) * fx;
+        top + (bottom - top) * fy
+    }
+
     /// Samples the plane shifted by `(dx, dy)`: `out(x, y) = in(x + dx, y + dy)`,
     /// bilinear, clamped at the border.
     fn shifted(&self, dx: f64, dy: f64) -> Plane {

@@ -800,9 +800,20 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<()> {
                 write_atomically(path, model.to_json().as_bytes())?;
             }
             if model.is_some() {
+                let refine = model
+                    .as_ref()
+                    .and_then(|m| m.angle_refinement())
+                    .map(|r| r.fit_rms_deg());
                 training.push(serde_json::json!({
                     "part": part.name, "background": background.name(), "images": n_images, "train_seconds": seconds,
+                    "refine_fit": refine.map(|(rms, n)| serde_json::json!({"rms_deg": rms, "images": n})),
                 }));
+                if let (Some((rms, n)), false) = (refine, a.json) {
+                    eprintln!(
+                        "{}: angle refinement fitted on {n} images, RMS {rms:.3}°",
+                        part.name
+                    );
+                }
             }
             let setup = TrialSetup {
                 start: Offset::new(
