@@ -1,4 +1,9 @@
 //! Gradient, non-maximum suppression and hysteresis over smoothed planes.
+//!
+//! Each pixel has one state byte: the pixel state in the low [`STATE_BITS`]
+//! bits ([`NONE`], [`WEAK`], [`EDGE`], and the linking stage's own values)
+//! and, for NMS maxima, the gradient direction sector ([`dir_code`]) in the
+//! high bits, so that linking reads one byte per neighbour.
 
 /// Pixel state: not an edge (or suppressed).
 pub(super) const NONE: u8 = 0;
@@ -6,6 +11,11 @@ pub(super) const NONE: u8 = 0;
 pub(super) const WEAK: u8 = 1;
 /// Pixel state: accepted edge pixel.
 pub(super) const EDGE: u8 = 2;
+/// Low bits of a state byte holding the pixel state; the rest hold the
+/// direction sector.
+pub(super) const STATE_BITS: u32 = 3;
+/// Mask of the pixel state in a state byte.
+pub(super) const STATE_MASK: u8 = (1 << STATE_BITS) - 1;
 
 use super::smooth::RowSmoother;
 use super::EdgePoint;
@@ -147,13 +157,11 @@ pub(super) struct Candidates {
     pub xs: Vec<u16>,
     /// Sub-pixel point and gradient of each candidate.
     pub points: Vec<EdgePoint>,
-    /// Per pixel (row-major, `w·h`): the gradient direction of the candidate
-    /// there in [`DIR_SECTORS`] sectors ([`dir_code`]); 0 where there is none.
-    pub dir: Vec<u8>,
 }
 
 /// Number of gradient direction sectors of [`dir_code`] (11.25° each).
 pub(super) const DIR_SECTORS: u8 = 32;
+const _: () = assert!((DIR_SECTORS as u32) << STATE_BITS == 256);
 
 /// Sector of the gradient direction `atan2(gy, gx)` in `0..DIR_SECTORS`
 /// (rational arctangent approximation, error < 0.25°; no `atan2`).
@@ -295,7 +303,6 @@ fn nms_hysteresis_impl(
         row_start: vec![0; h + 1],
         xs: Vec::new(),
         points: Vec::new(),
-        dir: vec![0; w * h],
     };
     let mut rows = [GradRow::new(w), GradRow::new(w), GradRow::new(w)];
     let mut tmp = GradRow::new(w);
@@ -328,8 +335,8 @@ fn nms_hysteresis_impl(
     while let Some(i) = stack.pop() {
         for &o in &offs {
             let j = (i as isize + o) as usize;
-            if state[j] == WEAK {
-                state[j] = EDGE;
+            if state[j] & STATE_MASK == WEAK {
+                state[j] += EDGE - WEAK;
                 stack.push(j as u32);
                 accepted += 1;
             }
@@ -343,10 +350,11 @@ fn nms_hysteresis_impl(
     (state, pixels, cands)
 }
 
-/// Appends the sub-pixel candidates of state row `y` (`st` covers x = 1..w-1).
+/// Appends the sub-pixel candidates of state row `y` (`st` covers x = 1..w-1)
+/// and stores their direction sectors in the high bits of `st`.
 #[inline(always)]
 fn row_candidates(
-    st: &[u8],
+    st: &mut [u8],
     y: usize,
     u: &GradRow,
     c: &GradRow,
@@ -370,7 +378,6 @@ fn row_candidates(
             0.0
         };
         let (ox, oy) = if horiz { (off, 0.0) } else { (0.0, off) };
-        cands.dir[y * cands.w + x] = dir_code(gx, gy);
         cands.xs.push(x as u16);
         cands.points.push(EdgePoint {
             x: x as f32 + ox,
@@ -378,22 +385,22 @@ fn row_candidates(
             gx,
             gy,
         });
+        dir_code(gx, gy) << STATE_BITS
     };
-    let mut chunks = st.chunks_exact(8);
-    let mut x = 1;
-    for ch in &mut chunks {
-        let word = u64::from_le_bytes(ch.try_into().expect("8 bytes"));
+    let n = st.len();
+    let full = n / 8 * 8;
+    for x0 in (0..full).step_by(8) {
+        let word = u64::from_le_bytes(st[x0..x0 + 8].try_into().expect("8 bytes"));
         let mut bits = word & ANY_BITS;
         while bits != 0 {
             let k = bits.trailing_zeros() as usize / 8;
-            push(x + k);
+            st[x0 + k] |= push(x0 + k + 1);
             bits &= !(0xffu64 << (8 * k));
         }
-        x += 8;
     }
-    for (k, &v) in chunks.remainder().iter().enumerate() {
-        if v != NONE {
-            push(x + k);
+    for i in full..n {
+        if st[i] != NONE {
+            st[i] |= push(i + 1);
         }
     }
 }
@@ -420,28 +427,42 @@ fn nms_row(c: &GradRow, u: &GradRow, d: &GradRow, st: &mut [u8], low2: f32, high
     }
 }
 
-/// Pushes the indices of `EDGE` pixels of a state row (starting at pixel
-/// index `base`).
+/// Pushes the indices of `EDGE` pixels of state bytes `st` (starting at
+/// pixel index `base`; states NONE, WEAK or EDGE only).
 #[inline]
 fn push_seeds(st: &[u8], base: usize, stack: &mut Vec<u32>) {
-    // Bit 1 of each byte is set exactly for EDGE (2) among NONE/WEAK/EDGE.
+    // Bit 1 of each byte is set exactly for EDGE (2) among NONE/WEAK/EDGE
+    // (the direction sector is in bits 3..8).
     const EDGE_BITS: u64 = 0x0202_0202_0202_0202;
-    const _: () = assert!(EDGE == 2 && WEAK == 1 && NONE == 0);
-    let mut chunks = st.chunks_exact(8);
-    let mut x = 0;
-    for ch in &mut chunks {
-        let word = u64::from_le_bytes(ch.try_into().expect("8 bytes"));
-        let mut bits = word & EDGE_BITS;
+    const _: () = assert!(EDGE == 2 && WEAK == 1 && NONE == 0 && STATE_BITS >= 2);
+    let word = |x: usize| u64::from_le_bytes(st[x..x + 8].try_into().expect("8 bytes"));
+    let mut emit = |x: usize, w: u64| {
+        let mut bits = w & EDGE_BITS;
         while bits != 0 {
             let k = bits.trailing_zeros() as usize / 8;
             stack.push((base + x + k) as u32);
             bits &= bits - 1;
         }
-        x += 8;
+    };
+    let n = st.len();
+    // Blocks of 32 bytes: most hold no edge pixel and cost one test.
+    let blocks = n / 32 * 32;
+    for x0 in (0..blocks).step_by(32) {
+        let ws = [word(x0), word(x0 + 8), word(x0 + 16), word(x0 + 24)];
+        if (ws[0] | ws[1] | ws[2] | ws[3]) & EDGE_BITS == 0 {
+            continue;
+        }
+        for (j, &w) in ws.iter().enumerate() {
+            emit(x0 + 8 * j, w);
+        }
     }
-    for (k, &v) in chunks.remainder().iter().enumerate() {
-        if v == EDGE {
-            stack.push((base + x + k) as u32);
+    let full = n / 8 * 8;
+    for x0 in (blocks..full).step_by(8) {
+        emit(x0, word(x0));
+    }
+    for (k, &v) in st[full..].iter().enumerate() {
+        if v & STATE_MASK == EDGE {
+            stack.push((base + full + k) as u32);
         }
     }
 }

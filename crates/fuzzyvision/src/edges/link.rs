@@ -1,6 +1,6 @@
 //! Thinning, junction splitting, linking into ordered chains, sub-pixel positions.
 
-use super::detect::{Candidates, DIR_SECTORS, EDGE, NONE};
+use super::detect::{Candidates, DIR_SECTORS, EDGE, NONE, STATE_BITS, STATE_MASK};
 use super::{EdgeChain, EdgePoint};
 
 /// Pixel state: junction pixel (3 or more edge neighbours), left out of chains.
@@ -137,29 +137,119 @@ fn compatible_flipped(a: u8, b: u8) -> bool {
     compatible(a, b.wrapping_add(DIR_SECTORS / 2) % DIR_SECTORS)
 }
 
+/// `COMPAT[a]` bit `b`: [`compatible`]`(a, b)`.
+const COMPAT: [u32; DIR_SECTORS as usize] = compat_table(false);
+/// `COMPAT_FLIPPED[a]` bit `b`: [`compatible_flipped`]`(a, b)`.
+const COMPAT_FLIPPED: [u32; DIR_SECTORS as usize] = compat_table(true);
+
+const fn compat_table(flipped: bool) -> [u32; DIR_SECTORS as usize] {
+    let mut t = [0u32; DIR_SECTORS as usize];
+    let mut a = 0u8;
+    while a < DIR_SECTORS {
+        let mut b = 0u8;
+        while b < DIR_SECTORS {
+            let bb = if flipped {
+                (b + DIR_SECTORS / 2) % DIR_SECTORS
+            } else {
+                b
+            };
+            let d = a.wrapping_sub(bb) % DIR_SECTORS;
+            let d = if d < DIR_SECTORS - d {
+                d
+            } else {
+                DIR_SECTORS - d
+            };
+            if d <= MAX_DIR_STEP {
+                t[a as usize] |= 1 << b;
+            }
+            b += 1;
+        }
+        a += 1;
+    }
+    t
+}
+
+/// Direction sector of a state byte.
+#[inline(always)]
+fn dir_of(s: u8) -> u8 {
+    s >> STATE_BITS
+}
+
+/// Whether state byte `s` is an `EDGE` pixel whose direction is in the
+/// sector set `compat` (a row of [`COMPAT`] or [`COMPAT_FLIPPED`]).
+#[inline(always)]
+fn edge_in(s: u8, compat: u32) -> bool {
+    (s & STATE_MASK == EDGE) & ((compat >> dir_of(s)) & 1 == 1)
+}
+
+/// Sets the pixel state of state byte `s`, keeping its direction sector.
+#[inline(always)]
+fn set_state(s: &mut u8, v: u8) {
+    *s = (*s & !STATE_MASK) | v;
+}
+
 /// Neighbour mask of pixel `i`: bit `k` set when `RING[k]` is an `EDGE`
 /// pixel whose gradient direction is [`compatible`] with that of `i`.
 #[inline(always)]
-fn ring_mask(state: &[u8], dir: &[u8], i: usize, offs: &[isize; 8]) -> u8 {
+fn ring_mask(state: &[u8], i: usize, offs: &[isize; 8]) -> u8 {
     let mut m = 0u8;
-    let di = dir[i];
+    let compat = COMPAT[usize::from(dir_of(state[i]))];
     for (b, &o) in offs.iter().enumerate() {
         let j = (i as isize + o) as usize;
-        m |= u8::from(state[j] == EDGE && compatible(di, dir[j])) << b;
+        m |= u8::from(edge_in(state[j], compat)) << b;
     }
     m
 }
 
+/// At least two bits set.
+#[inline(always)]
+fn two_or_more(m: u8) -> bool {
+    m & m.wrapping_sub(1) != 0
+}
+
 /// Links the `EDGE` pixels of `state` (listed in raster order in `pixels`)
-/// into chains with sub-pixel points. Consumes the state.
+/// into chains with sub-pixel points. Consumes the state. State bytes carry
+/// the direction sector of the pixel in their high bits (see `detect`).
 pub(super) fn link(
     cands: &Candidates,
     state: &mut [u8],
     pixels: &[u32],
     min_chain_points: usize,
 ) -> Vec<EdgeChain> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("bmi1")
+            && std::arch::is_x86_feature_detected!("bmi2")
+            && std::arch::is_x86_feature_detected!("popcnt")
+        {
+            // SAFETY: the CPU supports these features, checked just above.
+            return unsafe { link_avx2(cands, state, pixels, min_chain_points) };
+        }
+    }
+    link_impl(cands, state, pixels, min_chain_points)
+}
+
+/// [`link_impl`] compiled for AVX2/BMI (same results).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,bmi1,bmi2,popcnt")]
+unsafe fn link_avx2(
+    cands: &Candidates,
+    state: &mut [u8],
+    pixels: &[u32],
+    min_chain_points: usize,
+) -> Vec<EdgeChain> {
+    link_impl(cands, state, pixels, min_chain_points)
+}
+
+#[inline(always)]
+fn link_impl(
+    cands: &Candidates,
+    state: &mut [u8],
+    pixels: &[u32],
+    min_chain_points: usize,
+) -> Vec<EdgeChain> {
     let w = cands.w;
-    let dir = &cands.dir[..];
     let offs = ring_offsets(w);
 
     // Thinning: remove simple points that are not chain ends, so that the
@@ -169,12 +259,12 @@ pub(super) fn link(
         let mut changed = false;
         for &p in pixels {
             let i = p as usize;
-            if state[i] != EDGE {
+            if state[i] & STATE_MASK != EDGE {
                 continue;
             }
-            let m = ring_mask(state, dir, i, &offs);
-            if m.count_ones() >= 2 && SIMPLE[m as usize] {
-                state[i] = NONE;
+            let m = ring_mask(state, i, &offs);
+            if two_or_more(m) && SIMPLE[m as usize] {
+                set_state(&mut state[i], NONE);
                 changed = true;
             }
         }
@@ -190,11 +280,11 @@ pub(super) fn link(
         .copied()
         .filter(|&p| {
             let i = p as usize;
-            state[i] == EDGE && ring_mask(state, dir, i, &offs).count_ones() >= 3
+            state[i] & STATE_MASK == EDGE && ring_mask(state, i, &offs).count_ones() >= 3
         })
         .collect();
     for &p in &junctions {
-        state[p as usize] = JUNCTION;
+        set_state(&mut state[p as usize], JUNCTION);
     }
 
     // Walk order: edge-neighbours (4-connected) first, so a walk never skips
@@ -207,27 +297,34 @@ pub(super) fn link(
     for pass in 0..2 {
         for &p in pixels {
             let start = p as usize;
-            if state[start] != EDGE
-                || (pass == 0 && ring_mask(state, dir, start, &offs).count_ones() > 1)
+            if state[start] & STATE_MASK != EDGE
+                || (pass == 0 && two_or_more(ring_mask(state, start, &offs)))
             {
                 continue;
             }
             path.clear();
             let mut cur = start;
             loop {
-                state[cur] = LINKED;
+                set_state(&mut state[cur], LINKED);
                 path.push(cur);
-                let dc = dir[cur];
-                let next = walk
-                    .iter()
-                    .map(|&o| (cur as isize + o) as usize)
-                    .find(|&j| state[j] == EDGE && compatible(dc, dir[j]))
-                    .or_else(|| {
-                        walk.iter()
-                            .map(|&o| (cur as isize + o) as usize)
-                            .find(|&j| state[j] == EDGE && compatible_flipped(dc, dir[j]))
-                    });
-                match next {
+                let dc = usize::from(dir_of(state[cur]));
+                let (same, flipped) = (COMPAT[dc], COMPAT_FLIPPED[dc]);
+                // The first compatible neighbour in walk order, else the
+                // first one of flipped polarity.
+                let mut next = None;
+                let mut next_flipped = None;
+                for &o in &walk {
+                    let j = (cur as isize + o) as usize;
+                    let s = state[j];
+                    if edge_in(s, same) {
+                        next = Some(j);
+                        break;
+                    }
+                    if next_flipped.is_none() && edge_in(s, flipped) {
+                        next_flipped = Some(j);
+                    }
+                }
+                match next.or(next_flipped) {
                     Some(j) => cur = j,
                     None => break,
                 }
@@ -239,7 +336,8 @@ pub(super) fn link(
                 let (a, b) = (path[0], path[path.len() - 1]);
                 (a % w).abs_diff(b % w) <= 1
                     && (a / w).abs_diff(b / w) <= 1
-                    && (compatible(dir[a], dir[b]) || compatible_flipped(dir[a], dir[b]))
+                    && (compatible(dir_of(state[a]), dir_of(state[b]))
+                        || compatible_flipped(dir_of(state[a]), dir_of(state[b])))
             };
             chains.push(build_chain(cands, &path, closed));
         }
@@ -289,7 +387,6 @@ mod tests {
             row_start: vec![0; h + 1],
             xs: Vec::new(),
             points: Vec::new(),
-            dir: vec![0; w * h],
         };
         let mut state = vec![NONE; w * h];
         for &(x, y, gx, gy) in &sorted {
@@ -300,8 +397,7 @@ mod tests {
                 gx,
                 gy,
             });
-            c.dir[y * w + x] = dir_code(gx, gy);
-            state[y * w + x] = EDGE;
+            state[y * w + x] = EDGE | (dir_code(gx, gy) << STATE_BITS);
         }
         for y in 0..h {
             c.row_start[y + 1] = sorted.iter().filter(|p| p.1 <= y).count() as u32;
@@ -364,6 +460,28 @@ mod tests {
         assert!(!compatible(c(0.0), c(180.0)));
         assert!(compatible_flipped(c(0.0), c(175.0)));
         assert!(!compatible_flipped(c(0.0), c(90.0)));
+    }
+
+    #[test]
+    fn compat_tables_match_the_predicates() {
+        for a in 0..DIR_SECTORS {
+            for b in 0..DIR_SECTORS {
+                let s = EDGE | (b << STATE_BITS);
+                assert_eq!(edge_in(s, COMPAT[a as usize]), compatible(a, b), "{a} {b}");
+                assert_eq!(
+                    edge_in(s, COMPAT_FLIPPED[a as usize]),
+                    compatible_flipped(a, b),
+                    "{a} {b}"
+                );
+                // Only EDGE pixels count.
+                for st in [NONE, 1, JUNCTION, LINKED] {
+                    assert!(!edge_in(st | (b << STATE_BITS), COMPAT[a as usize]));
+                }
+            }
+        }
+        for m in 0..=255u8 {
+            assert_eq!(two_or_more(m), m.count_ones() >= 2);
+        }
     }
 
     #[test]
