@@ -151,11 +151,14 @@ impl Planes {
 pub(super) struct Candidates {
     /// Width of the image, pixels.
     pub w: usize,
-    /// `row_start[y]..row_start[y + 1]` indexes the candidates of row `y`.
-    pub row_start: Vec<u32>,
-    /// Column of each candidate (ascending within a row).
-    pub xs: Vec<u16>,
-    /// Sub-pixel point and gradient of each candidate.
+    /// One bit per pixel (row-major, bit `i % 64` of word `i / 64`): set
+    /// where there is a candidate.
+    pub bits: Vec<u64>,
+    /// Per word of `bits`: the number of candidates before it (so the
+    /// candidate at pixel `i` is number `rank[i / 64]` + the set bits below
+    /// it in its word).
+    pub rank: Vec<u32>,
+    /// Sub-pixel point and gradient of each candidate, in raster order.
     pub points: Vec<EdgePoint>,
 }
 
@@ -185,13 +188,41 @@ pub(super) fn dir_code(gx: f32, gy: f32) -> u8 {
 }
 
 impl Candidates {
+    /// Empty candidates of a `w`×`h` image.
+    pub fn new(w: usize, h: usize) -> Self {
+        let words = (w * h).div_ceil(64);
+        Self {
+            w,
+            bits: vec![0; words],
+            rank: vec![0; words],
+            points: Vec::new(),
+        }
+    }
+
+    /// Appends the candidate at pixel index `i`; candidates must come in
+    /// raster order.
+    #[inline(always)]
+    pub fn push(&mut self, i: usize, p: EdgePoint) {
+        self.bits[i / 64] |= 1 << (i % 64);
+        self.points.push(p);
+    }
+
+    /// Fills `rank` once all candidates are pushed.
+    pub fn finish(&mut self) {
+        let mut acc = 0u32;
+        for (r, &b) in self.rank.iter_mut().zip(&self.bits) {
+            *r = acc;
+            acc += b.count_ones();
+        }
+    }
+
     /// The candidate at pixel index `i` (must be an NMS maximum).
+    #[inline(always)]
     pub fn at(&self, i: usize) -> EdgePoint {
-        let (x, y) = (i % self.w, i / self.w);
-        let (a, b) = (self.row_start[y] as usize, self.row_start[y + 1] as usize);
-        let k = a + self.xs[a..b].partition_point(|&c| usize::from(c) < x);
-        debug_assert_eq!(usize::from(self.xs[k]), x);
-        self.points[k]
+        let (word, bit) = (i / 64, i % 64);
+        debug_assert!(self.bits[word] >> bit & 1 == 1);
+        let below = self.bits[word] & ((1u64 << bit) - 1);
+        self.points[self.rank[word] as usize + below.count_ones() as usize]
     }
 }
 
@@ -298,12 +329,7 @@ fn nms_hysteresis_impl(
     let mut line: Vec<f32> = Vec::with_capacity(w);
     let mut state = vec![NONE; w * h];
     let mut stack: Vec<u32> = Vec::new();
-    let mut cands = Candidates {
-        w,
-        row_start: vec![0; h + 1],
-        xs: Vec::new(),
-        points: Vec::new(),
-    };
+    let mut cands = Candidates::new(w, h);
     let mut rows = [GradRow::new(w), GradRow::new(w), GradRow::new(w)];
     let mut tmp = GradRow::new(w);
     smooth_into_ring(srcs, w, h, 0, &mut sm, &mut line, &mut ring);
@@ -323,9 +349,8 @@ fn nms_hysteresis_impl(
         nms_row(c, u, d, st, low2, high2);
         push_seeds(st, y * w + 1, &mut stack);
         row_candidates(st, y, u, c, d, &mut cands);
-        cands.row_start[y + 1] = cands.xs.len() as u32;
     }
-    cands.row_start[h] = cands.xs.len() as u32;
+    cands.finish();
 
     // Hysteresis.
     let n_seeds = stack.len();
@@ -378,13 +403,15 @@ fn row_candidates(
             0.0
         };
         let (ox, oy) = if horiz { (off, 0.0) } else { (0.0, off) };
-        cands.xs.push(x as u16);
-        cands.points.push(EdgePoint {
-            x: x as f32 + ox,
-            y: y as f32 + oy,
-            gx,
-            gy,
-        });
+        cands.push(
+            y * cands.w + x,
+            EdgePoint {
+                x: x as f32 + ox,
+                y: y as f32 + oy,
+                gx,
+                gy,
+            },
+        );
         dir_code(gx, gy) << STATE_BITS
     };
     let n = st.len();

@@ -351,6 +351,7 @@ fn link_impl(
 }
 
 /// Sub-pixel edge points of a pixel path, oriented bright-on-the-right.
+#[inline(always)]
 fn build_chain(cands: &Candidates, path: &[usize], closed: bool) -> EdgeChain {
     let mut points: Vec<EdgePoint> = path.iter().map(|&i| cands.at(i)).collect();
     // Orientation: the gradient should be the walking direction turned +90°
@@ -382,26 +383,21 @@ mod tests {
     ) -> (Candidates, Vec<u8>, Vec<u32>) {
         let mut sorted = px.to_vec();
         sorted.sort_by_key(|&(x, y, _, _)| (y, x));
-        let mut c = Candidates {
-            w,
-            row_start: vec![0; h + 1],
-            xs: Vec::new(),
-            points: Vec::new(),
-        };
+        let mut c = Candidates::new(w, h);
         let mut state = vec![NONE; w * h];
         for &(x, y, gx, gy) in &sorted {
-            c.xs.push(x as u16);
-            c.points.push(EdgePoint {
-                x: x as f32,
-                y: y as f32,
-                gx,
-                gy,
-            });
+            c.push(
+                y * w + x,
+                EdgePoint {
+                    x: x as f32,
+                    y: y as f32,
+                    gx,
+                    gy,
+                },
+            );
             state[y * w + x] = EDGE | (dir_code(gx, gy) << STATE_BITS);
         }
-        for y in 0..h {
-            c.row_start[y + 1] = sorted.iter().filter(|p| p.1 <= y).count() as u32;
-        }
+        c.finish();
         let pixels = sorted
             .iter()
             .map(|&(x, y, _, _)| (y * w + x) as u32)
