@@ -283,13 +283,10 @@ fn smooth_into_ring(
     h: usize,
     r: usize,
     sm: &mut RowSmoother,
-    line: &mut Vec<f32>,
     ring: &mut [Vec<f32>],
 ) {
     for (src, slots) in srcs.iter().zip(ring.iter_mut()) {
-        line.clear();
-        sm.row(src, w, h, r, line);
-        slots[(r % 3) * w..(r % 3) * w + w].copy_from_slice(line);
+        sm.row(src, w, h, r, &mut slots[(r % 3) * w..(r % 3) * w + w]);
     }
 }
 
@@ -326,22 +323,21 @@ fn nms_hysteresis_impl(
     let mut sm = RowSmoother::new(sigma, w);
     // Per plane: smoothed rows in a ring of 3 (row r in slot r % 3).
     let mut ring: Vec<Vec<f32>> = srcs.iter().map(|_| vec![0.0; 3 * w]).collect();
-    let mut line: Vec<f32> = Vec::with_capacity(w);
     let mut state = vec![NONE; w * h];
     let mut stack: Vec<u32> = Vec::new();
     let mut cands = Candidates::new(w, h);
     let mut rows = [GradRow::new(w), GradRow::new(w), GradRow::new(w)];
     let mut tmp = GradRow::new(w);
-    smooth_into_ring(srcs, w, h, 0, &mut sm, &mut line, &mut ring);
-    smooth_into_ring(srcs, w, h, 1, &mut sm, &mut line, &mut ring);
+    smooth_into_ring(srcs, w, h, 0, &mut sm, &mut ring);
+    smooth_into_ring(srcs, w, h, 1, &mut sm, &mut ring);
     grad_from_ring(&ring, w, h, 0, &mut rows[0], &mut tmp);
-    smooth_into_ring(srcs, w, h, 2, &mut sm, &mut line, &mut ring);
+    smooth_into_ring(srcs, w, h, 2, &mut sm, &mut ring);
     grad_from_ring(&ring, w, h, 1, &mut rows[1], &mut tmp);
     for y in 1..h - 1 {
         // rows[(y-1)%3], rows[y%3], rows[(y+1)%3] are gradient rows y-1, y, y+1.
         let k = y + 1;
         if k + 1 < h {
-            smooth_into_ring(srcs, w, h, k + 1, &mut sm, &mut line, &mut ring);
+            smooth_into_ring(srcs, w, h, k + 1, &mut sm, &mut ring);
         }
         grad_from_ring(&ring, w, h, k, &mut rows[k % 3], &mut tmp);
         let (u, c, d) = (&rows[(y - 1) % 3], &rows[y % 3], &rows[(y + 1) % 3]);

@@ -42,17 +42,15 @@ impl RowSmoother {
         }
     }
 
-    /// Appends smoothed row `y` of the `w`×`h` plane `src` to `out`.
+    /// Writes smoothed row `y` of the `w`×`h` plane `src` to `out` (length `w`).
     #[inline(always)]
-    pub fn row(&mut self, src: &[u8], w: usize, h: usize, y: usize, out: &mut Vec<f32>) {
+    pub fn row(&mut self, src: &[u8], w: usize, h: usize, y: usize, out: &mut [f32]) {
         let clamp_row = |y: isize| -> &[u8] {
             let yy = y.clamp(0, h as isize - 1) as usize;
             &src[yy * w..yy * w + w]
         };
         if self.k.is_empty() {
-            let base = out.len();
-            out.resize(base + w, 0.0);
-            for (o, &v) in out[base..].iter_mut().zip(clamp_row(y as isize)) {
+            for (o, &v) in out[..w].iter_mut().zip(clamp_row(y as isize)) {
                 *o = f32::from(v);
             }
             return;
@@ -78,7 +76,7 @@ impl RowSmoother {
         w: usize,
         h: usize,
         y: usize,
-        out: &mut Vec<f32>,
+        out: &mut [f32],
     ) {
         let row = |y: isize| -> &[u8] {
             let yy = y.clamp(0, h as isize - 1) as usize;
@@ -131,9 +129,7 @@ impl RowSmoother {
         let centre = &vrow[R..R + w];
         let left: [&[f32]; R] = std::array::from_fn(|j| &vrow[R - 1 - j..R - 1 - j + w]);
         let right: [&[f32]; R] = std::array::from_fn(|j| &vrow[R + 1 + j..R + 1 + j + w]);
-        let base = out.len();
-        out.resize(base + w, 0.0);
-        let o = &mut out[base..base + w];
+        let o = &mut out[..w];
         let full = w / L * L;
         for x0 in (0..full).step_by(L) {
             let cb: &[f32; L] = centre[x0..x0 + L].try_into().expect("block");
@@ -160,7 +156,7 @@ impl RowSmoother {
     }
 
     /// [`RowSmoother::row`] for any radius, tap by tap.
-    fn row_any(&mut self, src: &[u8], w: usize, h: usize, y: usize, out: &mut Vec<f32>) {
+    fn row_any(&mut self, src: &[u8], w: usize, h: usize, y: usize, out: &mut [f32]) {
         let clamp_row = |y: isize| -> &[u8] {
             let yy = y.clamp(0, h as isize - 1) as usize;
             &src[yy * w..yy * w + w]
@@ -186,9 +182,7 @@ impl RowSmoother {
         let (first, last) = (vrow[r], vrow[r + w - 1]);
         vrow[..r].iter_mut().for_each(|v| *v = first);
         vrow[r + w..].iter_mut().for_each(|v| *v = last);
-        let base = out.len();
-        out.resize(base + w, 0.0);
-        let o = &mut out[base..base + w];
+        let o = &mut out[..w];
         for (o, &c) in o.iter_mut().zip(&vrow[r..r + w]) {
             *o = k0 * c;
         }
@@ -206,10 +200,10 @@ impl RowSmoother {
 /// `sigma <= 0` converts without smoothing.
 pub(super) fn blur_u8(src: &[u8], w: usize, h: usize, sigma: f32) -> Vec<f32> {
     debug_assert_eq!(src.len(), w * h);
-    let mut out = Vec::with_capacity(w * h);
+    let mut out = vec![0.0; w * h];
     let mut sm = RowSmoother::new(sigma, w);
-    for y in 0..h {
-        sm.row(src, w, h, y, &mut out);
+    for (y, row) in out.chunks_exact_mut(w.max(1)).enumerate() {
+        sm.row(src, w, h, y, row);
     }
     out
 }
