@@ -70,14 +70,7 @@ impl RowSmoother {
     /// [`RowSmoother::row`] for kernel radius `R` known at compile time: each
     /// pass is one loop over the row, summing the taps in registers.
     #[inline(always)]
-    fn row_r<const R: usize>(
-        &mut self,
-        src: &[u8],
-        w: usize,
-        h: usize,
-        y: usize,
-        out: &mut [f32],
-    ) {
+    fn row_r<const R: usize>(&mut self, src: &[u8], w: usize, h: usize, y: usize, out: &mut [f32]) {
         let row = |y: isize| -> &[u8] {
             let yy = y.clamp(0, h as isize - 1) as usize;
             &src[yy * w..yy * w + w]
