@@ -421,9 +421,9 @@ fn row_candidates(
             bits &= !(0xffu64 << (8 * k));
         }
     }
-    for i in full..n {
-        if st[i] != NONE {
-            st[i] |= push(i + 1);
+    for (i, v) in st.iter_mut().enumerate().skip(full) {
+        if *v != NONE {
+            *v |= push(i + 1);
         }
     }
 }
