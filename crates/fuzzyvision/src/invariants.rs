@@ -54,6 +54,7 @@ fn conic_frame_inv(c: &Matrix3<f64>) -> Result<Matrix3<f64>> {
     Ok(Matrix3::new(size, 0.0, x0, 0.0, size, y0, 0.0, 0.0, 1.0))
 }
 
+#[derive(Debug, Clone)]
 struct Conditioned {
     c_inv: Matrix3<f64>,
     t_inv: Matrix3<f64>,
@@ -104,9 +105,47 @@ fn checked_two(cond: &Conditioned, l1: &Vector3<f64>, l2: &Vector3<f64>) -> Resu
 /// 1 for a line through the centre of an ellipse, small for lines far away).
 /// Callers may demand a margin larger than [`TANGENCY_EPS`] for noisy data.
 pub fn tangency(c: &Matrix3<f64>, l: &Vector3<f64>) -> Result<f64> {
-    let cond = Conditioned::new(c)?;
-    let l = cond.line(l)?;
-    Ok(cond.q(&l, &l).abs())
+    let cond = ConditionedConic::new(c)?;
+    Ok(cond.tangency(&cond.line(l)?))
+}
+
+/// A conic moved to its conditioned frame once (a normalisation, a
+/// conditioning similarity and an inverse), so that many lines can be
+/// measured against it: [`conic_three_lines`] and [`tangency`] give exactly
+/// the values of [`ConditionedConic::three_lines`] and
+/// [`ConditionedConic::tangency`] on the lines of [`ConditionedConic::line`].
+#[derive(Debug, Clone)]
+pub struct ConditionedConic(Conditioned);
+
+impl ConditionedConic {
+    /// Conditions `c`; errors as [`conic_two_lines`] for a degenerate conic.
+    pub fn new(c: &Matrix3<f64>) -> Result<ConditionedConic> {
+        Conditioned::new(c).map(ConditionedConic)
+    }
+
+    /// A line in the conic's conditioned frame (unit vector); errors for a
+    /// zero or non-finite line.
+    pub fn line(&self, l: &Vector3<f64>) -> Result<Vector3<f64>> {
+        self.0.line(l)
+    }
+
+    /// Normalised tangency (see [`tangency`]) of a conditioned line.
+    pub fn tangency(&self, l: &Vector3<f64>) -> f64 {
+        self.0.q(l, l).abs()
+    }
+
+    /// The three invariants (see [`conic_three_lines`]) of three conditioned lines.
+    pub fn three_lines(&self, l: &[Vector3<f64>; 3]) -> Result<[f64; 3]> {
+        let cond = &self.0;
+        let i1 = checked_two(cond, &l[0], &l[1])?;
+        let i2 = checked_two(cond, &l[0], &l[2])?;
+        let i3 = checked_two(cond, &l[1], &l[2])?;
+        let det = Matrix3::from_columns(l).determinant();
+        if det.abs() <= DEGENERACY_EPS {
+            return Err(GeometryError::ConcurrentLines);
+        }
+        Ok([i1, i2, i3])
+    }
 }
 
 /// The conic–two-line invariant `I(C, l1, l2)` (paper Eq. 3).
@@ -139,20 +178,12 @@ pub fn conic_two_lines(c: &Matrix3<f64>, l1: &Vector3<f64>, l2: &Vector3<f64>) -
 /// when the three lines pass through one point (the three values are then
 /// functionally dependent and the configuration carries only two).
 pub fn conic_three_lines(c: &Matrix3<f64>, lines: &[Vector3<f64>; 3]) -> Result<[f64; 3]> {
-    let cond = Conditioned::new(c)?;
-    let l = [
+    let cond = ConditionedConic::new(c)?;
+    cond.three_lines(&[
         cond.line(&lines[0])?,
         cond.line(&lines[1])?,
         cond.line(&lines[2])?,
-    ];
-    let i1 = checked_two(&cond, &l[0], &l[1])?;
-    let i2 = checked_two(&cond, &l[0], &l[2])?;
-    let i3 = checked_two(&cond, &l[1], &l[2])?;
-    let det = Matrix3::from_columns(&l).determinant();
-    if det.abs() <= DEGENERACY_EPS {
-        return Err(GeometryError::ConcurrentLines);
-    }
-    Ok([i1, i2, i3])
+    ])
 }
 
 /// The two invariants of a pair of coplanar conics:

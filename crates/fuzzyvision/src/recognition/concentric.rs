@@ -66,42 +66,76 @@ impl PointGrid {
     fn new(edges: &Edges) -> PointGrid {
         let nx = (edges.width as f64 / CELL).ceil().max(1.0) as usize;
         let ny = (edges.height as f64 / CELL).ceil().max(1.0) as usize;
-        let cell_of = |x: f32, y: f32| -> Option<usize> {
-            let (cx, cy) = ((x as f64 / CELL).floor(), (y as f64 / CELL).floor());
-            (cx >= 0.0 && cy >= 0.0 && cx < nx as f64 && cy < ny as f64)
-                .then(|| cy as usize * nx + cx as usize)
+        // the cell of a point (for x, y ≥ 0 truncation is the floor)
+        let cell_of = |x: f32, y: f32| -> Option<u32> {
+            if !(x >= 0.0 && y >= 0.0) {
+                return None;
+            }
+            let (cx, cy) = ((x as f64 / CELL) as usize, (y as f64 / CELL) as usize);
+            (cx < nx && cy < ny).then(|| (cy * nx + cx) as u32)
         };
-        let valid = |p: &crate::edges::EdgePoint| {
-            p.x.is_finite() && p.y.is_finite() && p.gx.is_finite() && p.gy.is_finite()
-        };
+        // one pass over the chains: each valid point with its cell
+        let mut keyed: Vec<(u32, [f32; 4])> =
+            Vec::with_capacity(edges.chains.iter().map(|c| c.points.len()).sum::<usize>());
         let mut start = vec![0u32; nx * ny + 1];
-        for p in edges
-            .chains
-            .iter()
-            .flat_map(|c| &c.points)
-            .filter(|p| valid(p))
-        {
+        for p in edges.chains.iter().flat_map(|c| &c.points) {
+            if !(p.gx.is_finite() && p.gy.is_finite()) {
+                continue;
+            }
             if let Some(k) = cell_of(p.x, p.y) {
-                start[k + 1] += 1;
+                start[k as usize + 1] += 1;
+                keyed.push((k, [p.x, p.y, p.gx, p.gy]));
             }
         }
         for k in 0..nx * ny {
             start[k + 1] += start[k];
         }
         let mut fill = start.clone();
-        let mut pts = vec![[0f32; 4]; start[nx * ny] as usize];
-        for p in edges
-            .chains
-            .iter()
-            .flat_map(|c| &c.points)
-            .filter(|p| valid(p))
-        {
-            if let Some(k) = cell_of(p.x, p.y) {
-                pts[fill[k] as usize] = [p.x, p.y, p.gx, p.gy];
-                fill[k] += 1;
-            }
+        let mut pts = vec![[0f32; 4]; keyed.len()];
+        for (k, q) in keyed {
+            let f = &mut fill[k as usize];
+            pts[*f as usize] = q;
+            *f += 1;
         }
         PointGrid { pts, start, nx, ny }
+    }
+
+    /// Calls `f` with every point in the cells that meet the disk of radius
+    /// `r` around `c` (a superset of the points within `r`, in the order of
+    /// [`PointGrid::for_box`] less the cells that cannot hold one).
+    fn for_disk(&self, c: [f64; 2], r: f64, mut f: impl FnMut(&[f32; 4])) {
+        let lo = |v: f64| ((v - r) / CELL).floor().max(0.0) as usize;
+        let y0 = lo(c[1]);
+        let y1 = (((c[1] + r) / CELL).floor() as isize).min(self.ny as isize - 1);
+        if y1 < y0 as isize {
+            return;
+        }
+        for cy in y0..=y1 as usize {
+            let (ya, yb) = (cy as f64 * CELL, (cy + 1) as f64 * CELL);
+            let dy = if c[1] < ya {
+                ya - c[1]
+            } else if c[1] > yb {
+                c[1] - yb
+            } else {
+                0.0
+            };
+            let w2 = r * r - dy * dy;
+            if w2.is_nan() || w2 < 0.0 {
+                continue;
+            }
+            // the half chord, a pixel wider for rounding
+            let w = w2.sqrt() + 1.0;
+            let x0 = ((c[0] - w) / CELL).floor().max(0.0) as usize;
+            let x1 = (((c[0] + w) / CELL).floor() as isize).min(self.nx as isize - 1);
+            if x1 < x0 as isize {
+                continue;
+            }
+            let row = cy * self.nx;
+            let (a, b) = (self.start[row + x0], self.start[row + x1 as usize + 1]);
+            for p in &self.pts[a as usize..b as usize] {
+                f(p);
+            }
+        }
     }
 
     /// Calls `f` with every point in the box `centre ± r`.
@@ -236,7 +270,9 @@ fn around(grid: &PointGrid, seed: &Ellipse, max_ratio: f64) -> Vec<Ellipse> {
     let mut members: Vec<(usize, [f64; 2])> = Vec::new();
     let (rho2_min, rho2_max) = ((2.0 * ln_min).exp(), (2.0 * ln_max).exp());
     let (inner2, outer2) = (MIN_RATIO.powi(-2), MIN_RATIO.powi(2));
-    grid.for_box(seed.center, reach, |p| {
+    // a point farther than `reach` from the centre has a normalised radius
+    // above ρ_max (as b ≤ a): the disk holds every point kept
+    grid.for_disk(seed.center, reach + 1.0, |p| {
         let (dx, dy) = (p[0] as f64 - seed.center[0], p[1] as f64 - seed.center[1]);
         let u = (c * dx + s * dy) / a;
         let v = (-s * dx + c * dy) / b;
@@ -274,8 +310,15 @@ fn around(grid: &PointGrid, seed: &Ellipse, max_ratio: f64) -> Vec<Ellipse> {
     for k in 0..nbins {
         prefix[k + 1] = prefix[k] + counts[k];
     }
+    // the window is widest at the smallest radius; a window with fewer
+    // points than MIN_SECTORS cannot cover MIN_SECTORS sectors
+    let widest = half(0);
     let mut wins: Vec<(usize, usize, usize)> = (0..nbins)
         .filter_map(|k| {
+            let (lo, hi) = (k.saturating_sub(widest), (k + widest).min(nbins - 1));
+            if prefix[hi + 1] - prefix[lo] < MIN_SECTORS {
+                return None;
+            }
             let h = half(k);
             let (lo, hi) = (k.saturating_sub(h), (k + h).min(nbins - 1));
             let n = prefix[hi + 1] - prefix[lo];

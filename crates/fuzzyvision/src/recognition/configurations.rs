@@ -359,24 +359,45 @@ pub fn group(prims: &Primitives, params: &GroupingParams) -> Vec<Measured> {
             .collect();
         near.sort_by(|x, y| x.0.total_cmp(&y.0));
         near.truncate(params.max_lines_per_conic);
+        if near.len() < 3 {
+            continue;
+        }
+        // The conic is conditioned once and each line moved to its frame
+        // once (not once per triple): the values are exactly those of
+        // `Configuration::invariants` and `tangency_ok`.
+        let Ok(cond) = invariants::ConditionedConic::new(&c.conic) else {
+            continue;
+        };
+        let cl: Vec<Option<(Vector3<f64>, bool)>> = near
+            .iter()
+            .map(|&(_, li, _)| {
+                let l = cond.line(&prims.lines[li].line).ok()?;
+                Some((l, cond.tangency(&l) >= params.min_tangency))
+            })
+            .collect();
         let n = near.len();
         for i in 0..n {
             for j in i + 1..n {
                 for k in j + 1..n {
-                    let mut tri = [near[i], near[j], near[k]];
-                    tri.sort_by(|x, y| x.2.total_cmp(&y.2));
-                    let cfg = Configuration::ConicThreeLines {
-                        conic: ci,
-                        lines: [tri[0].1, tri[1].1, tri[2].1],
+                    let mut tri = [(near[i], i), (near[j], j), (near[k], k)];
+                    tri.sort_by(|x, y| x.0 .2.total_cmp(&y.0 .2));
+                    let (Some(l0), Some(l1), Some(l2)) = (cl[tri[0].1], cl[tri[1].1], cl[tri[2].1])
+                    else {
+                        continue;
                     };
-                    if let Some(inv) = cfg.invariants(prims) {
-                        if tangency_ok(prims, &cfg, params.min_tangency) {
-                            out.push(Measured {
-                                configuration: cfg,
-                                invariants: inv,
-                            });
-                        }
+                    let Ok(inv) = cond.three_lines(&[l0.0, l1.0, l2.0]) else {
+                        continue;
+                    };
+                    if !(l0.1 && l1.1 && l2.1 && inv.iter().all(|x| x.is_finite())) {
+                        continue;
                     }
+                    out.push(Measured {
+                        configuration: Configuration::ConicThreeLines {
+                            conic: ci,
+                            lines: [tri[0].0 .1, tri[1].0 .1, tri[2].0 .1],
+                        },
+                        invariants: inv.to_vec(),
+                    });
                 }
             }
         }
@@ -415,6 +436,7 @@ pub fn group(prims: &Primitives, params: &GroupingParams) -> Vec<Measured> {
     out
 }
 
+#[cfg(test)]
 fn tangency_ok(prims: &Primitives, cfg: &Configuration, min: f64) -> bool {
     if let Configuration::ConicThreeLines { conic, lines } = cfg {
         let c = &prims.conics[*conic].conic;
@@ -527,6 +549,131 @@ pub(crate) mod tests {
                 })
             });
             assert!(found, "{x:?} not among {tb:?}");
+        }
+    }
+
+    /// The grouping of conic–three-line configurations as first written:
+    /// every triple measured on its own by [`Configuration::invariants`] and
+    /// [`tangency_ok`] (the conic conditioned anew each time).
+    fn three_lines_reference(prims: &Primitives, params: &GroupingParams) -> Vec<Measured> {
+        let mut out = Vec::new();
+        for (ci, c) in prims.conics.iter().enumerate() {
+            if c.ellipse.semi_axes[1] < params.min_semi_minor_px {
+                continue;
+            }
+            let centre = c.ellipse.center;
+            let (a, b) = (c.ellipse.semi_axes[0], c.ellipse.semi_axes[1]);
+            let min_len = (params.min_line_length * a).max(params.min_line_length_px);
+            let mut near: Vec<(f64, usize, f64)> = prims
+                .lines
+                .iter()
+                .enumerate()
+                .filter(|(_, l)| l.length >= min_len)
+                .filter_map(|(li, l)| {
+                    let d = l.distance_to(centre);
+                    let d_line = (l.line[0] * centre[0] + l.line[1] * centre[1] + l.line[2]).abs();
+                    (d <= params.line_radius * a && d_line > b).then(|| {
+                        let q = l.nearest_point(centre);
+                        (d, li, (q[1] - centre[1]).atan2(q[0] - centre[0]))
+                    })
+                })
+                .collect();
+            near.sort_by(|x, y| x.0.total_cmp(&y.0));
+            near.truncate(params.max_lines_per_conic);
+            let n = near.len();
+            for i in 0..n {
+                for j in i + 1..n {
+                    for k in j + 1..n {
+                        let mut tri = [near[i], near[j], near[k]];
+                        tri.sort_by(|x, y| x.2.total_cmp(&y.2));
+                        let cfg = Configuration::ConicThreeLines {
+                            conic: ci,
+                            lines: [tri[0].1, tri[1].1, tri[2].1],
+                        };
+                        if let Some(inv) = cfg.invariants(prims) {
+                            if tangency_ok(prims, &cfg, params.min_tangency) {
+                                out.push(Measured {
+                                    configuration: cfg,
+                                    invariants: inv,
+                                });
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn grouping_measures_exactly_what_each_configuration_measures_alone() {
+        // slats under a perspective map, with stray lines through, near and
+        // tangent to the holes, and a degenerate (tiny) conic
+        use crate::geometry::Homography;
+        let h = Homography::new(Matrix3::new(
+            0.9, 0.25, 30.0, -0.15, 0.8, 60.0, 0.0006, 0.0009, 1.0,
+        ))
+        .unwrap();
+        let mut prims = Primitives::default();
+        for (k, n) in [3usize, 5, 7].into_iter().enumerate() {
+            let s = slat_prims(
+                n,
+                7.5,
+                50.0,
+                40.0,
+                [200.0 + 40.0 * k as f64, 80.0 + 110.0 * k as f64],
+            );
+            prims.lines.extend(s.lines);
+            prims.conics.extend(s.conics);
+        }
+        for i in 0..12 {
+            let t = i as f64 * 0.37;
+            let p = [150.0 + 30.0 * i as f64, 60.0 + 25.0 * (i % 5) as f64];
+            prims.lines.extend(Segment::new(
+                p,
+                [p[0] + 60.0 * t.cos(), p[1] + 60.0 * t.sin()],
+            ));
+        }
+        // a line tangent to the first hole, one through its centre
+        let c0 = prims.conics[0].ellipse.center;
+        prims.lines.extend(Segment::new(
+            [c0[0] - 30.0, c0[1] + 7.5],
+            [c0[0] + 30.0, c0[1] + 7.5],
+        ));
+        prims.lines.extend(Segment::new(
+            [c0[0] - 30.0, c0[1]],
+            [c0[0] + 30.0, c0[1] + 1.0],
+        ));
+        prims.conics.push(Conic::new(
+            Ellipse::new([420.0, 300.0], 3.0, 2.5, 0.3).unwrap(),
+        ));
+        let mapped = tests_map(&prims, &h);
+        for p in [&prims, &mapped] {
+            let params = GroupingParams::default();
+            let fast: Vec<Measured> = group(p, &params)
+                .into_iter()
+                .filter(|m| m.configuration.kind() == ConfigKind::ConicThreeLines)
+                .collect();
+            let slow = three_lines_reference(p, &params);
+            assert!(slow.len() > 20, "{}", slow.len());
+            assert_eq!(fast, slow);
+        }
+    }
+
+    fn tests_map(p: &Primitives, h: &crate::geometry::Homography) -> Primitives {
+        Primitives {
+            lines: p
+                .lines
+                .iter()
+                .map(|l| {
+                    Segment::new(h.apply_xy(l.p0).unwrap(), h.apply_xy(l.p1).unwrap()).unwrap()
+                })
+                .collect(),
+            conics: p
+                .conics
+                .iter()
+                .map(|c| Conic::new(Ellipse::from_conic(&h.apply_conic(&c.conic)).unwrap()))
+                .collect(),
         }
     }
 

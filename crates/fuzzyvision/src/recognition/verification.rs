@@ -136,7 +136,7 @@ impl OrientationMap {
             if gx == 0.0 && gy == 0.0 {
                 continue;
             }
-            bins[yi as usize * w + xi as usize] = orientation_bin((gy as f64).atan2(gx as f64));
+            bins[yi as usize * w + xi as usize] = orientation_bin(fast_atan2(gy as f64, gx as f64));
         }
         OrientationMap {
             width: w,
