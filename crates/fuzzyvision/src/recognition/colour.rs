@@ -11,7 +11,9 @@
 //! What is measured: the saturation-weighted circular mean of the hue, the
 //! mean saturation and the mean value (intensity). A subrule uses the hue
 //! when the learned mean saturation is at least [`SATURATED`], the intensity
-//! (0–255) otherwise.
+//! (0–255) otherwise. A measurement clearly of the other kind — chromatic
+//! for an intensity subrule, achromatic for a hue subrule — contradicts the
+//! subrule ([`same_kind`]).
 
 use image::RgbImage;
 use serde::{Deserialize, Serialize};
@@ -83,6 +85,22 @@ pub fn measure(image: &RgbImage, points: &[[f64; 2]]) -> Option<ColourSample> {
         saturation,
         intensity: 255.0 * v_sum / n,
     })
+}
+
+/// Whether a measured colour is of the kind the antecedent on `variable`
+/// was learned on: a subrule on `hue` was learned on a chromatic part
+/// (mean saturation at least [`SATURATED`]), one on `intensity` on an
+/// achromatic one. A measurement clearly of the other kind — saturation
+/// below half of [`SATURATED`] for a hue rule (its hue is noise), or at
+/// least twice it for an intensity rule (a green spanner's ring is as
+/// bright as a white tyre) — contradicts the subrule whatever its hue or
+/// intensity; in between either is accepted.
+pub fn same_kind(variable: &str, c: &ColourSample) -> bool {
+    if variable == "hue" {
+        c.saturation >= 0.5 * SATURATED
+    } else {
+        c.saturation < 2.0 * SATURATED
+    }
 }
 
 /// The sample points of a configuration (see the module docs), pixels.
@@ -229,6 +247,23 @@ mod tests {
             let r = dist(p, [100.0, 100.0]);
             assert!(r > 20.0 && r < 32.0, "{r}");
         }
+    }
+
+    #[test]
+    fn a_colour_of_the_other_kind_contradicts_the_subrule() {
+        let c = |saturation| ColourSample {
+            hue_deg: 120.0,
+            saturation,
+            intensity: 200.0,
+        };
+        // a white part's intensity rule: a green ring as bright is not it
+        assert!(same_kind("intensity", &c(0.05)));
+        assert!(same_kind("intensity", &c(0.4)));
+        assert!(!same_kind("intensity", &c(0.7)));
+        // a coloured part's hue rule: a grey patch has no meaningful hue
+        assert!(same_kind("hue", &c(0.8)));
+        assert!(same_kind("hue", &c(0.15)));
+        assert!(!same_kind("hue", &c(0.05)));
     }
 
     #[test]

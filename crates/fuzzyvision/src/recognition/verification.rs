@@ -762,7 +762,11 @@ impl Recognizer {
                                 } else {
                                     c.intensity
                                 };
-                                mu = mu.min(a.membership(v, params.inference));
+                                mu = if colour::same_kind(&a.variable, c) {
+                                    mu.min(a.membership(v, params.inference))
+                                } else {
+                                    0.0
+                                };
                             }
                         }
                     }
