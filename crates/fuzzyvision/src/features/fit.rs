@@ -38,6 +38,20 @@ impl LineFit {
     pub fn length_px(&self) -> f64 {
         self.extent[1] - self.extent[0]
     }
+
+    /// The same fit with its direction turned, if need be, to point like
+    /// `dir` (the homogeneous line and the extent follow).
+    pub fn oriented_like(self, dir: [f64; 2]) -> LineFit {
+        if self.direction[0] * dir[0] + self.direction[1] * dir[1] >= 0.0 {
+            return self;
+        }
+        LineFit {
+            line: -self.line,
+            direction: [-self.direction[0], -self.direction[1]],
+            extent: [-self.extent[1], -self.extent[0]],
+            ..self
+        }
+    }
 }
 
 /// Total-least-squares line through ≥ 2 distinct points; `None` when the

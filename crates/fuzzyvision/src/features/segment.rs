@@ -252,7 +252,7 @@ pub(super) fn split_chain(
     // ellipse within tolerance, and the side is lost). The factor 2 leaves
     // short pieces of large circles, where line and ellipse agree within
     // noise, to the arc.
-    let seg_lines: Vec<Option<LineCand>> = (0..nseg)
+    let mut seg_lines: Vec<Option<LineCand>> = (0..nseg)
         .map(|k| {
             let (a, b) = (seq[bp[k]], seq[bp[k + 1]]);
             if (b[0] - a[0]).hypot(b[1] - a[1]) < p.min_line_length_px {
@@ -375,7 +375,12 @@ pub(super) fn split_chain(
             // Pieces shorter than a line are kept too: they only take part in
             // the collinear merge (texture junctions cut part contours into
             // short pieces), and are dropped unless merged into a line.
-            if let Some(l) = line_from(&seq[best.0..best.1], p, MIN_PIECE_PX) {
+            // The whole segment free: its line is already fitted (a line
+            // at least `min_line_length_px` long is one of at least `MIN_PIECE_PX`).
+            let whole = (best.0, best.1) == (bp[k], bp[k + 1] + 1);
+            if let Some(l) = seg_lines[k].take().filter(|_| whole) {
+                lines.push(l);
+            } else if let Some(l) = line_from(&seq[best.0..best.1], p, MIN_PIECE_PX) {
                 lines.push(l);
             }
         }
@@ -559,11 +564,16 @@ impl LineSums {
 /// For each line (longest first), passes over the shorter ones absorb every
 /// segment that passes the angle, offset and gap gates and keeps the union's
 /// TLS RMS within `line_max_rms_px`, until a pass absorbs none. Candidates
-/// come from a grid of the segments' endpoints: every cell the strip
-/// `±merge_offset_px` around the current line, extended by `merge_gap_px`
-/// at both ends, may touch. A segment passing the gates has an endpoint in
-/// that strip (it is not longer than the current line), so the lookup loses
-/// nothing; the union's RMS is tested from point sums before a union is built.
+/// come from two indices, each a superset of what can pass the gates, so the
+/// lookup loses nothing: lines (≥ `min_line_length_px`) from an index by
+/// direction and offset from a reference point ([`LineIndex`]: a line whose
+/// end points are within the offset of the current line and whose direction
+/// is within the merge angle has its own offset within a bound of the
+/// current one), short pieces from a grid of their endpoints, searched in
+/// the strip `±offset` around the current line extended by the piece gap at
+/// both ends (a piece passing the gates has an endpoint in it: it is not
+/// longer than the current line). The union's RMS is tested from point sums
+/// before a union is built.
 pub(super) fn merge_lines(mut lines: Vec<LineCand>, p: &FeatureParams) -> Vec<LineCand> {
     lines.sort_by(|a, b| b.fit.length_px().total_cmp(&a.fit.length_px()));
     let cos_max = p.merge_angle_deg.to_radians().cos();
@@ -571,8 +581,14 @@ pub(super) fn merge_lines(mut lines: Vec<LineCand>, p: &FeatureParams) -> Vec<Li
     let is_piece = |l: &LineFit| l.length_px() < p.min_line_length_px;
     let origin = lines.first().map_or([0.0, 0.0], |l| l.fit.centroid);
     let sums: Vec<LineSums> = lines.iter().map(|l| LineSums::of(&l.pts, origin)).collect();
-    let grid = EndpointGrid::new(&lines);
-    let search_gap = p.merge_gap_px.max(p.merge_piece_gap_px);
+    // Lines by direction and offset; pieces (present in the first pass
+    // only) by endpoint position.
+    let line_index = LineIndex::new(&lines, |l| !is_piece(l));
+    let grid = EndpointGrid::new(&lines, is_piece, EndpointGrid::PIECE_CELL_PX);
+    let piece_off = PIECE_OFFSET_PX.min(p.merge_offset_px);
+    let angle_max = p.merge_angle_deg.to_radians();
+    // Lines come before pieces (sorted by length).
+    let first_piece = lines.partition_point(|l| !is_piece(&l.fit));
     let mut taken = vec![false; lines.len()];
     let mut seen = vec![u32::MAX; lines.len()];
     let mut stamp = 0u32;
@@ -593,19 +609,27 @@ pub(super) fn merge_lines(mut lines: Vec<LineCand>, p: &FeatureParams) -> Vec<Li
             // Untaken segments with an endpoint near the strip, in length order.
             cands.clear();
             stamp = stamp.wrapping_add(1);
-            // A piece merges only across the piece gap (a line left over
-            // that could take it across more was a seed before it).
-            let gap = if is_piece(&cur.fit) {
-                p.merge_piece_gap_px
-            } else {
-                search_gap
-            };
-            grid.near_strip(&cur.fit, p.merge_offset_px, gap, |j| {
+            let mut push = |j: usize| {
                 if !taken[j] && seen[j] != stamp {
                     seen[j] = stamp;
                     cands.push(j);
                 }
-            });
+            };
+            // Lines: within the merge angle of the current one, or within
+            // the piece angle when the current one is a piece (then only
+            // the piece gates apply).
+            let (angle, off) = if is_piece(&cur.fit) {
+                (PIECE_ANGLE_DEG.to_radians().max(angle_max), piece_off)
+            } else {
+                (angle_max, p.merge_offset_px)
+            };
+            // (Past the first piece every line was a seed before: taken.)
+            if i < first_piece {
+                line_index.near(&cur.fit, angle, off, &mut push);
+            }
+            if p.merge_piece_gap_px > 0.0 {
+                grid.near_strip(&cur.fit, piece_off, p.merge_piece_gap_px, &mut push);
+            }
             cands.sort_unstable();
             let mut merged_any = false;
             for &j in &cands {
@@ -678,13 +702,10 @@ pub(super) fn merge_lines(mut lines: Vec<LineCand>, p: &FeatureParams) -> Vec<Li
             }
         }
         if absorbed {
-            // The exact fit of the union, its support ordered along the line.
-            let dir = cur.fit.direction;
-            cur.pts.sort_by(|a, b| {
-                (a[0] * dir[0] + a[1] * dir[1]).total_cmp(&(b[0] * dir[0] + b[1] * dir[1]))
-            });
+            // The exact fit of the union (its support in merge order, not
+            // along the line), oriented like the fit from the sums.
             if let Some(nf) = fit_line(&cur.pts) {
-                cur.fit = nf;
+                cur.fit = nf.oriented_like(cur.fit.direction);
             }
         }
         out.push(cur);
@@ -705,24 +726,29 @@ struct EndpointGrid {
 }
 
 impl EndpointGrid {
-    const CELL_PX: f64 = 32.0;
+    /// Cell size of the short-piece grid (the strip searched is the
+    /// current line's extent plus the piece gap, ±1 px), pixels.
+    const PIECE_CELL_PX: f64 = 16.0;
 
-    fn new(lines: &[LineCand]) -> EndpointGrid {
-        let ends: Vec<[[f64; 2]; 2]> = lines.iter().map(|l| l.fit.endpoints()).collect();
+    /// The grid of the endpoints of the lines for which `keep` holds.
+    fn new(lines: &[LineCand], keep: impl Fn(&LineFit) -> bool, cell: f64) -> EndpointGrid {
+        let ends: Vec<Option<[[f64; 2]; 2]>> = lines
+            .iter()
+            .map(|l| keep(&l.fit).then(|| l.fit.endpoints()))
+            .collect();
         let (mut x0, mut y0, mut x1, mut y1) = (
             f64::INFINITY,
             f64::INFINITY,
             f64::NEG_INFINITY,
             f64::NEG_INFINITY,
         );
-        for e in ends.iter().flatten() {
+        for e in ends.iter().flatten().flatten() {
             x0 = x0.min(e[0]);
             y0 = y0.min(e[1]);
             x1 = x1.max(e[0]);
             y1 = y1.max(e[1]);
         }
-        let cell = Self::CELL_PX;
-        if ends.is_empty() || !(x1 - x0).is_finite() || !(y1 - y0).is_finite() {
+        if !ends.iter().any(Option::is_some) || !(x1 - x0).is_finite() || !(y1 - y0).is_finite() {
             return EndpointGrid {
                 cell,
                 x0: 0.0,
@@ -743,7 +769,7 @@ impl EndpointGrid {
             cy * gw + cx
         };
         let mut count = vec![0u32; gw * gh + 1];
-        for e in &ends {
+        for e in ends.iter().flatten() {
             let (a, b) = (cell_of(e[0]), cell_of(e[1]));
             count[a] += 1;
             if b != a {
@@ -757,6 +783,7 @@ impl EndpointGrid {
         let mut fill = start.clone();
         let mut items = vec![0u32; start[gw * gh] as usize];
         for (j, e) in ends.iter().enumerate() {
+            let Some(e) = e else { continue };
             let (a, b) = (cell_of(e[0]), cell_of(e[1]));
             items[fill[a] as usize] = j as u32;
             fill[a] += 1;
@@ -822,6 +849,160 @@ impl EndpointGrid {
                 for &j in &self.items[self.start[k] as usize..self.start[k + 1] as usize] {
                     f(j as usize);
                 }
+            }
+        }
+    }
+}
+
+/// Lines by direction and offset, for the candidate lookup of
+/// [`merge_lines`]: bins of the direction angle θ ∈ [0, π), within a bin
+/// sorted by the signed distance ρ = n·(m − o) of the line's endpoint
+/// midpoint `m` from a reference point `o` (the centre of the midpoints'
+/// bounding box), `n` the normal (−sin θ, cos θ).
+///
+/// A line `g` whose two endpoints lie within `off` of line `f`, at an angle
+/// of at most `δ` from it, has its midpoint within `off` of `f`, so
+/// `|n_f·(m_g − o) − ρ_f| ≤ off`, and `|n_g − n_f| ≤ δ` (through θ = 0 ≡ π
+/// the normal flips: then `−n_g`), so `|±ρ_g − ρ_f| ≤ off + δ·R` with `R`
+/// the largest `|m − o|`. [`LineIndex::near`] returns every line in that
+/// window of the bins within `δ` of `θ_f`.
+struct LineIndex {
+    nbins: usize,
+    bin_w: f64,
+    o: [f64; 2],
+    r: f64,
+    /// CSR: `start[b]..start[b + 1]` indexes `items` of bin `b`, sorted by ρ.
+    start: Vec<u32>,
+    items: Vec<(f64, u32)>,
+}
+
+impl LineIndex {
+    /// Narrowest bin, radians (the merge angle may be 0).
+    const MIN_BIN_RAD: f64 = 0.25 * std::f64::consts::PI / 180.0;
+    /// Bin width: the merge angle, so that a query looks at ≤ 3 bins.
+    const BIN_RAD: f64 = 1.5 * std::f64::consts::PI / 180.0;
+
+    fn theta_normal(l: &LineFit) -> (f64, [f64; 2]) {
+        let th = l.direction[1]
+            .atan2(l.direction[0])
+            .rem_euclid(std::f64::consts::PI);
+        let th = if th >= std::f64::consts::PI { 0.0 } else { th };
+        let (s, c) = th.sin_cos();
+        (th, [-s, c])
+    }
+
+    fn midpoint(l: &LineFit) -> [f64; 2] {
+        let [a, b] = l.endpoints();
+        [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])]
+    }
+
+    /// The index of the lines for which `keep` holds (and whose values are finite).
+    fn new(lines: &[LineCand], keep: impl Fn(&LineFit) -> bool) -> LineIndex {
+        let pi = std::f64::consts::PI;
+        let nbins = ((pi / Self::BIN_RAD.max(Self::MIN_BIN_RAD)) as usize).clamp(1, 4096);
+        let bin_w = pi / nbins as f64;
+        let kept: Vec<(usize, f64, [f64; 2], [f64; 2])> = lines
+            .iter()
+            .enumerate()
+            .filter(|(_, l)| keep(&l.fit))
+            .filter_map(|(j, l)| {
+                let (th, n) = Self::theta_normal(&l.fit);
+                let m = Self::midpoint(&l.fit);
+                (th.is_finite() && m[0].is_finite() && m[1].is_finite()).then_some((j, th, n, m))
+            })
+            .collect();
+        let (mut x0, mut y0, mut x1, mut y1) = (
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        );
+        for (_, _, _, m) in &kept {
+            x0 = x0.min(m[0]);
+            y0 = y0.min(m[1]);
+            x1 = x1.max(m[0]);
+            y1 = y1.max(m[1]);
+        }
+        let o = if kept.is_empty() {
+            [0.0, 0.0]
+        } else {
+            [0.5 * (x0 + x1), 0.5 * (y0 + y1)]
+        };
+        let mut r: f64 = 0.0;
+        let mut count = vec![0u32; nbins + 1];
+        let mut keyed: Vec<(usize, f64, u32)> = Vec::with_capacity(kept.len());
+        for &(j, th, n, m) in &kept {
+            let (dx, dy) = (m[0] - o[0], m[1] - o[1]);
+            r = r.max(dx.hypot(dy));
+            let b = ((th / bin_w) as usize).min(nbins - 1);
+            count[b] += 1;
+            keyed.push((b, n[0] * dx + n[1] * dy, j as u32));
+        }
+        let mut start = vec![0u32; nbins + 1];
+        for b in 0..nbins {
+            start[b + 1] = start[b] + count[b];
+        }
+        let mut fill = start.clone();
+        let mut items = vec![(0.0, 0u32); keyed.len()];
+        for &(b, rho, j) in &keyed {
+            items[fill[b] as usize] = (rho, j);
+            fill[b] += 1;
+        }
+        for b in 0..nbins {
+            items[start[b] as usize..start[b + 1] as usize]
+                .sort_unstable_by(|a, c| a.0.total_cmp(&c.0));
+        }
+        LineIndex {
+            nbins,
+            bin_w,
+            o,
+            r,
+            start,
+            items,
+        }
+    }
+
+    /// Calls `f` for every indexed line that may have both endpoints within
+    /// `off` of `line` at an angle of at most `angle` radians from it (a
+    /// superset; lines may repeat).
+    fn near(&self, line: &LineFit, angle: f64, off: f64, mut f: impl FnMut(usize)) {
+        if self.items.is_empty() {
+            return;
+        }
+        let (th, n) = Self::theta_normal(line);
+        let c = line.centroid;
+        let rho = n[0] * (c[0] - self.o[0]) + n[1] * (c[1] - self.o[1]);
+        if !(th.is_finite() && rho.is_finite()) {
+            return;
+        }
+        // Slack for rounding in the bounds.
+        let delta = angle.min(std::f64::consts::FRAC_PI_2) + 1e-9;
+        let tol = off + 2.0 * (0.5 * delta).sin() * self.r + 1e-6;
+        let nb = self.nbins as i64;
+        let lo = ((th - delta) / self.bin_w).floor() as i64;
+        let hi = ((th + delta) / self.bin_w).floor() as i64;
+        // At most every bin once per sign.
+        let hi = hi.min(lo + 2 * nb);
+        for k in lo..=hi {
+            let b = k.rem_euclid(nb) as usize;
+            // Through θ = 0 ≡ π the normal flips, and so does ρ.
+            let sign = if (k - b as i64).rem_euclid(2 * nb) == 0 {
+                1.0
+            } else {
+                -1.0
+            };
+            let (want_lo, want_hi) = if sign > 0.0 {
+                (rho - tol, rho + tol)
+            } else {
+                (-rho - tol, -rho + tol)
+            };
+            let bin = &self.items[self.start[b] as usize..self.start[b + 1] as usize];
+            let first = bin.partition_point(|e| e.0 < want_lo);
+            for e in &bin[first..] {
+                if e.0 > want_hi {
+                    break;
+                }
+                f(e.1 as usize);
             }
         }
     }
