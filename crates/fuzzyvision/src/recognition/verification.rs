@@ -136,7 +136,7 @@ impl OrientationMap {
             if gx == 0.0 && gy == 0.0 {
                 continue;
             }
-            bins[yi as usize * w + xi as usize] = orientation_bin((gy as f64).atan2(gx as f64));
+            bins[yi as usize * w + xi as usize] = orientation_bin(fast_atan2(gy as f64, gx as f64));
         }
         OrientationMap {
             width: w,
@@ -762,7 +762,11 @@ impl Recognizer {
                                 } else {
                                     c.intensity
                                 };
-                                mu = mu.min(a.membership(v, params.inference));
+                                mu = if colour::same_kind(&a.variable, c) {
+                                    mu.min(a.membership(v, params.inference))
+                                } else {
+                                    0.0
+                                };
                             }
                         }
                     }
