@@ -5,7 +5,8 @@
 //! recommended one with plain projections; and one servo step of the
 //! Table-2 cube controller (`grasp simulate`'s plan and configuration: 680
 //! images, fine level) on the yellow cube and the 20 % covered cube, at the
-//! remote start and near the optimum.
+//! remote start and near the optimum (there also without the angle
+//! refinement, `…/no_refine`).
 //!
 //! The servo steps are measured twice: wall time (`positioning/…`) and the
 //! CPU time of the bench thread (`positioning_cpu/…`; `predict` runs on the
@@ -22,20 +23,24 @@ use fuzzyvision::eigenspace::Eigenspace;
 use fuzzyvision::positioning::model::FineStage;
 use fuzzyvision::positioning::plan::FinePlan;
 use fuzzyvision::positioning::{
-    plan, Offset, PlanParams, PositioningModel, PositioningParams, TrainingSample,
+    plan, Offset, PlanParams, PositioningModel, PositioningParams, RefineParams, TrainingSample,
 };
 use fuzzyvision_sim::{render_hand_view, HandShot, Light, TablePose};
 
 /// The cube controller of `grasp simulate --part cube` (Table 2): its
 /// training plan (±10 mm grid in 2.5 mm extended to the disk of radius
-/// 10·√2 mm, the paper's angles, the dense near-optimum grid, 100 mixed
-/// poses) and its configuration (recommended,
-/// fine level ±3 mm / ±6° with 4 components).
+/// 10·√2 mm, the paper's angles, the dense near-optimum grid in 1° steps
+/// whose angles off the 3° grid train the fine level only, 100 mixed
+/// poses) and its configuration (recommended, fine level ±3 mm / ±6° with
+/// 4 components, the angle refinement).
 fn table2_cube() -> PositioningModel {
     let mut p = PlanParams::new(90.0);
     p.translation_range_mm = 10.0;
     p.translation_step_mm = 2.5;
-    p.fine = Some(FinePlan::default());
+    p.fine = Some(FinePlan {
+        angle_step_deg: 1.0,
+        ..FinePlan::default()
+    });
     p.mixed = 100;
     p.translation_disk = true;
     let poses = plan(&p).unwrap();
@@ -55,13 +60,25 @@ fn table2_cube() -> PositioningModel {
             part_px: None,
         })
         .collect();
+    let coarse = FinePlan::default();
+    let fine_only: Vec<bool> = poses
+        .iter()
+        .map(|o| {
+            let k = o.angle_deg / coarse.angle_step_deg;
+            o.angle_deg.abs() < coarse.angle_range_deg + 1e-9
+                && o.x_mm.abs() <= coarse.range_mm + 1e-9
+                && o.y_mm.abs() <= coarse.range_mm + 1e-9
+                && (k - k.round()).abs() > 1e-6
+        })
+        .collect();
     PositioningModel::recommended(90.0)
         .fine(Some(FineStage {
             range_mm: 3.0,
             angle_range_deg: 6.0,
             components: Some(4),
         }))
-        .fit(&samples)
+        .refine(Some(RefineParams::default()))
+        .fit_with_fine_only(&samples, &fine_only)
         .unwrap()
 }
 
@@ -119,6 +136,20 @@ fn configs() -> Vec<(&'static str, PositioningParams)> {
                 angle_range_deg: 6.0,
                 components: None,
             })),
+        ),
+        (
+            // The samples' angles near the optimum are 0 and ±3.6°.
+            "recommended+fine+refine",
+            PositioningModel::recommended(90.0)
+                .fine(Some(FineStage {
+                    range_mm: 3.0,
+                    angle_range_deg: 6.0,
+                    components: None,
+                }))
+                .refine(Some(RefineParams {
+                    fit_range_deg: 4.0,
+                    ..RefineParams::default()
+                })),
         ),
     ]
 }
@@ -237,7 +268,12 @@ fn steps() -> &'static Steps {
                 ("near", TablePose::new(0.3, -0.2, 0.5)),
             ] {
                 let image = render_hand_view(&scene, pose, Light::Optimal, 7).unwrap();
-                cases.push((format!("table2/{look}/{at}"), model.clone(), image));
+                cases.push((format!("table2/{look}/{at}"), model.clone(), image.clone()));
+                if at == "near" {
+                    // A/B: the same step without the angle refinement.
+                    let off = model.clone().with_angle_refinement(None);
+                    cases.push((format!("table2/{look}/{at}/no_refine"), off, image));
+                }
             }
         }
         Steps { cases }

@@ -1262,6 +1262,13 @@ impl PositioningModel {
         self.refine.as_ref()
     }
 
+    /// The model with this angle refinement (`None`: without one), e.g. to
+    /// compare predictions with and without it.
+    pub fn with_angle_refinement(mut self, refine: Option<AngleRefinement>) -> Self {
+        self.refine = refine;
+        self
+    }
+
     /// The model from its JSON text, checked for consistency.
     pub fn from_json(text: &str) -> Result<Self> {
         let model: PositioningModel = serde_json::from_str(text)
