@@ -44,6 +44,15 @@
 //!    candidate seen whole (score ≥ 0.9) — then the image shows a shorter
 //!    part (a 5-hole slat taken for a 7-hole one running on into plain
 //!    background, texture or off the image) and the candidate is rejected.
+//!    Two more contradictions reject a passing candidate, with what lies
+//!    under detections accepted already or seen whole left out: its top face
+//!    full of edges (more than 40 % of the interior probes: texture — wood,
+//!    clutter, a textured unknown object — not a plain part), and a long
+//!    side of an elongated part whose end stretch (≥ 15 % of it) is unseen
+//!    without an occluder: the side emerges from under another detection
+//!    into plain view, or it stops where an edge crosses it from inside
+//!    without running on outside (another part's end, not an occluder's
+//!    boundary).
 //!
 //! Hypotheses are verified best first; one is skipped as a duplicate when
 //! its initial pose puts the part's outline within a fifth of the part's
@@ -197,6 +206,18 @@ impl OrientationMap {
         })
     }
 
+    /// Whether any edge pixel lies within one pixel of `(x, y)`.
+    fn any_edge(&self, x: f64, y: f64) -> bool {
+        let (xi, yi) = (x.round() as i64, y.round() as i64);
+        if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
+            return false;
+        }
+        (-1i64..=1).any(|dy| {
+            (-1i64..=1)
+                .any(|dx| self.bins[(yi + dy) as usize * self.width + (xi + dx) as usize] != 0)
+        })
+    }
+
     /// Number of edge pixels.
     pub fn count(&self) -> usize {
         self.bins.iter().filter(|&&b| b != 0).count()
@@ -249,6 +270,8 @@ struct Prepared {
     /// Points of the part's top face away from every model contour, where a
     /// visible part shows no edge (see [`interior_probes`]).
     interior: Vec<[f64; 2]>,
+    /// The long sides of an elongated part (see [`unexplained_side_end`]).
+    sides: Vec<SideCheck>,
     /// `samples[..line_samples]` are the lines', the rest the conics'.
     line_samples: usize,
     outline_area: f64,
@@ -267,6 +290,18 @@ struct EndCheck {
     out: [f64; 2],
     /// The long line's length, reference pixels.
     length: f64,
+}
+
+/// A long side of an elongated part: its samples `samples[range.0..range.1]`
+/// from `p0` on, its unit direction and the outward unit normal.
+#[derive(Debug, Clone)]
+struct SideCheck {
+    range: (usize, usize),
+    /// Spacing of its samples, reference pixels.
+    step: f64,
+    p0: [f64; 2],
+    t: [f64; 2],
+    out: [f64; 2],
 }
 
 /// A part at least this many times longer than its end is wide can be a
@@ -305,12 +340,50 @@ fn prepare(part: &PartModel) -> Prepared {
     let mut extensions = Vec::new();
     let mut ends = Vec::new();
     let longest = prims.lines.iter().map(|l| l.length).fold(0.0, f64::max);
+    // elongation: the longest line against the outline's extent across it
+    let elongated = prims
+        .lines
+        .iter()
+        .max_by(|a, b| a.length.total_cmp(&b.length))
+        .is_some_and(|l| {
+            let t = [
+                (l.p1[0] - l.p0[0]) / l.length,
+                (l.p1[1] - l.p0[1]) / l.length,
+            ];
+            let across = |p: &[f64; 2]| (p[0] - l.p0[0]) * t[1] - (p[1] - l.p0[1]) * t[0];
+            let lo = part
+                .outline
+                .iter()
+                .map(across)
+                .fold(f64::INFINITY, f64::min);
+            let hi = part
+                .outline
+                .iter()
+                .map(across)
+                .fold(f64::NEG_INFINITY, f64::max);
+            hi > lo && l.length >= ELONGATED * (hi - lo)
+        });
+    let mut sides = Vec::new();
     for l in &prims.lines {
         let n = (l.length / SAMPLE_STEP).ceil().max(1.0) as usize;
         let t = [
             (l.p1[0] - l.p0[0]) / l.length,
             (l.p1[1] - l.p0[1]) / l.length,
         ];
+        if elongated && l.length >= 0.6 * longest {
+            let mid = [0.5 * (l.p0[0] + l.p1[0]), 0.5 * (l.p0[1] + l.p1[1])];
+            let mut out = [t[1], -t[0]];
+            if (part.center[0] - mid[0]) * out[0] + (part.center[1] - mid[1]) * out[1] > 0.0 {
+                out = [-out[0], -out[1]];
+            }
+            sides.push(SideCheck {
+                range: (samples.len(), samples.len() + n),
+                step: l.length / n as f64,
+                p0: l.p0,
+                t,
+                out,
+            });
+        }
         for i in 0..n {
             let s = (i as f64 + 0.5) / n as f64 * l.length;
             samples.push(Sample {
@@ -387,6 +460,7 @@ fn prepare(part: &PartModel) -> Prepared {
     }
     let interior = interior_probes(part, &prims);
     Prepared {
+        sides,
         line_samples,
         prims,
         samples,
@@ -972,6 +1046,7 @@ impl Recognizer {
             .collect();
         let mut claimed = vec![false; ev.omap.width * ev.omap.height];
         let mut out = Vec::new();
+        let mut accepted_outlines: Vec<Vec<[f64; 2]>> = Vec::new();
         let mut scratch = Scratch::default();
         for (ci, mut c) in cands.into_iter().enumerate() {
             let (mut score, _) = self.score(&c.h, c.part, ev, Some(&claimed), params, &mut scratch);
@@ -982,6 +1057,22 @@ impl Recognizer {
                         .any(|(i, poly)| *i != ci && inside_polygon(poly, q))
                 };
                 if shorter_part(&c.h, &self.parts[c.part], &ev.omap, &occluded) {
+                    score = 0.0;
+                }
+            }
+            if score >= params.accept_score && params.contradiction_weight > 0.0 {
+                // contradicting evidence on the face and at the ends of the
+                // long sides, with what lies over the part left out
+                let prep = &self.parts[c.part];
+                let hidden = |q: [f64; 2]| {
+                    accepted_outlines.iter().any(|poly| inside_polygon(poly, q))
+                        || whole
+                            .iter()
+                            .any(|(i, poly)| *i != ci && inside_polygon(poly, q))
+                };
+                if face_evidence(&c.h, prep, &ev.omap, &hidden).textured()
+                    || unexplained_side_end(&c.h, prep, &ev.omap, &hidden)
+                {
                     score = 0.0;
                 }
             }
@@ -999,6 +1090,8 @@ impl Recognizer {
                     claimed[p as usize] = true;
                 }
                 c.score = score;
+                accepted_outlines
+                    .push(detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline);
                 out.push(c);
             }
         }
@@ -1186,6 +1279,160 @@ fn score_samples(
         score = score.min(0.0);
     }
     (score, scratch.hits.len())
+}
+
+/// The edges on the part's top face under a candidate's pose.
+#[derive(Debug, Clone, Copy, Default)]
+struct FaceEvidence {
+    /// Interior probes in the image and not under another detection…
+    probes: usize,
+    /// …of which this many have an edge within one pixel.
+    textured: usize,
+}
+
+/// A part's top face is plain: when more than this fraction of its interior
+/// probes (not under another detection) has an edge within a pixel, the
+/// "face" is texture (wood, cloth, clutter, a textured unknown object), not a
+/// part. An occluder's boundary crossing the face touches far fewer.
+const MAX_TEXTURED: f64 = 0.4;
+/// The texture test needs at least this many probes.
+const MIN_FACE_PROBES: usize = 20;
+
+/// The edges on the top face of `prep` under `h`: its interior probes
+/// ([`interior_probes`]) in the image, leaving out those for which
+/// `hidden(q)` (under another detection), and how many of them have an
+/// edge pixel within one pixel.
+fn face_evidence(
+    h: &Homography,
+    prep: &Prepared,
+    omap: &OrientationMap,
+    hidden: &dyn Fn([f64; 2]) -> bool,
+) -> FaceEvidence {
+    let proj = projector(h.matrix());
+    let mut f = FaceEvidence::default();
+    for &p in &prep.interior {
+        let Some(q) = proj(p) else { continue };
+        if q[0] < 1.0
+            || q[1] < 1.0
+            || q[0] > omap.width as f64 - 2.0
+            || q[1] > omap.height as f64 - 2.0
+            || hidden(q)
+        {
+            continue;
+        }
+        f.probes += 1;
+        f.textured += usize::from(omap.any_edge(q[0], q[1]));
+    }
+    f
+}
+
+impl FaceEvidence {
+    /// Whether the face is texture rather than a part's plain top face.
+    fn textured(&self) -> bool {
+        self.probes >= MIN_FACE_PROBES && self.textured as f64 > MAX_TEXTURED * self.probes as f64
+    }
+}
+
+/// A stretch of a long side left unexplained counts when it holds at least
+/// this fraction of the side's samples (and at least three).
+const UNEXPLAINED_RUN: f64 = 0.15;
+
+/// Whether an end of a long side of `prep` under `h` is missing without an
+/// occluder to hide it. Walking from each end of the side inward to its
+/// first supported sample, the samples there are hidden (`hidden(q)`: under
+/// another detection, or off the image) or unseen. When at least
+/// [`UNEXPLAINED_RUN`] of the side is unseen, something must explain it:
+/// - the side goes from supported to hidden under another detection and then
+///   on to unseen: the part would come out from under that detection into
+///   plain view, and nothing covers it there — contradicted;
+/// - the side goes from supported straight to unseen where an edge crosses
+///   the part just inside its side but none shows just outside it: that is
+///   a shorter part's end contour (an occluder's edge would run on across
+///   the side, as in [`shorter_end_inside`]) — contradicted;
+/// - otherwise (an occluder's edge crossing, or no edge at all: a weak
+///   contour next to a stronger one) the end is not held against the part.
+///
+/// This is a short slat's sides with a detection or another slat next to
+/// its end taken for a longer slat.
+fn unexplained_side_end(
+    h: &Homography,
+    prep: &Prepared,
+    omap: &OrientationMap,
+    hidden: &dyn Fn([f64; 2]) -> bool,
+) -> bool {
+    #[derive(Clone, Copy, PartialEq)]
+    enum Seen {
+        Supported,
+        Hidden,
+        Unseen,
+    }
+    let proj = projector(h.matrix());
+    let at = |p: [f64; 2], t: [f64; 2]| -> Option<([f64; 2], u8)> {
+        let a = proj(p)?;
+        let b = proj([p[0] + t[0], p[1] + t[1]])?;
+        let normal = fast_atan2(b[1] - a[1], b[0] - a[0]) + std::f64::consts::FRAC_PI_2;
+        Some((a, orientation_bin(normal)))
+    };
+    let (w, hgt) = (omap.width as f64, omap.height as f64);
+    let mut seen = Vec::new();
+    for side in &prep.sides {
+        seen.clear();
+        for s in &prep.samples[side.range.0..side.range.1] {
+            seen.push(match at(s.p, s.t) {
+                None => Seen::Hidden,
+                Some((q, _)) if q[0] < 2.0 || q[1] < 2.0 || q[0] > w - 3.0 || q[1] > hgt - 3.0 => {
+                    Seen::Hidden
+                }
+                Some((q, _)) if hidden(q) => Seen::Hidden,
+                Some((q, bin)) if omap.support(q[0], q[1], bin, None).is_some() => Seen::Supported,
+                Some(_) => Seen::Unseen,
+            });
+        }
+        let m = seen.len();
+        let Some(first) = seen.iter().position(|&x| x == Seen::Supported) else {
+            continue;
+        };
+        let last = seen
+            .iter()
+            .rposition(|&x| x == Seen::Supported)
+            .unwrap_or(first);
+        let need = (UNEXPLAINED_RUN * m as f64).max(3.0);
+        // (run from the end, index of the supported sample, index next to it)
+        for (run, inner, next) in [
+            (&seen[..first], first, first.wrapping_sub(1)),
+            (&seen[last + 1..], last, last + 1),
+        ] {
+            let unseen = run.iter().filter(|&&x| x == Seen::Unseen).count();
+            if (unseen as f64) < need || next >= m {
+                continue;
+            }
+            if seen[next] == Seen::Hidden {
+                return true;
+            }
+            // the occluder's edge: just outside the side, near the transition
+            let pos = (0.5 * (inner + next) as f64 + 0.5) * side.step;
+            let tp = [side.p0[0] + pos * side.t[0], side.p0[1] + pos * side.t[1]];
+            let crossing = |sign: f64| {
+                [3.0, 6.0, 9.0]
+                    .iter()
+                    .filter(|&&r| {
+                        [-6.0, -3.0, 0.0, 3.0, 6.0].iter().any(|&a: &f64| {
+                            let p = [
+                                tp[0] + sign * r * side.out[0] + a * side.t[0],
+                                tp[1] + sign * r * side.out[1] + a * side.t[1],
+                            ];
+                            at(p, side.t).is_some_and(|(q, bin)| omap.crossing(q[0], q[1], bin))
+                        })
+                    })
+                    .count()
+                    >= 2
+            };
+            if crossing(-1.0) && !crossing(1.0) {
+                return true;
+            }
+        }
+    }
+    false
 }
 
 /// After this many rejected hypotheses of a part around one place, in any
@@ -2188,6 +2435,82 @@ mod shorter_part {
         let r = rec.recognize_features(None, &edges, &features, &params);
         assert!(r.hypotheses > 0);
         assert!(r.detections.is_empty(), "{:?}", r.detections);
+    }
+
+    #[test]
+    fn a_long_side_stopping_at_a_shorter_parts_end_is_unexplained() {
+        // the slat7 laid over a slat5 from its left end: its sides run on
+        // unseen past the slat5's right end, where the slat5's end contour
+        // crosses them from inside and nothing crosses outside
+        let (rec, reference) = slat7_recognizer();
+        let params = RecognitionParams::default();
+        let slat5 = slat_prims(5, 7.5, 50.0, 40.0, [0.0, 0.0]);
+        let h5 = similarity(10.0, 1.0, 300.0, 240.0);
+        let (edges, features) = view_of(&map_prims(&slat5, &h5), 640, 480);
+        let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+        let to_image = |dx: f64| {
+            let shift = similarity(0.0, 1.0, dx, 0.0);
+            Homography::new(
+                h5.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap(),
+            )
+            .unwrap()
+        };
+        let prep = &rec.parts[0];
+        assert!(unexplained_side_end(
+            &to_image(50.0),
+            prep,
+            &ev.omap,
+            &|_| false
+        ));
+        // the same stretch under another detection is hidden, not unexplained
+        assert!(!unexplained_side_end(
+            &to_image(50.0),
+            prep,
+            &ev.omap,
+            &|q: [f64; 2]| h5.apply_xy([130.0, 0.0]).is_some_and(|c| q[0] > c[0] - 5.0)
+        ));
+    }
+
+    #[test]
+    fn a_textured_face_is_not_a_part() {
+        let (rec, reference) = slat7_recognizer();
+        let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+        let h7 = similarity(10.0, 1.0, 320.0, 240.0);
+        let h = Homography::new(h7.matrix() * reference.matrix().try_inverse().unwrap()).unwrap();
+        let prep = &rec.parts[0];
+        let (edges, _) = view_of(&map_prims(&slat7, &h7), 640, 480);
+        let plain = OrientationMap::from_edges(&edges);
+        let f = face_evidence(&h, prep, &plain, &|_| false);
+        assert!(f.probes >= MIN_FACE_PROBES && !f.textured(), "{f:?}");
+        // an occluder's straight boundary across the face: still plain
+        let mut pts: Vec<(f32, f32, f32, f32)> = edges
+            .chains
+            .iter()
+            .flat_map(|c| c.points.iter().map(|p| (p.x, p.y, p.gx, p.gy)))
+            .collect();
+        let crossing = pts.clone();
+        let mut crossed = crossing.clone();
+        crossed.extend((0..480).map(|y| (330.0, y as f32, 1.0, 0.0)));
+        let f = face_evidence(
+            &h,
+            prep,
+            &OrientationMap::from_points(640, 480, crossed),
+            &|_| false,
+        );
+        assert!(!f.textured(), "{f:?}");
+        // wood grain: short edges everywhere
+        for y in (0..480).step_by(3) {
+            for x in (0..640).step_by(7) {
+                pts.push((x as f32 + (y % 5) as f32, y as f32, 0.3, 1.0));
+            }
+        }
+        let f = face_evidence(
+            &h,
+            prep,
+            &OrientationMap::from_points(640, 480, pts),
+            &|_| false,
+        );
+        assert!(f.textured(), "{f:?}");
     }
 
     #[test]
