@@ -44,6 +44,9 @@
 //!    candidate seen whole (score ≥ 0.9) — then the image shows a shorter
 //!    part (a 5-hole slat taken for a 7-hole one running on into plain
 //!    background, texture or off the image) and the candidate is rejected.
+//!    A candidate whose outline overlaps an accepted detection of the same
+//!    part by more than half (intersection over union) is that instance
+//!    reported twice (a tyre's foot seen at 45° taken for a second tyre).
 //!    Two more contradictions reject a passing candidate, with what lies
 //!    under detections accepted already or seen whole left out: its top face
 //!    full of edges (more than 40 % of the interior probes: texture — wood,
@@ -1047,9 +1050,22 @@ impl Recognizer {
         let mut claimed = vec![false; ev.omap.width * ev.omap.height];
         let mut out = Vec::new();
         let mut accepted_outlines: Vec<Vec<[f64; 2]>> = Vec::new();
+        let mut accepted_parts: Vec<usize> = Vec::new();
         let mut scratch = Scratch::default();
         for (ci, mut c) in cands.into_iter().enumerate() {
             let (mut score, _) = self.score(&c.h, c.part, ev, Some(&claimed), params, &mut scratch);
+            if score >= params.accept_score {
+                // one instance reported twice: the outlines of two detections
+                // of one part cannot mostly overlap
+                let outline = detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline;
+                let duplicate = accepted_parts
+                    .iter()
+                    .zip(&accepted_outlines)
+                    .any(|(&p, o)| p == c.part && outline_overlap(&outline, o) > DUPLICATE_OVERLAP);
+                if duplicate {
+                    score = 0.0;
+                }
+            }
             if score >= params.accept_score && params.contradiction_weight > 0.0 {
                 let occluded = |q: [f64; 2]| {
                     whole
@@ -1092,6 +1108,7 @@ impl Recognizer {
                 c.score = score;
                 accepted_outlines
                     .push(detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline);
+                accepted_parts.push(c.part);
                 out.push(c);
             }
         }
@@ -1433,6 +1450,60 @@ fn unexplained_side_end(
         }
     }
     false
+}
+
+/// Two detections of one part whose outlines overlap by more than this
+/// (intersection over union) are one instance reported twice.
+const DUPLICATE_OVERLAP: f64 = 0.5;
+
+/// Intersection over union of two image polygons, estimated on a grid of
+/// 24 × 24 points over their common bounding box (0 when they do not meet).
+fn outline_overlap(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
+    if a.len() < 3 || b.len() < 3 {
+        return 0.0;
+    }
+    let bbox = |p: &[[f64; 2]]| {
+        p.iter().fold(
+            [
+                f64::INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NEG_INFINITY,
+            ],
+            |m, q| {
+                [
+                    m[0].min(q[0]),
+                    m[1].min(q[1]),
+                    m[2].max(q[0]),
+                    m[3].max(q[1]),
+                ]
+            },
+        )
+    };
+    let (ba, bb) = (bbox(a), bbox(b));
+    if ba[2] < bb[0] || bb[2] < ba[0] || ba[3] < bb[1] || bb[3] < ba[1] {
+        return 0.0;
+    }
+    let (x0, y0) = (ba[0].min(bb[0]), ba[1].min(bb[1]));
+    let (x1, y1) = (ba[2].max(bb[2]), ba[3].max(bb[3]));
+    const N: usize = 24;
+    let (mut both, mut either) = (0usize, 0usize);
+    for i in 0..N {
+        for j in 0..N {
+            let q = [
+                x0 + (i as f64 + 0.5) / N as f64 * (x1 - x0),
+                y0 + (j as f64 + 0.5) / N as f64 * (y1 - y0),
+            ];
+            let (ia, ib) = (inside_polygon(a, q), inside_polygon(b, q));
+            both += usize::from(ia && ib);
+            either += usize::from(ia || ib);
+        }
+    }
+    if either == 0 {
+        0.0
+    } else {
+        both as f64 / either as f64
+    }
 }
 
 /// After this many rejected hypotheses of a part around one place, in any
@@ -2087,6 +2158,21 @@ mod tests {
         // part of it: in between
         let half = c.gain_with_occlusion(0.2);
         assert!(open < half && half < 600.0, "{open} {half}");
+    }
+
+    #[test]
+    fn outline_overlap_is_intersection_over_union() {
+        let sq = |x: f64, y: f64, s: f64| vec![[x, y], [x + s, y], [x + s, y + s], [x, y + s]];
+        let a = sq(0.0, 0.0, 10.0);
+        assert!((outline_overlap(&a, &a) - 1.0).abs() < 1e-9);
+        // shifted by half its width: 50 / 150
+        let half = outline_overlap(&a, &sq(5.0, 0.0, 10.0));
+        assert!((half - 1.0 / 3.0).abs() < 0.05, "{half}");
+        assert_eq!(outline_overlap(&a, &sq(20.0, 0.0, 10.0)), 0.0);
+        // two slats crossing at their middles overlap little
+        let long = vec![[-50.0, -5.0], [50.0, -5.0], [50.0, 5.0], [-50.0, 5.0]];
+        let across: Vec<[f64; 2]> = long.iter().map(|p| [p[1], p[0]]).collect();
+        assert!(outline_overlap(&long, &across) < DUPLICATE_OVERLAP);
     }
 
     #[test]
