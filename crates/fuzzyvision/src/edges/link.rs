@@ -254,17 +254,31 @@ fn link_impl(
 
     // Thinning: remove simple points that are not chain ends, so that the
     // edge is one pixel wide (8-connected) and staircase corners do not look
-    // like junctions. Sequential, in raster order, at most two sweeps.
-    for _ in 0..2 {
+    // like junctions. Sequential, in raster order, at most two sweeps. A
+    // pixel's decision depends only on its neighbours' states, so the second
+    // sweep looks only at pixels with a neighbour removed since they were
+    // last examined (`dirty`, one bit per pixel); the others keep the
+    // first sweep's decision, as a full second sweep would.
+    let mut dirty = vec![0u64; state.len().div_ceil(64)];
+    for sweep in 0..2 {
         let mut changed = false;
         for &p in pixels {
             let i = p as usize;
+            let (word, bit) = (i / 64, 1u64 << (i % 64));
+            if sweep == 1 && dirty[word] & bit == 0 {
+                continue;
+            }
+            dirty[word] &= !bit;
             if state[i] & STATE_MASK != EDGE {
                 continue;
             }
             let m = ring_mask(state, i, &offs);
             if two_or_more(m) && SIMPLE[m as usize] {
                 set_state(&mut state[i], NONE);
+                for &o in &offs {
+                    let j = (i as isize + o) as usize;
+                    dirty[j / 64] |= 1 << (j % 64);
+                }
                 changed = true;
             }
         }
@@ -353,7 +367,11 @@ fn link_impl(
 /// Sub-pixel edge points of a pixel path, oriented bright-on-the-right.
 #[inline(always)]
 fn build_chain(cands: &Candidates, path: &[usize], closed: bool) -> EdgeChain {
-    let mut points: Vec<EdgePoint> = path.iter().map(|&i| cands.at(i)).collect();
+    // A plain loop, so that it is compiled with the caller's target features.
+    let mut points: Vec<EdgePoint> = Vec::with_capacity(path.len());
+    for &i in path {
+        points.push(cands.at(i));
+    }
     // Orientation: the gradient should be the walking direction turned +90°
     // (clockwise on screen): cross(t, g) = tx·gy − ty·gx > 0.
     let n = points.len();
