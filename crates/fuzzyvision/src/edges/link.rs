@@ -258,11 +258,13 @@ fn link_impl(
     // pixel's decision depends only on its neighbours' states, so the second
     // sweep looks only at pixels with a neighbour removed since they were
     // last examined (`dirty`, one bit per pixel); the others keep the
-    // first sweep's decision, as a full second sweep would.
+    // first sweep's decision, as a full second sweep would. `masks[k]` is
+    // the neighbour mask of `pixels[k]` when last examined.
     let mut dirty = vec![0u64; state.len().div_ceil(64)];
+    let mut masks = vec![0u8; pixels.len()];
     for sweep in 0..2 {
         let mut changed = false;
-        for &p in pixels {
+        for (&p, mask) in pixels.iter().zip(masks.iter_mut()) {
             let i = p as usize;
             let (word, bit) = (i / 64, 1u64 << (i % 64));
             if sweep == 1 && dirty[word] & bit == 0 {
@@ -273,6 +275,7 @@ fn link_impl(
                 continue;
             }
             let m = ring_mask(state, i, &offs);
+            *mask = m;
             if two_or_more(m) && SIMPLE[m as usize] {
                 set_state(&mut state[i], NONE);
                 for &o in &offs {
@@ -289,14 +292,23 @@ fn link_impl(
 
     // Junctions: 3 or more neighbours. Marked all at once (decided on the
     // thinned mask), then left out, so the rest are simple paths and cycles.
-    let junctions: Vec<u32> = pixels
-        .iter()
-        .copied()
-        .filter(|&p| {
-            let i = p as usize;
-            state[i] & STATE_MASK == EDGE && ring_mask(state, i, &offs).count_ones() >= 3
-        })
-        .collect();
+    // The neighbour mask of a pixel is still `masks[k]` unless a neighbour
+    // was removed after it was last examined.
+    let mut junctions: Vec<u32> = Vec::new();
+    for (&p, &mask) in pixels.iter().zip(&masks) {
+        let i = p as usize;
+        if state[i] & STATE_MASK != EDGE {
+            continue;
+        }
+        let m = if dirty[i / 64] >> (i % 64) & 1 == 1 {
+            ring_mask(state, i, &offs)
+        } else {
+            mask
+        };
+        if m.count_ones() >= 3 {
+            junctions.push(p);
+        }
+    }
     for &p in &junctions {
         set_state(&mut state[p as usize], JUNCTION);
     }
