@@ -30,7 +30,11 @@
 //!    `max(min_views, min_view_fraction · views)` views are dropped. Samples
 //!    further than 3 MADs from the median are discarded; then α = mean,
 //!    β = standard deviation with the floor `max(0.01, 5 %·|α|)`
-//!    ([`crate::fuzzy::BetaFloor`]). The colour antecedent is learned the
+//!    ([`crate::fuzzy::BetaFloor`]), and at least the invariant's spread
+//!    under a 7 % error of each of its conics' sizes
+//!    ([`size_error_floor`], [`LearnParams::size_error`]): the views agree
+//!    better than a scene measures a hole (texture seen through it, its
+//!    wall narrowing its opening), and pair invariants move steeply with it. The colour antecedent is learned the
 //!    same way on the hue (circular mean and deviation, floor 6°) when the
 //!    mean saturation is at least [`super::colour::SATURATED`], otherwise on
 //!    the intensity (floor 8 grey levels).
@@ -48,6 +52,9 @@ use crate::features::{FeatureParams, Features};
 use crate::fuzzy::{circular_mean_std_deg, Antecedent, BetaFloor, FuzzySet, Rule};
 use crate::geometry::Homography;
 
+/// Default [`LearnParams::size_error`].
+pub const DEFAULT_SIZE_ERROR: f64 = 0.07;
+
 /// Parameters of learning.
 #[derive(Debug, Clone)]
 pub struct LearnParams {
@@ -61,6 +68,12 @@ pub struct LearnParams {
     pub stable_fraction: f64,
     /// Floor of the learned β of invariants.
     pub beta_floor: BetaFloor,
+    /// Relative error of a conic's size as measured in a scene (texture
+    /// seen through a hole, a hole's wall narrowing its opening, a partly
+    /// hidden contour): each invariant's β is at least its spread when each
+    /// conic of the configuration is scaled by `1 ± size_error`
+    /// ([`size_error_floor`]); 0 switches this floor off.
+    pub size_error: f64,
     /// A view registers when its best verification score reaches this.
     pub registration_score: f64,
     /// Learn colour antecedents.
@@ -83,6 +96,7 @@ impl Default for LearnParams {
             min_views: 2,
             stable_fraction: 0.5,
             beta_floor: BetaFloor::default(),
+            size_error: DEFAULT_SIZE_ERROR,
             registration_score: 0.2,
             colour: true,
             features: FeatureParams::default(),
@@ -262,12 +276,16 @@ pub fn learn_part_from_features(
             continue;
         }
         let n = m.configuration.kind().invariant_count();
+        let size_floor = size_error_floor(&m.configuration, &stable, params.size_error)
+            .unwrap_or_else(|| vec![0.0; n]);
         let mut ants = Vec::with_capacity(n + 1);
         let mut ok = true;
         for d in 0..n {
             let xs: Vec<f64> = inv_samples.iter().map(|s| s[d]).collect();
             let xs = without_outliers(&xs);
-            match FuzzySet::from_samples(&xs, params.beta_floor) {
+            match FuzzySet::from_samples(&xs, params.beta_floor)
+                .and_then(|s| FuzzySet::bell(s.alpha, s.beta.max(size_floor[d])))
+            {
                 Ok(s) => ants.push(Antecedent::linear(format!("inv{}", d + 1), s)),
                 Err(_) => ok = false,
             }
@@ -290,6 +308,48 @@ pub fn learn_part_from_features(
         return Err(RecognitionError::NoConfigurations(name.to_string()));
     }
     Ok(build_model(name, views.len(), r, &stable, learned))
+}
+
+/// The spread of a configuration's invariants under an error of its conics'
+/// sizes: each conic in turn scaled by `1 − e` and `1 + e` (centre, shape and
+/// the other features kept), the root mean square change of each invariant,
+/// summed in quadrature over the conics. The invariants of a pair of
+/// conics go nearly as the square of their distance over their sizes (two
+/// slat holes) or steeply with their ratio of sizes (a rim's hole and outer
+/// edge), so a few per cent of error in a hole's measured size moves them
+/// by more than the views' spread; a tyre's two near edges or a conic with
+/// three lines far from it hardly move. `None` when `e` is not positive or
+/// the configuration is degenerate.
+pub fn size_error_floor(cfg: &Configuration, prims: &Primitives, e: f64) -> Option<Vec<f64>> {
+    if !(e.is_finite() && e > 0.0 && e < 0.5) {
+        return None;
+    }
+    let base = cfg.invariants(prims)?;
+    let conics: Vec<usize> = match *cfg {
+        Configuration::ConicThreeLines { conic, .. } => vec![conic],
+        Configuration::ConicPair { conics } => conics.to_vec(),
+    };
+    let mut acc = vec![0.0; base.len()];
+    let mut p = prims.clone();
+    for &ci in &conics {
+        let el = prims.conics.get(ci)?.ellipse;
+        for f in [1.0 - e, 1.0 + e] {
+            let scaled = crate::geometry::Ellipse::new(
+                el.center,
+                el.semi_axes[0] * f,
+                el.semi_axes[1] * f,
+                el.angle_rad,
+            )
+            .ok()?;
+            p.conics[ci] = super::configurations::Conic::new(scaled);
+            let inv = cfg.invariants(&p)?;
+            for (a, (x, y)) in acc.iter_mut().zip(inv.iter().zip(&base)) {
+                *a += 0.5 * (x - y).powi(2);
+            }
+        }
+        p.conics[ci] = prims.conics[ci];
+    }
+    Some(acc.into_iter().map(f64::sqrt).collect())
 }
 
 fn colour_antecedent(samples: &[colour::ColourSample]) -> Option<Antecedent> {
@@ -661,6 +721,42 @@ fn polygon_centroid(p: &[[f64; 2]]) -> [f64; 2] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn size_error_floor_is_wide_for_hole_pairs_and_narrow_for_a_tyre() {
+        use super::super::configurations::Conic;
+        use crate::geometry::Ellipse;
+        let circle = |x: f64, r: f64| Conic::new(Ellipse::new([x, 100.0], r, r, 0.0).unwrap());
+        let pair = Configuration::ConicPair { conics: [0, 1] };
+        let rel = |prims: &Primitives| {
+            let base = pair.invariants(prims).unwrap();
+            let f = size_error_floor(&pair, prims, 0.05).unwrap();
+            f.iter()
+                .zip(&base)
+                .map(|(f, a)| f / a.abs())
+                .collect::<Vec<_>>()
+        };
+        // two slat holes (radius 6.7 px, 45 px apart): 5 % of size moves
+        // the invariants by more than the 5 % relative floor
+        let holes = Primitives {
+            lines: Vec::new(),
+            conics: vec![circle(100.0, 6.7), circle(145.0, 6.7)],
+        };
+        assert!(rel(&holes).iter().all(|&r| r > 0.06), "{:?}", rel(&holes));
+        // a tyre's two edges (ratio 1.5): hardly at all
+        let tyre = Primitives {
+            lines: Vec::new(),
+            conics: vec![circle(100.0, 20.0), circle(100.0, 30.0)],
+        };
+        assert!(rel(&tyre).iter().all(|&r| r < 0.04), "{:?}", rel(&tyre));
+        // the prims are left as they were; no error, no floor
+        assert_eq!(holes.conics[0], circle(100.0, 6.7));
+        assert!(size_error_floor(&pair, &holes, 0.0).is_none());
+        assert!(size_error_floor(&pair, &holes, f64::NAN).is_none());
+        // a degenerate configuration (the same conic twice) has none
+        let same = Configuration::ConicPair { conics: [0, 0] };
+        assert!(size_error_floor(&same, &holes, 0.05).is_none());
+    }
 
     #[test]
     fn hull_and_centroid_of_a_square() {
