@@ -1,4 +1,9 @@
 //! Gradient, non-maximum suppression and hysteresis over smoothed planes.
+//!
+//! Each pixel has one state byte: the pixel state in the low [`STATE_BITS`]
+//! bits ([`NONE`], [`WEAK`], [`EDGE`], and the linking stage's own values)
+//! and, for NMS maxima, the gradient direction sector ([`dir_code`]) in the
+//! high bits, so that linking reads one byte per neighbour.
 
 /// Pixel state: not an edge (or suppressed).
 pub(super) const NONE: u8 = 0;
@@ -6,6 +11,11 @@ pub(super) const NONE: u8 = 0;
 pub(super) const WEAK: u8 = 1;
 /// Pixel state: accepted edge pixel.
 pub(super) const EDGE: u8 = 2;
+/// Low bits of a state byte holding the pixel state; the rest hold the
+/// direction sector.
+pub(super) const STATE_BITS: u32 = 3;
+/// Mask of the pixel state in a state byte.
+pub(super) const STATE_MASK: u8 = (1 << STATE_BITS) - 1;
 
 use super::smooth::RowSmoother;
 use super::EdgePoint;
@@ -141,19 +151,20 @@ impl Planes {
 pub(super) struct Candidates {
     /// Width of the image, pixels.
     pub w: usize,
-    /// `row_start[y]..row_start[y + 1]` indexes the candidates of row `y`.
-    pub row_start: Vec<u32>,
-    /// Column of each candidate (ascending within a row).
-    pub xs: Vec<u16>,
-    /// Sub-pixel point and gradient of each candidate.
+    /// One bit per pixel (row-major, bit `i % 64` of word `i / 64`): set
+    /// where there is a candidate.
+    pub bits: Vec<u64>,
+    /// Per word of `bits`: the number of candidates before it (so the
+    /// candidate at pixel `i` is number `rank[i / 64]` + the set bits below
+    /// it in its word).
+    pub rank: Vec<u32>,
+    /// Sub-pixel point and gradient of each candidate, in raster order.
     pub points: Vec<EdgePoint>,
-    /// Per pixel (row-major, `w·h`): the gradient direction of the candidate
-    /// there in [`DIR_SECTORS`] sectors ([`dir_code`]); 0 where there is none.
-    pub dir: Vec<u8>,
 }
 
 /// Number of gradient direction sectors of [`dir_code`] (11.25° each).
 pub(super) const DIR_SECTORS: u8 = 32;
+const _: () = assert!((DIR_SECTORS as u32) << STATE_BITS == 256);
 
 /// Sector of the gradient direction `atan2(gy, gx)` in `0..DIR_SECTORS`
 /// (rational arctangent approximation, error < 0.25°; no `atan2`).
@@ -177,13 +188,41 @@ pub(super) fn dir_code(gx: f32, gy: f32) -> u8 {
 }
 
 impl Candidates {
+    /// Empty candidates of a `w`×`h` image.
+    pub fn new(w: usize, h: usize) -> Self {
+        let words = (w * h).div_ceil(64);
+        Self {
+            w,
+            bits: vec![0; words],
+            rank: vec![0; words],
+            points: Vec::new(),
+        }
+    }
+
+    /// Appends the candidate at pixel index `i`; candidates must come in
+    /// raster order.
+    #[inline(always)]
+    pub fn push(&mut self, i: usize, p: EdgePoint) {
+        self.bits[i / 64] |= 1 << (i % 64);
+        self.points.push(p);
+    }
+
+    /// Fills `rank` once all candidates are pushed.
+    pub fn finish(&mut self) {
+        let mut acc = 0u32;
+        for (r, &b) in self.rank.iter_mut().zip(&self.bits) {
+            *r = acc;
+            acc += b.count_ones();
+        }
+    }
+
     /// The candidate at pixel index `i` (must be an NMS maximum).
+    #[inline(always)]
     pub fn at(&self, i: usize) -> EdgePoint {
-        let (x, y) = (i % self.w, i / self.w);
-        let (a, b) = (self.row_start[y] as usize, self.row_start[y + 1] as usize);
-        let k = a + self.xs[a..b].partition_point(|&c| usize::from(c) < x);
-        debug_assert_eq!(usize::from(self.xs[k]), x);
-        self.points[k]
+        let (word, bit) = (i / 64, i % 64);
+        debug_assert!(self.bits[word] >> bit & 1 == 1);
+        let below = self.bits[word] & ((1u64 << bit) - 1);
+        self.points[self.rank[word] as usize + below.count_ones() as usize]
     }
 }
 
@@ -244,13 +283,10 @@ fn smooth_into_ring(
     h: usize,
     r: usize,
     sm: &mut RowSmoother,
-    line: &mut Vec<f32>,
     ring: &mut [Vec<f32>],
 ) {
     for (src, slots) in srcs.iter().zip(ring.iter_mut()) {
-        line.clear();
-        sm.row(src, w, h, r, line);
-        slots[(r % 3) * w..(r % 3) * w + w].copy_from_slice(line);
+        sm.row(src, w, h, r, &mut slots[(r % 3) * w..(r % 3) * w + w]);
     }
 }
 
@@ -287,28 +323,21 @@ fn nms_hysteresis_impl(
     let mut sm = RowSmoother::new(sigma, w);
     // Per plane: smoothed rows in a ring of 3 (row r in slot r % 3).
     let mut ring: Vec<Vec<f32>> = srcs.iter().map(|_| vec![0.0; 3 * w]).collect();
-    let mut line: Vec<f32> = Vec::with_capacity(w);
     let mut state = vec![NONE; w * h];
     let mut stack: Vec<u32> = Vec::new();
-    let mut cands = Candidates {
-        w,
-        row_start: vec![0; h + 1],
-        xs: Vec::new(),
-        points: Vec::new(),
-        dir: vec![0; w * h],
-    };
+    let mut cands = Candidates::new(w, h);
     let mut rows = [GradRow::new(w), GradRow::new(w), GradRow::new(w)];
     let mut tmp = GradRow::new(w);
-    smooth_into_ring(srcs, w, h, 0, &mut sm, &mut line, &mut ring);
-    smooth_into_ring(srcs, w, h, 1, &mut sm, &mut line, &mut ring);
+    smooth_into_ring(srcs, w, h, 0, &mut sm, &mut ring);
+    smooth_into_ring(srcs, w, h, 1, &mut sm, &mut ring);
     grad_from_ring(&ring, w, h, 0, &mut rows[0], &mut tmp);
-    smooth_into_ring(srcs, w, h, 2, &mut sm, &mut line, &mut ring);
+    smooth_into_ring(srcs, w, h, 2, &mut sm, &mut ring);
     grad_from_ring(&ring, w, h, 1, &mut rows[1], &mut tmp);
     for y in 1..h - 1 {
         // rows[(y-1)%3], rows[y%3], rows[(y+1)%3] are gradient rows y-1, y, y+1.
         let k = y + 1;
         if k + 1 < h {
-            smooth_into_ring(srcs, w, h, k + 1, &mut sm, &mut line, &mut ring);
+            smooth_into_ring(srcs, w, h, k + 1, &mut sm, &mut ring);
         }
         grad_from_ring(&ring, w, h, k, &mut rows[k % 3], &mut tmp);
         let (u, c, d) = (&rows[(y - 1) % 3], &rows[y % 3], &rows[(y + 1) % 3]);
@@ -316,9 +345,8 @@ fn nms_hysteresis_impl(
         nms_row(c, u, d, st, low2, high2);
         push_seeds(st, y * w + 1, &mut stack);
         row_candidates(st, y, u, c, d, &mut cands);
-        cands.row_start[y + 1] = cands.xs.len() as u32;
     }
-    cands.row_start[h] = cands.xs.len() as u32;
+    cands.finish();
 
     // Hysteresis.
     let n_seeds = stack.len();
@@ -328,8 +356,8 @@ fn nms_hysteresis_impl(
     while let Some(i) = stack.pop() {
         for &o in &offs {
             let j = (i as isize + o) as usize;
-            if state[j] == WEAK {
-                state[j] = EDGE;
+            if state[j] & STATE_MASK == WEAK {
+                state[j] += EDGE - WEAK;
                 stack.push(j as u32);
                 accepted += 1;
             }
@@ -343,10 +371,11 @@ fn nms_hysteresis_impl(
     (state, pixels, cands)
 }
 
-/// Appends the sub-pixel candidates of state row `y` (`st` covers x = 1..w-1).
+/// Appends the sub-pixel candidates of state row `y` (`st` covers x = 1..w-1)
+/// and stores their direction sectors in the high bits of `st`.
 #[inline(always)]
 fn row_candidates(
-    st: &[u8],
+    st: &mut [u8],
     y: usize,
     u: &GradRow,
     c: &GradRow,
@@ -370,30 +399,31 @@ fn row_candidates(
             0.0
         };
         let (ox, oy) = if horiz { (off, 0.0) } else { (0.0, off) };
-        cands.dir[y * cands.w + x] = dir_code(gx, gy);
-        cands.xs.push(x as u16);
-        cands.points.push(EdgePoint {
-            x: x as f32 + ox,
-            y: y as f32 + oy,
-            gx,
-            gy,
-        });
+        cands.push(
+            y * cands.w + x,
+            EdgePoint {
+                x: x as f32 + ox,
+                y: y as f32 + oy,
+                gx,
+                gy,
+            },
+        );
+        dir_code(gx, gy) << STATE_BITS
     };
-    let mut chunks = st.chunks_exact(8);
-    let mut x = 1;
-    for ch in &mut chunks {
-        let word = u64::from_le_bytes(ch.try_into().expect("8 bytes"));
+    let n = st.len();
+    let full = n / 8 * 8;
+    for x0 in (0..full).step_by(8) {
+        let word = u64::from_le_bytes(st[x0..x0 + 8].try_into().expect("8 bytes"));
         let mut bits = word & ANY_BITS;
         while bits != 0 {
             let k = bits.trailing_zeros() as usize / 8;
-            push(x + k);
+            st[x0 + k] |= push(x0 + k + 1);
             bits &= !(0xffu64 << (8 * k));
         }
-        x += 8;
     }
-    for (k, &v) in chunks.remainder().iter().enumerate() {
-        if v != NONE {
-            push(x + k);
+    for (i, v) in st.iter_mut().enumerate().skip(full) {
+        if *v != NONE {
+            *v |= push(i + 1);
         }
     }
 }
@@ -420,28 +450,42 @@ fn nms_row(c: &GradRow, u: &GradRow, d: &GradRow, st: &mut [u8], low2: f32, high
     }
 }
 
-/// Pushes the indices of `EDGE` pixels of a state row (starting at pixel
-/// index `base`).
+/// Pushes the indices of `EDGE` pixels of state bytes `st` (starting at
+/// pixel index `base`; states NONE, WEAK or EDGE only).
 #[inline]
 fn push_seeds(st: &[u8], base: usize, stack: &mut Vec<u32>) {
-    // Bit 1 of each byte is set exactly for EDGE (2) among NONE/WEAK/EDGE.
+    // Bit 1 of each byte is set exactly for EDGE (2) among NONE/WEAK/EDGE
+    // (the direction sector is in bits 3..8).
     const EDGE_BITS: u64 = 0x0202_0202_0202_0202;
-    const _: () = assert!(EDGE == 2 && WEAK == 1 && NONE == 0);
-    let mut chunks = st.chunks_exact(8);
-    let mut x = 0;
-    for ch in &mut chunks {
-        let word = u64::from_le_bytes(ch.try_into().expect("8 bytes"));
-        let mut bits = word & EDGE_BITS;
+    const _: () = assert!(EDGE == 2 && WEAK == 1 && NONE == 0 && STATE_BITS >= 2);
+    let word = |x: usize| u64::from_le_bytes(st[x..x + 8].try_into().expect("8 bytes"));
+    let mut emit = |x: usize, w: u64| {
+        let mut bits = w & EDGE_BITS;
         while bits != 0 {
             let k = bits.trailing_zeros() as usize / 8;
             stack.push((base + x + k) as u32);
             bits &= bits - 1;
         }
-        x += 8;
+    };
+    let n = st.len();
+    // Blocks of 32 bytes: most hold no edge pixel and cost one test.
+    let blocks = n / 32 * 32;
+    for x0 in (0..blocks).step_by(32) {
+        let ws = [word(x0), word(x0 + 8), word(x0 + 16), word(x0 + 24)];
+        if (ws[0] | ws[1] | ws[2] | ws[3]) & EDGE_BITS == 0 {
+            continue;
+        }
+        for (j, &w) in ws.iter().enumerate() {
+            emit(x0 + 8 * j, w);
+        }
     }
-    for (k, &v) in chunks.remainder().iter().enumerate() {
-        if v == EDGE {
-            stack.push((base + x + k) as u32);
+    let full = n / 8 * 8;
+    for x0 in (blocks..full).step_by(8) {
+        emit(x0, word(x0));
+    }
+    for (k, &v) in st[full..].iter().enumerate() {
+        if v & STATE_MASK == EDGE {
+            stack.push((base + full + k) as u32);
         }
     }
 }
