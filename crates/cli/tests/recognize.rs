@@ -222,6 +222,20 @@ fn bad_input_is_refused_and_leaves_the_model_base_untouched() {
         untouched();
     }
 
+    // learn-catalogue: a size error outside [0, 0.5) is refused before learning
+    for bad in ["-0.1", "0.5", "NaN"] {
+        bin()
+            .arg("learn-catalogue")
+            .arg("--model")
+            .arg(&model)
+            .args(["--parts", "nut", "--views", "2"])
+            .arg(format!("--size-error={bad}"))
+            .assert()
+            .failure()
+            .stderr(predicate::str::contains("--size-error must be in [0, 0.5)"));
+        untouched();
+    }
+
     // recognize: unreadable image
     bin()
         .arg("recognize")

@@ -47,6 +47,10 @@ pub struct LearnCatalogueArgs {
     /// Learn only these parts (comma-separated); default: every known catalogue part.
     #[arg(long, value_delimiter = ',')]
     pub parts: Vec<String>,
+    /// Relative error of a conic's size in a scene that every invariant's β
+    /// must cover (`LearnParams::size_error`); 0 switches that floor off.
+    #[arg(long, default_value_t = fuzzyvision::recognition::acquisition::DEFAULT_SIZE_ERROR)]
+    pub size_error: f64,
 }
 
 /// Arguments of `fuzzyvision rules`.
@@ -176,6 +180,13 @@ pub fn learn_catalogue(args: LearnCatalogueArgs) -> anyhow::Result<()> {
     if args.views == 0 {
         bail!("--views must be at least 1");
     }
+    if !(args.size_error.is_finite() && (0.0..0.5).contains(&args.size_error)) {
+        bail!("--size-error must be in [0, 0.5)");
+    }
+    let params = LearnParams {
+        size_error: args.size_error,
+        ..LearnParams::default()
+    };
     let mut mb = ModelBase::load_or_new(&args.model)?;
     let names: Vec<String> = if args.parts.is_empty() {
         fuzzyvision_sim::known_parts()
@@ -188,7 +199,7 @@ pub fn learn_catalogue(args: LearnCatalogueArgs) -> anyhow::Result<()> {
     for name in &names {
         let t = std::time::Instant::now();
         let views = learning_views(name, args.views, args.seed)?;
-        match learn_part(name, &views, &LearnParams::default()) {
+        match learn_part(name, &views, &params) {
             Ok(part) => {
                 eprintln!(
                     "learned {name}: {} rules from {} views ({:.1} s)",
