@@ -61,7 +61,7 @@ pub struct RefineParams {
 impl Default for RefineParams {
     fn default() -> Self {
         Self {
-            iterations: 10,
+            iterations: 20,
             fit_range_deg: 3.0,
             max_change_deg: 1.5,
             huber: 1.5,
@@ -440,7 +440,7 @@ impl AngleRefinement {
             if !(theta.is_finite() && t.0.is_finite() && t.1.is_finite()) {
                 return None;
             }
-            if delta[0].abs() < 2e-4 && delta[1].hypot(delta[2]) < 2e-2 {
+            if delta[0].abs() < 1e-4 && delta[1].hypot(delta[2]) < 1e-2 {
                 return Some(Aligned {
                     theta,
                     converged: true,
