@@ -1,9 +1,7 @@
 //! Recall and accuracy of the feature stage against the simulator's ground truth.
 //!
-//! `cargo run --release -p fuzzyvision --example feature_recall -- [N_PER_KIND] [--first-seed S] [--list] [--why]`
+//! `cargo run --release -p fuzzyvision --example feature_recall -- [N_PER_KIND] [--list] [--why]`
 //!
-//! `--first-seed S` (default 1) draws the random scenes from seeds
-//! `S..S+N` instead, for a check on scenes nothing was tuned on.
 //! `--list` prints every missed primitive; `--why` sorts the missed lines by
 //! cause: merge (the unmerged line pieces — extraction with merging off —
 //! cover half the visible length, no merged line does; "polluted" when a
@@ -13,7 +11,7 @@
 //! segmentation (one chain does, its line pieces do not).
 //!
 //! Scenes: the three presets (scene1, scene2, scene3; noise seed 1) plus
-//! `N_PER_KIND` (default 20) random scenes of each kind (seeds 1..=N, or from `--first-seed`), so
+//! `N_PER_KIND` (default 20) random scenes of each kind (seeds 1..=N), so
 //! 3 + 3N scenes (63 by default, 60 random). Groups: "plain" = scene1 and
 //! scene3 kinds (plain table), "textured" = scene2 kind (wood, cloth or
 //! clutter table).
@@ -408,19 +406,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let list = args.iter().any(|a| a == "--list");
     let explain = args.iter().any(|a| a == "--why");
-    let first_seed: u64 = match args.iter().position(|a| a == "--first-seed") {
-        Some(k) => args
-            .get(k + 1)
-            .ok_or("--first-seed needs a value")?
-            .parse()
-            .map_err(|e| format!("--first-seed: {e}"))?,
-        None => 1,
-    };
     let n: u64 = args
         .iter()
-        .enumerate()
-        .find(|(k, a)| !a.starts_with("--") && (*k == 0 || args[k - 1] != "--first-seed"))
-        .map(|(_, a)| a.parse())
+        .find(|a| !a.starts_with("--"))
+        .map(|a| a.parse())
         .transpose()?
         .unwrap_or(20);
     // One thread for everything timed.
@@ -432,7 +421,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for (p, textured) in [("scene1", false), ("scene2", true), ("scene3", false)] {
         scenes.push((p.to_string(), Scene::preset(p, 1)?, textured));
     }
-    for seed in first_seed..first_seed.saturating_add(n) {
+    for seed in 1..=n {
         for (kind, name, textured) in [
             (SceneKind::Scene1, "random1", false),
             (SceneKind::Scene2, "random2", true),

@@ -48,7 +48,7 @@ const PIECE_ANGLE_DEG: f64 = 20.0;
 
 /// Short pieces of chains too short to be split: a line piece when straight.
 pub(super) fn short_chain_piece(pts: &[[f64; 2]], p: &FeatureParams) -> Option<LineCand> {
-    line_from(pts, p, MIN_PIECE_PX, true)
+    line_from(pts, p, MIN_PIECE_PX)
 }
 
 /// Largest gap (eccentric anomaly) counted as covered, degrees.
@@ -252,27 +252,17 @@ pub(super) fn split_chain(
     // ellipse within tolerance, and the side is lost). The factor 2 leaves
     // short pieces of large circles, where line and ellipse agree within
     // noise, to the arc.
-    //
-    // The segment's line for this choice is its whole TLS line trimmed from
-    // the ends (`grow` off): a line grown from the segment's straightest
-    // core explains its own points better than the ellipse and takes pieces
-    // of arcs (measured: 5 of 1709 textured circles lost). Fitted on first use (most texture segments never meet
-    // an arc).
-    let seg_cells: Vec<std::cell::OnceCell<Option<LineCand>>> =
-        (0..nseg).map(|_| std::cell::OnceCell::new()).collect();
-    let seg_line = |k: usize| -> Option<&LineCand> {
-        seg_cells[k]
-            .get_or_init(|| {
-                let (a, b) = (seq[bp[k]], seq[bp[k + 1]]);
-                if (b[0] - a[0]).hypot(b[1] - a[1]) < p.min_line_length_px {
-                    return None;
-                }
-                line_from(&seq[bp[k]..=bp[k + 1]], p, p.min_line_length_px, false)
-            })
-            .as_ref()
-    };
+    let mut seg_lines: Vec<Option<LineCand>> = (0..nseg)
+        .map(|k| {
+            let (a, b) = (seq[bp[k]], seq[bp[k + 1]]);
+            if (b[0] - a[0]).hypot(b[1] - a[1]) < p.min_line_length_px {
+                return None;
+            }
+            line_from(&seq[bp[k]..=bp[k + 1]], p, p.min_line_length_px)
+        })
+        .collect();
     let straight = |k: usize, fit: &EllipseFit| -> bool {
-        seg_line(k).is_some_and(|l| {
+        seg_lines[k].as_ref().is_some_and(|l| {
             sampson_stats(&fit.conic, &l.pts).is_none_or(|(rms, _)| 2.0 * l.fit.rms_px <= rms)
         })
     };
@@ -326,7 +316,7 @@ pub(super) fn split_chain(
         // the ellipse fitted over it too) only while the ellipse explains a
         // point better than the segment's line.
         let line_of = |k: usize, fit: Option<EllipseFit>| {
-            let l = seg_line(k)?;
+            let l = seg_lines[k].as_ref()?;
             fit.is_none_or(|f| straight(k, &f)).then_some(l.fit.line)
         };
         let better = |q: [f64; 2], l: Option<nalgebra::Vector3<f64>>| match l {
@@ -385,7 +375,12 @@ pub(super) fn split_chain(
             // Pieces shorter than a line are kept too: they only take part in
             // the collinear merge (texture junctions cut part contours into
             // short pieces), and are dropped unless merged into a line.
-            if let Some(l) = line_from(&seq[best.0..best.1], p, MIN_PIECE_PX, true) {
+            // The whole segment free: its line is already fitted (a line
+            // at least `min_line_length_px` long is one of at least `MIN_PIECE_PX`).
+            let whole = (best.0, best.1) == (bp[k], bp[k + 1] + 1);
+            if let Some(l) = seg_lines[k].take().filter(|_| whole) {
+                lines.push(l);
+            } else if let Some(l) = line_from(&seq[best.0..best.1], p, MIN_PIECE_PX) {
                 lines.push(l);
             }
         }
@@ -393,13 +388,8 @@ pub(super) fn split_chain(
 }
 
 /// TLS line over a span, ends trimmed of points that bend away; `None` when
-/// shorter than `min_len` or too rough. With `grow` (spans of ≥ 8 points),
-/// the support is first grown outwards from the line of the span's middle
-/// half while points stay within `max(3 · its RMS, 0.25 px)` of it: end
-/// points that bend away (the start of a rounded corner, a junction with
-/// texture) would otherwise tilt the whole fit they are then judged by, and
-/// a short side fails the angle test with its ends kept.
-fn line_from(span: &[[f64; 2]], p: &FeatureParams, min_len: f64, grow: bool) -> Option<LineCand> {
+/// shorter than `min_len` or too rough.
+fn line_from(span: &[[f64; 2]], p: &FeatureParams, min_len: f64) -> Option<LineCand> {
     if span.len() < MIN_PIECE_POINTS {
         return None;
     }
@@ -407,29 +397,9 @@ fn line_from(span: &[[f64; 2]], p: &FeatureParams, min_len: f64, grow: bool) -> 
     if (b[0] - a[0]).hypot(b[1] - a[1]) < min_len {
         return None;
     }
-    let n = span.len();
-    let (mut lo, mut hi) = (0, n);
-    if grow && n >= 8 {
-        // Grow from the middle half: the line of the core, extended
-        // outwards while points stay on it (one stray point is stepped
-        // over), so that end points bending away (a corner's start, a
-        // junction) do not tilt the fit they are judged by.
-        let (c0, c1) = (n / 4, n - n / 4);
-        let core = fit_line(&span[c0..c1])?;
-        let lim = (3.0 * core.rms_px).max(0.25);
-        let ok = |k: usize| {
-            (core.line.x * span[k][0] + core.line.y * span[k][1] + core.line.z).abs() <= lim
-        };
-        lo = c0;
-        while lo > 0 && (ok(lo - 1) || (lo >= 2 && ok(lo - 2))) {
-            lo -= 1;
-        }
-        hi = c1;
-        while hi < n && (ok(hi) || (hi + 1 < n && ok(hi + 1))) {
-            hi += 1;
-        }
-    }
-    let mut fit = fit_line(&span[lo..hi])?;
+    let mut lo = 0;
+    let mut hi = span.len();
+    let mut fit = fit_line(span)?;
     for _ in 0..3 {
         let lim = (2.5 * fit.rms_px).max(0.25);
         let d = |q: &[f64; 2]| (fit.line.x * q[0] + fit.line.y * q[1] + fit.line.z).abs();
@@ -1035,33 +1005,5 @@ impl LineIndex {
                 f(e.1 as usize);
             }
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn line_grown_from_its_core_ignores_an_end_bending_away() {
-        // A short straight side (19 points on y = 0, ±0.03 px) whose chain
-        // starts with 6 points bending up to 1.24 px away (within the split
-        // tolerance): the start of a rounded corner cut at a junction.
-        let bend = [0.9, 1.24, 0.98, 0.64, 0.34, 0.12];
-        let mut pts: Vec<[f64; 2]> = bend
-            .iter()
-            .enumerate()
-            .map(|(i, &d)| [i as f64 - 6.0, d])
-            .collect();
-        pts.extend((0..19).map(|x| [f64::from(x), if x % 2 == 0 { 0.03 } else { -0.03 }]));
-        let p = FeatureParams::default();
-        let angle = |l: &LineCand| l.fit.direction[1].atan2(l.fit.direction[0]).to_degrees();
-        // Trimmed from the ends only, the bent start stays and tilts the line.
-        let trimmed = line_from(&pts, &p, p.min_line_length_px, false).expect("line");
-        assert!(angle(&trimmed).abs() > 1.0, "{}", angle(&trimmed));
-        let grown = line_from(&pts, &p, p.min_line_length_px, true).expect("line");
-        assert!(angle(&grown).abs() < 0.2, "{}", angle(&grown));
-        assert!(grown.fit.length_px() >= 18.0, "{}", grown.fit.length_px());
-        assert!(grown.pts.len() < pts.len() && grown.pts.len() >= 19);
     }
 }
