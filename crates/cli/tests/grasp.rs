@@ -241,6 +241,16 @@ fn bad_training_input_is_a_clear_error_and_writes_nothing() {
         &["--components", "1", "--robust-stride", "0"],
         "stride",
     );
+    // Too few views near the grasp angle for the default angle refinement:
+    // the message says how to train without it.
+    train_fails(
+        d,
+        r#"[{"image": "img000.png", "x_mm": 0, "y_mm": 0, "angle_deg": 0},
+            {"image": "img001.png", "x_mm": 1, "y_mm": 0, "angle_deg": 0},
+            {"image": "img002.png", "x_mm": 0, "y_mm": 1, "angle_deg": 5}]"#,
+        &["--components", "1"],
+        "--refine off",
+    );
 }
 
 #[test]

@@ -473,7 +473,15 @@ fn run_train(a: TrainArgs) -> anyhow::Result<()> {
     let params = a.model.params(a.symmetry)?;
     let samples = read_manifest(&a.manifest)?;
     let started = std::time::Instant::now();
-    let model = params.fit(&samples)?;
+    let model = params.fit(&samples).map_err(|e| {
+        // The refinement is on by default; say how to train without it.
+        let message = e.to_string();
+        if message.contains("angle refinement") {
+            anyhow::anyhow!("{message} (train with --refine off to skip the angle refinement)")
+        } else {
+            anyhow::Error::new(e)
+        }
+    })?;
     let seconds = started.elapsed().as_secs_f64();
     write_atomically(&a.out, model.to_json().as_bytes())?;
     let level = model.coarse();
