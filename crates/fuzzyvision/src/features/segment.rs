@@ -736,18 +736,7 @@ impl EndpointGrid {
             .iter()
             .map(|l| keep(&l.fit).then(|| l.fit.endpoints()))
             .collect();
-        let (mut x0, mut y0, mut x1, mut y1) = (
-            f64::INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::NEG_INFINITY,
-        );
-        for e in ends.iter().flatten().flatten() {
-            x0 = x0.min(e[0]);
-            y0 = y0.min(e[1]);
-            x1 = x1.max(e[0]);
-            y1 = y1.max(e[1]);
-        }
+        let [x0, y0, x1, y1] = bounding_box(ends.iter().flatten().flatten().copied());
         if !ends.iter().any(Option::is_some) || !(x1 - x0).is_finite() || !(y1 - y0).is_finite() {
             return EndpointGrid {
                 cell,
@@ -911,18 +900,7 @@ impl LineIndex {
                 (th.is_finite() && m[0].is_finite() && m[1].is_finite()).then_some((j, th, n, m))
             })
             .collect();
-        let (mut x0, mut y0, mut x1, mut y1) = (
-            f64::INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::NEG_INFINITY,
-        );
-        for (_, _, _, m) in &kept {
-            x0 = x0.min(m[0]);
-            y0 = y0.min(m[1]);
-            x1 = x1.max(m[0]);
-            y1 = y1.max(m[1]);
-        }
+        let [x0, y0, x1, y1] = bounding_box(kept.iter().map(|k| k.3));
         let o = if kept.is_empty() {
             [0.0, 0.0]
         } else {
@@ -1006,4 +984,17 @@ impl LineIndex {
             }
         }
     }
+}
+
+/// `[x_min, y_min, x_max, y_max]` of `points` (infinite, min > max, when empty).
+fn bounding_box(points: impl Iterator<Item = [f64; 2]>) -> [f64; 4] {
+    points.fold(
+        [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ],
+        |[x0, y0, x1, y1], p| [x0.min(p[0]), y0.min(p[1]), x1.max(p[0]), y1.max(p[1])],
+    )
 }
