@@ -324,7 +324,8 @@ fn nms_hysteresis_impl(
     // Per plane: smoothed rows in a ring of 3 (row r in slot r % 3).
     let mut ring: Vec<Vec<f32>> = srcs.iter().map(|_| vec![0.0; 3 * w]).collect();
     let mut state = vec![NONE; w * h];
-    let mut stack: Vec<u32> = Vec::new();
+    // WEAK pixels in raster order (few: most maxima are strong).
+    let mut weak: Vec<u32> = Vec::new();
     let mut cands = Candidates::new(w, h);
     let mut rows = [GradRow::new(w), GradRow::new(w), GradRow::new(w)];
     let mut tmp = GradRow::new(w);
@@ -343,31 +344,52 @@ fn nms_hysteresis_impl(
         let (u, c, d) = (&rows[(y - 1) % 3], &rows[y % 3], &rows[(y + 1) % 3]);
         let st = &mut state[y * w + 1..y * w + w - 1];
         nms_row(c, u, d, st, low2, high2);
-        push_seeds(st, y * w + 1, &mut stack);
+        push_state(st, y * w + 1, WEAK, &mut weak);
         row_candidates(st, y, u, c, d, &mut cands);
     }
     cands.finish();
 
-    // Hysteresis.
-    let n_seeds = stack.len();
+    // Hysteresis. A weak pixel is accepted when its 8-connected component
+    // of weak pixels touches a strong one. So growth starts at the weak
+    // pixels next to a strong one and runs through weak pixels only: the
+    // strong pixels (most of them on textured scenes) are never visited.
     let w_i = w as isize;
     let offs: [isize; 8] = [-w_i - 1, -w_i, -w_i + 1, -1, 1, w_i - 1, w_i, w_i + 1];
-    let mut accepted = n_seeds;
-    while let Some(i) = stack.pop() {
-        for &o in &offs {
-            let j = (i as isize + o) as usize;
-            if state[j] & STATE_MASK == WEAK {
-                state[j] += EDGE - WEAK;
-                stack.push(j as u32);
-                accepted += 1;
+    let mut stack: Vec<u32> = Vec::new();
+    for &i in &weak {
+        let i = i as usize;
+        if state[i] & STATE_MASK != WEAK
+            || !offs
+                .iter()
+                .any(|&o| state[(i as isize + o) as usize] & STATE_MASK == EDGE)
+        {
+            continue;
+        }
+        state[i] += EDGE - WEAK;
+        stack.push(i as u32);
+        while let Some(k) = stack.pop() {
+            for &o in &offs {
+                let j = (k as isize + o) as usize;
+                if state[j] & STATE_MASK == WEAK {
+                    state[j] += EDGE - WEAK;
+                    stack.push(j as u32);
+                }
             }
         }
     }
-    // The accepted pixels in raster order: one word-wise scan of the state
-    // (cheaper than sorting them).
-    let mut pixels = Vec::with_capacity(accepted);
-    push_seeds(&state, 0, &mut pixels);
-    debug_assert_eq!(pixels.len(), accepted);
+    // The accepted pixels in raster order: the candidates (set bits of the
+    // candidate plane) that are edges now.
+    let mut pixels = Vec::with_capacity(cands.points.len());
+    for (k, &word) in cands.bits.iter().enumerate() {
+        let mut bits = word;
+        while bits != 0 {
+            let i = k * 64 + bits.trailing_zeros() as usize;
+            if state[i] & STATE_MASK == EDGE {
+                pixels.push(i as u32);
+            }
+            bits &= bits - 1;
+        }
+    }
     (state, pixels, cands)
 }
 
@@ -450,29 +472,31 @@ fn nms_row(c: &GradRow, u: &GradRow, d: &GradRow, st: &mut [u8], low2: f32, high
     }
 }
 
-/// Pushes the indices of `EDGE` pixels of state bytes `st` (starting at
-/// pixel index `base`; states NONE, WEAK or EDGE only).
+/// Pushes the indices of the pixels of state `v` (`WEAK` or `EDGE`) of state
+/// bytes `st` (starting at pixel index `base`; states NONE, WEAK or EDGE
+/// only, no direction bits yet).
 #[inline]
-fn push_seeds(st: &[u8], base: usize, stack: &mut Vec<u32>) {
-    // Bit 1 of each byte is set exactly for EDGE (2) among NONE/WEAK/EDGE
-    // (the direction sector is in bits 3..8).
-    const EDGE_BITS: u64 = 0x0202_0202_0202_0202;
-    const _: () = assert!(EDGE == 2 && WEAK == 1 && NONE == 0 && STATE_BITS >= 2);
+fn push_state(st: &[u8], base: usize, v: u8, out: &mut Vec<u32>) {
+    // Among NONE/WEAK/EDGE (0, 1, 2) bit 0 is set exactly for WEAK and bit 1
+    // exactly for EDGE.
+    const _: () = assert!(EDGE == 2 && WEAK == 1 && NONE == 0);
+    debug_assert!(v == WEAK || v == EDGE);
+    let bits_of = 0x0101_0101_0101_0101u64 * u64::from(v);
     let word = |x: usize| u64::from_le_bytes(st[x..x + 8].try_into().expect("8 bytes"));
     let mut emit = |x: usize, w: u64| {
-        let mut bits = w & EDGE_BITS;
+        let mut bits = w & bits_of;
         while bits != 0 {
             let k = bits.trailing_zeros() as usize / 8;
-            stack.push((base + x + k) as u32);
+            out.push((base + x + k) as u32);
             bits &= bits - 1;
         }
     };
     let n = st.len();
-    // Blocks of 32 bytes: most hold no edge pixel and cost one test.
+    // Blocks of 32 bytes: most hold no such pixel and cost one test.
     let blocks = n / 32 * 32;
     for x0 in (0..blocks).step_by(32) {
         let ws = [word(x0), word(x0 + 8), word(x0 + 16), word(x0 + 24)];
-        if (ws[0] | ws[1] | ws[2] | ws[3]) & EDGE_BITS == 0 {
+        if (ws[0] | ws[1] | ws[2] | ws[3]) & bits_of == 0 {
             continue;
         }
         for (j, &w) in ws.iter().enumerate() {
@@ -483,9 +507,9 @@ fn push_seeds(st: &[u8], base: usize, stack: &mut Vec<u32>) {
     for x0 in (blocks..full).step_by(8) {
         emit(x0, word(x0));
     }
-    for (k, &v) in st[full..].iter().enumerate() {
-        if v & STATE_MASK == EDGE {
-            stack.push((base + full + k) as u32);
+    for (k, &s) in st[full..].iter().enumerate() {
+        if s == v {
+            out.push((base + full + k) as u32);
         }
     }
 }
