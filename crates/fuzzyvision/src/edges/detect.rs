@@ -166,6 +166,9 @@ pub(super) struct Candidates {
 pub(super) const DIR_SECTORS: u8 = 32;
 const _: () = assert!((DIR_SECTORS as u32) << STATE_BITS == 256);
 
+/// Sectors per radian.
+pub(super) const SECTOR_SCALE: f32 = DIR_SECTORS as f32 / std::f32::consts::TAU;
+
 /// Sector of the gradient direction `atan2(gy, gx)` in `0..DIR_SECTORS`
 /// (rational arctangent approximation, error < 0.25°; no `atan2`).
 #[inline(always)]
@@ -184,7 +187,9 @@ pub(super) fn dir_code(gx: f32, gy: f32) -> u8 {
     if gy < 0.0 {
         a = TAU - a;
     }
-    ((a * (f32::from(DIR_SECTORS) / TAU)) as u8) % DIR_SECTORS
+    // a is in [0, 2π], so the sector index is in 0..=32; via i32, which
+    // vectorises better than a direct (saturating) conversion to u8.
+    ((a * SECTOR_SCALE) as u8) % DIR_SECTORS
 }
 
 impl Candidates {
@@ -205,6 +210,38 @@ impl Candidates {
     pub fn push(&mut self, i: usize, p: EdgePoint) {
         self.bits[i / 64] |= 1 << (i % 64);
         self.points.push(p);
+    }
+
+    /// Eight writable slots after the last candidate, for [`Candidates::commit8`].
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    pub fn slots8(&mut self) -> &mut [EdgePoint; 8] {
+        let at = self.points.len();
+        let zero = EdgePoint {
+            x: 0.0,
+            y: 0.0,
+            gx: 0.0,
+            gy: 0.0,
+        };
+        self.points.resize(at + 8, zero);
+        (&mut self.points[at..at + 8]).try_into().expect("8 slots")
+    }
+
+    /// Keeps the first `lanes.count_ones()` of the slots of the last
+    /// [`Candidates::slots8`]: the candidates among pixels `i0..i0 + 8`
+    /// (bit `l` of `lanes` set: pixel `i0 + l`), in raster order after the
+    /// earlier ones.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    pub fn commit8(&mut self, i0: usize, lanes: u8) {
+        let len = self.points.len() - 8 + lanes.count_ones() as usize;
+        self.points.truncate(len);
+        let m = u128::from(lanes) << (i0 % 64);
+        let word = i0 / 64;
+        self.bits[word] |= m as u64;
+        if m >> 64 != 0 {
+            self.bits[word + 1] |= (m >> 64) as u64;
+        }
     }
 
     /// Fills `rank` once all candidates are pushed.
@@ -257,7 +294,7 @@ pub(super) fn nms_hysteresis(
             return unsafe { nms_hysteresis_avx2(srcs, w, h, sigma, low, high) };
         }
     }
-    nms_hysteresis_impl(srcs, w, h, sigma, low, high)
+    nms_hysteresis_impl::<false>(srcs, w, h, sigma, low, high)
 }
 
 /// [`nms_hysteresis_impl`] compiled for AVX2 (same results: no reassociation
@@ -272,7 +309,7 @@ unsafe fn nms_hysteresis_avx2(
     low: f32,
     high: f32,
 ) -> (Vec<u8>, Vec<u32>, Candidates) {
-    nms_hysteresis_impl(srcs, w, h, sigma, low, high)
+    nms_hysteresis_impl::<true>(srcs, w, h, sigma, low, high)
 }
 
 /// Smoothed row `r` of every plane into ring slot `r % 3`.
@@ -310,8 +347,9 @@ fn grad_from_ring(
     }
 }
 
+/// `AVX2`: the CPU has AVX2 (see [`row_candidates`]).
 #[inline(always)]
-fn nms_hysteresis_impl(
+fn nms_hysteresis_impl<const AVX2: bool>(
     srcs: &[&[u8]],
     w: usize,
     h: usize,
@@ -345,7 +383,7 @@ fn nms_hysteresis_impl(
         let st = &mut state[y * w + 1..y * w + w - 1];
         nms_row(c, u, d, st, low2, high2);
         push_state(st, y * w + 1, WEAK, &mut weak);
-        row_candidates(st, y, u, c, d, &mut cands);
+        row_candidates::<AVX2>(st, y, u, c, d, &mut cands);
     }
     cands.finish();
 
@@ -393,10 +431,49 @@ fn nms_hysteresis_impl(
     (state, pixels, cands)
 }
 
-/// Appends the sub-pixel candidates of state row `y` (`st` covers x = 1..w-1)
-/// and stores their direction sectors in the high bits of `st`.
+/// Sub-pixel position and direction sector of a candidate at `x` of row `y`
+/// (`c` its gradient row, `u`, `d` the rows above and below): Devernay's
+/// parabola vertex along the NMS axis.
 #[inline(always)]
-fn row_candidates(
+fn candidate_at(x: usize, y: usize, u: &GradRow, c: &GradRow, d: &GradRow) -> (EdgePoint, u8) {
+    let (gx, gy) = (c.gx[x], c.gy[x]);
+    let horiz = gx.abs() >= gy.abs();
+    let (a2, c2) = if horiz {
+        (c.m2[x - 1], c.m2[x + 1])
+    } else {
+        (u.m2[x], d.m2[x])
+    };
+    let off = devernay_offset(a2, c.m2[x], c2);
+    let (ox, oy) = if horiz { (off, 0.0) } else { (0.0, off) };
+    let p = EdgePoint {
+        x: x as f32 + ox,
+        y: y as f32 + oy,
+        gx,
+        gy,
+    };
+    (p, dir_code(gx, gy))
+}
+
+/// Devernay's offset from squared magnitudes `a2, b2, c2` at the previous,
+/// current and next pixel along the NMS axis, in [−0.5, 0.5].
+#[inline(always)]
+fn devernay_offset(a2: f32, b2: f32, c2: f32) -> f32 {
+    let (a, b, cc) = (a2.sqrt(), b2.sqrt(), c2.sqrt());
+    let den = a - 2.0 * b + cc;
+    let off = (0.5 * (a - cc) / den).clamp(-0.5, 0.5);
+    // Branch-free select (the division of a lane with den >= 0 is unused).
+    if den < 0.0 {
+        off
+    } else {
+        0.0
+    }
+}
+
+/// Appends the sub-pixel candidates of state row `y` (`st` covers x = 1..w-1)
+/// and stores their direction sectors in the high bits of `st`. `AVX2`: the
+/// CPU has AVX2 (blocks of 8 pixels in [`super::simd`], same results).
+#[inline(always)]
+fn row_candidates<const AVX2: bool>(
     st: &mut [u8],
     y: usize,
     u: &GradRow,
@@ -404,48 +481,35 @@ fn row_candidates(
     d: &GradRow,
     cands: &mut Candidates,
 ) {
-    const ANY_BITS: u64 = 0x0303_0303_0303_0303;
-    let mut push = |x: usize| {
-        let (gx, gy) = (c.gx[x], c.gy[x]);
-        let horiz = gx.abs() >= gy.abs();
-        let (a2, c2) = if horiz {
-            (c.m2[x - 1], c.m2[x + 1])
-        } else {
-            (u.m2[x], d.m2[x])
-        };
-        let (a, b, cc) = (a2.sqrt(), c.m2[x].sqrt(), c2.sqrt());
-        let den = a - 2.0 * b + cc;
-        let off = if den < 0.0 {
-            (0.5 * (a - cc) / den).clamp(-0.5, 0.5)
-        } else {
-            0.0
-        };
-        let (ox, oy) = if horiz { (off, 0.0) } else { (0.0, off) };
-        cands.push(
-            y * cands.w + x,
-            EdgePoint {
-                x: x as f32 + ox,
-                y: y as f32 + oy,
-                gx,
-                gy,
-            },
-        );
-        dir_code(gx, gy) << STATE_BITS
-    };
     let n = st.len();
     let full = n / 8 * 8;
-    for x0 in (0..full).step_by(8) {
-        let word = u64::from_le_bytes(st[x0..x0 + 8].try_into().expect("8 bytes"));
-        let mut bits = word & ANY_BITS;
-        while bits != 0 {
-            let k = bits.trailing_zeros() as usize / 8;
-            st[x0 + k] |= push(x0 + k + 1);
-            bits &= !(0xffu64 << (8 * k));
+    let mut done = 0;
+    #[cfg(target_arch = "x86_64")]
+    if AVX2 {
+        // SAFETY: AVX2 is requested only by `nms_hysteresis_avx2`, called
+        // once the CPU is known to support it; the rows have w = n + 2 values.
+        unsafe { super::simd::row_candidates_avx2(&mut st[..full], y, u, c, d, cands) };
+        done = full;
+    }
+    let base = y * cands.w;
+    let mut one = |st: &mut u8, x: usize| {
+        let (p, dir) = candidate_at(x, y, u, c, d);
+        cands.push(base + x, p);
+        *st |= dir << STATE_BITS;
+    };
+    for x0 in (done..full).step_by(8) {
+        if u64::from_le_bytes(st[x0..x0 + 8].try_into().expect("8 bytes")) == 0 {
+            continue;
+        }
+        for k in x0..x0 + 8 {
+            if st[k] != NONE {
+                one(&mut st[k], k + 1);
+            }
         }
     }
-    for (i, v) in st.iter_mut().enumerate().skip(full) {
-        if *v != NONE {
-            *v |= push(i + 1);
+    for k in full..n {
+        if st[k] != NONE {
+            one(&mut st[k], k + 1);
         }
     }
 }
@@ -510,6 +574,69 @@ fn push_state(st: &[u8], base: usize, v: u8, out: &mut Vec<u32>) {
     for (k, &s) in st[full..].iter().enumerate() {
         if s == v {
             out.push((base + full + k) as u32);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A busy 8-bit plane: steps, ramps and hash noise, so that there are
+    /// candidates of every direction, weak and strong, densely packed.
+    fn busy_plane(w: usize, h: usize, seed: u32) -> Vec<u8> {
+        (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as u32, (i / w) as u32);
+                let mut v = x.wrapping_mul(2_654_435_761) ^ y.wrapping_mul(40_503) ^ seed;
+                v ^= v >> 13;
+                v = v.wrapping_mul(0x5bd1_e995);
+                v ^= v >> 15;
+                let noise = (v % 23) as i32 - 11;
+                let step = if (x / 7 + y / 5) % 3 == 0 { 120 } else { 40 };
+                let ring = if ((x as i32 - 40).pow(2) + (y as i32 - 30).pow(2)) < 400 {
+                    70
+                } else {
+                    0
+                };
+                (step + ring + noise + (x as i32 % 17)).clamp(0, 255) as u8
+            })
+            .collect()
+    }
+
+    /// The dispatched stage (AVX2 blocks on a CPU that has AVX2) and the
+    /// portable one agree bit for bit: states, pixels and candidates.
+    #[test]
+    fn vector_and_portable_candidates_agree() {
+        for (w, h, sigma) in [
+            (93usize, 61usize, 1.0f32),
+            (64, 40, 0.0),
+            (37, 29, 1.7),
+            (8, 5, 1.0),
+        ] {
+            let planes: Vec<Vec<u8>> = (0..3).map(|s| busy_plane(w, h, s)).collect();
+            for srcs in [
+                vec![&planes[0][..]],
+                planes.iter().map(|p| &p[..]).collect(),
+            ] {
+                let (s1, p1, c1) = nms_hysteresis(&srcs, w, h, sigma, 2.0, 5.0);
+                let (s2, p2, c2) = nms_hysteresis_impl::<false>(&srcs, w, h, sigma, 2.0, 5.0);
+                assert!(
+                    c1.points.len() > w * h / 20,
+                    "too few candidates to compare"
+                );
+                assert_eq!(s1, s2);
+                assert_eq!(p1, p2);
+                assert_eq!(c1.bits, c2.bits);
+                assert_eq!(c1.rank, c2.rank);
+                let bits = |c: &Candidates| -> Vec<[u32; 4]> {
+                    c.points
+                        .iter()
+                        .map(|p| [p.x.to_bits(), p.y.to_bits(), p.gx.to_bits(), p.gy.to_bits()])
+                        .collect()
+                };
+                assert_eq!(bits(&c1), bits(&c2));
+            }
         }
     }
 }

@@ -19,6 +19,8 @@ use image::{GrayImage, RgbImage};
 mod detect;
 mod link;
 mod map;
+#[cfg(target_arch = "x86_64")]
+mod simd;
 mod smooth;
 #[cfg(test)]
 mod tests;
@@ -60,6 +62,7 @@ pub type Result<T> = std::result::Result<T, EdgeError>;
 ///
 /// Pixel coordinates: x right, y down, origin at the top-left pixel's centre.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)] // four f32 in this order: the AVX2 candidate stage stores them so
 pub struct EdgePoint {
     /// Sub-pixel x position, pixels.
     pub x: f32,
