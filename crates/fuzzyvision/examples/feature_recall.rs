@@ -31,15 +31,66 @@
 //! nearest matching centre.
 //!
 //! Time: edges (`canny_rgb`) and features (`extract_from_edges`) per image,
-//! one thread, best of 3 runs each; the median over the scenes is reported.
-
-use std::time::Instant;
+//! one thread, best of 3 runs each of the calling thread's CPU time (on
+//! unix; wall time elsewhere), so that time the process is descheduled on a
+//! loaded machine does not count; the median over the scenes is reported.
+//! Each group also prints an FNV-1a digest of every fitted feature (end
+//! points, lines, conics, residuals, coverage and support, bit exact), to
+//! show that a speed change leaves the output unchanged.
 
 use fuzzyvision::edges::{canny_rgb, Edges};
 use fuzzyvision::features::{extract_from_edges, FeatureParams, Features};
 use fuzzyvision_sim::{render_scene, GroundTruth, Scene, SceneKind};
 
-#[derive(Default)]
+/// Seconds of CPU time of the calling thread (wall time without a unix
+/// thread clock).
+fn thread_time_s() -> f64 {
+    #[cfg(unix)]
+    {
+        let mut ts = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: `ts` is a valid, writable timespec.
+        if unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0 {
+            return ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9;
+        }
+    }
+    use std::sync::OnceLock;
+    static T0: OnceLock<std::time::Instant> = OnceLock::new();
+    T0.get_or_init(std::time::Instant::now)
+        .elapsed()
+        .as_secs_f64()
+}
+
+/// FNV-1a over the bits of every feature, in output order.
+fn digest(h: &mut u64, f: &Features) {
+    let mut eat = |v: f64| {
+        for b in v.to_bits().to_le_bytes() {
+            *h ^= u64::from(b);
+            *h = h.wrapping_mul(0x100_0000_01b3);
+        }
+    };
+    eat(f.lines.len() as f64);
+    for l in &f.lines {
+        l.p0.iter().chain(&l.p1).for_each(|&v| eat(v));
+        l.line.iter().for_each(|&v| eat(v));
+        eat(l.residual_px);
+        eat(l.support.len() as f64);
+        l.support.iter().flatten().for_each(|&v| eat(v.into()));
+    }
+    eat(f.ellipses.len() as f64);
+    for e in &f.ellipses {
+        e.center.iter().chain(&e.semi_axes).for_each(|&v| eat(v));
+        eat(e.angle_rad);
+        e.conic.iter().for_each(|&v| eat(v));
+        eat(e.residual_px);
+        eat(e.coverage_deg);
+        eat(e.support.len() as f64);
+        e.support.iter().flatten().for_each(|&v| eat(v.into()));
+    }
+}
+
 struct Tally {
     lines: usize,
     lines_found: usize,
@@ -55,6 +106,29 @@ struct Tally {
     n_lines: Vec<f64>,
     n_ellipses: Vec<f64>,
     scenes: usize,
+    /// FNV-1a digest of the features of every scene (see [`digest`]).
+    digest: u64,
+}
+
+impl Default for Tally {
+    fn default() -> Self {
+        Tally {
+            lines: 0,
+            lines_found: 0,
+            circles: 0,
+            circles_found: 0,
+            holes: 0,
+            holes_found: 0,
+            angle_err_deg: Vec::new(),
+            centre_err_px: Vec::new(),
+            edges_ms: Vec::new(),
+            features_ms: Vec::new(),
+            n_lines: Vec::new(),
+            n_ellipses: Vec::new(),
+            scenes: 0,
+            digest: 0xcbf2_9ce4_8422_2325,
+        }
+    }
 }
 
 fn median(v: &[f64]) -> f64 {
@@ -370,7 +444,7 @@ fn report(name: &str, t: &Tally) {
         "{name:9} scenes {:3} | lines {:4}/{:4} recall {:.3} | circles {:3}/{:3} recall {:.3} (holes {}/{}) | \
          median angle err {:.3} deg (p90 {:.3}) | median centre err {:.3} px (p90 {:.3}) | \
          median edges {:.2} ms, features {:.2} ms, total {:.2} ms | \
-         per image: {:.0} lines, {:.0} ellipses (mean)",
+         per image: {:.0} lines, {:.0} ellipses (mean) | digest {:016x}",
         t.scenes,
         t.lines_found,
         t.lines,
@@ -395,6 +469,7 @@ fn report(name: &str, t: &Tally) {
         ),
         mean(&t.n_lines),
         mean(&t.n_ellipses),
+        t.digest,
     );
 }
 
@@ -445,13 +520,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut feat_ms = f64::INFINITY;
         let mut out = None;
         for _ in 0..3 {
-            let t0 = Instant::now();
+            let t0 = thread_time_s();
             let edges = canny_rgb(&r.image, &params.canny)?;
-            let t1 = Instant::now();
+            let t1 = thread_time_s();
             let f = extract_from_edges(&edges, &params)?;
-            let t2 = Instant::now();
-            edges_ms = edges_ms.min((t1 - t0).as_secs_f64() * 1e3);
-            feat_ms = feat_ms.min((t2 - t1).as_secs_f64() * 1e3);
+            let t2 = thread_time_s();
+            edges_ms = edges_ms.min((t1 - t0) * 1e3);
+            feat_ms = feat_ms.min((t2 - t1) * 1e3);
             out = Some(f);
         }
         let f = out.expect("ran at least once");
@@ -473,6 +548,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         t.features_ms.push(feat_ms);
         t.n_lines.push(f.lines.len() as f64);
         t.n_ellipses.push(f.ellipses.len() as f64);
+        digest(&mut t.digest, &f);
         score(&r.truth, &f, t, list, name);
         if !name.contains('/') {
             presets.scenes += 1;
@@ -480,6 +556,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             presets.features_ms.push(feat_ms);
             presets.n_lines.push(f.lines.len() as f64);
             presets.n_ellipses.push(f.ellipses.len() as f64);
+            digest(&mut presets.digest, &f);
             score(&r.truth, &f, &mut presets, false, name);
             let mut one = Tally {
                 scenes: 1,
@@ -489,6 +566,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 n_ellipses: vec![f.ellipses.len() as f64],
                 ..Tally::default()
             };
+            digest(&mut one.digest, &f);
             score(&r.truth, &f, &mut one, false, name);
             report(name, &one);
         }
