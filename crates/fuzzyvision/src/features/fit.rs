@@ -517,33 +517,92 @@ pub fn coverage_deg(e: &Ellipse, pts: &[[f64; 2]], max_gap_deg: f64) -> f64 {
         return 0.0;
     }
     let (s, c) = e.angle_rad.sin_cos();
-    let mut occ = [false; BINS];
+    // Occupied bins as a bit set.
+    let mut occ = [0u64; BINS.div_ceil(64)];
     for p in pts {
         let (dx, dy) = (p[0] - e.center[0], p[1] - e.center[1]);
         let u = (c * dx + s * dy) / e.semi_axes[0];
         let v = (-s * dx + c * dy) / e.semi_axes[1];
-        let a = v.atan2(u).to_degrees().rem_euclid(360.0) / BIN_DEG;
-        if a.is_finite() {
-            occ[(a as usize).min(BINS - 1)] = true;
+        if let Some(k) = angle_bin(v, u, BIN_DEG, BINS) {
+            occ[k / 64] |= 1 << (k % 64);
         }
     }
-    // Walk the circle from an occupied bin; empty runs up to max_gap count as covered.
-    let Some(first) = occ.iter().position(|&o| o) else {
+    // Around the circle, the empty runs between occupied bins (cyclically)
+    // up to max_gap count as covered: the covered bins are all bins minus
+    // the longer runs.
+    let max_gap = (max_gap_deg.max(0.0) / BIN_DEG).floor() as usize;
+    let (mut first, mut prev) = (None, 0usize);
+    let mut uncovered = 0usize;
+    for (w, &word) in occ.iter().enumerate() {
+        let mut bits = word;
+        while bits != 0 {
+            let k = 64 * w + bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            if first.is_none() {
+                first = Some(k);
+            } else if k - prev - 1 > max_gap {
+                uncovered += k - prev - 1;
+            }
+            prev = k;
+        }
+    }
+    let Some(first) = first else {
         return 0.0;
     };
-    let max_gap = (max_gap_deg.max(0.0) / BIN_DEG).floor() as usize;
-    let mut covered = 0usize;
-    let mut gap = 0usize;
-    for k in 1..=BINS {
-        if occ[(first + k) % BINS] {
-            covered += 1 + if gap <= max_gap { gap } else { 0 };
-            gap = 0;
-        } else {
-            gap += 1;
-        }
+    let wrap = first + BINS - prev - 1;
+    if wrap > max_gap {
+        uncovered += wrap;
     }
+    let covered = BINS - uncovered;
     // A set confined to one bin covers about one bin; never more than the circle.
     (covered as f64 * BIN_DEG).clamp(BIN_DEG, 360.0)
+}
+
+/// The bin `⌊atan2(y, x)° mod 360 / bin_deg⌋` (at most `bins − 1`), `None`
+/// when not finite: exactly what the libm `atan2` gives, faster. A
+/// polynomial `atan` (error < 1e-6 rad) decides the bin unless the angle is
+/// within 2e-4 bins of a bin edge, where the libm `atan2` decides.
+fn angle_bin(y: f64, x: f64, bin_deg: f64, bins: usize) -> Option<usize> {
+    let exact = || {
+        let a = y.atan2(x).to_degrees().rem_euclid(360.0) / bin_deg;
+        a.is_finite().then(|| (a as usize).min(bins - 1))
+    };
+    let (ax, ay) = (x.abs(), y.abs());
+    let (lo, hi) = if ay > ax { (ax, ay) } else { (ay, ax) };
+    if !(hi > 0.0 && hi.is_finite() && lo.is_finite()) {
+        return exact();
+    }
+    // atan(t), t ∈ [0, 1]: above tan 15° by atan t = 30° + atan((√3 t − 1)/(t + √3)),
+    // then the odd series to z⁹ on |z| ≤ tan 15° (truncation ≤ 0.27¹¹/11 < 2e-7).
+    const SQRT3: f64 = 1.732_050_807_568_877_2;
+    const TAN15: f64 = 0.267_949_192_431_122_7;
+    let t = lo / hi;
+    let (z, base) = if t > TAN15 {
+        ((SQRT3 * t - 1.0) / (t + SQRT3), std::f64::consts::FRAC_PI_6)
+    } else {
+        (t, 0.0)
+    };
+    let z2 = z * z;
+    let series = z * (1.0 + z2 * (-1.0 / 3.0 + z2 * (0.2 + z2 * (-1.0 / 7.0 + z2 / 9.0))));
+    let mut r = base + series;
+    if ay > ax {
+        r = std::f64::consts::FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = std::f64::consts::PI - r;
+    }
+    if y < 0.0 {
+        r = -r;
+    }
+    // r ∈ [−π, π]: rem_euclid(360°) without fmod.
+    let deg = r.to_degrees();
+    let a = if deg < 0.0 { deg + 360.0 } else { deg } / bin_deg;
+    let k = a as usize;
+    let frac = a - k as f64;
+    if !(2e-4..=1.0 - 2e-4).contains(&frac) {
+        return exact();
+    }
+    Some(k.min(bins - 1))
 }
 
 /// Unit null vector of a (numerically) rank-2 3×3 matrix: the largest cross
@@ -637,6 +696,82 @@ mod tests {
             d_refined < 0.7 * d_direct,
             "refined {d_refined} direct {d_direct}"
         );
+    }
+
+    #[test]
+    fn coverage_is_that_of_the_walk_around_the_circle() {
+        use rand::{Rng, SeedableRng};
+        // The reference: walk the 180 bins from the first occupied one.
+        fn walk(e: &Ellipse, pts: &[[f64; 2]], max_gap_deg: f64) -> f64 {
+            let (s, c) = e.angle_rad.sin_cos();
+            let mut occ = [false; 180];
+            for p in pts {
+                let (dx, dy) = (p[0] - e.center[0], p[1] - e.center[1]);
+                let u = (c * dx + s * dy) / e.semi_axes[0];
+                let v = (-s * dx + c * dy) / e.semi_axes[1];
+                let a = v.atan2(u).to_degrees().rem_euclid(360.0) / 2.0;
+                if a.is_finite() {
+                    occ[(a as usize).min(179)] = true;
+                }
+            }
+            let Some(first) = occ.iter().position(|&o| o) else {
+                return 0.0;
+            };
+            let max_gap = (max_gap_deg.max(0.0) / 2.0).floor() as usize;
+            let (mut covered, mut gap) = (0, 0);
+            for k in 1..=180 {
+                if occ[(first + k) % 180] {
+                    covered += 1 + if gap <= max_gap { gap } else { 0 };
+                    gap = 0;
+                } else {
+                    gap += 1;
+                }
+            }
+            (covered as f64 * 2.0).clamp(2.0, 360.0)
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let e = Ellipse::new([40.0, 30.0], 20.0, 12.0, 0.3).unwrap();
+        for n in [0usize, 1, 2, 5, 20, 100, 400] {
+            for _ in 0..200 {
+                // Clustered anomalies, so that gaps of all lengths occur.
+                let (t0, span) = (rng.random_range(-4.0..4.0), rng.random_range(0.05..7.0));
+                let pts: Vec<[f64; 2]> = (0..n)
+                    .map(|_| e.point_at(t0 + span * rng.random::<f64>().powi(2)))
+                    .collect();
+                for gap in [0.0, 5.0, 12.0, 45.0, 400.0] {
+                    assert_eq!(coverage_deg(&e, &pts, gap), walk(&e, &pts, gap));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn angle_bins_are_those_of_libm_atan2() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let exact = |y: f64, x: f64, w: f64, n: usize| {
+            let a = y.atan2(x).to_degrees().rem_euclid(360.0) / w;
+            a.is_finite().then(|| (a as usize).min(n - 1))
+        };
+        let mut cases: Vec<(f64, f64)> = (0..200_000)
+            .map(|_| (rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0)))
+            .collect();
+        // Bin edges, axes, diagonals, zeros (both signs), tiny and non-finite values.
+        for k in 0..=720 {
+            let t = (k as f64 * 0.5).to_radians();
+            cases.push((t.sin(), t.cos()));
+            cases.push((3.0 * t.sin(), 3.0 * t.cos()));
+        }
+        for v in [0.0, -0.0, 1.0, -1.0, 1e-300, -1e-300, f64::INFINITY, f64::NAN] {
+            for w in [0.0, -0.0, 1.0, -1.0, 1e-300, f64::NEG_INFINITY, f64::NAN] {
+                cases.push((v, w));
+            }
+        }
+        for (y, x) in cases {
+            for (w, n) in [(2.0, 180), (5.0, 72)] {
+                assert_eq!(angle_bin(y, x, w, n), exact(y, x, w, n), "atan2({y}, {x})");
+            }
+        }
     }
 
     #[test]

@@ -263,6 +263,7 @@ pub fn extract_from_edges(edges: &Edges, params: &FeatureParams) -> Result<Featu
     let mut lines = Vec::new();
     let mut arcs = Vec::new();
     let mut pts: Vec<[f64; 2]> = Vec::new();
+    let mut scratch = segment::Scratch::default();
     for chain in &edges.chains {
         if chain.points.len() < segment::MIN_PIECE_POINTS {
             continue; // too short for any feature
@@ -282,7 +283,14 @@ pub fn extract_from_edges(edges: &Edges, params: &FeatureParams) -> Result<Featu
             }
             continue;
         }
-        segment::split_chain(&pts, chain.closed, params, &mut lines, &mut arcs);
+        segment::split_chain(
+            &pts,
+            chain.closed,
+            params,
+            &mut scratch,
+            &mut lines,
+            &mut arcs,
+        );
     }
     let arcs = segment::merge_arcs(arcs, params);
     let mut lines = segment::merge_lines(lines, params);

@@ -72,7 +72,20 @@ fn try_arc(pts: &[[f64; 2]], p: &FeatureParams, min_cov: f64) -> Option<ArcCand>
     if pts.len() < 8 {
         return None;
     }
-    accept_arc(fit_ellipse(pts)?, pts, p, min_cov)
+    let a = accept_arc(fit_ellipse(pts)?, pts, p, min_cov)?;
+    Some(ArcCand {
+        fit: a.fit,
+        coverage: a.coverage,
+        pts: pts.to_vec(),
+    })
+}
+
+/// An accepted ellipse fit with its coverage; its points are copied only
+/// once it is kept (the segmentation tries many spans).
+#[derive(Clone, Copy)]
+struct ArcFit {
+    fit: EllipseFit,
+    coverage: f64,
 }
 
 fn accept_arc(
@@ -80,16 +93,33 @@ fn accept_arc(
     pts: &[[f64; 2]],
     p: &FeatureParams,
     min_cov: f64,
-) -> Option<ArcCand> {
+) -> Option<ArcFit> {
     if pts.len() < 8 || !ellipse_ok(&fit, p) {
         return None;
     }
     let coverage = coverage_deg(&fit.ellipse, pts, max_gap_deg(&fit));
-    (coverage >= min_cov).then(|| ArcCand {
-        fit,
-        coverage,
-        pts: pts.to_vec(),
-    })
+    (coverage >= min_cov).then_some(ArcFit { fit, coverage })
+}
+
+/// Buffers of [`split_chain`], kept across chains (no allocation per chain).
+#[derive(Default)]
+pub(super) struct Scratch {
+    seq: Vec<[f64; 2]>,
+    keep: Vec<bool>,
+    stack: Vec<(usize, usize)>,
+    bp: Vec<usize>,
+    turns: Vec<f64>,
+    used: Vec<bool>,
+    seg_lines: Vec<Option<SpanLine>>,
+    prefix: Vec<Moments>,
+}
+
+/// A line fitted to `seq[lo..hi]` of the current chain.
+#[derive(Clone, Copy)]
+struct SpanLine {
+    fit: LineFit,
+    lo: usize,
+    hi: usize,
 }
 
 /// Ellipse fits of spans of one chain in O(1) moments (prefix sums in one
@@ -97,11 +127,12 @@ fn accept_arc(
 struct SpanFitter<'a> {
     pts: &'a [[f64; 2]],
     frame: Frame,
-    prefix: Vec<Moments>,
+    prefix: &'a [Moments],
 }
 
 impl<'a> SpanFitter<'a> {
-    fn new(pts: &'a [[f64; 2]]) -> Option<SpanFitter<'a>> {
+    /// The fitter of `pts`, its prefix sums kept in `prefix`.
+    fn new(pts: &'a [[f64; 2]], prefix: &'a mut Vec<Moments>) -> Option<SpanFitter<'a>> {
         let n = pts.len() as f64;
         let mx = pts.iter().map(|p| p[0]).sum::<f64>() / n;
         let my = pts.iter().map(|p| p[1]).sum::<f64>() / n;
@@ -118,7 +149,8 @@ impl<'a> SpanFitter<'a> {
             my,
             s: std::f64::consts::SQRT_2 / r2.sqrt(),
         };
-        let mut prefix = Vec::with_capacity(pts.len() + 1);
+        prefix.clear();
+        prefix.reserve(pts.len() + 1);
         let mut acc = Moments::default();
         prefix.push(acc);
         for q in pts {
@@ -135,7 +167,7 @@ impl<'a> SpanFitter<'a> {
         finish_ellipse(conic, &self.pts[a..=b])
     }
 
-    fn arc(&self, a: usize, b: usize, p: &FeatureParams, min_cov: f64) -> Option<ArcCand> {
+    fn arc(&self, a: usize, b: usize, p: &FeatureParams, min_cov: f64) -> Option<ArcFit> {
         if b + 1 < a + 8 {
             return None;
         }
@@ -143,13 +175,26 @@ impl<'a> SpanFitter<'a> {
     }
 }
 
-/// Douglas–Peucker breakpoints of `pts[a..=b]` (returns sorted indices, including a and b).
-fn dp(pts: &[[f64; 2]], tol: f64) -> Vec<usize> {
+/// Douglas–Peucker breakpoints of `pts` into `out` (sorted indices,
+/// including the first and the last); `keep` and `stack` are work buffers.
+fn dp(
+    pts: &[[f64; 2]],
+    tol: f64,
+    keep: &mut Vec<bool>,
+    stack: &mut Vec<(usize, usize)>,
+    out: &mut Vec<usize>,
+) {
     let n = pts.len();
-    let mut keep = vec![false; n];
+    out.clear();
+    if n == 0 {
+        return;
+    }
+    keep.clear();
+    keep.resize(n, false);
     keep[0] = true;
     keep[n - 1] = true;
-    let mut stack = vec![(0usize, n - 1)];
+    stack.clear();
+    stack.push((0usize, n - 1));
     while let Some((a, b)) = stack.pop() {
         if b <= a + 1 {
             continue;
@@ -174,7 +219,7 @@ fn dp(pts: &[[f64; 2]], tol: f64) -> Vec<usize> {
             stack.push((best.1, b));
         }
     }
-    (0..n).filter(|&i| keep[i]).collect()
+    out.extend((0..n).filter(|&i| keep[i]));
 }
 
 fn turn(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> f64 {
@@ -188,12 +233,23 @@ pub(super) fn split_chain(
     pts: &[[f64; 2]],
     closed: bool,
     p: &FeatureParams,
+    scratch: &mut Scratch,
     lines: &mut Vec<LineCand>,
     arcs: &mut Vec<ArcCand>,
 ) {
     if pts.len() < MIN_CHAIN_POINTS {
         return;
     }
+    let Scratch {
+        seq: seq_buf,
+        keep,
+        stack,
+        bp,
+        turns,
+        used,
+        seg_lines,
+        prefix,
+    } = scratch;
     // A closed chain may be one whole ellipse (an unoccluded hole or rim).
     if closed {
         if let Some(arc) = try_arc(pts, p, 300.0) {
@@ -201,12 +257,14 @@ pub(super) fn split_chain(
             return;
         }
     }
-    let seq: Vec<[f64; 2]> = if closed {
+    let seq: &[[f64; 2]] = if closed {
         // Start at the sharpest corner of a first polyline, so that no
         // segment straddles the artificial start point.
-        let mut s = pts.to_vec();
+        let s = seq_buf;
+        s.clear();
+        s.extend_from_slice(pts);
         s.push(pts[0]);
-        let bp = dp(&s, p.split_tolerance_px);
+        dp(s, p.split_tolerance_px, keep, stack, bp);
         let mut start = 0;
         let mut sharp = -1.0;
         let m = bp.len() - 1; // bp[m] is the copy of point 0
@@ -219,18 +277,20 @@ pub(super) fn split_chain(
             }
         }
         let n = pts.len();
-        let mut r: Vec<[f64; 2]> = (0..n).map(|i| pts[(start + i) % n]).collect();
-        r.push(pts[start]);
-        r
+        s.clear();
+        s.extend((0..n).map(|i| pts[(start + i) % n]));
+        s.push(pts[start]);
+        s
     } else {
-        pts.to_vec()
+        pts
     };
-    let bp = dp(&seq, p.split_tolerance_px);
+    dp(seq, p.split_tolerance_px, keep, stack, bp);
+    let bp = &bp[..];
     let nseg = bp.len() - 1;
     // Signed turn at each interior breakpoint (between segment k-1 and k).
-    let turns: Vec<f64> = (1..nseg)
-        .map(|k| turn(seq[bp[k - 1]], seq[bp[k]], seq[bp[k + 1]]))
-        .collect();
+    turns.clear();
+    turns.extend((1..nseg).map(|k| turn(seq[bp[k - 1]], seq[bp[k]], seq[bp[k + 1]])));
+    let turns = &turns[..];
     let max_turn = 75f64.to_radians();
     let in_arc = |i: usize, j: usize| -> bool {
         // Segments i..=j form a convex run.
@@ -241,7 +301,7 @@ pub(super) fn split_chain(
         (i..j).all(|k| turns[k].signum() == s0 && turns[k].abs() <= max_turn)
     };
     let npts = seq.len();
-    let Some(fitter) = SpanFitter::new(&seq) else {
+    let Some(fitter) = SpanFitter::new(seq, prefix) else {
         return;
     };
     // Model choice between a line and an arc, per polyline segment: a
@@ -252,21 +312,28 @@ pub(super) fn split_chain(
     // ellipse within tolerance, and the side is lost). The factor 2 leaves
     // short pieces of large circles, where line and ellipse agree within
     // noise, to the arc.
-    let mut seg_lines: Vec<Option<LineCand>> = (0..nseg)
-        .map(|k| {
-            let (a, b) = (seq[bp[k]], seq[bp[k + 1]]);
-            if (b[0] - a[0]).hypot(b[1] - a[1]) < p.min_line_length_px {
-                return None;
-            }
-            line_from(&seq[bp[k]..=bp[k + 1]], p, p.min_line_length_px)
+    seg_lines.clear();
+    seg_lines.extend((0..nseg).map(|k| {
+        let (a, b) = (seq[bp[k]], seq[bp[k + 1]]);
+        if (b[0] - a[0]).hypot(b[1] - a[1]) < p.min_line_length_px {
+            return None;
+        }
+        let (fit, lo, hi) = line_fit(&seq[bp[k]..=bp[k + 1]], p, p.min_line_length_px)?;
+        Some(SpanLine {
+            fit,
+            lo: bp[k] + lo,
+            hi: bp[k] + hi,
         })
-        .collect();
-    let straight = |k: usize, fit: &EllipseFit| -> bool {
+    }));
+    let seg_lines = &mut seg_lines[..];
+    let straight = |seg_lines: &[Option<SpanLine>], k: usize, fit: &EllipseFit| -> bool {
         seg_lines[k].as_ref().is_some_and(|l| {
-            sampson_stats(&fit.conic, &l.pts).is_none_or(|(rms, _)| 2.0 * l.fit.rms_px <= rms)
+            sampson_stats(&fit.conic, &seq[l.lo..l.hi])
+                .is_none_or(|(rms, _)| 2.0 * l.fit.rms_px <= rms)
         })
     };
-    let mut used = vec![false; npts];
+    used.clear();
+    used.resize(npts, false);
     let mut free_from = 0usize; // first point not consumed by an arc
     let mut i = 0;
     while i < nseg {
@@ -281,7 +348,7 @@ pub(super) fn split_chain(
                     if let Some(a) = accept_arc(f, span, p, p.min_arc_deg) {
                         // The span holds segments i..j; a straight one stays
                         // straight in any longer run.
-                        if !(i..j).any(|k| straight(k, &a.fit)) {
+                        if !(i..j).any(|k| straight(seg_lines, k, &a.fit)) {
                             found = Some((j, a));
                         }
                         break;
@@ -301,7 +368,7 @@ pub(super) fn split_chain(
         while j + 1 < nseg && in_arc(i, j + 1) {
             match fitter.arc(s0, bp[j + 1], p, p.min_arc_deg) {
                 // The new segment is j (the span now ends at its end).
-                Some(a) if !straight(j, &a.fit) => {
+                Some(a) if !straight(seg_lines, j, &a.fit) => {
                     arc = a;
                     j += 1;
                 }
@@ -317,7 +384,8 @@ pub(super) fn split_chain(
         // point better than the segment's line.
         let line_of = |k: usize, fit: Option<EllipseFit>| {
             let l = seg_lines[k].as_ref()?;
-            fit.is_none_or(|f| straight(k, &f)).then_some(l.fit.line)
+            fit.is_none_or(|f| straight(seg_lines, k, &f))
+                .then_some(l.fit.line)
         };
         let better = |q: [f64; 2], l: Option<nalgebra::Vector3<f64>>| match l {
             None => true,
@@ -344,13 +412,18 @@ pub(super) fn split_chain(
             }
         }
         // Final fit of the accepted span in its own conditioning frame.
-        if let Some(a) = try_arc(&seq[s..=e], p, p.min_arc_deg) {
+        let span = &seq[s..=e];
+        if let Some(a) = fit_ellipse(span).and_then(|f| accept_arc(f, span, p, p.min_arc_deg)) {
             arc = a;
         }
         for u in used.iter_mut().take(e + 1).skip(s) {
             *u = true;
         }
-        arcs.push(arc);
+        arcs.push(ArcCand {
+            fit: arc.fit,
+            coverage: arc.coverage,
+            pts: span.to_vec(),
+        });
         free_from = e + 1;
         // Continue with the segment holding the first free point.
         i = (0..nseg).find(|&k| bp[k + 1] > free_from).unwrap_or(nseg);
@@ -379,7 +452,10 @@ pub(super) fn split_chain(
             // at least `min_line_length_px` long is one of at least `MIN_PIECE_PX`).
             let whole = (best.0, best.1) == (bp[k], bp[k + 1] + 1);
             if let Some(l) = seg_lines[k].take().filter(|_| whole) {
-                lines.push(l);
+                lines.push(LineCand {
+                    fit: l.fit,
+                    pts: seq[l.lo..l.hi].to_vec(),
+                });
             } else if let Some(l) = line_from(&seq[best.0..best.1], p, MIN_PIECE_PX) {
                 lines.push(l);
             }
@@ -390,6 +466,15 @@ pub(super) fn split_chain(
 /// TLS line over a span, ends trimmed of points that bend away; `None` when
 /// shorter than `min_len` or too rough.
 fn line_from(span: &[[f64; 2]], p: &FeatureParams, min_len: f64) -> Option<LineCand> {
+    let (fit, lo, hi) = line_fit(span, p, min_len)?;
+    Some(LineCand {
+        fit,
+        pts: span[lo..hi].to_vec(),
+    })
+}
+
+/// The fit of [`line_from`] and the trimmed range `lo..hi` of `span` it is fitted to.
+fn line_fit(span: &[[f64; 2]], p: &FeatureParams, min_len: f64) -> Option<(LineFit, usize, usize)> {
     if span.len() < MIN_PIECE_POINTS {
         return None;
     }
@@ -415,10 +500,7 @@ fn line_from(span: &[[f64; 2]], p: &FeatureParams, min_len: f64) -> Option<LineC
         }
         fit = fit_line(&span[lo..hi])?;
     }
-    (fit.rms_px <= p.line_max_rms_px && fit.length_px() >= min_len).then(|| LineCand {
-        fit,
-        pts: span[lo..hi].to_vec(),
-    })
+    (fit.rms_px <= p.line_max_rms_px && fit.length_px() >= min_len).then_some((fit, lo, hi))
 }
 
 /// Merges arcs that lie on one ellipse (greedy, largest support first).
@@ -443,9 +525,15 @@ pub(super) fn merge_arcs(mut arcs: Vec<ArcCand>, p: &FeatureParams) -> Vec<ArcCa
                     continue;
                 }
                 let (e, f) = (&cur.fit.ellipse, &arcs[j].fit.ellipse);
-                let dc = (e.center[0] - f.center[0]).hypot(e.center[1] - f.center[1]);
+                let near = e.semi_axes[0].max(f.semi_axes[0]) + 3.0;
+                let (dx, dy) = (e.center[0] - f.center[0], e.center[1] - f.center[1]);
+                // (hypot ≥ max(|dx|, |dy|): this skips only pairs the gate below rejects.)
+                if dx.abs().max(dy.abs()) > near {
+                    continue;
+                }
+                let dc = dx.hypot(dy);
                 // Cheap gate: centres and sizes roughly agree (arcs' own fits may be poor).
-                if dc > e.semi_axes[0].max(f.semi_axes[0]) + 3.0
+                if dc > near
                     || f.semi_axes[0] > 2.0 * e.semi_axes[0] + 3.0
                     || e.semi_axes[0] > 2.0 * f.semi_axes[0] + 3.0
                 {
@@ -574,8 +662,20 @@ impl LineSums {
 /// both ends (a piece passing the gates has an endpoint in it: it is not
 /// longer than the current line). The union's RMS is tested from point sums
 /// before a union is built.
-pub(super) fn merge_lines(mut lines: Vec<LineCand>, p: &FeatureParams) -> Vec<LineCand> {
-    lines.sort_by(|a, b| b.fit.length_px().total_cmp(&a.fit.length_px()));
+pub(super) fn merge_lines(lines: Vec<LineCand>, p: &FeatureParams) -> Vec<LineCand> {
+    // Longest first, ties in input order (the order of a stable sort),
+    // sorting keys rather than moving the candidates.
+    let mut order: Vec<(f64, u32)> = lines
+        .iter()
+        .enumerate()
+        .map(|(j, l)| (l.fit.length_px(), j as u32))
+        .collect();
+    order.sort_unstable_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    let mut slots: Vec<Option<LineCand>> = lines.into_iter().map(Some).collect();
+    let mut lines: Vec<LineCand> = order
+        .iter()
+        .filter_map(|&(_, j)| slots[j as usize].take())
+        .collect();
     let cos_max = p.merge_angle_deg.to_radians().cos();
     let cos_piece = PIECE_ANGLE_DEG.to_radians().cos();
     let is_piece = |l: &LineFit| l.length_px() < p.min_line_length_px;
