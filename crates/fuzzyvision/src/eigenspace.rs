@@ -236,8 +236,11 @@ fn weighted_gram_portable(rows: &[&[f32]], w: &[f32]) -> Vec<f64> {
     out
 }
 
-/// [`weighted_gram`] with AVX2/FMA: per weighted row, four rows at a time
-/// (four independent 8-lane accumulators).
+/// [`weighted_gram`] with AVX2/FMA: tiles of two weighted rows by four
+/// rows (eight independent 8-lane accumulators, enough to hide the FMA
+/// latency, six loads per eight FMAs). Every entry is summed in the same
+/// order as by one row pair alone — lane by lane, then the lanes in order
+/// — so the tiling does not change a bit of the result.
 ///
 /// # Safety
 /// The CPU must support AVX2 and FMA; every row must have `w.len()` entries.
@@ -258,33 +261,47 @@ unsafe fn weighted_gram_avx2(rows: &[&[f32]], w: &[f32]) -> Vec<f64> {
         let len = GRAM_BLOCK.min(n - start);
         let full = len / 8 * 8;
         weigh_block(rows, w, start, len, &mut wb);
-        for p in 0..k {
-            let a = &wb[p * GRAM_BLOCK..p * GRAM_BLOCK + len];
+        let mut p = 0;
+        while p < k {
+            let pr = (k - p).min(2);
+            // A last single weighted row is paired with itself (discarded).
+            let a: [&[f32]; 2] = std::array::from_fn(|s| {
+                let r = (p + s).min(k - 1);
+                &wb[r * GRAM_BLOCK..r * GRAM_BLOCK + len]
+            });
+            // Columns from p: the first tile's (p + 1, p) is below the
+            // diagonal and discarded.
             let mut q = p;
             while q < k {
                 let g = (k - q).min(4);
                 // Groups of fewer than four repeat the last row (discarded).
                 let b: [&[f32]; 4] =
                     std::array::from_fn(|t| &rows[(q + t).min(k - 1)][start..start + len]);
-                let mut acc = [_mm256_setzero_ps(); 4];
+                let mut acc = [[_mm256_setzero_ps(); 4]; 2];
                 let mut i = 0;
                 while i < full {
-                    // SAFETY: i + 8 <= full <= len, the length of `a` and of every `b[t]`.
-                    let av = _mm256_loadu_ps(a.as_ptr().add(i));
+                    // SAFETY: i + 8 <= full <= len, the length of every `a[s]` and `b[t]`.
+                    let a0 = _mm256_loadu_ps(a[0].as_ptr().add(i));
+                    let a1 = _mm256_loadu_ps(a[1].as_ptr().add(i));
                     for t in 0..4 {
-                        acc[t] = _mm256_fmadd_ps(av, _mm256_loadu_ps(b[t].as_ptr().add(i)), acc[t]);
+                        let bv = _mm256_loadu_ps(b[t].as_ptr().add(i));
+                        acc[0][t] = _mm256_fmadd_ps(a0, bv, acc[0][t]);
+                        acc[1][t] = _mm256_fmadd_ps(a1, bv, acc[1][t]);
                     }
                     i += 8;
                 }
-                for t in 0..g {
-                    let mut s = hsum(acc[t]) as f64;
-                    for i in full..len {
-                        s += (a[i] * b[t][i]) as f64;
+                for (s, (acc, a)) in acc.iter().zip(&a).enumerate().take(pr) {
+                    for t in (p + s).saturating_sub(q)..g {
+                        let mut sum = hsum(acc[t]) as f64;
+                        for i in full..len {
+                            sum += (a[i] * b[t][i]) as f64;
+                        }
+                        out[triangle_index(k, p + s, q + t)] += sum;
                     }
-                    out[triangle_index(k, p, q + t)] += s;
                 }
                 q += g;
             }
+            p += pr;
         }
         start += len;
     }
@@ -385,16 +402,8 @@ impl Restricted {
             beta.iter_mut()
                 .zip(solved.iter())
                 .for_each(|(b, s)| *b = *s);
-            res.copy_from_slice(x);
-            for (p, &b) in beta.iter().enumerate() {
-                let b = b as f32;
-                for (r, &u) in res.iter_mut().zip(&basis[p]) {
-                    *r -= b * u;
-                }
-            }
-            for (wj, r) in w.iter_mut().zip(&res) {
-                *wj = 1.0 / r.abs().max(eps);
-            }
+            let b32: Vec<f32> = beta.iter().map(|&b| b as f32).collect();
+            residual_and_weights(x, basis, &b32, eps, &mut res, &mut w);
         }
         let scale = beta[0];
         let coords: Vec<f64> = beta[1..].iter().map(|b| b / scale).collect();
@@ -405,6 +414,81 @@ impl Restricted {
             weights: w,
             epsilon: eps,
         })
+    }
+}
+
+/// `res = x − Σₚ b[p]·basis[p]` (subtracted in the order of `p`) and the
+/// IRLS weights `w = 1 / max(|res|, ε)`, in blocks that stay in L1 (one
+/// pass instead of one per basis vector; compiled for AVX2 when the CPU has
+/// it — the same operations per entry, so the same values).
+fn residual_and_weights(
+    x: &[f32],
+    basis: &[Vec<f32>],
+    b: &[f32],
+    eps: f32,
+    res: &mut [f32],
+    w: &mut [f32],
+) {
+    assert!(
+        res.len() == x.len()
+            && w.len() == x.len()
+            && basis.len() == b.len()
+            && basis.iter().all(|u| u.len() == x.len()),
+        "residual lengths"
+    );
+    #[cfg(target_arch = "x86_64")]
+    {
+        if is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            unsafe { residual_and_weights_avx2(x, basis, b, eps, res, w) };
+            return;
+        }
+    }
+    residual_and_weights_impl(x, basis, b, eps, res, w)
+}
+
+/// [`residual_and_weights_impl`] compiled for AVX2.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn residual_and_weights_avx2(
+    x: &[f32],
+    basis: &[Vec<f32>],
+    b: &[f32],
+    eps: f32,
+    res: &mut [f32],
+    w: &mut [f32],
+) {
+    residual_and_weights_impl(x, basis, b, eps, res, w)
+}
+
+#[inline(always)]
+fn residual_and_weights_impl(
+    x: &[f32],
+    basis: &[Vec<f32>],
+    b: &[f32],
+    eps: f32,
+    res: &mut [f32],
+    w: &mut [f32],
+) {
+    const BLOCK: usize = 256;
+    let n = x.len();
+    let mut start = 0;
+    while start < n {
+        let end = (start + BLOCK).min(n);
+        let r = &mut res[start..end];
+        r.copy_from_slice(&x[start..end]);
+        for (u, &bp) in basis.iter().zip(b) {
+            for (r, &u) in r.iter_mut().zip(&u[start..end]) {
+                *r -= bp * u;
+            }
+        }
+        for (wj, r) in w[start..end].iter_mut().zip(r.iter()) {
+            *wj = 1.0 / r.abs().max(eps);
+        }
+        start = end;
     }
 }
 
@@ -797,6 +881,64 @@ mod tests {
                             "k {k} n {n} ({p},{q}): {got} vs {direct}"
                         );
                     }
+                }
+            }
+        }
+    }
+
+    /// The summation order `weighted_gram_avx2` promises, in scalars: per
+    /// block and entry, eight lanes of fused multiply-adds over the block's
+    /// whole chunks of eight, the lanes summed in order, the tail in f64.
+    fn gram_in_lane_order(rows: &[&[f32]], w: &[f32]) -> Vec<f64> {
+        let (k, n) = (rows.len(), w.len());
+        let mut out = vec![0.0f64; k * (k + 1) / 2];
+        for start in (0..n).step_by(GRAM_BLOCK) {
+            let len = GRAM_BLOCK.min(n - start);
+            let full = len / 8 * 8;
+            for p in 0..k {
+                let a: Vec<f32> = (start..start + len).map(|j| rows[p][j] * w[j]).collect();
+                for q in p..k {
+                    let b = &rows[q][start..start + len];
+                    let mut lanes = [0.0f32; 8];
+                    for i in (0..full).step_by(8) {
+                        for (l, lane) in lanes.iter_mut().enumerate() {
+                            *lane = a[i + l].mul_add(b[i + l], *lane);
+                        }
+                    }
+                    let mut s = lanes.iter().sum::<f32>() as f64;
+                    for i in full..len {
+                        s += (a[i] * b[i]) as f64;
+                    }
+                    out[triangle_index(k, p, q)] += s;
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn tiled_weighted_gram_keeps_the_lane_order_bit_for_bit() {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+                return;
+            }
+            let mut rng = ChaCha8Rng::seed_from_u64(12);
+            // Odd and even row counts (a last untiled row), tails, blocks.
+            for (k, n) in [(1, 9), (2, 7), (5, 100), (10, 4900), (9, 1937), (11, 1030)] {
+                let rows: Vec<Vec<f32>> = (0..k)
+                    .map(|_| (0..n).map(|_| rng.random_range(-1.0..1.0f32)).collect())
+                    .collect();
+                let w: Vec<f32> = (0..n).map(|_| rng.random_range(0.0..5.0f32)).collect();
+                let refs: Vec<&[f32]> = rows.iter().map(Vec::as_slice).collect();
+                let fast = weighted_gram(&refs, &w);
+                let reference = gram_in_lane_order(&refs, &w);
+                for (i, (a, b)) in fast.iter().zip(&reference).enumerate() {
+                    assert_eq!(
+                        a.to_bits(),
+                        b.to_bits(),
+                        "k {k} n {n} entry {i}: {a} vs {b}"
+                    );
                 }
             }
         }

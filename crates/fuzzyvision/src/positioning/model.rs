@@ -991,12 +991,58 @@ fn align_step(
     h: usize,
 ) -> Option<(f64, f64)> {
     let block = w * h;
-    if block == 0 || r.len() % block != 0 || w < 3 || h < 3 {
+    if block == 0
+        || r.len() % block != 0
+        || residual.len() != r.len()
+        || weights.len() != r.len()
+        || w < 3
+        || h < 3
+    {
         return None;
     }
+    #[cfg(target_arch = "x86_64")]
+    {
+        if is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            return unsafe { align_step_avx2(r, residual, weights, w, h) };
+        }
+    }
+    align_step_impl(r, residual, weights, w, h)
+}
+
+/// [`align_step_impl`] compiled for AVX2 (the same operations lane by
+/// lane, so the same sums).
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn align_step_avx2(
+    r: &[f32],
+    residual: &[f32],
+    weights: &[f32],
+    w: usize,
+    h: usize,
+) -> Option<(f64, f64)> {
+    align_step_impl(r, residual, weights, w, h)
+}
+
+/// [`align_step`] after its checks (`r`, `residual`, `weights` of one
+/// length, a multiple of `w·h`, `w, h ≥ 3`).
+#[inline(always)]
+fn align_step_impl(
+    r: &[f32],
+    residual: &[f32],
+    weights: &[f32],
+    w: usize,
+    h: usize,
+) -> Option<(f64, f64)> {
+    let block = w * h;
     let (mut hxx, mut hxy, mut hyy, mut gx_e, mut gy_e) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
     // The reconstruction, then per interior row the five sums in eight
-    // f32 lanes (vectorised), flushed to f64 per row.
+    // f32 lanes (lane l takes the pixels l, l + 8, …; the row's tail goes
+    // to lane 0), flushed to f64 per row. Written as whole 8-lane chunks
+    // so that it vectorises.
     let t: Vec<f32> = r.iter().zip(residual).map(|(a, b)| a - b).collect();
     const L: usize = 8;
     for b in 0..r.len() / block {
@@ -1022,9 +1068,21 @@ fn align_step(
                 acc[4][l] += wy * res[i];
             };
             let full = n / L * L;
-            for base in (0..full).step_by(L) {
+            let chunks = left[..full]
+                .chunks_exact(L)
+                .zip(right[..full].chunks_exact(L))
+                .zip(up[..full].chunks_exact(L).zip(down[..full].chunks_exact(L)))
+                .zip(wt[..full].chunks_exact(L).zip(res[..full].chunks_exact(L)));
+            for (((lf, rt), (u, d)), (wc, e)) in chunks {
                 for l in 0..L {
-                    add(&mut acc, l, base + l);
+                    let gx = 0.5 * (rt[l] - lf[l]);
+                    let gy = 0.5 * (d[l] - u[l]);
+                    let (wx, wy) = (wc[l] * gx, wc[l] * gy);
+                    acc[0][l] += wx * gx;
+                    acc[1][l] += wx * gy;
+                    acc[2][l] += wy * gy;
+                    acc[3][l] += wx * e[l];
+                    acc[4][l] += wy * e[l];
                 }
             }
             for i in full..n {

@@ -219,15 +219,40 @@ impl Plane {
     }
 
     fn sobel(&self) -> Plane {
-        let mut out = Plane::new(self.width, self.height);
-        for y in 0..self.height as isize {
-            for x in 0..self.width as isize {
-                let p = |dx: isize, dy: isize| self.at_clamped(x + dx, y + dy);
-                let gx =
-                    (p(1, -1) + 2.0 * p(1, 0) + p(1, 1)) - (p(-1, -1) + 2.0 * p(-1, 0) + p(-1, 1));
-                let gy =
-                    (p(-1, 1) + 2.0 * p(0, 1) + p(1, 1)) - (p(-1, -1) + 2.0 * p(0, -1) + p(1, -1));
-                out.data[y as usize * self.width + x as usize] = (gx * gx + gy * gy).sqrt() * 0.125;
+        let (w, h) = (self.width, self.height);
+        let mut out = Plane::new(w, h);
+        let clamped = |x: isize, y: isize| {
+            let p = |dx: isize, dy: isize| self.at_clamped(x + dx, y + dy);
+            let gx = (p(1, -1) + 2.0 * p(1, 0) + p(1, 1)) - (p(-1, -1) + 2.0 * p(-1, 0) + p(-1, 1));
+            let gy = (p(-1, 1) + 2.0 * p(0, 1) + p(1, 1)) - (p(-1, -1) + 2.0 * p(0, -1) + p(1, -1));
+            (gx * gx + gy * gy).sqrt() * 0.125
+        };
+        for y in 0..h {
+            let o = y * w;
+            if y == 0 || y + 1 >= h || w < 3 {
+                for x in 0..w {
+                    out.data[o + x] = clamped(x as isize, y as isize);
+                }
+                continue;
+            }
+            out.data[o] = clamped(0, y as isize);
+            out.data[o + w - 1] = clamped(w as isize - 1, y as isize);
+            // Interior: no clamping, the same sums as `clamped` in the same
+            // order, on slices (vectorises).
+            let n = w - 2;
+            let (up, mid, down) = (
+                &self.data[o - w..o],
+                &self.data[o..o + w],
+                &self.data[o + w..o + 2 * w],
+            );
+            let (u0, u1, u2) = (&up[..n], &up[1..n + 1], &up[2..n + 2]);
+            let (m0, m2) = (&mid[..n], &mid[2..n + 2]);
+            let (d0, d1, d2) = (&down[..n], &down[1..n + 1], &down[2..n + 2]);
+            let dst = &mut out.data[o + 1..o + 1 + n];
+            for i in 0..n {
+                let gx = (u2[i] + 2.0 * m2[i] + d2[i]) - (u0[i] + 2.0 * m0[i] + d0[i]);
+                let gy = (d0[i] + 2.0 * d1[i] + d2[i]) - (u0[i] + 2.0 * u1[i] + u2[i]);
+                dst[i] = (gx * gx + gy * gy).sqrt() * 0.125;
             }
         }
         out
@@ -302,10 +327,23 @@ impl Plane {
             out.extend((0..lo).map(|i| clamped(x_base + i * step, sy)));
             let r0 = &self.data[(sy * w) as usize..((sy + 2) * w) as usize];
             let (r0, r1) = r0.split_at(w as usize);
-            out.extend((lo..hi).map(|i| {
-                let sx = (x_base + i * step) as usize;
-                blend(r0[sx], r0[sx + 1], r1[sx], r1[sx + 1])
-            }));
+            if step == 1 && hi > lo {
+                // Contiguous: four shifted slices, which vectorises.
+                let (s0, n) = ((x_base + lo) as usize, (hi - lo) as usize);
+                let (a, b) = (&r0[s0..s0 + n], &r0[s0 + 1..s0 + 1 + n]);
+                let (c, d) = (&r1[s0..s0 + n], &r1[s0 + 1..s0 + 1 + n]);
+                out.extend(
+                    a.iter()
+                        .zip(b)
+                        .zip(c.iter().zip(d))
+                        .map(|((&a, &b), (&c, &d))| blend(a, b, c, d)),
+                );
+            } else {
+                out.extend((lo..hi).map(|i| {
+                    let sx = (x_base + i * step) as usize;
+                    blend(r0[sx], r0[sx + 1], r1[sx], r1[sx + 1])
+                }));
+            }
             out.extend((hi..width).map(|i| clamped(x_base + i * step, sy)));
         }
     }
@@ -315,6 +353,32 @@ impl Plane {
     pub fn sample(&self, x: f64, y: f64) -> f32 {
         let (ix, iy) = (x.floor(), y.floor());
         let (fx, fy) = ((x - ix) as f32, (y - iy) as f32);
+        let (ix, iy) = (ix as isize, iy as isize);
+        let (w, h) = (self.width as isize, self.height as isize);
+        if ix >= 0 && iy >= 0 && ix + 1 < w && iy + 1 < h {
+            let k = (iy * w + ix) as usize;
+            let (a, b) = (self.data[k], self.data[k + 1]);
+            let (c, d) = (self.data[k + self.width], self.data[k + self.width + 1]);
+            let top = a + (b - a) * fx;
+            let bottom = c + (d - c) * fx;
+            return top + (bottom - top) * fy;
+        }
+        let (a, b) = (self.at_clamped(ix, iy), self.at_clamped(ix + 1, iy));
+        let (c, d) = (self.at_clamped(ix, iy + 1), self.at_clamped(ix + 1, iy + 1));
+        let top = a + (b - a) * fx;
+        let bottom = c + (d - c) * fx;
+        top + (bottom - top) * fy
+    }
+
+    /// [`Plane::sample`] at single-precision coordinates: the same value
+    /// (the floor of an `f32` is an `f32`, and the fraction rounded once to
+    /// `f32` is the `f64` fraction rounded to `f32`; where the two could
+    /// differ — a tiny negative coordinate — both neighbours are the same
+    /// clamped pixel), without the widening and the `f64` floor.
+    #[inline]
+    pub(crate) fn sample_f32(&self, x: f32, y: f32) -> f32 {
+        let (ix, iy) = (x.floor(), y.floor());
+        let (fx, fy) = (x - ix, y - iy);
         let (ix, iy) = (ix as isize, iy as isize);
         let (w, h) = (self.width as isize, self.height as isize);
         if ix >= 0 && iy >= 0 && ix + 1 < w && iy + 1 < h {
@@ -350,6 +414,18 @@ impl Plane {
             data,
         }
     }
+}
+
+/// The intensity plane of an image (values in [0, 1]), as in
+/// [`intensity_saturation`].
+fn intensity(image: &RgbImage) -> Plane {
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let mut i_plane = Plane::new(w, h);
+    for (o, p) in i_plane.data.iter_mut().zip(image.as_raw().chunks_exact(3)) {
+        let [r, g, b] = [p[0], p[1], p[2]].map(|v| v as f32 / 255.0);
+        *o = (r + g + b) / 3.0;
+    }
+    i_plane
 }
 
 /// The intensity and saturation planes of an image (values in [0, 1]).
@@ -440,9 +516,17 @@ impl Preprocess {
                     }
                 };
                 let (mut rw, mut rx) = (0.0f32, 0.0f32);
-                for (x, &v) in row.iter().enumerate().take(x1).skip(x0) {
+                // Only the span from the first to the last non-zero weight:
+                // adding a zero leaves both sums' bits as they are, and most
+                // of the table is zero.
+                let span = &row[x0.min(x1)..x1];
+                let Some(first) = span.iter().position(|&v| v != 0.0) else {
+                    continue;
+                };
+                let last = span.iter().rposition(|&v| v != 0.0).unwrap_or(first);
+                for (x, &v) in span.iter().enumerate().take(last + 1).skip(first) {
                     rw += v;
-                    rx += v * x as f32;
+                    rx += v * (x + x0) as f32;
                 }
                 sw += rw as f64;
                 sx += rx as f64;
@@ -470,36 +554,50 @@ impl Preprocess {
         c
     }
 
-    fn channel_planes(&self, image: &RgbImage, fg: Option<&Plane>) -> Vec<Plane> {
-        let needs_is = self.channels.iter().any(|c| {
-            matches!(
-                c,
-                Channel::Intensity
-                    | Channel::Saturation
-                    | Channel::Sobel
-                    | Channel::SaturationSobel
-            )
-        });
-        let (i_plane, s_plane) = if needs_is {
+    fn channel_planes(&self, image: &RgbImage, fg: Option<Plane>) -> Vec<Plane> {
+        let needs_s = self
+            .channels
+            .iter()
+            .any(|c| matches!(c, Channel::Saturation | Channel::SaturationSobel));
+        let needs_i = self
+            .channels
+            .iter()
+            .any(|c| matches!(c, Channel::Intensity | Channel::Sobel));
+        let (i_plane, s_plane) = if needs_s {
             intensity_saturation(image)
+        } else if needs_i {
+            (intensity(image), Plane::new(0, 0))
         } else {
             (Plane::new(0, 0), Plane::new(0, 0))
         };
         let f = self.downsample as usize;
-        let fg = || match fg {
-            Some(p) if f <= 1 => p.clone(),
-            Some(p) => p.downsample(f),
-            None => self.foreground(image).downsample(f),
+        // A plane computed for this channel only: no copy at full resolution.
+        let own = |p: Plane| if f <= 1 { p } else { p.downsample(f) };
+        // The full-resolution foreground: the given one (moved at its last
+        // use), else computed.
+        let mut fg = fg;
+        let mut fg_uses = self
+            .channels
+            .iter()
+            .filter(|c| matches!(c, Channel::Foreground | Channel::ForegroundSobel))
+            .count();
+        let mut full_fg = || {
+            fg_uses = fg_uses.saturating_sub(1);
+            match (&fg, fg_uses) {
+                (Some(_), 0) => fg.take().unwrap_or_else(|| self.foreground(image)),
+                (Some(p), _) => p.clone(),
+                (None, _) => self.foreground(image),
+            }
         };
         self.channels
             .iter()
             .map(|c| match c {
                 Channel::Intensity => i_plane.downsample(f),
                 Channel::Saturation => s_plane.downsample(f),
-                Channel::Sobel => i_plane.sobel().downsample(f),
-                Channel::SaturationSobel => s_plane.sobel().downsample(f),
-                Channel::Foreground => fg(),
-                Channel::ForegroundSobel => fg().sobel().downsample(f),
+                Channel::Sobel => own(i_plane.sobel()),
+                Channel::SaturationSobel => own(s_plane.sobel()),
+                Channel::Foreground => own(full_fg()),
+                Channel::ForegroundSobel => own(full_fg().sobel()),
             })
             .collect()
     }
@@ -561,7 +659,7 @@ impl Preprocess {
             (None, None) => unreachable!("the foreground is computed when no position is given"),
         };
         Ok(Planes {
-            planes: self.channel_planes(image, fg.as_ref()),
+            planes: self.channel_planes(image, fg),
             part_px: part,
         })
     }
@@ -848,6 +946,42 @@ mod tests {
                 Rgb([90, 90, 90])
             }
         })
+    }
+
+    #[test]
+    fn sobel_and_f32_sampling_match_their_clamped_definitions_bit_for_bit() {
+        for (w, h) in [(1usize, 1usize), (2, 5), (3, 3), (29, 13)] {
+            let mut plane = Plane::new(w, h);
+            for (i, v) in plane.data.iter_mut().enumerate() {
+                *v = ((i * 7919) % 101) as f32 / 10.0;
+            }
+            let sobel = plane.sobel();
+            for y in 0..h as isize {
+                for x in 0..w as isize {
+                    let p = |dx: isize, dy: isize| plane.at_clamped(x + dx, y + dy);
+                    let gx = (p(1, -1) + 2.0 * p(1, 0) + p(1, 1))
+                        - (p(-1, -1) + 2.0 * p(-1, 0) + p(-1, 1));
+                    let gy = (p(-1, 1) + 2.0 * p(0, 1) + p(1, 1))
+                        - (p(-1, -1) + 2.0 * p(0, -1) + p(1, -1));
+                    let want = (gx * gx + gy * gy).sqrt() * 0.125;
+                    let got = sobel.data[y as usize * w + x as usize];
+                    assert_eq!(got.to_bits(), want.to_bits(), "{w}×{h} ({x}, {y})");
+                }
+            }
+            // Coordinates inside, on and beyond the border, tiny negatives.
+            let mut state = 12345u32;
+            let mut coords: Vec<f32> = vec![-1e-30, -1e-7, 0.0, 1e-30, 0.5, -0.5];
+            coords.extend((0..200).map(|_| {
+                state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                (state >> 8) as f32 / (1u32 << 24) as f32 * (w as f32 + 6.0) - 3.0
+            }));
+            for &x in &coords {
+                for &y in coords.iter().step_by(7) {
+                    let (a, b) = (plane.sample_f32(x, y), plane.sample(x as f64, y as f64));
+                    assert_eq!(a.to_bits(), b.to_bits(), "{w}×{h} ({x}, {y})");
+                }
+            }
+        }
     }
 
     #[test]

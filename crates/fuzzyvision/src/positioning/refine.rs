@@ -338,7 +338,17 @@ impl AngleRefinement {
         if !local || !at.0.is_finite() || !at.1.is_finite() || x1 < x0 + 16 || y1 < y0 + 16 {
             return Ok((pre.planes(image, Some(at))?, pre.to_plane_px(at)));
         }
-        let crop = image::imageops::crop_imm(image, x0, y0, x1 - x0, y1 - y0).to_image();
+        // The crop, row by row (a pixel-wise copy costs as much as the Sobel).
+        let (cw, ch) = ((x1 - x0) as usize, (y1 - y0) as usize);
+        let stride = w as usize * 3;
+        let mut raw = Vec::with_capacity(cw * ch * 3);
+        for y in y0 as usize..y1 as usize {
+            let s = y * stride + x0 as usize * 3;
+            raw.extend_from_slice(&image.as_raw()[s..s + cw * 3]);
+        }
+        let crop = RgbImage::from_raw(x1 - x0, y1 - y0, raw).ok_or_else(|| {
+            PositioningError::InvalidParameter("image buffer smaller than its size".into())
+        })?;
         let inner = (at.0 - x0 as f64, at.1 - y0 as f64);
         Ok((pre.planes(&crop, Some(inner))?, pre.to_plane_px(inner)))
     }
@@ -384,7 +394,7 @@ impl AngleRefinement {
                 for (v, p) in vals.iter_mut().zip(&self.points) {
                     let x = ox + c * p[0] - s * p[1];
                     let y = oy + s * p[0] + c * p[1];
-                    *v = plane.sample(x as f64, y as f64);
+                    *v = plane.sample_f32(x, y);
                 }
                 let m = vals.iter().map(|&v| v as f64).sum::<f64>() / np as f64;
                 let norm = vals
