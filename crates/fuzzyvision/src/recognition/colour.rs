@@ -8,8 +8,12 @@
 //! the ring half-way between the two boundaries. Edges themselves are avoided
 //! since their colour mixes both sides.
 //!
-//! What is measured: the saturation-weighted circular mean of the hue, the
-//! mean saturation and the mean value (intensity). A subrule uses the hue
+//! What is measured, robustly — an occluder or a shadow over part of the
+//! structures must not pull the colour away from the material's (a slat
+//! over a third of a red rim's ring moved a mean hue by 25°, past the rule's
+//! ±6°): the hue is the saturation-weighted circular mean of the samples
+//! within [`HUE_INLIER_DEG`] of their weighted circular median, saturation
+//! and value (intensity) are medians. A subrule uses the hue
 //! when the learned mean saturation is at least [`SATURATED`], the intensity
 //! (0–255) otherwise. A measurement clearly of the other kind — chromatic
 //! for an intensity subrule, achromatic for a hue subrule — contradicts the
@@ -56,13 +60,17 @@ pub fn rgb_to_hsv(rgb: [u8; 3]) -> (f64, f64, f64) {
     (h.rem_euclid(360.0), s, max)
 }
 
+/// Samples whose hue lies within this of the median hue make the hue estimate, degrees.
+pub const HUE_INLIER_DEG: f64 = 30.0;
+
 /// Measures the colour at the given points (nearest pixel; points outside
-/// the image are skipped). `None` when no point is inside.
+/// the image are skipped): the majority's colour (see the module docs).
+/// `None` when no point is inside.
 pub fn measure(image: &RgbImage, points: &[[f64; 2]]) -> Option<ColourSample> {
     let (w, h) = (image.width() as i64, image.height() as i64);
     let mut hues = Vec::with_capacity(points.len());
     let mut sats = Vec::with_capacity(points.len());
-    let mut v_sum = 0.0;
+    let mut vals = Vec::with_capacity(points.len());
     for p in points {
         let (x, y) = (p[0].round() as i64, p[1].round() as i64);
         if !(p[0].is_finite() && p[1].is_finite()) || x < 0 || y < 0 || x >= w || y >= h {
@@ -72,19 +80,63 @@ pub fn measure(image: &RgbImage, points: &[[f64; 2]]) -> Option<ColourSample> {
         let (hu, s, v) = rgb_to_hsv(px);
         hues.push(hu);
         sats.push(s);
-        v_sum += v;
+        vals.push(v);
     }
     if hues.is_empty() {
         return None;
     }
-    let n = hues.len() as f64;
-    let saturation = sats.iter().sum::<f64>() / n;
-    let hue_deg = circular_mean_std_deg(&hues, Some(&sats)).map_or(0.0, |(m, _)| m);
+    let hue_deg = robust_hue_deg(&hues, &sats);
     Some(ColourSample {
         hue_deg,
-        saturation,
-        intensity: 255.0 * v_sum / n,
+        saturation: median(&mut sats.clone()),
+        intensity: 255.0 * median(&mut vals),
     })
+}
+
+/// Median (the mean of the two middle values for an even count); `v` is non-empty.
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Absolute difference of two angles on the circle, degrees in [0, 180].
+fn angle_diff_deg(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(360.0);
+    d.min(360.0 - d)
+}
+
+/// The weighted circular median of the hues (the sample hue with the least
+/// saturation-weighted sum of angular distances to all), then the weighted
+/// circular mean of the samples within [`HUE_INLIER_DEG`] of it; 0 when no
+/// sample has any saturation.
+fn robust_hue_deg(hues: &[f64], sats: &[f64]) -> f64 {
+    let cost = |h: f64| -> f64 {
+        hues.iter()
+            .zip(sats)
+            .map(|(&x, &s)| s * angle_diff_deg(x, h))
+            .sum()
+    };
+    let Some(med) = (0..hues.len())
+        .filter(|&i| sats[i] > 0.0)
+        .map(|i| (cost(hues[i]), hues[i]))
+        .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)))
+        .map(|(_, h)| h)
+    else {
+        return 0.0;
+    };
+    let (mut ih, mut iw) = (Vec::new(), Vec::new());
+    for (&x, &s) in hues.iter().zip(sats) {
+        if angle_diff_deg(x, med) <= HUE_INLIER_DEG {
+            ih.push(x);
+            iw.push(s);
+        }
+    }
+    circular_mean_std_deg(&ih, Some(&iw)).map_or(med, |(m, _)| m)
 }
 
 /// Whether a measured colour is of the kind the antecedent on `variable`
@@ -274,7 +326,42 @@ mod tests {
         img.put_pixel(2, 0, image::Rgb([100, 100, 100]));
         let m = measure(&img, &[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [9.0, 0.0]]).unwrap();
         assert!(m.hue_deg < 2.0 || m.hue_deg > 358.0, "{m:?}");
-        assert!((m.saturation - (1.0 + 1.0 + 0.0) / 3.0).abs() < 1e-9);
+        // medians of the three pixels inside
+        assert!((m.saturation - 1.0).abs() < 1e-9, "{m:?}");
+        assert!((m.intensity - 255.0).abs() < 1e-9, "{m:?}");
         assert!(measure(&img, &[[-5.0, 0.0]]).is_none());
+    }
+
+    #[test]
+    fn an_occluder_over_a_third_of_the_samples_does_not_move_the_colour() {
+        // a red ring (hue about 2°) with a third of its samples on a green slat
+        let mut img = RgbImage::new(12, 1);
+        for x in 0..12 {
+            let px = if x % 3 == 0 {
+                [40, 200, 60]
+            } else if x % 2 == 0 {
+                [220, 10, 0]
+            } else {
+                [200, 0, 14]
+            };
+            img.put_pixel(x, 0, image::Rgb(px));
+        }
+        let pts: Vec<[f64; 2]> = (0..12).map(|x| [x as f64, 0.0]).collect();
+        let m = measure(&img, &pts).unwrap();
+        assert!(angle_diff_deg(m.hue_deg, 0.0) < 4.0, "{m:?}");
+        assert!(m.saturation > 0.95 && (m.intensity - 210.0).abs() < 11.0, "{m:?}");
+        // the plain mean hue would be far off: the occluder is in the samples
+        let (hs, ws): (Vec<f64>, Vec<f64>) = (0..12)
+            .map(|x| {
+                let (h, s, _) = rgb_to_hsv(img.get_pixel(x, 0).0);
+                (h, s)
+            })
+            .unzip();
+        let (mean, _) = circular_mean_std_deg(&hs, Some(&ws)).unwrap();
+        assert!(angle_diff_deg(mean, 0.0) > 20.0, "{mean}");
+        // an achromatic set of samples has hue 0 and no saturation
+        let grey = RgbImage::from_pixel(3, 1, image::Rgb([90, 90, 90]));
+        let g = measure(&grey, &[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]).unwrap();
+        assert_eq!((g.hue_deg, g.saturation), (0.0, 0.0));
     }
 }
