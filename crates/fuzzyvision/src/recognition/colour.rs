@@ -349,7 +349,10 @@ mod tests {
         let pts: Vec<[f64; 2]> = (0..12).map(|x| [x as f64, 0.0]).collect();
         let m = measure(&img, &pts).unwrap();
         assert!(angle_diff_deg(m.hue_deg, 0.0) < 4.0, "{m:?}");
-        assert!(m.saturation > 0.95 && (m.intensity - 210.0).abs() < 11.0, "{m:?}");
+        assert!(
+            m.saturation > 0.95 && (m.intensity - 210.0).abs() < 11.0,
+            "{m:?}"
+        );
         // the plain mean hue would be far off: the occluder is in the samples
         let (hs, ws): (Vec<f64>, Vec<f64>) = (0..12)
             .map(|x| {
