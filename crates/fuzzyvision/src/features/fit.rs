@@ -762,7 +762,16 @@ mod tests {
             cases.push((t.sin(), t.cos()));
             cases.push((3.0 * t.sin(), 3.0 * t.cos()));
         }
-        for v in [0.0, -0.0, 1.0, -1.0, 1e-300, -1e-300, f64::INFINITY, f64::NAN] {
+        for v in [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            1e-300,
+            -1e-300,
+            f64::INFINITY,
+            f64::NAN,
+        ] {
             for w in [0.0, -0.0, 1.0, -1.0, 1e-300, f64::NEG_INFINITY, f64::NAN] {
                 cases.push((v, w));
             }
