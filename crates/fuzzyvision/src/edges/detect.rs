@@ -498,18 +498,19 @@ fn row_candidates<const AVX2: bool>(
         *st |= dir << STATE_BITS;
     };
     for x0 in (done..full).step_by(8) {
-        if u64::from_le_bytes(st[x0..x0 + 8].try_into().expect("8 bytes")) == 0 {
+        let block = &mut st[x0..x0 + 8];
+        if block.iter().all(|&v| v == NONE) {
             continue;
         }
-        for k in x0..x0 + 8 {
-            if st[k] != NONE {
-                one(&mut st[k], k + 1);
+        for (k, v) in block.iter_mut().enumerate() {
+            if *v != NONE {
+                one(v, x0 + k + 1);
             }
         }
     }
-    for k in full..n {
-        if st[k] != NONE {
-            one(&mut st[k], k + 1);
+    for (k, v) in st.iter_mut().enumerate().skip(full) {
+        if *v != NONE {
+            one(v, k + 1);
         }
     }
 }
