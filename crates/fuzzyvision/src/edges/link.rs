@@ -119,7 +119,7 @@ fn ring_offsets(w: usize) -> [isize; 8] {
 /// contour is not cut into pieces at every contact but passes through, and
 /// the other edge ends there. A contour turning a corner still links, its
 /// gradient turns gradually over the smoothed corner.
-const MAX_DIR_STEP: u8 = 5;
+pub(super) const MAX_DIR_STEP: u8 = 5;
 
 /// Gradient directions (sector codes) close enough to link.
 #[inline(always)]
@@ -207,6 +207,76 @@ fn two_or_more(m: u8) -> bool {
     m & m.wrapping_sub(1) != 0
 }
 
+/// Neighbour masks ([`ring_mask`]) of up to 32 consecutive pixels of one
+/// row, computed at once with AVX2 and read in raster order; valid while the
+/// state of the three rows around them is unchanged, except for the pixels
+/// the caller reports through [`MaskBlock::removed`].
+struct MaskBlock {
+    /// First pixel index of the block.
+    start: usize,
+    /// One past the last pixel index of the block (`start` when empty).
+    end: usize,
+    masks: [u8; 32],
+}
+
+impl MaskBlock {
+    fn new() -> Self {
+        Self {
+            start: 0,
+            end: 0,
+            masks: [0; 32],
+        }
+    }
+
+    /// Forgets the block (the state changed).
+    #[inline(always)]
+    fn invalidate(&mut self) {
+        self.end = self.start;
+    }
+
+    /// The neighbour mask of pixel `i` (an interior pixel), from the block
+    /// when `AVX2`. When `i` is not in it, the block is computed at `i` if
+    /// `later` (a pixel index further on in raster order, if any) falls in
+    /// it too, else the mask of `i` alone: a block pays from 3 pixels on.
+    #[inline(always)]
+    fn get<const AVX2: bool>(
+        &mut self,
+        state: &[u8],
+        i: usize,
+        later: Option<&u32>,
+        offs: &[isize; 8],
+        w: usize,
+    ) -> u8 {
+        #[cfg(target_arch = "x86_64")]
+        if AVX2 {
+            if !(self.start..self.end).contains(&i) {
+                let dense = later.is_some_and(|&q| (q as usize) < i + 32);
+                if !dense || i + 32 + w + 1 > state.len() {
+                    return ring_mask(state, i, offs);
+                }
+                // SAFETY: AVX2 is requested only by `link_avx2`, called once the
+                // CPU is known to support it; the bounds are checked above
+                // (and `i >= w + 1` for an interior pixel).
+                unsafe { super::simd::ring_masks32(state, i, offs, &mut self.masks) };
+                self.start = i;
+                self.end = (i + 32).min((i / w + 1) * w);
+            }
+            return self.masks[i - self.start];
+        }
+        let _ = (later, w);
+        ring_mask(state, i, offs)
+    }
+
+    /// Pixel `i` was removed: its east neighbour no longer sees it to its west.
+    #[inline(always)]
+    fn removed(&mut self, i: usize) {
+        if (self.start..self.end).contains(&(i + 1)) {
+            self.masks[i + 1 - self.start] &= !(1 << 6);
+        }
+    }
+}
+const _: () = assert!(RING[6].0 == -1 && RING[6].1 == 0);
+
 /// Links the `EDGE` pixels of `state` (listed in raster order in `pixels`)
 /// into chains with sub-pixel points. Consumes the state. State bytes carry
 /// the direction sector of the pixel in their high bits (see `detect`).
@@ -227,7 +297,7 @@ pub(super) fn link(
             return unsafe { link_avx2(cands, state, pixels, min_chain_points) };
         }
     }
-    link_impl(cands, state, pixels, min_chain_points)
+    link_impl::<false>(cands, state, pixels, min_chain_points)
 }
 
 /// [`link_impl`] compiled for AVX2/BMI (same results).
@@ -239,11 +309,12 @@ unsafe fn link_avx2(
     pixels: &[u32],
     min_chain_points: usize,
 ) -> Vec<EdgeChain> {
-    link_impl(cands, state, pixels, min_chain_points)
+    link_impl::<true>(cands, state, pixels, min_chain_points)
 }
 
+/// `AVX2`: the CPU has AVX2 ([`MaskBlock`]).
 #[inline(always)]
-fn link_impl(
+fn link_impl<const AVX2: bool>(
     cands: &Candidates,
     state: &mut [u8],
     pixels: &[u32],
@@ -260,11 +331,15 @@ fn link_impl(
     // last examined (`dirty`, one bit per pixel); the others keep the
     // first sweep's decision, as a full second sweep would. `masks[k]` is
     // the neighbour mask of `pixels[k]` when last examined.
+    // In the first sweep the masks come in blocks along a row: the rows
+    // above are final, the rows below untouched, and in the row itself only
+    // a removal just west of a pixel changes its mask.
     let mut dirty = vec![0u64; state.len().div_ceil(64)];
     let mut masks = vec![0u8; pixels.len()];
+    let mut block = MaskBlock::new();
     for sweep in 0..2 {
         let mut changed = false;
-        for (&p, mask) in pixels.iter().zip(masks.iter_mut()) {
+        for (k, (&p, mask)) in pixels.iter().zip(masks.iter_mut()).enumerate() {
             let i = p as usize;
             let (word, bit) = (i / 64, 1u64 << (i % 64));
             if sweep == 1 && dirty[word] & bit == 0 {
@@ -274,10 +349,15 @@ fn link_impl(
             if state[i] & STATE_MASK != EDGE {
                 continue;
             }
-            let m = ring_mask(state, i, &offs);
+            let m = if sweep == 0 {
+                block.get::<AVX2>(state, i, pixels.get(k + 2), &offs, w)
+            } else {
+                ring_mask(state, i, &offs)
+            };
             *mask = m;
             if two_or_more(m) && SIMPLE[m as usize] {
                 set_state(&mut state[i], NONE);
+                block.removed(i);
                 for &o in &offs {
                     let j = (i as isize + o) as usize;
                     dirty[j / 64] |= 1 << (j % 64);
@@ -320,14 +400,19 @@ fn link_impl(
     let mut path: Vec<usize> = Vec::new();
     // Pass 0: open chains from their end points (≤ 1 neighbour). Pass 1: the
     // remaining pixels lie on cycles.
+    // Masks in blocks again, recomputed after every walk (which changes the
+    // state anywhere).
+    let mut block = MaskBlock::new();
     for pass in 0..2 {
-        for &p in pixels {
+        for (k, &p) in pixels.iter().enumerate() {
             let start = p as usize;
             if state[start] & STATE_MASK != EDGE
-                || (pass == 0 && two_or_more(ring_mask(state, start, &offs)))
+                || (pass == 0
+                    && two_or_more(block.get::<AVX2>(state, start, pixels.get(k + 2), &offs, w)))
             {
                 continue;
             }
+            block.invalidate();
             path.clear();
             let mut cur = start;
             loop {
@@ -513,6 +598,69 @@ mod tests {
         for m in 0..=255u8 {
             assert_eq!(two_or_more(m), m.count_ones() >= 2);
         }
+    }
+
+    /// The AVX2 block masks equal the per-pixel ones on random states.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn block_masks_match_ring_mask() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let (w, h) = (50usize, 9usize);
+        let offs = ring_offsets(w);
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        for _ in 0..20 {
+            let state: Vec<u8> = (0..w * h)
+                .map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    // States 0..=4 (EDGE half the time) with any sector.
+                    let st = if x & 1 == 0 {
+                        EDGE
+                    } else {
+                        ((x >> 1) % 5) as u8
+                    };
+                    st | (((x >> 8) % u64::from(DIR_SECTORS)) as u8) << STATE_BITS
+                })
+                .collect();
+            for i in [w + 1, 2 * w + 7, 3 * w + 17] {
+                let mut out = [0u8; 32];
+                // SAFETY: AVX2 checked above; i + 32 + w + 1 <= len.
+                unsafe { crate::edges::simd::ring_masks32(&state, i, &offs, &mut out) };
+                for (l, &m) in out.iter().enumerate() {
+                    assert_eq!(m, ring_mask(&state, i + l, &offs), "pixel {}", i + l);
+                }
+            }
+        }
+    }
+
+    /// Linking with AVX2 (block masks) and without gives the same chains on
+    /// a dense random edge image.
+    #[test]
+    fn vector_and_portable_linking_agree() {
+        let (w, h) = (70usize, 40usize);
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut px = Vec::new();
+        for y in 1..h - 1 {
+            for xx in 1..w - 1 {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                if x % 3 != 0 {
+                    let a = (x >> 16) as f32 / 65536.0 * 0.8 + (xx / 9) as f32;
+                    px.push((xx, y, a.cos() * 20.0, a.sin() * 20.0));
+                }
+            }
+        }
+        let (c, state, pixels) = setup(w, h, &px);
+        let (mut s1, mut s2) = (state.clone(), state);
+        let a = link(&c, &mut s1, &pixels, 1);
+        let b = link_impl::<false>(&c, &mut s2, &pixels, 1);
+        assert!(a.len() > 50, "{} chains", a.len());
+        assert_eq!(a, b);
+        assert_eq!(s1, s2);
     }
 
     #[test]

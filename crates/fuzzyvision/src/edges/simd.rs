@@ -5,7 +5,9 @@
 
 use std::arch::x86_64::*;
 
-use super::detect::{Candidates, GradRow, SECTOR_SCALE, STATE_BITS};
+use super::link::MAX_DIR_STEP;
+
+use super::detect::{Candidates, GradRow, DIR_SECTORS, EDGE, SECTOR_SCALE, STATE_BITS, STATE_MASK};
 
 /// The candidates of state row `y` for the pixels `1..st.len() + 1`
 /// (`st.len()` a multiple of 8, `st[k]` the state of pixel `k + 1`), 8
@@ -143,4 +145,43 @@ pub(super) unsafe fn row_candidates_avx2(
         }
         cands.commit8(base + x, lanes);
     }
+}
+
+/// The neighbour masks (`link::ring_mask`) of the 32 pixels `i..i + 32`:
+/// bit `b` of `out[l]` set when pixel `i + l + offs[b]` is an `EDGE` pixel
+/// whose direction sector is within [`MAX_DIR_STEP`] sectors of
+/// that of pixel `i + l`.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[target_feature(enable = "avx2")]
+pub(super) unsafe fn ring_masks32(state: &[u8], i: usize, offs: &[isize; 8], out: &mut [u8; 32]) {
+    let (lo, hi) = (
+        offs.iter().copied().min().unwrap_or(0),
+        offs.iter().copied().max().unwrap_or(0),
+    );
+    assert!(i as isize + lo >= 0 && (i as isize + hi) as usize + 32 <= state.len());
+    let p = state.as_ptr();
+    let m7 = _mm256_set1_epi8(STATE_MASK as i8);
+    let edge = _mm256_set1_epi8(EDGE as i8);
+    let m31 = _mm256_set1_epi8(31);
+    let step = _mm256_set1_epi8(MAX_DIR_STEP as i8);
+    let span = _mm256_set1_epi8(2 * MAX_DIR_STEP as i8);
+    const _: () = assert!(STATE_BITS == 3 && DIR_SECTORS == 32);
+    let c = _mm256_loadu_si256(p.add(i) as *const __m256i);
+    // Sector of each byte: its top 5 bits (a 16-bit shift brings the next
+    // byte's low bits into bits 5..8, masked off).
+    let dc = _mm256_and_si256(_mm256_srli_epi16::<3>(c), m31);
+    let mut m = _mm256_setzero_si256();
+    for (b, &o) in offs.iter().enumerate() {
+        let s = _mm256_loadu_si256(p.offset(i as isize + o) as *const __m256i);
+        let is_edge = _mm256_cmpeq_epi8(_mm256_and_si256(s, m7), edge);
+        let ds = _mm256_and_si256(_mm256_srli_epi16::<3>(s), m31);
+        // Compatible: (ds − dc) mod 32 in −S..=S, i.e. (ds − dc + S) mod 32 <= 2S.
+        let d = _mm256_and_si256(_mm256_add_epi8(_mm256_sub_epi8(ds, dc), step), m31);
+        let ok = _mm256_cmpeq_epi8(_mm256_min_epu8(d, span), d);
+        let bit = _mm256_set1_epi8((1u8 << b) as i8);
+        m = _mm256_or_si256(m, _mm256_and_si256(_mm256_and_si256(is_edge, ok), bit));
+    }
+    _mm256_storeu_si256(out.as_mut_ptr() as *mut __m256i, m);
 }
