@@ -239,7 +239,8 @@ pub(crate) fn conic_from_moments(mo: &Moments, frame: &Frame) -> Option<Matrix3<
         m[(0, 2)] / 2.0,
     );
     let mut best: Option<(f64, Vector3<f64>)> = None;
-    for lam in real_eigenvalues(&m) {
+    let (lams, nlam) = real_eigenvalues(&m);
+    for &lam in &lams[..nlam] {
         let Some(a1) = null_vector(&(m - Matrix3::identity() * lam)) else {
             continue;
         };
@@ -477,8 +478,9 @@ pub(crate) fn sampson_fn(conic: &Matrix3<f64>) -> Option<impl Fn([f64; 2]) -> f6
     })
 }
 
-/// Real eigenvalues of a 3×3 matrix, from its characteristic cubic.
-fn real_eigenvalues(m: &Matrix3<f64>) -> Vec<f64> {
+/// Real eigenvalues of a 3×3 matrix, from its characteristic cubic: the
+/// first `n` of the array (no allocation: called for every span fit).
+fn real_eigenvalues(m: &Matrix3<f64>) -> ([f64; 3], usize) {
     // λ³ + a λ² + b λ + c = 0.
     let a = -m.trace();
     let b = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)] + m[(0, 0)] * m[(2, 2)]
@@ -488,7 +490,7 @@ fn real_eigenvalues(m: &Matrix3<f64>) -> Vec<f64> {
     let c = -m.determinant();
     let q = (a * a - 3.0 * b) / 9.0;
     let r = (2.0 * a * a * a - 9.0 * a * b + 27.0 * c) / 54.0;
-    let mut out = Vec::with_capacity(3);
+    let mut out = ([0.0; 3], 0);
     if !(q.is_finite() && r.is_finite()) {
         return out;
     }
@@ -497,12 +499,13 @@ fn real_eigenvalues(m: &Matrix3<f64>) -> Vec<f64> {
         let theta = (r / q3.sqrt()).clamp(-1.0, 1.0).acos();
         let sq = -2.0 * q.sqrt();
         for k in 0..3 {
-            out.push(sq * ((theta + std::f64::consts::TAU * k as f64) / 3.0).cos() - a / 3.0);
+            out.0[k] = sq * ((theta + std::f64::consts::TAU * k as f64) / 3.0).cos() - a / 3.0;
         }
+        out.1 = 3;
     } else {
         let big_a = -r.signum() * (r.abs() + (r * r - q3).sqrt()).cbrt();
         let big_b = if big_a != 0.0 { q / big_a } else { 0.0 };
-        out.push(big_a + big_b - a / 3.0);
+        out = ([big_a + big_b - a / 3.0, 0.0, 0.0], 1);
     }
     out
 }

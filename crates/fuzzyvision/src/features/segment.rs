@@ -201,16 +201,24 @@ fn dp(
         }
         let (pa, pb) = (pts[a], pts[b]);
         let (dx, dy) = (pb[0] - pa[0], pb[1] - pa[1]);
-        let len = dx.hypot(dy);
+        let len = (dx * dx + dy * dy).sqrt();
         let mut best = (0.0, a);
-        for (k, q) in pts.iter().enumerate().take(b).skip(a + 1) {
-            let d = if len > 1e-9 {
-                ((q[0] - pa[0]) * dy - (q[1] - pa[1]) * dx).abs() / len
-            } else {
-                (q[0] - pa[0]).hypot(q[1] - pa[1])
-            };
-            if d > best.0 {
-                best = (d, k);
+        if len > 1e-9 {
+            // The farthest point from the chord: largest |cross product|,
+            // divided by the chord's length once.
+            for (k, q) in pts.iter().enumerate().take(b).skip(a + 1) {
+                let c = ((q[0] - pa[0]) * dy - (q[1] - pa[1]) * dx).abs();
+                if c > best.0 {
+                    best = (c, k);
+                }
+            }
+            best.0 /= len;
+        } else {
+            for (k, q) in pts.iter().enumerate().take(b).skip(a + 1) {
+                let d = (q[0] - pa[0]).hypot(q[1] - pa[1]);
+                if d > best.0 {
+                    best = (d, k);
+                }
             }
         }
         if best.0 > tol {
