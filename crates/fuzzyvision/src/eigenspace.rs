@@ -238,9 +238,11 @@ fn weighted_gram_portable(rows: &[&[f32]], w: &[f32]) -> Vec<f64> {
 
 /// [`weighted_gram`] with AVX2/FMA: tiles of two weighted rows by four
 /// rows (eight independent 8-lane accumulators, enough to hide the FMA
-/// latency, six loads per eight FMAs). Every entry is summed in the same
-/// order as by one row pair alone — lane by lane, then the lanes in order
-/// — so the tiling does not change a bit of the result.
+/// latency), the two rows weighted on the fly (no weighted copy: the
+/// block's rows and weights, 22 KB for ten rows, stay in L1). Every entry
+/// is summed in the same order as by one row pair alone — lane by lane,
+/// then the lanes in order — so the tiling does not change a bit of the
+/// result.
 ///
 /// # Safety
 /// The CPU must support AVX2 and FMA; every row must have `w.len()` entries.
@@ -250,7 +252,6 @@ unsafe fn weighted_gram_avx2(rows: &[&[f32]], w: &[f32]) -> Vec<f64> {
     use std::arch::x86_64::*;
     let (k, n) = (rows.len(), w.len());
     let mut out = vec![0.0f64; k * (k + 1) / 2];
-    let mut wb = vec![0.0f32; k * GRAM_BLOCK];
     let hsum = |v: __m256| -> f32 {
         let mut lanes = [0.0f32; 8];
         _mm256_storeu_ps(lanes.as_mut_ptr(), v);
@@ -260,15 +261,13 @@ unsafe fn weighted_gram_avx2(rows: &[&[f32]], w: &[f32]) -> Vec<f64> {
     while start < n {
         let len = GRAM_BLOCK.min(n - start);
         let full = len / 8 * 8;
-        weigh_block(rows, w, start, len, &mut wb);
+        let ws = &w[start..start + len];
         let mut p = 0;
         while p < k {
             let pr = (k - p).min(2);
             // A last single weighted row is paired with itself (discarded).
-            let a: [&[f32]; 2] = std::array::from_fn(|s| {
-                let r = (p + s).min(k - 1);
-                &wb[r * GRAM_BLOCK..r * GRAM_BLOCK + len]
-            });
+            let a: [&[f32]; 2] =
+                std::array::from_fn(|s| &rows[(p + s).min(k - 1)][start..start + len]);
             // Columns from p: the first tile's (p + 1, p) is below the
             // diagonal and discarded.
             let mut q = p;
@@ -280,9 +279,11 @@ unsafe fn weighted_gram_avx2(rows: &[&[f32]], w: &[f32]) -> Vec<f64> {
                 let mut acc = [[_mm256_setzero_ps(); 4]; 2];
                 let mut i = 0;
                 while i < full {
-                    // SAFETY: i + 8 <= full <= len, the length of every `a[s]` and `b[t]`.
-                    let a0 = _mm256_loadu_ps(a[0].as_ptr().add(i));
-                    let a1 = _mm256_loadu_ps(a[1].as_ptr().add(i));
+                    // SAFETY: i + 8 <= full <= len, the length of `ws` and
+                    // of every `a[s]` and `b[t]`.
+                    let wv = _mm256_loadu_ps(ws.as_ptr().add(i));
+                    let a0 = _mm256_mul_ps(_mm256_loadu_ps(a[0].as_ptr().add(i)), wv);
+                    let a1 = _mm256_mul_ps(_mm256_loadu_ps(a[1].as_ptr().add(i)), wv);
                     for t in 0..4 {
                         let bv = _mm256_loadu_ps(b[t].as_ptr().add(i));
                         acc[0][t] = _mm256_fmadd_ps(a0, bv, acc[0][t]);
@@ -294,7 +295,7 @@ unsafe fn weighted_gram_avx2(rows: &[&[f32]], w: &[f32]) -> Vec<f64> {
                     for t in (p + s).saturating_sub(q)..g {
                         let mut sum = hsum(acc[t]) as f64;
                         for i in full..len {
-                            sum += (a[i] * b[t][i]) as f64;
+                            sum += (a[i] * ws[i] * b[t][i]) as f64;
                         }
                         out[triangle_index(k, p + s, q + t)] += sum;
                     }
@@ -447,10 +448,15 @@ fn residual_and_weights(
     residual_and_weights_impl(x, basis, b, eps, res, w)
 }
 
-/// [`residual_and_weights_impl`] compiled for AVX2.
+/// [`residual_and_weights_impl`] in AVX2 intrinsics: eight entries at a
+/// time kept in a register through all the basis vectors (no stores in
+/// between); the same operations per entry in the same order (`maxps`
+/// returns its second operand, ε, for a NaN, as `f32::max` does), so the
+/// same values.
 ///
 /// # Safety
-/// The CPU must support AVX2.
+/// The CPU must support AVX2; the slices' lengths as asserted by
+/// [`residual_and_weights`].
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn residual_and_weights_avx2(
@@ -461,7 +467,32 @@ unsafe fn residual_and_weights_avx2(
     res: &mut [f32],
     w: &mut [f32],
 ) {
-    residual_and_weights_impl(x, basis, b, eps, res, w)
+    use std::arch::x86_64::*;
+    let n = x.len();
+    let full = n / 8 * 8;
+    let (one, epsv) = (_mm256_set1_ps(1.0), _mm256_set1_ps(eps));
+    let abs_mask = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff));
+    let mut i = 0;
+    while i < full {
+        // SAFETY: i + 8 <= full <= n, the length of every slice.
+        let mut r = _mm256_loadu_ps(x.as_ptr().add(i));
+        for (u, &bp) in basis.iter().zip(b) {
+            let prod = _mm256_mul_ps(_mm256_set1_ps(bp), _mm256_loadu_ps(u.as_ptr().add(i)));
+            r = _mm256_sub_ps(r, prod);
+        }
+        _mm256_storeu_ps(res.as_mut_ptr().add(i), r);
+        let m = _mm256_max_ps(_mm256_and_ps(r, abs_mask), epsv);
+        _mm256_storeu_ps(w.as_mut_ptr().add(i), _mm256_div_ps(one, m));
+        i += 8;
+    }
+    for j in full..n {
+        let mut r = x[j];
+        for (u, &bp) in basis.iter().zip(b) {
+            r -= bp * u[j];
+        }
+        res[j] = r;
+        w[j] = 1.0 / r.abs().max(eps);
+    }
 }
 
 #[inline(always)]
@@ -940,6 +971,35 @@ mod tests {
                         "k {k} n {n} entry {i}: {a} vs {b}"
                     );
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn residual_and_weights_match_the_plain_loops_bit_for_bit() {
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        for (m, n) in [(1, 3), (9, 4900), (4, 1001)] {
+            let basis: Vec<Vec<f32>> = (0..m)
+                .map(|_| (0..n).map(|_| rng.random_range(-1.0..1.0f32)).collect())
+                .collect();
+            let mut x: Vec<f32> = (0..n).map(|_| rng.random_range(-2.0..2.0f32)).collect();
+            x[n / 2] = f32::NAN;
+            let b: Vec<f32> = (0..m).map(|_| rng.random_range(-1.0..1.0f32)).collect();
+            let eps = 0.05;
+            let (mut res, mut w) = (vec![0.0; n], vec![0.0; n]);
+            residual_and_weights(&x, &basis, &b, eps, &mut res, &mut w);
+            let (mut res2, mut w2) = (vec![0.0; n], vec![0.0; n]);
+            residual_and_weights_impl(&x, &basis, &b, eps, &mut res2, &mut w2);
+            for j in 0..n {
+                let mut r = x[j];
+                for p in 0..m {
+                    r -= b[p] * basis[p][j];
+                }
+                let wj = 1.0 / r.abs().max(eps);
+                assert_eq!(res[j].to_bits(), r.to_bits(), "m {m} n {n} residual {j}");
+                assert_eq!(w[j].to_bits(), wj.to_bits(), "m {m} n {n} weight {j}");
+                assert_eq!(res2[j].to_bits(), r.to_bits(), "portable residual {j}");
+                assert_eq!(w2[j].to_bits(), wj.to_bits(), "portable weight {j}");
             }
         }
     }

@@ -1010,8 +1010,9 @@ fn align_step(
     align_step_impl(r, residual, weights, w, h)
 }
 
-/// [`align_step_impl`] compiled for AVX2 (the same operations lane by
-/// lane, so the same sums).
+/// [`align_step_impl`] with the chunk loop in AVX2 intrinsics (the
+/// compiler does not vectorise the six-way zip): the same operations lane
+/// by lane, without FMA, so the same sums.
 ///
 /// # Safety
 /// The CPU must support AVX2.
@@ -1024,12 +1025,46 @@ unsafe fn align_step_avx2(
     w: usize,
     h: usize,
 ) -> Option<(f64, f64)> {
-    align_step_impl(r, residual, weights, w, h)
+    use std::arch::x86_64::*;
+    let chunks = |left: &[f32],
+                  right: &[f32],
+                  up: &[f32],
+                  down: &[f32],
+                  wt: &[f32],
+                  res: &[f32],
+                  acc: &mut [[f32; 8]; 5]| {
+        let full = left.len() / 8 * 8;
+        debug_assert!([right, up, down, wt, res].iter().all(|s| s.len() >= full));
+        let half = _mm256_set1_ps(0.5);
+        let mut v = [_mm256_setzero_ps(); 5];
+        let mut i = 0;
+        while i < full {
+            // SAFETY: i + 8 <= full <= the length of every slice.
+            let ld = |s: &[f32]| _mm256_loadu_ps(s.as_ptr().add(i));
+            let gx = _mm256_mul_ps(half, _mm256_sub_ps(ld(right), ld(left)));
+            let gy = _mm256_mul_ps(half, _mm256_sub_ps(ld(down), ld(up)));
+            let wc = ld(wt);
+            let (wx, wy) = (_mm256_mul_ps(wc, gx), _mm256_mul_ps(wc, gy));
+            let e = ld(res);
+            v[0] = _mm256_add_ps(v[0], _mm256_mul_ps(wx, gx));
+            v[1] = _mm256_add_ps(v[1], _mm256_mul_ps(wx, gy));
+            v[2] = _mm256_add_ps(v[2], _mm256_mul_ps(wy, gy));
+            v[3] = _mm256_add_ps(v[3], _mm256_mul_ps(wx, e));
+            v[4] = _mm256_add_ps(v[4], _mm256_mul_ps(wy, e));
+            i += 8;
+        }
+        for (a, v) in acc.iter_mut().zip(v) {
+            _mm256_storeu_ps(a.as_mut_ptr(), v);
+        }
+        full
+    };
+    align_step_rows(r, residual, weights, w, h, chunks)
 }
 
 /// [`align_step`] after its checks (`r`, `residual`, `weights` of one
-/// length, a multiple of `w·h`, `w, h ≥ 3`).
-#[inline(always)]
+/// length, a multiple of `w·h`, `w, h ≥ 3`), portable.
+// Lane-indexed loops: the lane order is the point.
+#[allow(clippy::needless_range_loop)]
 fn align_step_impl(
     r: &[f32],
     residual: &[f32],
@@ -1037,14 +1072,49 @@ fn align_step_impl(
     w: usize,
     h: usize,
 ) -> Option<(f64, f64)> {
+    let chunks = |left: &[f32],
+                  right: &[f32],
+                  up: &[f32],
+                  down: &[f32],
+                  wt: &[f32],
+                  res: &[f32],
+                  acc: &mut [[f32; 8]; 5]| {
+        let full = left.len() / 8 * 8;
+        for i in (0..full).step_by(8) {
+            for l in 0..8 {
+                let k = i + l;
+                let gx = 0.5 * (right[k] - left[k]);
+                let gy = 0.5 * (down[k] - up[k]);
+                let (wx, wy) = (wt[k] * gx, wt[k] * gy);
+                acc[0][l] += wx * gx;
+                acc[1][l] += wx * gy;
+                acc[2][l] += wy * gy;
+                acc[3][l] += wx * res[k];
+                acc[4][l] += wy * res[k];
+            }
+        }
+        full
+    };
+    align_step_rows(r, residual, weights, w, h, chunks)
+}
+
+/// The sums of [`align_step`] row by row: per interior row, five sums in
+/// eight f32 lanes (lane l takes the pixels l, l + 8, … — `chunks` adds the
+/// row's whole chunks of eight and returns how many pixels it took; the
+/// tail goes to lane 0), flushed to f64 per row; then the step.
+#[inline(always)]
+fn align_step_rows(
+    r: &[f32],
+    residual: &[f32],
+    weights: &[f32],
+    w: usize,
+    h: usize,
+    chunks: impl Fn(&[f32], &[f32], &[f32], &[f32], &[f32], &[f32], &mut [[f32; 8]; 5]) -> usize,
+) -> Option<(f64, f64)> {
     let block = w * h;
     let (mut hxx, mut hxy, mut hyy, mut gx_e, mut gy_e) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
-    // The reconstruction, then per interior row the five sums in eight
-    // f32 lanes (lane l takes the pixels l, l + 8, …; the row's tail goes
-    // to lane 0), flushed to f64 per row. Written as whole 8-lane chunks
-    // so that it vectorises.
+    // The reconstruction.
     let t: Vec<f32> = r.iter().zip(residual).map(|(a, b)| a - b).collect();
-    const L: usize = 8;
     for b in 0..r.len() / block {
         let o = b * block;
         for y in 1..h - 1 {
@@ -1056,37 +1126,17 @@ fn align_step_impl(
             let down = &t[row + w + 1..row + w + 1 + n];
             let wt = &weights[row + 1..row + 1 + n];
             let res = &residual[row + 1..row + 1 + n];
-            let mut acc = [[0.0f32; L]; 5];
-            let add = |acc: &mut [[f32; L]; 5], l: usize, i: usize| {
+            let mut acc = [[0.0f32; 8]; 5];
+            let full = chunks(left, right, up, down, wt, res, &mut acc);
+            for i in full..n {
                 let gx = 0.5 * (right[i] - left[i]);
                 let gy = 0.5 * (down[i] - up[i]);
                 let (wx, wy) = (wt[i] * gx, wt[i] * gy);
-                acc[0][l] += wx * gx;
-                acc[1][l] += wx * gy;
-                acc[2][l] += wy * gy;
-                acc[3][l] += wx * res[i];
-                acc[4][l] += wy * res[i];
-            };
-            let full = n / L * L;
-            let chunks = left[..full]
-                .chunks_exact(L)
-                .zip(right[..full].chunks_exact(L))
-                .zip(up[..full].chunks_exact(L).zip(down[..full].chunks_exact(L)))
-                .zip(wt[..full].chunks_exact(L).zip(res[..full].chunks_exact(L)));
-            for (((lf, rt), (u, d)), (wc, e)) in chunks {
-                for l in 0..L {
-                    let gx = 0.5 * (rt[l] - lf[l]);
-                    let gy = 0.5 * (d[l] - u[l]);
-                    let (wx, wy) = (wc[l] * gx, wc[l] * gy);
-                    acc[0][l] += wx * gx;
-                    acc[1][l] += wx * gy;
-                    acc[2][l] += wy * gy;
-                    acc[3][l] += wx * e[l];
-                    acc[4][l] += wy * e[l];
-                }
-            }
-            for i in full..n {
-                add(&mut acc, 0, i);
+                acc[0][0] += wx * gx;
+                acc[1][0] += wx * gy;
+                acc[2][0] += wy * gy;
+                acc[3][0] += wx * res[i];
+                acc[4][0] += wy * res[i];
             }
             let sum = |k: usize| acc[k].iter().map(|&v| v as f64).sum::<f64>();
             hxx += sum(0);
@@ -1377,6 +1427,28 @@ impl PositioningModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn align_step_is_the_same_with_and_without_avx2() {
+        let mut state = 7u32;
+        let mut next = || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 8) as f32 / (1u32 << 24) as f32
+        };
+        // Widths with and without a tail of fewer than eight, two blocks.
+        for (w, h, blocks) in [(3, 3, 1), (21, 9, 2), (70, 70, 1)] {
+            let len = w * h * blocks;
+            let r: Vec<f32> = (0..len).map(|_| next()).collect();
+            let residual: Vec<f32> = (0..len).map(|_| next() - 0.5).collect();
+            let weights: Vec<f32> = (0..len).map(|_| 0.5 + next()).collect();
+            let a = align_step(&r, &residual, &weights, w, h);
+            let b = align_step_impl(&r, &residual, &weights, w, h);
+            let bits = |s: Option<(f64, f64)>| s.map(|(x, y)| (x.to_bits(), y.to_bits()));
+            assert!(a.is_some(), "{w}×{h}");
+            assert_eq!(bits(a), bits(b), "{w}×{h}×{blocks}");
+        }
+        assert!(align_step(&[0.0; 8], &[0.0; 8], &[1.0; 8], 3, 3).is_none());
+    }
     use image::Rgb;
 
     /// A synthetic hand view: a bright rectangle (a "slat", 180° symmetric)

@@ -219,6 +219,28 @@ impl Plane {
     }
 
     fn sobel(&self) -> Plane {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2, checked just above.
+                return unsafe { self.sobel_avx2() };
+            }
+        }
+        self.sobel_impl()
+    }
+
+    /// [`Plane::sobel_impl`] compiled for AVX2 (same operations, same values).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn sobel_avx2(&self) -> Plane {
+        self.sobel_impl()
+    }
+
+    #[inline(always)]
+    fn sobel_impl(&self) -> Plane {
         let (w, h) = (self.width, self.height);
         let mut out = Plane::new(w, h);
         let clamped = |x: isize, y: isize| {
@@ -332,12 +354,12 @@ impl Plane {
                 let (s0, n) = ((x_base + lo) as usize, (hi - lo) as usize);
                 let (a, b) = (&r0[s0..s0 + n], &r0[s0 + 1..s0 + 1 + n]);
                 let (c, d) = (&r1[s0..s0 + n], &r1[s0 + 1..s0 + 1 + n]);
-                out.extend(
-                    a.iter()
-                        .zip(b)
-                        .zip(c.iter().zip(d))
-                        .map(|((&a, &b), (&c, &d))| blend(a, b, c, d)),
-                );
+                let at = out.len();
+                out.resize(at + n, 0.0);
+                let dst = &mut out[at..at + n];
+                for i in 0..n {
+                    dst[i] = blend(a[i], b[i], c[i], d[i]);
+                }
             } else {
                 out.extend((lo..hi).map(|i| {
                     let sx = (x_base + i * step) as usize;
@@ -811,20 +833,33 @@ fn box_filter(p: &Plane, k: usize) -> Plane {
     let r = k / 2;
     let norm = 1.0 / k as f32;
     let (w, h) = (p.width, p.height);
-    // Horizontal: sliding sum over a border-replicated copy of each row.
+    // Horizontal: sliding sum over a border-replicated copy of each row,
+    // eight rows at a time (eight independent running sums instead of one
+    // latency-bound chain; each row's sums in the same order).
+    const ROWS: usize = 8;
     let mut tmp = Plane::new(w, h);
-    let mut padded = vec![0.0f32; w + 2 * r];
-    for y in 0..h {
-        let row = &p.data[y * w..(y + 1) * w];
-        padded[..r].fill(row[0]);
-        padded[r..r + w].copy_from_slice(row);
-        padded[r + w..].fill(row[w - 1]);
-        let out = &mut tmp.data[y * w..(y + 1) * w];
-        let mut sum: f32 = padded[..k].iter().sum();
+    let pw = w + 2 * r;
+    let mut padded = vec![0.0f32; ROWS * pw];
+    for y0 in (0..h).step_by(ROWS) {
+        let g = ROWS.min(h - y0);
+        let mut sum = [0.0f32; ROWS];
+        for l in 0..g {
+            let row = &p.data[(y0 + l) * w..(y0 + l + 1) * w];
+            let pad = &mut padded[l * pw..(l + 1) * pw];
+            pad[..r].fill(row[0]);
+            pad[r..r + w].copy_from_slice(row);
+            pad[r + w..].fill(row[w - 1]);
+            sum[l] = pad[..k].iter().sum();
+        }
+        let out = &mut tmp.data[y0 * w..(y0 + g) * w];
         for x in 0..w {
-            out[x] = sum * norm;
-            if x + k < padded.len() {
-                sum += padded[x + k] - padded[x];
+            for l in 0..g {
+                out[l * w + x] = sum[l] * norm;
+            }
+            if x + k < pw {
+                for l in 0..g {
+                    sum[l] += padded[l * pw + x + k] - padded[l * pw + x];
+                }
             }
         }
     }

@@ -377,6 +377,30 @@ impl AngleRefinement {
     /// Inverse-compositional Gauss–Newton of the warp
     /// `x ↦ part + t + R(θ)·x` from `θ0`, `t = 0`.
     fn align(&self, planes: &Planes, part: (f64, f64), theta0: f64) -> Option<Aligned> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2, checked just above.
+                return unsafe { self.align_avx2(planes, part, theta0) };
+            }
+        }
+        self.align_impl(planes, part, theta0)
+    }
+
+    /// [`AngleRefinement::align_impl`] compiled for AVX2 (the sampling's
+    /// floor becomes one instruction; the same operations, so the same
+    /// values).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn align_avx2(&self, planes: &Planes, part: (f64, f64), theta0: f64) -> Option<Aligned> {
+        self.align_impl(planes, part, theta0)
+    }
+
+    #[inline(always)]
+    fn align_impl(&self, planes: &Planes, part: (f64, f64), theta0: f64) -> Option<Aligned> {
         if planes.planes.len() != self.channels {
             return None;
         }
