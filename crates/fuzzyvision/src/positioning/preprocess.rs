@@ -397,7 +397,7 @@ impl Plane {
     /// `f32` is the `f64` fraction rounded to `f32`; where the two could
     /// differ — a tiny negative coordinate — both neighbours are the same
     /// clamped pixel), without the widening and the `f64` floor.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn sample_f32(&self, x: f32, y: f32) -> f32 {
         let (ix, iy) = (x.floor(), y.floor());
         let (fx, fy) = (x - ix, y - iy);
@@ -833,33 +833,20 @@ fn box_filter(p: &Plane, k: usize) -> Plane {
     let r = k / 2;
     let norm = 1.0 / k as f32;
     let (w, h) = (p.width, p.height);
-    // Horizontal: sliding sum over a border-replicated copy of each row,
-    // eight rows at a time (eight independent running sums instead of one
-    // latency-bound chain; each row's sums in the same order).
-    const ROWS: usize = 8;
+    // Horizontal: sliding sum over a border-replicated copy of each row.
     let mut tmp = Plane::new(w, h);
-    let pw = w + 2 * r;
-    let mut padded = vec![0.0f32; ROWS * pw];
-    for y0 in (0..h).step_by(ROWS) {
-        let g = ROWS.min(h - y0);
-        let mut sum = [0.0f32; ROWS];
-        for l in 0..g {
-            let row = &p.data[(y0 + l) * w..(y0 + l + 1) * w];
-            let pad = &mut padded[l * pw..(l + 1) * pw];
-            pad[..r].fill(row[0]);
-            pad[r..r + w].copy_from_slice(row);
-            pad[r + w..].fill(row[w - 1]);
-            sum[l] = pad[..k].iter().sum();
-        }
-        let out = &mut tmp.data[y0 * w..(y0 + g) * w];
+    let mut padded = vec![0.0f32; w + 2 * r];
+    for y in 0..h {
+        let row = &p.data[y * w..(y + 1) * w];
+        padded[..r].fill(row[0]);
+        padded[r..r + w].copy_from_slice(row);
+        padded[r + w..].fill(row[w - 1]);
+        let out = &mut tmp.data[y * w..(y + 1) * w];
+        let mut sum: f32 = padded[..k].iter().sum();
         for x in 0..w {
-            for l in 0..g {
-                out[l * w + x] = sum[l] * norm;
-            }
-            if x + k < pw {
-                for l in 0..g {
-                    sum[l] += padded[l * pw + x + k] - padded[l * pw + x];
-                }
+            out[x] = sum * norm;
+            if x + k < padded.len() {
+                sum += padded[x + k] - padded[x];
             }
         }
     }
