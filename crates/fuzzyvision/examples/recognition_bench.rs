@@ -15,7 +15,11 @@
 //! rejected in verification, lost in conflict resolution, …) and false
 //! detections by what they lay on. An instance counts for recall when at least 50 % of it is
 //! visible; a detection is correct when a truth instance of the same part
-//! has its centre within 15 px.
+//! has its centre within 15 px. Per configuration: hypotheses per image and
+//! how many of them were verified (the rest were duplicates of an instance
+//! verified already or had no plausible pose), the median time per image —
+//! wall clock, and the thread's CPU time, which a loaded machine does not
+//! inflate — and the mean wall time per stage.
 
 use std::time::Instant;
 
@@ -39,8 +43,10 @@ struct Tally {
     slat5_as_slat7: usize,
     slat7_as_slat5: usize,
     hypotheses: usize,
+    verified: usize,
     images: usize,
     ms: Vec<f64>,
+    cpu_ms: Vec<f64>,
     edges: f64,
     features: f64,
     indexing: f64,
@@ -53,10 +59,18 @@ fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
 
-fn score(t: &mut Tally, truth: &GroundTruth, r: &Recognition, ms: f64, known: &[String]) {
+fn score(
+    t: &mut Tally,
+    truth: &GroundTruth,
+    r: &Recognition,
+    (ms, cpu_ms): (f64, f64),
+    known: &[String],
+) {
     t.images += 1;
     t.hypotheses += r.hypotheses;
+    t.verified += r.verified;
     t.ms.push(ms);
+    t.cpu_ms.push(cpu_ms);
     t.edges += r.timings.edges_ms;
     t.features += r.timings.features_ms;
     t.indexing += r.timings.indexing_ms;
@@ -210,6 +224,23 @@ fn diagnose(c: &mut Causes, truth: &GroundTruth, r: &Recognition, known: &[Strin
     }
 }
 
+/// CPU time of the calling thread, milliseconds (NaN where not available):
+/// unlike wall time, not inflated by other processes on a loaded machine.
+fn thread_cpu_ms() -> f64 {
+    #[cfg(unix)]
+    {
+        let mut ts = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: clock_gettime only writes the timespec it is given.
+        if unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0 {
+            return ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6;
+        }
+    }
+    f64::NAN
+}
+
 fn median(v: &[f64]) -> f64 {
     let mut v = v.to_vec();
     v.sort_by(f64::total_cmp);
@@ -267,14 +298,15 @@ fn main() {
             let mut t = Tally::default();
             // one thread, sequentially, for the timings
             for r in &rendered {
-                let t0 = Instant::now();
+                let (t0, c0) = (Instant::now(), thread_cpu_ms());
                 let out = rec.recognize(&r.image, &params).expect("recognize");
                 let ms = t0.elapsed().as_secs_f64() * 1e3;
-                score(&mut t, &r.truth, &out, ms, &known);
+                let cpu = thread_cpu_ms() - c0;
+                score(&mut t, &r.truth, &out, (ms, cpu), &known);
             }
             let n = t.images as f64;
             println!(
-                "{kind:7} {label:13} recall {:.3} ({}/{})  precision {:.3} ({}/{})  unknown-as-known {}  slat5→slat7 {}  slat7→slat5 {}  hypotheses/img {:.0}  ms/img median {:.1} [edges {:.1} features {:.1} indexing {:.1} verification {:.1}]",
+                "{kind:7} {label:13} recall {:.3} ({}/{})  precision {:.3} ({}/{})  unknown-as-known {}  slat5→slat7 {}  slat7→slat5 {}  hypotheses/img {:.0} (verified {:.0})  ms/img median {:.1} (thread CPU {:.1}) [edges {:.1} features {:.1} indexing {:.1} verification {:.1}]",
                 t.found as f64 / t.relevant.max(1) as f64,
                 t.found,
                 t.relevant,
@@ -285,7 +317,9 @@ fn main() {
                 t.slat5_as_slat7,
                 t.slat7_as_slat5,
                 t.hypotheses as f64 / n,
+                t.verified as f64 / n,
                 median(&t.ms),
+                median(&t.cpu_ms),
                 t.edges / n,
                 t.features / n,
                 t.indexing / n,

@@ -1,0 +1,95 @@
+//! Thread CPU time of the two costly parts of hypothesis generation before
+//! rule evaluation — concentric completion and grouping into configurations
+//! — per scene kind, with a digest of their output (to check that a speed-up
+//! keeps the results).
+//!
+//! ```sh
+//! cargo run --release -p fuzzyvision --example indexing_timing -- random2 1000
+//! ```
+//!
+//! Arguments: scene kind (`random1`, `random2` or `random3`; the matching
+//! preset is included) and the first seed of 20 random scenes (default 1000).
+//! Each image is measured 5 times; the figures are means per image.
+
+use fuzzyvision::features::FeatureParams;
+use fuzzyvision::recognition::configurations::{group, GroupingParams, Primitives};
+use fuzzyvision_sim::{render_scene, Scene};
+
+/// CPU time of the calling thread, milliseconds.
+fn thread_cpu_ms() -> f64 {
+    #[cfg(unix)]
+    {
+        let mut ts = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: clock_gettime only writes the timespec it is given.
+        if unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0 {
+            return ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6;
+        }
+    }
+    f64::NAN
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let kind = args.first().map_or("random2", |s| s.as_str());
+    let Some(k) = ["random1", "random2", "random3"]
+        .iter()
+        .position(|n| *n == kind)
+    else {
+        eprintln!("indexing_timing: the kind must be random1, random2 or random3");
+        std::process::exit(2);
+    };
+    let seed0: u64 = match args.get(1).map(|s| s.parse()) {
+        None => 1000,
+        Some(Ok(s)) => s,
+        Some(Err(_)) => {
+            eprintln!("indexing_timing: the first seed must be a whole number");
+            std::process::exit(2);
+        }
+    };
+    const REPS: usize = 5;
+    let params = GroupingParams::default();
+    let mut names = vec![(format!("scene{}", k + 1), 1u64)];
+    names.extend((0..20).map(|s| (kind.to_string(), seed0 + s)));
+    let (mut concentric_ms, mut group_ms) = (0.0, 0.0);
+    let (mut added, mut configurations, mut digest) = (0usize, 0usize, 0.0f64);
+    for (name, seed) in &names {
+        let scene = Scene::preset(name, *seed).expect("preset");
+        let rendered = render_scene(&scene).expect("render");
+        let (edges, features) =
+            fuzzyvision::features::extract(&rendered.image, &FeatureParams::default())
+                .expect("features");
+        for rep in 0..REPS {
+            let mut prims = Primitives::from_features(&features);
+            let t0 = thread_cpu_ms();
+            let n = prims.complete_concentric(&edges, params.concentric_max_ratio);
+            let t1 = thread_cpu_ms();
+            let measured = group(&prims, &params);
+            let t2 = thread_cpu_ms();
+            concentric_ms += t1 - t0;
+            group_ms += t2 - t1;
+            if rep == 0 {
+                added += n;
+                configurations += measured.len();
+                for c in &prims.conics {
+                    let e = &c.ellipse;
+                    digest += e.center[0] + 2.0 * e.center[1] + 3.0 * e.semi_axes[0];
+                }
+                for m in &measured {
+                    digest += m.invariants.iter().sum::<f64>();
+                }
+            }
+        }
+    }
+    let n = (names.len() * REPS) as f64;
+    println!(
+        "{kind} (seeds {seed0}..): concentric completion {:.2} ms/img, grouping {:.2} ms/img (thread CPU); conics added {}, configurations {}, digest {:.6}",
+        concentric_ms / n,
+        group_ms / n,
+        added,
+        configurations,
+        digest
+    );
+}
