@@ -236,8 +236,13 @@ fn weighted_gram_portable(rows: &[&[f32]], w: &[f32]) -> Vec<f64> {
     out
 }
 
-/// [`weighted_gram`] with AVX2/FMA: per weighted row, four rows at a time
-/// (four independent 8-lane accumulators).
+/// [`weighted_gram`] with AVX2/FMA: tiles of two weighted rows by four
+/// rows (eight independent 8-lane accumulators, enough to hide the FMA
+/// latency), the two rows weighted on the fly (no weighted copy: the
+/// block's rows and weights, 22 KB for ten rows, stay in L1). Every entry
+/// is summed in the same order as by one row pair alone — lane by lane,
+/// then the lanes in order — so the tiling does not change a bit of the
+/// result.
 ///
 /// # Safety
 /// The CPU must support AVX2 and FMA; every row must have `w.len()` entries.
@@ -247,7 +252,6 @@ unsafe fn weighted_gram_avx2(rows: &[&[f32]], w: &[f32]) -> Vec<f64> {
     use std::arch::x86_64::*;
     let (k, n) = (rows.len(), w.len());
     let mut out = vec![0.0f64; k * (k + 1) / 2];
-    let mut wb = vec![0.0f32; k * GRAM_BLOCK];
     let hsum = |v: __m256| -> f32 {
         let mut lanes = [0.0f32; 8];
         _mm256_storeu_ps(lanes.as_mut_ptr(), v);
@@ -257,34 +261,48 @@ unsafe fn weighted_gram_avx2(rows: &[&[f32]], w: &[f32]) -> Vec<f64> {
     while start < n {
         let len = GRAM_BLOCK.min(n - start);
         let full = len / 8 * 8;
-        weigh_block(rows, w, start, len, &mut wb);
-        for p in 0..k {
-            let a = &wb[p * GRAM_BLOCK..p * GRAM_BLOCK + len];
+        let ws = &w[start..start + len];
+        let mut p = 0;
+        while p < k {
+            let pr = (k - p).min(2);
+            // A last single weighted row is paired with itself (discarded).
+            let a: [&[f32]; 2] =
+                std::array::from_fn(|s| &rows[(p + s).min(k - 1)][start..start + len]);
+            // Columns from p: the first tile's (p + 1, p) is below the
+            // diagonal and discarded.
             let mut q = p;
             while q < k {
                 let g = (k - q).min(4);
                 // Groups of fewer than four repeat the last row (discarded).
                 let b: [&[f32]; 4] =
                     std::array::from_fn(|t| &rows[(q + t).min(k - 1)][start..start + len]);
-                let mut acc = [_mm256_setzero_ps(); 4];
+                let mut acc = [[_mm256_setzero_ps(); 4]; 2];
                 let mut i = 0;
                 while i < full {
-                    // SAFETY: i + 8 <= full <= len, the length of `a` and of every `b[t]`.
-                    let av = _mm256_loadu_ps(a.as_ptr().add(i));
+                    // SAFETY: i + 8 <= full <= len, the length of `ws` and
+                    // of every `a[s]` and `b[t]`.
+                    let wv = _mm256_loadu_ps(ws.as_ptr().add(i));
+                    let a0 = _mm256_mul_ps(_mm256_loadu_ps(a[0].as_ptr().add(i)), wv);
+                    let a1 = _mm256_mul_ps(_mm256_loadu_ps(a[1].as_ptr().add(i)), wv);
                     for t in 0..4 {
-                        acc[t] = _mm256_fmadd_ps(av, _mm256_loadu_ps(b[t].as_ptr().add(i)), acc[t]);
+                        let bv = _mm256_loadu_ps(b[t].as_ptr().add(i));
+                        acc[0][t] = _mm256_fmadd_ps(a0, bv, acc[0][t]);
+                        acc[1][t] = _mm256_fmadd_ps(a1, bv, acc[1][t]);
                     }
                     i += 8;
                 }
-                for t in 0..g {
-                    let mut s = hsum(acc[t]) as f64;
-                    for i in full..len {
-                        s += (a[i] * b[t][i]) as f64;
+                for (s, (acc, a)) in acc.iter().zip(&a).enumerate().take(pr) {
+                    for t in (p + s).saturating_sub(q)..g {
+                        let mut sum = hsum(acc[t]) as f64;
+                        for i in full..len {
+                            sum += (a[i] * ws[i] * b[t][i]) as f64;
+                        }
+                        out[triangle_index(k, p + s, q + t)] += sum;
                     }
-                    out[triangle_index(k, p, q + t)] += s;
                 }
                 q += g;
             }
+            p += pr;
         }
         start += len;
     }
@@ -385,16 +403,8 @@ impl Restricted {
             beta.iter_mut()
                 .zip(solved.iter())
                 .for_each(|(b, s)| *b = *s);
-            res.copy_from_slice(x);
-            for (p, &b) in beta.iter().enumerate() {
-                let b = b as f32;
-                for (r, &u) in res.iter_mut().zip(&basis[p]) {
-                    *r -= b * u;
-                }
-            }
-            for (wj, r) in w.iter_mut().zip(&res) {
-                *wj = 1.0 / r.abs().max(eps);
-            }
+            let b32: Vec<f32> = beta.iter().map(|&b| b as f32).collect();
+            residual_and_weights(x, basis, &b32, eps, &mut res, &mut w);
         }
         let scale = beta[0];
         let coords: Vec<f64> = beta[1..].iter().map(|b| b / scale).collect();
@@ -405,6 +415,111 @@ impl Restricted {
             weights: w,
             epsilon: eps,
         })
+    }
+}
+
+/// `res = x − Σₚ b[p]·basis[p]` (subtracted in the order of `p`) and the
+/// IRLS weights `w = 1 / max(|res|, ε)`, in blocks that stay in L1 (one
+/// pass instead of one per basis vector; compiled for AVX2 when the CPU has
+/// it — the same operations per entry, so the same values).
+fn residual_and_weights(
+    x: &[f32],
+    basis: &[Vec<f32>],
+    b: &[f32],
+    eps: f32,
+    res: &mut [f32],
+    w: &mut [f32],
+) {
+    assert!(
+        res.len() == x.len()
+            && w.len() == x.len()
+            && basis.len() == b.len()
+            && basis.iter().all(|u| u.len() == x.len()),
+        "residual lengths"
+    );
+    #[cfg(target_arch = "x86_64")]
+    {
+        if is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            unsafe { residual_and_weights_avx2(x, basis, b, eps, res, w) };
+            return;
+        }
+    }
+    residual_and_weights_impl(x, basis, b, eps, res, w)
+}
+
+/// [`residual_and_weights_impl`] in AVX2 intrinsics: eight entries at a
+/// time kept in a register through all the basis vectors (no stores in
+/// between); the same operations per entry in the same order (`maxps`
+/// returns its second operand, ε, for a NaN, as `f32::max` does), so the
+/// same values.
+///
+/// # Safety
+/// The CPU must support AVX2; the slices' lengths as asserted by
+/// [`residual_and_weights`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn residual_and_weights_avx2(
+    x: &[f32],
+    basis: &[Vec<f32>],
+    b: &[f32],
+    eps: f32,
+    res: &mut [f32],
+    w: &mut [f32],
+) {
+    use std::arch::x86_64::*;
+    let n = x.len();
+    let full = n / 8 * 8;
+    let (one, epsv) = (_mm256_set1_ps(1.0), _mm256_set1_ps(eps));
+    let abs_mask = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff));
+    let mut i = 0;
+    while i < full {
+        // SAFETY: i + 8 <= full <= n, the length of every slice.
+        let mut r = _mm256_loadu_ps(x.as_ptr().add(i));
+        for (u, &bp) in basis.iter().zip(b) {
+            let prod = _mm256_mul_ps(_mm256_set1_ps(bp), _mm256_loadu_ps(u.as_ptr().add(i)));
+            r = _mm256_sub_ps(r, prod);
+        }
+        _mm256_storeu_ps(res.as_mut_ptr().add(i), r);
+        let m = _mm256_max_ps(_mm256_and_ps(r, abs_mask), epsv);
+        _mm256_storeu_ps(w.as_mut_ptr().add(i), _mm256_div_ps(one, m));
+        i += 8;
+    }
+    for j in full..n {
+        let mut r = x[j];
+        for (u, &bp) in basis.iter().zip(b) {
+            r -= bp * u[j];
+        }
+        res[j] = r;
+        w[j] = 1.0 / r.abs().max(eps);
+    }
+}
+
+#[inline(always)]
+fn residual_and_weights_impl(
+    x: &[f32],
+    basis: &[Vec<f32>],
+    b: &[f32],
+    eps: f32,
+    res: &mut [f32],
+    w: &mut [f32],
+) {
+    const BLOCK: usize = 256;
+    let n = x.len();
+    let mut start = 0;
+    while start < n {
+        let end = (start + BLOCK).min(n);
+        let r = &mut res[start..end];
+        r.copy_from_slice(&x[start..end]);
+        for (u, &bp) in basis.iter().zip(b) {
+            for (r, &u) in r.iter_mut().zip(&u[start..end]) {
+                *r -= bp * u;
+            }
+        }
+        for (wj, r) in w[start..end].iter_mut().zip(r.iter()) {
+            *wj = 1.0 / r.abs().max(eps);
+        }
+        start = end;
     }
 }
 
@@ -798,6 +913,93 @@ mod tests {
                         );
                     }
                 }
+            }
+        }
+    }
+
+    /// The summation order `weighted_gram_avx2` promises, in scalars: per
+    /// block and entry, eight lanes of fused multiply-adds over the block's
+    /// whole chunks of eight, the lanes summed in order, the tail in f64.
+    fn gram_in_lane_order(rows: &[&[f32]], w: &[f32]) -> Vec<f64> {
+        let (k, n) = (rows.len(), w.len());
+        let mut out = vec![0.0f64; k * (k + 1) / 2];
+        for start in (0..n).step_by(GRAM_BLOCK) {
+            let len = GRAM_BLOCK.min(n - start);
+            let full = len / 8 * 8;
+            for p in 0..k {
+                let a: Vec<f32> = (start..start + len).map(|j| rows[p][j] * w[j]).collect();
+                for q in p..k {
+                    let b = &rows[q][start..start + len];
+                    let mut lanes = [0.0f32; 8];
+                    for i in (0..full).step_by(8) {
+                        for (l, lane) in lanes.iter_mut().enumerate() {
+                            *lane = a[i + l].mul_add(b[i + l], *lane);
+                        }
+                    }
+                    let mut s = lanes.iter().sum::<f32>() as f64;
+                    for i in full..len {
+                        s += (a[i] * b[i]) as f64;
+                    }
+                    out[triangle_index(k, p, q)] += s;
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn tiled_weighted_gram_keeps_the_lane_order_bit_for_bit() {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+                return;
+            }
+            let mut rng = ChaCha8Rng::seed_from_u64(12);
+            // Odd and even row counts (a last untiled row), tails, blocks.
+            for (k, n) in [(1, 9), (2, 7), (5, 100), (10, 4900), (9, 1937), (11, 1030)] {
+                let rows: Vec<Vec<f32>> = (0..k)
+                    .map(|_| (0..n).map(|_| rng.random_range(-1.0..1.0f32)).collect())
+                    .collect();
+                let w: Vec<f32> = (0..n).map(|_| rng.random_range(0.0..5.0f32)).collect();
+                let refs: Vec<&[f32]> = rows.iter().map(Vec::as_slice).collect();
+                let fast = weighted_gram(&refs, &w);
+                let reference = gram_in_lane_order(&refs, &w);
+                for (i, (a, b)) in fast.iter().zip(&reference).enumerate() {
+                    assert_eq!(
+                        a.to_bits(),
+                        b.to_bits(),
+                        "k {k} n {n} entry {i}: {a} vs {b}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn residual_and_weights_match_the_plain_loops_bit_for_bit() {
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        for (m, n) in [(1, 3), (9, 4900), (4, 1001)] {
+            let basis: Vec<Vec<f32>> = (0..m)
+                .map(|_| (0..n).map(|_| rng.random_range(-1.0..1.0f32)).collect())
+                .collect();
+            let mut x: Vec<f32> = (0..n).map(|_| rng.random_range(-2.0..2.0f32)).collect();
+            x[n / 2] = f32::NAN;
+            let b: Vec<f32> = (0..m).map(|_| rng.random_range(-1.0..1.0f32)).collect();
+            let eps = 0.05;
+            let (mut res, mut w) = (vec![0.0; n], vec![0.0; n]);
+            residual_and_weights(&x, &basis, &b, eps, &mut res, &mut w);
+            let (mut res2, mut w2) = (vec![0.0; n], vec![0.0; n]);
+            residual_and_weights_impl(&x, &basis, &b, eps, &mut res2, &mut w2);
+            for j in 0..n {
+                let mut r = x[j];
+                for p in 0..m {
+                    r -= b[p] * basis[p][j];
+                }
+                let wj = 1.0 / r.abs().max(eps);
+                assert_eq!(res[j].to_bits(), r.to_bits(), "m {m} n {n} residual {j}");
+                assert_eq!(w[j].to_bits(), wj.to_bits(), "m {m} n {n} weight {j}");
+                assert_eq!(res2[j].to_bits(), r.to_bits(), "portable residual {j}");
+                assert_eq!(w2[j].to_bits(), wj.to_bits(), "portable weight {j}");
             }
         }
     }
