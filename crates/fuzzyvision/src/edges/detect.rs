@@ -340,10 +340,75 @@ fn grad_from_ring(
     let slot = |r: usize| (r % 3) * w;
     let (ru, rc, rd) = (slot(k.saturating_sub(1)), slot(k), slot((k + 1).min(h - 1)));
     let s = &ring[0];
+    if let [p0, p1, p2] = ring {
+        fn rows(s: &[f32], r: [usize; 3], w: usize) -> (&[f32], &[f32], &[f32]) {
+            (&s[r[0]..r[0] + w], &s[r[1]..r[1] + w], &s[r[2]..r[2] + w])
+        }
+        let r = [ru, rc, rd];
+        grad3_of_rows([rows(p0, r, w), rows(p1, r, w), rows(p2, r, w)], out);
+        return;
+    }
     grad_of_rows(&s[ru..ru + w], &s[rc..rc + w], &s[rd..rd + w], out);
     for s in &ring[1..] {
         grad_of_rows(&s[ru..ru + w], &s[rc..rc + w], &s[rd..rd + w], tmp);
         take_max(out, tmp);
+    }
+}
+
+/// [`grad_of_rows`] of three planes and [`take_max`] of them, in one pass
+/// (same arithmetic and the same strict-greater selection in plane order,
+/// so the same results; no temporary rows).
+#[inline(always)]
+fn grad3_of_rows(p: [(&[f32], &[f32], &[f32]); 3], out: &mut GradRow) {
+    let w = p[0].1.len();
+    let (gx, gy, m2) = (&mut out.gx[..w], &mut out.gy[..w], &mut out.m2[..w]);
+    let sel = |x: usize, xl: usize, xr: usize| {
+        let mut best = (0.0f32, 0.0f32, 0.0f32);
+        for (k, &(up, row, dn)) in p.iter().enumerate() {
+            let gx = 0.5 * (row[xr] - row[xl]);
+            let gy = 0.5 * (dn[x] - up[x]);
+            let m = gx * gx + gy * gy;
+            if k == 0 || m > best.2 {
+                best = (gx, gy, m);
+            }
+        }
+        best
+    };
+    (gx[0], gy[0], m2[0]) = sel(0, 0, 1);
+    (gx[w - 1], gy[w - 1], m2[w - 1]) = sel(w - 1, w - 2, w - 1);
+    let [(u0, r0, d0), (u1, r1, d1), (u2, r2, d2)] = p;
+    let n = w - 2;
+    let (u0, d0, u1, d1, u2, d2) = (
+        &u0[1..n + 1],
+        &d0[1..n + 1],
+        &u1[1..n + 1],
+        &d1[1..n + 1],
+        &u2[1..n + 1],
+        &d2[1..n + 1],
+    );
+    let (l0, q0, l1, q1, l2, q2) = (
+        &r0[..n],
+        &r0[2..n + 2],
+        &r1[..n],
+        &r1[2..n + 2],
+        &r2[..n],
+        &r2[2..n + 2],
+    );
+    let (gx, gy, m2) = (&mut gx[1..n + 1], &mut gy[1..n + 1], &mut m2[1..n + 1]);
+    for x in 0..n {
+        // Branch-free selects so that it vectorises.
+        let (ax, ay) = (0.5 * (q0[x] - l0[x]), 0.5 * (d0[x] - u0[x]));
+        let am = ax * ax + ay * ay;
+        let (bx, by) = (0.5 * (q1[x] - l1[x]), 0.5 * (d1[x] - u1[x]));
+        let bm = bx * bx + by * by;
+        let b_better = bm > am;
+        let (ax, ay, am) = if b_better { (bx, by, bm) } else { (ax, ay, am) };
+        let (cx, cy) = (0.5 * (q2[x] - l2[x]), 0.5 * (d2[x] - u2[x]));
+        let cm = cx * cx + cy * cy;
+        let c_better = cm > am;
+        gx[x] = if c_better { cx } else { ax };
+        gy[x] = if c_better { cy } else { ay };
+        m2[x] = if c_better { cm } else { am };
     }
 }
 
