@@ -208,6 +208,8 @@ pub struct TracedCandidate {
     pub rescored: f64,
     /// Whether it became a detection.
     pub accepted: bool,
+    /// Its `image_from_model`, row-major (as in [`Detection::homography`]).
+    pub homography: [f64; 9],
 }
 
 /// The fate of every hypothesis and candidate of one image.

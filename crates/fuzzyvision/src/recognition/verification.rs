@@ -55,7 +55,11 @@
 //!    without an occluder: the side emerges from under another detection
 //!    into plain view, or it stops where an edge crosses it from inside
 //!    without running on outside (another part's end, not an occluder's
-//!    boundary).
+//!    boundary). And an elongated part with a row of holes whose end
+//!    contour is unseen while the image shows its *next hole* beyond that
+//!    end (the nearest hole moved on by the spacing of the last two, not
+//!    under another detection) is longer than the model there: a 3-hole
+//!    slat inside a longer one, or a slat placed one hole off along itself.
 //!
 //! Hypotheses are verified best first; one is skipped as a duplicate when
 //! its initial pose puts the part's outline within a fifth of the part's
@@ -293,6 +297,10 @@ struct EndCheck {
     out: [f64; 2],
     /// The long line's length, reference pixels.
     length: f64,
+    /// Where the model's row of holes would put its next hole beyond this
+    /// end (centre and size, reference frame): the hole nearest the end
+    /// moved on by the spacing of the last two (see [`hole_beyond_end`]).
+    next_hole: Option<([f64; 2], f64)>,
 }
 
 /// A long side of an elongated part: its samples `samples[range.0..range.1]`
@@ -437,6 +445,7 @@ fn prepare(part: &PartModel) -> Prepared {
                 at: e,
                 out,
                 length: len,
+                next_hole: next_hole(&prims, e, out),
             }
         })
         .collect();
@@ -472,6 +481,31 @@ fn prepare(part: &PartModel) -> Prepared {
         interior,
         outline_area: polygon_area(&part.outline).abs().max(1e-9),
     }
+}
+
+/// The next hole of the model's row of holes beyond the end at `e` with
+/// outward direction `out`: the two holes nearest the end, if they are of
+/// one size and lie along `out`, give the spacing; the next hole is the
+/// nearest moved on by it. `None` for fewer than two holes.
+fn next_hole(prims: &Primitives, e: [f64; 2], out: [f64; 2]) -> Option<([f64; 2], f64)> {
+    let along =
+        |c: &Conic| (c.ellipse.center[0] - e[0]) * out[0] + (c.ellipse.center[1] - e[1]) * out[1];
+    let mut by: Vec<&Conic> = prims.conics.iter().collect();
+    by.sort_by(|a, b| along(b).total_cmp(&along(a)));
+    let (c1, c2) = (by.first()?, by.get(1)?);
+    let v = [
+        c1.ellipse.center[0] - c2.ellipse.center[0],
+        c1.ellipse.center[1] - c2.ellipse.center[1],
+    ];
+    let n = (v[0] * v[0] + v[1] * v[1]).sqrt();
+    let ratio = c1.size() / c2.size().max(1e-9);
+    let in_line = v[0] * out[0] + v[1] * out[1] > 0.95 * n;
+    (n > 0.0 && in_line && (0.9..=1.1).contains(&ratio)).then(|| {
+        (
+            [c1.ellipse.center[0] + v[0], c1.ellipse.center[1] + v[1]],
+            c1.size(),
+        )
+    })
 }
 
 /// Clearance of an interior probe from the model's contours and outline,
@@ -1090,6 +1124,12 @@ impl Recognizer {
                     || unexplained_side_end(&c.h, prep, &ev.omap, &hidden)
                 {
                     score = 0.0;
+                } else {
+                    // the part's next hole seen beyond an unseen end
+                    let hit = sample_support(&c.h, prep, &ev.omap);
+                    if hole_beyond_end(&c.h, prep, ev, &hit, &hidden, &mut scratch.ids) {
+                        score = 0.0;
+                    }
                 }
             }
             if let Some(t) = trace.as_deref_mut() {
@@ -1099,6 +1139,7 @@ impl Recognizer {
                     score: c.score,
                     rescored: score,
                     accepted: score >= params.accept_score,
+                    homography: detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).homography,
                 });
             }
             if score >= params.accept_score {
@@ -1348,6 +1389,67 @@ impl FaceEvidence {
     fn textured(&self) -> bool {
         self.probes >= MIN_FACE_PROBES && self.textured as f64 > MAX_TEXTURED * self.probes as f64
     }
+}
+
+/// Whether an end of `prep` under `h` is unseen while the image shows the
+/// part's next hole beyond it ([`EndCheck::next_hole`]: an image ellipse of
+/// the projected size, within a third of it of the projected centre, not
+/// `hidden` under another detection): the part is longer than the model
+/// there (a 3-hole slat taken inside a longer one, or a slat placed one
+/// hole off along itself). `sample_hit`: the model samples supported.
+fn hole_beyond_end(
+    h: &Homography,
+    prep: &Prepared,
+    ev: &ImageEvidence<'_>,
+    sample_hit: &[bool],
+    hidden: &dyn Fn([f64; 2]) -> bool,
+    ids: &mut Vec<u32>,
+) -> bool {
+    prep.ends.iter().any(|e| {
+        let Some((c, r)) = e.next_hole else {
+            return false;
+        };
+        if e.end.len() < 3 {
+            return false;
+        }
+        let seen = e.end.iter().filter(|&&k| sample_hit[k]).count();
+        if seen as f64 >= END_CONTOUR_UNSUPPORTED * e.end.len() as f64 {
+            return false;
+        }
+        let (Some(pc), Some(pa), Some(pb)) = (
+            h.apply_xy(c),
+            h.apply_xy([c[0] + r, c[1]]),
+            h.apply_xy([c[0], c[1] + r]),
+        ) else {
+            return false;
+        };
+        if hidden(pc) {
+            return false;
+        }
+        let size = (dist(pc, pa) * dist(pc, pb)).sqrt();
+        ev.grid.conics_near(pc, ids);
+        ids.iter().any(|&k| {
+            let ic = &ev.prims.conics[k as usize];
+            let ratio = ic.size() / size.max(1e-9);
+            dist(ic.ellipse.center, pc) <= (0.35 * size).max(1.5) && (0.75..=1.33).contains(&ratio)
+        })
+    })
+}
+
+/// The model samples of `prep` under `h` that an edge supports (no claims).
+fn sample_support(h: &Homography, prep: &Prepared, omap: &OrientationMap) -> Vec<bool> {
+    let proj = projector(h.matrix());
+    prep.samples
+        .iter()
+        .map(|s| {
+            let (Some(a), Some(b)) = (proj(s.p), proj([s.p[0] + s.t[0], s.p[1] + s.t[1]])) else {
+                return false;
+            };
+            let normal = fast_atan2(b[1] - a[1], b[0] - a[0]) + std::f64::consts::FRAC_PI_2;
+            omap.support(a[0], a[1], orientation_bin(normal), None)
+                .is_some()
+        })
+        .collect()
 }
 
 /// A stretch of a long side left unexplained counts when it holds at least
@@ -2646,6 +2748,55 @@ mod shorter_part {
         assert!(
             dist(r.detections[0].center, want) < 3.0,
             "{:?} vs {want:?}",
+            r.detections[0].center
+        );
+    }
+
+    #[test]
+    fn a_slat_one_hole_off_along_itself_sees_its_next_hole() {
+        // a slat7 laid one hole along the real one: its sides and six of its
+        // holes are supported, but at the end it stops short the end contour
+        // is unseen and the real slat's next hole shows where the model's
+        // row of holes would put it
+        let (rec, reference) = slat7_recognizer();
+        let params = RecognitionParams::default();
+        let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+        let h7 = similarity(10.0, 1.0, 320.0, 240.0);
+        let (edges, features) = view_of(&map_prims(&slat7, &h7), 640, 480);
+        let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+        let prep = &rec.parts[0];
+        let pose = |dx: f64| {
+            let shift = similarity(0.0, 1.0, dx, 0.0);
+            Homography::new(
+                h7.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap(),
+            )
+            .unwrap()
+        };
+        let mut ids = Vec::new();
+        for dx in [-50.0, 50.0] {
+            let h = pose(dx);
+            let (score, _) = rec.score(&h, 0, &ev, None, &params, &mut Scratch::default());
+            assert!(score >= params.accept_score, "{dx}: {score}");
+            let hit = sample_support(&h, prep, &ev.omap);
+            assert!(
+                hole_beyond_end(&h, prep, &ev, &hit, &|_| false, &mut ids),
+                "{dx}"
+            );
+            // unless a detection lies over where that hole shows
+            assert!(
+                !hole_beyond_end(&h, prep, &ev, &hit, &|_| true, &mut ids),
+                "{dx}"
+            );
+        }
+        let h = pose(0.0);
+        let hit = sample_support(&h, prep, &ev.omap);
+        assert!(!hole_beyond_end(&h, prep, &ev, &hit, &|_| false, &mut ids));
+        // and recognition finds the slat in its own place
+        let r = rec.recognize_features(None, &edges, &features, &params);
+        assert_eq!(r.detections.len(), 1, "{:?}", r.detections);
+        assert!(
+            dist(r.detections[0].center, [320.0, 240.0]) < 3.0,
+            "{:?}",
             r.detections[0].center
         );
     }
