@@ -213,6 +213,25 @@ impl OrientationMap {
         })
     }
 
+    /// Whether an edge pixel within one pixel of `(x, y)` crosses a line
+    /// whose normal is `bin` at 45° or more (its orientation at least a
+    /// quarter of the bins away): an occluder's boundary running on across
+    /// a part's side, not wood grain or texture running roughly along it.
+    fn crossing_steep(&self, x: f64, y: f64, bin: u8) -> bool {
+        let (xi, yi) = (x.round() as i64, y.round() as i64);
+        if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
+            return false;
+        }
+        let b = bin as i32;
+        (-1i64..=1).any(|dy| {
+            (-1i64..=1).any(|dx| {
+                let e = self.bins[(yi + dy) as usize * self.width + (xi + dx) as usize] as i32;
+                let d = (e - b).rem_euclid(BINS);
+                e != 0 && (BINS / 4..=3 * BINS / 4).contains(&d)
+            })
+        })
+    }
+
     /// Whether any edge pixel lies within one pixel of `(x, y)`.
     fn any_edge(&self, x: f64, y: f64) -> bool {
         let (xi, yi) = (x.round() as i64, y.round() as i64);
@@ -1669,8 +1688,11 @@ fn shorter_part(
     let supported_at = |p: [f64; 2], t: [f64; 2]| {
         at(p, t).is_some_and(|(a, bin)| omap.support(a[0], a[1], bin, None).is_some())
     };
-    let crossing_at =
-        |p: [f64; 2], t: [f64; 2]| at(p, t).is_some_and(|(a, bin)| omap.crossing(a[0], a[1], bin));
+    // the shifted end contour crosses the part nearly square, so an
+    // occluder's boundary supporting it crosses the sides steeply too
+    let crossing_at = |p: [f64; 2], t: [f64; 2]| {
+        at(p, t).is_some_and(|(a, bin)| omap.crossing_steep(a[0], a[1], bin))
+    };
     let hit: Vec<bool> = prep
         .samples
         .iter()
@@ -1689,8 +1711,9 @@ fn shorter_part(
 /// the predicted end are mostly unsupported. That is a shorter part's end
 /// (a 5-hole slat taken for a 7-hole one whose rest lies off the image or
 /// in a plain region), not an occlusion. `supported_at(p, t)`: an edge at
-/// model point `p` agreeing with tangent `t`; `crossing_at(p, t)`: any edge
-/// there not parallel to `t`.
+/// model point `p` agreeing with tangent `t`; `crossing_at(p, t)`: an edge
+/// there crossing `t` at 45° or more (texture running roughly along the
+/// part — wood grain — is no occluder's boundary).
 fn shorter_end_inside(
     e: &EndCheck,
     prep: &Prepared,
@@ -2260,6 +2283,22 @@ mod tests {
         // part of it: in between
         let half = c.gain_with_occlusion(0.2);
         assert!(open < half && half < 600.0, "{open} {half}");
+    }
+
+    #[test]
+    fn a_steep_crossing_is_at_least_45_degrees() {
+        // edges at 30° and 60° to the x axis; the line tested runs along x
+        let at = |deg: f64| {
+            let (s, c) = deg.to_radians().sin_cos();
+            // gradient along the edge's normal
+            OrientationMap::from_points(8, 8, [(4.0, 4.0, -s as f32, c as f32)])
+        };
+        let along_x = orientation_bin(std::f64::consts::FRAC_PI_2);
+        assert!(at(30.0).crossing(4.0, 4.0, along_x));
+        assert!(!at(30.0).crossing_steep(4.0, 4.0, along_x));
+        assert!(at(60.0).crossing_steep(4.0, 4.0, along_x));
+        assert!(at(90.0).crossing_steep(4.0, 4.0, along_x));
+        assert!(!at(0.0).crossing_steep(4.0, 4.0, along_x));
     }
 
     #[test]
