@@ -157,28 +157,10 @@ fn configs() -> Vec<(&'static str, PositioningParams)> {
 /// CPU time of the calling thread, in nanoseconds.
 struct ThreadCpu;
 
+/// Thread CPU time in nanoseconds (wall time where the platform has no
+/// thread clock: the `positioning_cpu` figures then equal the wall-time ones).
 fn thread_cpu_ns() -> f64 {
-    #[cfg(unix)]
-    {
-        let mut ts = libc::timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        // SAFETY: `ts` is a valid, writable timespec; the call only writes it.
-        let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-        assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID)");
-        ts.tv_sec as f64 * 1e9 + ts.tv_nsec as f64
-    }
-    #[cfg(not(unix))]
-    {
-        // No per-thread CPU clock without libc: wall time since first use
-        // (the `positioning_cpu` figures then equal the wall-time ones).
-        static START: std::sync::OnceLock<std::time::Instant> = std::sync::OnceLock::new();
-        START
-            .get_or_init(std::time::Instant::now)
-            .elapsed()
-            .as_nanos() as f64
-    }
+    fuzzyvision::timing::thread_time_seconds() * 1e9
 }
 
 impl Measurement for ThreadCpu {

@@ -16,28 +16,8 @@
 //! `text` (e.g. `grey`, for profiling).
 
 use fuzzyvision::edges::{canny, canny_rgb, CannyParams, Edges};
+use fuzzyvision::timing::thread_time_seconds;
 use fuzzyvision_sim::{render_image, Scene, SceneKind};
-
-/// Seconds of CPU time of the calling thread (wall time without a unix
-/// thread clock).
-fn thread_time_s() -> f64 {
-    #[cfg(unix)]
-    {
-        let mut ts = libc::timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        // SAFETY: `ts` is a valid, writable timespec.
-        if unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0 {
-            return ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9;
-        }
-    }
-    use std::sync::OnceLock;
-    static T0: OnceLock<std::time::Instant> = OnceLock::new();
-    T0.get_or_init(std::time::Instant::now)
-        .elapsed()
-        .as_secs_f64()
-}
 
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -126,9 +106,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             g.chains.push(e.chains.len() as f64);
             let mut t: Vec<f64> = (0..reps)
                 .map(|_| {
-                    let t0 = thread_time_s();
+                    let t0 = thread_time_seconds();
                     std::hint::black_box(run());
-                    (thread_time_s() - t0) * 1e3
+                    (thread_time_seconds() - t0) * 1e3
                 })
                 .collect();
             g.min_ms

@@ -40,28 +40,8 @@
 
 use fuzzyvision::edges::{canny_rgb, Edges};
 use fuzzyvision::features::{extract_from_edges, FeatureParams, Features};
+use fuzzyvision::timing::thread_time_seconds;
 use fuzzyvision_sim::{render_scene, GroundTruth, Scene, SceneKind};
-
-/// Seconds of CPU time of the calling thread (wall time without a unix
-/// thread clock).
-fn thread_time_s() -> f64 {
-    #[cfg(unix)]
-    {
-        let mut ts = libc::timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        // SAFETY: `ts` is a valid, writable timespec.
-        if unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0 {
-            return ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9;
-        }
-    }
-    use std::sync::OnceLock;
-    static T0: OnceLock<std::time::Instant> = OnceLock::new();
-    T0.get_or_init(std::time::Instant::now)
-        .elapsed()
-        .as_secs_f64()
-}
 
 /// FNV-1a over the bits of every feature, in output order.
 fn digest(h: &mut u64, f: &Features) {
@@ -520,11 +500,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut feat_ms = f64::INFINITY;
         let mut out = None;
         for _ in 0..3 {
-            let t0 = thread_time_s();
+            let t0 = thread_time_seconds();
             let edges = canny_rgb(&r.image, &params.canny)?;
-            let t1 = thread_time_s();
+            let t1 = thread_time_seconds();
             let f = extract_from_edges(&edges, &params)?;
-            let t2 = thread_time_s();
+            let t2 = thread_time_seconds();
             edges_ms = edges_ms.min((t1 - t0) * 1e3);
             feat_ms = feat_ms.min((t2 - t1) * 1e3);
             out = Some(f);

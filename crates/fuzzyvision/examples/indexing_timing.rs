@@ -13,23 +13,8 @@
 
 use fuzzyvision::features::FeatureParams;
 use fuzzyvision::recognition::configurations::{group, GroupingParams, Primitives};
+use fuzzyvision::timing::thread_cpu_seconds;
 use fuzzyvision_sim::{render_scene, Scene};
-
-/// CPU time of the calling thread, milliseconds.
-fn thread_cpu_ms() -> f64 {
-    #[cfg(unix)]
-    {
-        let mut ts = libc::timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        // SAFETY: clock_gettime only writes the timespec it is given.
-        if unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0 {
-            return ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6;
-        }
-    }
-    f64::NAN
-}
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -92,4 +77,10 @@ fn main() {
         configurations,
         digest
     );
+}
+
+/// CPU time of the calling thread, milliseconds (NaN where not available):
+/// unlike wall time, not inflated by other processes on a loaded machine.
+fn thread_cpu_ms() -> f64 {
+    thread_cpu_seconds().map_or(f64::NAN, |s| s * 1e3)
 }

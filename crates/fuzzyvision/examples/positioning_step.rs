@@ -22,28 +22,8 @@ use fuzzyvision::positioning::plan::FinePlan;
 use fuzzyvision::positioning::{
     plan, Offset, PlanParams, PositioningModel, RefineParams, TrainingSample,
 };
+use fuzzyvision::timing::thread_time_seconds;
 use fuzzyvision_sim::{render_hand_view, HandShot, Light, TablePose};
-
-/// Seconds of CPU time of the calling thread (wall time without a unix
-/// thread clock).
-fn thread_time_s() -> f64 {
-    #[cfg(unix)]
-    {
-        let mut ts = libc::timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        // SAFETY: `ts` is a valid, writable timespec.
-        if unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0 {
-            return ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9;
-        }
-    }
-    use std::sync::OnceLock;
-    static T0: OnceLock<std::time::Instant> = OnceLock::new();
-    T0.get_or_init(std::time::Instant::now)
-        .elapsed()
-        .as_secs_f64()
-}
 
 fn fnv(h: &mut u64, bytes: &[u8]) {
     for &b in bytes {
@@ -168,9 +148,9 @@ fn main() {
         let mut times = Vec::with_capacity(reps);
         let mut last = None;
         for _ in 0..reps {
-            let t0 = thread_time_s();
+            let t0 = thread_time_seconds();
             let o = m.predict(image).expect("predict");
-            times.push(thread_time_s() - t0);
+            times.push(thread_time_seconds() - t0);
             last = Some(o);
         }
         let o = last.unwrap();

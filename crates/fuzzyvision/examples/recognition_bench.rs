@@ -27,6 +27,7 @@ use fuzzyvision::fuzzy::Inference;
 use fuzzyvision::recognition::{
     HypothesisOutcome, ModelBase, Recognition, RecognitionParams, Recognizer,
 };
+use fuzzyvision::timing::thread_cpu_seconds;
 use fuzzyvision_sim::{render_scene, GroundTruth, Scene};
 use rayon::prelude::*;
 
@@ -224,23 +225,6 @@ fn diagnose(c: &mut Causes, truth: &GroundTruth, r: &Recognition, known: &[Strin
     }
 }
 
-/// CPU time of the calling thread, milliseconds (NaN where not available):
-/// unlike wall time, not inflated by other processes on a loaded machine.
-fn thread_cpu_ms() -> f64 {
-    #[cfg(unix)]
-    {
-        let mut ts = libc::timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        // SAFETY: clock_gettime only writes the timespec it is given.
-        if unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0 {
-            return ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6;
-        }
-    }
-    f64::NAN
-}
-
 fn median(v: &[f64]) -> f64 {
     let mut v = v.to_vec();
     v.sort_by(f64::total_cmp);
@@ -395,4 +379,10 @@ fn main() {
             times[0].1 / times[1].1
         );
     }
+}
+
+/// CPU time of the calling thread, milliseconds (NaN where not available):
+/// unlike wall time, not inflated by other processes on a loaded machine.
+fn thread_cpu_ms() -> f64 {
+    thread_cpu_seconds().map_or(f64::NAN, |s| s * 1e3)
 }

@@ -25,3 +25,4 @@ pub mod overlay;
 pub mod positioning;
 pub mod recognition;
 pub mod robot;
+pub mod timing;

@@ -326,26 +326,6 @@ pub fn training_samples(
         .collect()
 }
 
-/// CPU time of the calling thread, seconds (wall time where unavailable):
-/// what a step costs on one core, not what waiting for a core on a loaded
-/// machine adds.
-fn thread_cpu_seconds() -> Option<f64> {
-    #[cfg(unix)]
-    {
-        let mut ts = libc::timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        // SAFETY: `ts` is a valid, writable timespec; the call only writes it.
-        let ok = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0;
-        ok.then_some(ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9)
-    }
-    #[cfg(not(unix))]
-    {
-        None
-    }
-}
-
 /// What estimates the offset from a hand image in the loop.
 enum Estimator<'a> {
     /// Our controller.
@@ -443,9 +423,9 @@ impl Estimator<'_> {
         match self {
             Estimator::Model(model) => {
                 // One thread: `predict` does not fan out.
-                let (started, cpu) = (Instant::now(), thread_cpu_seconds());
+                let (started, cpu) = (Instant::now(), fuzzyvision::timing::thread_cpu_seconds());
                 let estimate = model.predict(image)?;
-                let seconds = match (cpu, thread_cpu_seconds()) {
+                let seconds = match (cpu, fuzzyvision::timing::thread_cpu_seconds()) {
                     (Some(a), Some(b)) => b - a,
                     _ => started.elapsed().as_secs_f64(),
                 };
