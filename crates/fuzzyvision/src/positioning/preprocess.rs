@@ -375,21 +375,7 @@ impl Plane {
     pub fn sample(&self, x: f64, y: f64) -> f32 {
         let (ix, iy) = (x.floor(), y.floor());
         let (fx, fy) = ((x - ix) as f32, (y - iy) as f32);
-        let (ix, iy) = (ix as isize, iy as isize);
-        let (w, h) = (self.width as isize, self.height as isize);
-        if ix >= 0 && iy >= 0 && ix + 1 < w && iy + 1 < h {
-            let k = (iy * w + ix) as usize;
-            let (a, b) = (self.data[k], self.data[k + 1]);
-            let (c, d) = (self.data[k + self.width], self.data[k + self.width + 1]);
-            let top = a + (b - a) * fx;
-            let bottom = c + (d - c) * fx;
-            return top + (bottom - top) * fy;
-        }
-        let (a, b) = (self.at_clamped(ix, iy), self.at_clamped(ix + 1, iy));
-        let (c, d) = (self.at_clamped(ix, iy + 1), self.at_clamped(ix + 1, iy + 1));
-        let top = a + (b - a) * fx;
-        let bottom = c + (d - c) * fx;
-        top + (bottom - top) * fy
+        self.bilinear_at(ix as isize, iy as isize, fx, fy)
     }
 
     /// [`Plane::sample`] at single-precision coordinates: the same value
@@ -401,7 +387,14 @@ impl Plane {
     pub(crate) fn sample_f32(&self, x: f32, y: f32) -> f32 {
         let (ix, iy) = (x.floor(), y.floor());
         let (fx, fy) = (x - ix, y - iy);
-        let (ix, iy) = (ix as isize, iy as isize);
+        self.bilinear_at(ix as isize, iy as isize, fx, fy)
+    }
+
+    /// The bilinear value between pixel `(ix, iy)` and its right, lower and
+    /// lower-right neighbours at fractions `(fx, fy)` (clamped at the border):
+    /// the one interpolation both samplers share.
+    #[inline(always)]
+    fn bilinear_at(&self, ix: isize, iy: isize, fx: f32, fy: f32) -> f32 {
         let (w, h) = (self.width as isize, self.height as isize);
         if ix >= 0 && iy >= 0 && ix + 1 < w && iy + 1 < h {
             let k = (iy * w + ix) as usize;
