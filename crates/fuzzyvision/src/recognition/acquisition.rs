@@ -510,9 +510,9 @@ fn without_outliers(xs: &[f64]) -> Vec<f64> {
     if xs.len() < 5 {
         return xs.to_vec();
     }
-    let med = median(xs);
-    let dev: Vec<f64> = xs.iter().map(|x| (x - med).abs()).collect();
-    let mad = median(&dev) * 1.4826;
+    let med = colour::median(&mut xs.to_vec());
+    let mut dev: Vec<f64> = xs.iter().map(|x| (x - med).abs()).collect();
+    let mad = colour::median(&mut dev) * 1.4826;
     if mad.is_nan() || mad <= 0.0 {
         return xs.to_vec();
     }
@@ -520,17 +520,6 @@ fn without_outliers(xs: &[f64]) -> Vec<f64> {
         .copied()
         .filter(|x| (x - med).abs() <= 3.0 * mad)
         .collect()
-}
-
-fn median(xs: &[f64]) -> f64 {
-    let mut v = xs.to_vec();
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
 }
 
 /// Registers every view to reference view `r`; returns the registered views

@@ -93,8 +93,9 @@ pub fn measure(image: &RgbImage, points: &[[f64; 2]]) -> Option<ColourSample> {
     })
 }
 
-/// Median (the mean of the two middle values for an even count); `v` is non-empty.
-fn median(v: &mut [f64]) -> f64 {
+/// Median (the mean of the two middle values for an even count), sorting `v`
+/// in place; `v` is non-empty. Also the robust statistics of learning use it.
+pub(super) fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
     if n % 2 == 1 {
