@@ -1119,37 +1119,10 @@ impl Recognizer {
                     score = 0.0;
                 }
             }
-            if score >= params.accept_score && params.contradiction_weight > 0.0 {
-                let occluded = |q: [f64; 2]| {
-                    whole
-                        .iter()
-                        .any(|(i, poly)| *i != ci && inside_polygon(poly, q))
-                };
-                if shorter_part(&c.h, &self.parts[c.part], &ev.omap, &occluded) {
-                    score = 0.0;
-                }
-            }
-            if score >= params.accept_score && params.contradiction_weight > 0.0 {
-                // contradicting evidence on the face and at the ends of the
-                // long sides, with what lies over the part left out
-                let prep = &self.parts[c.part];
-                let hidden = |q: [f64; 2]| {
-                    accepted_outlines.iter().any(|poly| inside_polygon(poly, q))
-                        || whole
-                            .iter()
-                            .any(|(i, poly)| *i != ci && inside_polygon(poly, q))
-                };
-                if face_evidence(&c.h, prep, &ev.omap, &hidden).textured()
-                    || unexplained_side_end(&c.h, prep, &ev.omap, &hidden)
-                {
-                    score = 0.0;
-                } else {
-                    // the part's next hole seen beyond an unseen end
-                    let hit = sample_support(&c.h, prep, &ev.omap);
-                    if hole_beyond_end(&c.h, prep, ev, &hit, &hidden, &mut scratch.ids) {
-                        score = 0.0;
-                    }
-                }
+            if score >= params.accept_score
+                && self.contradicted(&c, ci, ev, &whole, &accepted_outlines, params, &mut scratch)
+            {
+                score = 0.0;
             }
             if let Some(t) = trace.as_deref_mut() {
                 t.candidates.push(TracedCandidate {
@@ -1174,6 +1147,49 @@ impl Recognizer {
         }
         out.sort_by(|a, b| b.score.total_cmp(&a.score));
         out
+    }
+
+    /// Whether candidate `c` (index `ci` in resolution order) is contradicted
+    /// by the image: a shorter part's end inside it, a textured face, a long
+    /// side ending in an unexplained unseen stretch, or its next hole seen
+    /// beyond an unseen end — with what lies under the detections accepted
+    /// so far (`accepted`) or under other candidates seen whole (`whole`)
+    /// left out.
+    #[allow(clippy::too_many_arguments)]
+    fn contradicted(
+        &self,
+        c: &Candidate,
+        ci: usize,
+        ev: &ImageEvidence<'_>,
+        whole: &[(usize, Vec<[f64; 2]>)],
+        accepted: &[Vec<[f64; 2]>],
+        params: &RecognitionParams,
+        scratch: &mut Scratch,
+    ) -> bool {
+        if params.contradiction_weight <= 0.0 {
+            return false;
+        }
+        let prep = &self.parts[c.part];
+        let occluded = |q: [f64; 2]| {
+            whole
+                .iter()
+                .any(|(i, poly)| *i != ci && inside_polygon(poly, q))
+        };
+        if shorter_part(&c.h, prep, &ev.omap, &occluded) {
+            return true;
+        }
+        // contradicting evidence on the face and at the ends of the long
+        // sides, with what lies over the part left out
+        let hidden =
+            |q: [f64; 2]| accepted.iter().any(|poly| inside_polygon(poly, q)) || occluded(q);
+        if face_evidence(&c.h, prep, &ev.omap, &hidden).textured()
+            || unexplained_side_end(&c.h, prep, &ev.omap, &hidden)
+        {
+            return true;
+        }
+        // the part's next hole seen beyond an unseen end
+        let hit = sample_support(&c.h, prep, &ev.omap);
+        hole_beyond_end(&c.h, prep, ev, &hit, &hidden, &mut scratch.ids)
     }
 
     /// Verification score of part `pi` under `h`; also the number of
