@@ -566,6 +566,15 @@ pub(super) fn merge_arcs(mut arcs: Vec<ArcCand>, p: &FeatureParams) -> Vec<ArcCa
     out
 }
 
+/// `v` as an unsigned integer in the order of [`f64::total_cmp`].
+fn total_order_key(v: f64) -> u64 {
+    // `total_cmp` compares the bits as signed integers after flipping all
+    // but the sign bit of negative values; the sign bit flipped makes that
+    // an unsigned order.
+    let b = v.to_bits() as i64;
+    ((b ^ (((b >> 63) as u64) >> 1) as i64) as u64) ^ (1 << 63)
+}
+
 /// Sums of a point set about a fixed origin: TLS fits of unions in O(1).
 #[derive(Debug, Clone, Copy, Default)]
 struct LineSums {
@@ -672,23 +681,26 @@ impl LineSums {
 /// before a union is built.
 pub(super) fn merge_lines(lines: Vec<LineCand>, p: &FeatureParams) -> Vec<LineCand> {
     // Longest first, ties in input order (the order of a stable sort),
-    // sorting keys rather than moving the candidates.
-    let mut order: Vec<(f64, u32)> = lines
+    // sorting keys rather than moving the candidates: one integer per line
+    // whose order is (length descending by `total_cmp`, index ascending).
+    let mut order: Vec<u128> = lines
         .iter()
         .enumerate()
-        .map(|(j, l)| (l.fit.length_px(), j as u32))
+        .map(|(j, l)| (u128::from(!total_order_key(l.fit.length_px())) << 32) | j as u128)
         .collect();
-    order.sort_unstable_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    order.sort_unstable();
     let mut slots: Vec<Option<LineCand>> = lines.into_iter().map(Some).collect();
     let mut lines: Vec<LineCand> = order
         .iter()
-        .filter_map(|&(_, j)| slots[j as usize].take())
+        .filter_map(|&k| slots[k as u32 as usize].take())
         .collect();
     let cos_max = p.merge_angle_deg.to_radians().cos();
     let cos_piece = PIECE_ANGLE_DEG.to_radians().cos();
     let is_piece = |l: &LineFit| l.length_px() < p.min_line_length_px;
     let origin = lines.first().map_or([0.0, 0.0], |l| l.fit.centroid);
-    let sums: Vec<LineSums> = lines.iter().map(|l| LineSums::of(&l.pts, origin)).collect();
+    // Point sums, computed when a union's RMS is first tested (most
+    // segments never get that far; the same sums as computed up front).
+    let mut sums: Vec<Option<LineSums>> = vec![None; lines.len()];
     // Lines by direction and offset; pieces (present in the first pass
     // only) by endpoint position.
     let line_index = LineIndex::new(&lines, |l| !is_piece(l));
@@ -698,10 +710,12 @@ pub(super) fn merge_lines(lines: Vec<LineCand>, p: &FeatureParams) -> Vec<LineCa
     // Lines come before pieces (sorted by length).
     let first_piece = lines.partition_point(|l| !is_piece(&l.fit));
     let mut taken = vec![false; lines.len()];
-    let mut seen = vec![u32::MAX; lines.len()];
-    let mut stamp = 0u32;
+    // Candidates of a pass as a bit set over the (length-sorted) indices:
+    // deduplicated and read in index order without a sort.
+    let mut marks = vec![0u64; lines.len().div_ceil(64)];
     let mut out: Vec<LineCand> = Vec::with_capacity(lines.len());
     let mut cands: Vec<usize> = Vec::new();
+    let mut absorbed_ids: Vec<usize> = Vec::new();
     for i in 0..lines.len() {
         if taken[i] {
             continue;
@@ -711,16 +725,17 @@ pub(super) fn merge_lines(lines: Vec<LineCand>, p: &FeatureParams) -> Vec<LineCa
             fit: lines[i].fit,
             pts: std::mem::take(&mut lines[i].pts),
         };
-        let mut cur_sums = sums[i];
-        let mut absorbed = false;
+        // The current line's sums: those of `lines[i]` until it absorbs.
+        let mut cur_sums: Option<LineSums> = None;
+        absorbed_ids.clear();
         loop {
             // Untaken segments with an endpoint near the strip, in length order.
-            cands.clear();
-            stamp = stamp.wrapping_add(1);
+            let (mut wlo, mut whi) = (usize::MAX, 0usize);
             let mut push = |j: usize| {
-                if !taken[j] && seen[j] != stamp {
-                    seen[j] = stamp;
-                    cands.push(j);
+                if !taken[j] {
+                    marks[j / 64] |= 1 << (j % 64);
+                    wlo = wlo.min(j / 64);
+                    whi = whi.max(j / 64);
                 }
             };
             // Lines: within the merge angle of the current one, or within
@@ -738,7 +753,14 @@ pub(super) fn merge_lines(lines: Vec<LineCand>, p: &FeatureParams) -> Vec<LineCa
             if p.merge_piece_gap_px > 0.0 {
                 grid.near_strip(&cur.fit, piece_off, p.merge_piece_gap_px, &mut push);
             }
-            cands.sort_unstable();
+            cands.clear();
+            for (w, word) in marks.iter_mut().enumerate().take(whi + 1).skip(wlo) {
+                let mut bits = std::mem::take(word);
+                while bits != 0 {
+                    cands.push(64 * w + bits.trailing_zeros() as usize);
+                    bits &= bits - 1;
+                }
+            }
             let mut merged_any = false;
             for &j in &cands {
                 if taken[j] {
@@ -788,30 +810,40 @@ pub(super) fn merge_lines(lines: Vec<LineCand>, p: &FeatureParams) -> Vec<LineCa
                 }
                 // The union's RMS from the sums first (with a hair of slack
                 // for rounding; the exact fit below decides).
-                let union_sums = cur_sums.add(&sums[j]);
+                let cs = *cur_sums.get_or_insert_with(|| LineSums::of(&cur.pts, origin));
+                let sj = *sums[j].get_or_insert_with(|| LineSums::of(&lines[j].pts, origin));
+                let union_sums = cs.add(&sj);
                 if union_sums.tls_rms() > p.line_max_rms_px {
                     continue;
                 }
                 // Absorb: the fit from the sums (extent from the four
-                // endpoints); points are appended and ordered once at the end.
+                // endpoints); points are appended once at the end.
                 let [f0, f1] = f.endpoints();
                 let Some(nf) = union_sums.fit(origin, [f0, f1, g0, g1], f.direction) else {
                     continue;
                 };
                 cur.fit = nf;
-                cur.pts.extend_from_slice(&lines[j].pts);
-                cur_sums = union_sums;
+                absorbed_ids.push(j);
+                cur_sums = Some(union_sums);
                 taken[j] = true;
                 merged_any = true;
-                absorbed = true;
             }
             if !merged_any {
                 break;
             }
         }
-        if absorbed {
-            // The exact fit of the union (its support in merge order, not
-            // along the line), oriented like the fit from the sums.
+        if !absorbed_ids.is_empty() {
+            // The union's support in merge order (not along the line).
+            let total = cur.pts.len()
+                + absorbed_ids
+                    .iter()
+                    .map(|&j| lines[j].pts.len())
+                    .sum::<usize>();
+            cur.pts.reserve_exact(total - cur.pts.len());
+            for &j in &absorbed_ids {
+                cur.pts.extend_from_slice(&lines[j].pts);
+            }
+            // Its exact fit, oriented like the fit from the sums.
             if let Some(nf) = fit_line(&cur.pts) {
                 cur.fit = nf.oriented_like(cur.fit.direction);
             }
@@ -1105,4 +1137,47 @@ fn bounding_box(points: impl Iterator<Item = [f64; 2]>) -> [f64; 4] {
         ],
         |[x0, y0, x1, y1], p| [x0.min(p[0]), y0.min(p[1]), x1.max(p[0]), y1.max(p[1])],
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn total_order_key_orders_like_total_cmp() {
+        let mut v = vec![
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+            5e-324,
+            -5e-324,
+            f64::MAX,
+            f64::MIN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            -f64::NAN,
+            12.5,
+            12.500000000000002,
+        ];
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..200 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            v.push(f64::from_bits(x));
+        }
+        for a in &v {
+            for b in &v {
+                assert_eq!(
+                    total_order_key(*a).cmp(&total_order_key(*b)),
+                    a.total_cmp(b),
+                    "{a:e} {b:e}"
+                );
+            }
+        }
+    }
 }
