@@ -1187,7 +1187,14 @@ impl Recognizer {
         {
             return true;
         }
-        // the part's next hole seen beyond an unseen end
+        // the part's next hole seen beyond an unseen end — unless the part
+        // is seen whole: then its contour is explained almost entirely, and a
+        // hole there belongs to a neighbour laid end to end with it, not to
+        // its own continuation (a shorter part inside a longer one, or one
+        // placed a hole off, leaves an end and a hole unseen)
+        if c.score >= WHOLE_SCORE {
+            return false;
+        }
         let hit = sample_support(&c.h, prep, &ev.omap);
         hole_beyond_end(&c.h, prep, ev, &hit, &hidden, &mut scratch.ids)
     }
@@ -2804,6 +2811,58 @@ mod shorter_part {
             dist(r.detections[0].center, want) < 3.0,
             "{:?} vs {want:?}",
             r.detections[0].center
+        );
+    }
+
+    #[test]
+    fn a_slat_seen_whole_with_a_neighbour_end_to_end_is_still_found() {
+        // a slat7 with a slat3 laid on against its end, nearly in line (3°
+        // off): where the two ends touch neither end contour shows, and the
+        // slat3's first hole lies where the slat7's row of holes would put
+        // its next hole — but the slat7 is otherwise seen whole, so the
+        // hole is its neighbour's, not its own continuation
+        let (rec, reference) = slat7_recognizer();
+        let params = RecognitionParams::default();
+        let mut slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+        slat7.lines.remove(1); // the end at x = 175
+        let mut slat3 = slat_prims(3, 7.5, 50.0, 40.0, [75.0, 0.0]);
+        slat3.lines.remove(3); // its end at x = 175 (before turning it)
+        let turn = similarity(3.0, 1.0, 0.0, 0.0);
+        let about_end = Homography::new(
+            similarity(0.0, 1.0, 175.0, 0.0).matrix()
+                * turn.matrix()
+                * similarity(0.0, 1.0, -175.0, 0.0).matrix()
+                * similarity(0.0, 1.0, 175.0, 0.0).matrix(),
+        )
+        .unwrap();
+        let slat3 = map_prims(&slat3, &about_end);
+        let mut scene = slat7.clone();
+        scene.lines.extend(slat3.lines);
+        scene.conics.extend(slat3.conics);
+        let h7 = similarity(10.0, 1.0, 320.0, 240.0);
+        let (edges, features) = view_of(&map_prims(&scene, &h7), 640, 480);
+        let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+        let prep = &rec.parts[0];
+        let h = Homography::new(h7.matrix() * reference.matrix().try_inverse().unwrap()).unwrap();
+        let (score, _) = rec.score(&h, 0, &ev, None, &params, &mut Scratch::default());
+        assert!(score >= WHOLE_SCORE, "{score}");
+        // the next hole does show beyond the unseen end
+        let hit = sample_support(&h, prep, &ev.omap);
+        assert!(hole_beyond_end(
+            &h,
+            prep,
+            &ev,
+            &hit,
+            &|_| false,
+            &mut Vec::new()
+        ));
+        let r = rec.recognize_features(None, &edges, &features, &params);
+        assert!(
+            r.detections
+                .iter()
+                .any(|d| dist(d.center, [320.0, 240.0]) < 3.0),
+            "{:?}",
+            r.detections
         );
     }
 
