@@ -24,7 +24,10 @@
 //!    view's image frame. Of two parallel stable lines within a few pixels
 //!    of each other, the outer one (a side wall's foot or a shadow) is dropped.
 //! 4. **Rules.** The stable features are grouped into configurations
-//!    (canonical order, see [`super::configurations`]); each configuration is
+//!    (canonical order, see [`super::configurations`]) — the paper's two
+//!    kinds, then each conic no conic–three-line rule was learned for
+//!    between two of the lines ([`super::configurations::group_two_lines`],
+//!    the recogniser's fallback: a slat's middle holes) —; each configuration is
 //!    measured in every view where all its features were matched, in the
 //!    corresponding order. Configurations seen in fewer than
 //!    `max(min_views, min_view_fraction · views)` views are dropped. Samples
@@ -43,7 +46,7 @@ use image::RgbImage;
 use rayon::prelude::*;
 
 use super::colour;
-use super::configurations::{group, Configuration, Primitives};
+use super::configurations::{group, group_two_lines, Configuration, Primitives};
 use super::model_base::{valid_name, ModelConfiguration, ModelLine, PartModel};
 use super::verification::{match_model_exclusive, ImageEvidence, Recognizer};
 use super::{check_image, GroupingParams, ModelBase, RecognitionError, RecognitionParams, Result};
@@ -226,83 +229,120 @@ pub fn learn_part_from_features(
             .map(|&k| ref_ev.prims.conics[k])
             .collect(),
     };
-    let configs = group(&stable, &params.grouping);
     let need_views = ((params.min_view_fraction * n_reg as f64).ceil() as usize)
         .max(params.min_views.min(n_reg))
         .max(1);
-    let mut learned = Vec::new();
-    for m in &configs {
-        // the configuration in each registered view, in corresponding order
-        let mut inv_samples: Vec<Vec<f64>> = Vec::new();
-        let mut col_samples: Vec<colour::ColourSample> = Vec::new();
-        for (v, cm, lm) in &matches {
-            let mapped = match m.configuration {
-                Configuration::ConicThreeLines { conic, lines } => {
-                    let c = cm[stable_conics[conic]];
-                    let l: Option<Vec<usize>> =
-                        lines.iter().map(|&li| lm[stable_lines[li]]).collect();
-                    match (c, l) {
-                        (Some(c), Some(l)) if l[0] != l[1] && l[1] != l[2] && l[0] != l[2] => {
-                            Some(Configuration::ConicThreeLines {
-                                conic: c,
-                                lines: [l[0], l[1], l[2]],
-                            })
+    let mut learned: Vec<ModelConfiguration> = Vec::new();
+    // first the paper's kinds; then each conic that no conic–three-line rule
+    // was learned for, between two of its lines (the recogniser's fallback
+    // for a conic nothing else made a hypothesis of: a slat's middle hole —
+    // an end hole seen without its end looks the same and is hypothesised
+    // as one, so its own rule would only double the hypotheses)
+    for pass in 0..2 {
+        let configs = if pass == 0 {
+            group(&stable, &params.grouping)
+        } else {
+            let mut covered = vec![false; stable.conics.len()];
+            for l in &learned {
+                if let Configuration::ConicThreeLines { conic, .. } = l.configuration {
+                    covered[conic] = true;
+                }
+            }
+            let rest: Vec<usize> = (0..stable.conics.len()).filter(|&c| !covered[c]).collect();
+            group_two_lines(&stable, &rest, &params.grouping)
+        };
+        for m in &configs {
+            // the configuration in each registered view, in corresponding order
+            let mut inv_samples: Vec<Vec<f64>> = Vec::new();
+            let mut col_samples: Vec<colour::ColourSample> = Vec::new();
+            for (v, cm, lm) in &matches {
+                let mapped = match m.configuration {
+                    Configuration::ConicThreeLines { conic, lines } => {
+                        let c = cm[stable_conics[conic]];
+                        let l: Option<Vec<usize>> =
+                            lines.iter().map(|&li| lm[stable_lines[li]]).collect();
+                        match (c, l) {
+                            (Some(c), Some(l)) if l[0] != l[1] && l[1] != l[2] && l[0] != l[2] => {
+                                Some(Configuration::ConicThreeLines {
+                                    conic: c,
+                                    lines: [l[0], l[1], l[2]],
+                                })
+                            }
+                            _ => None,
                         }
-                        _ => None,
+                    }
+                    Configuration::ConicTwoLines { conic, lines } => {
+                        match (
+                            cm[stable_conics[conic]],
+                            lm[stable_lines[lines[0]]],
+                            lm[stable_lines[lines[1]]],
+                        ) {
+                            (Some(c), Some(a), Some(b)) if a != b => {
+                                Some(Configuration::ConicTwoLines {
+                                    conic: c,
+                                    lines: [a, b],
+                                })
+                            }
+                            _ => None,
+                        }
+                    }
+                    Configuration::ConicPair { conics } => {
+                        match (cm[stable_conics[conics[0]]], cm[stable_conics[conics[1]]]) {
+                            (Some(a), Some(b)) if a != b => {
+                                Some(Configuration::ConicPair { conics: [a, b] })
+                            }
+                            _ => None,
+                        }
+                    }
+                };
+                let Some(cfg) = mapped else { continue };
+                let Some(inv) = cfg.invariants(&evs[*v].prims) else {
+                    continue;
+                };
+                inv_samples.push(inv);
+                if let Some(img) = views[*v].image.as_ref() {
+                    if let Some(c) =
+                        colour::measure(img, &colour::sample_points(&cfg, &evs[*v].prims))
+                    {
+                        col_samples.push(c);
                     }
                 }
-                Configuration::ConicPair { conics } => {
-                    match (cm[stable_conics[conics[0]]], cm[stable_conics[conics[1]]]) {
-                        (Some(a), Some(b)) if a != b => {
-                            Some(Configuration::ConicPair { conics: [a, b] })
-                        }
-                        _ => None,
-                    }
-                }
-            };
-            let Some(cfg) = mapped else { continue };
-            let Some(inv) = cfg.invariants(&evs[*v].prims) else {
+            }
+            if inv_samples.len() < need_views {
                 continue;
-            };
-            inv_samples.push(inv);
-            if let Some(img) = views[*v].image.as_ref() {
-                if let Some(c) = colour::measure(img, &colour::sample_points(&cfg, &evs[*v].prims))
+            }
+            let n = m.configuration.kind().invariant_count();
+            let size_floor = size_error_floor(&m.configuration, &stable, params.size_error)
+                .unwrap_or_else(|| vec![0.0; n]);
+            let mut ants = Vec::with_capacity(n + 1);
+            let mut ok = true;
+            for d in 0..n {
+                let xs: Vec<f64> = inv_samples.iter().map(|s| s[d]).collect();
+                let xs = without_outliers(&xs);
+                match FuzzySet::from_samples(&xs, params.beta_floor)
+                    .and_then(|s| FuzzySet::bell(s.alpha, s.beta.max(size_floor[d])))
                 {
-                    col_samples.push(c);
+                    Ok(s) => ants.push(Antecedent::linear(format!("inv{}", d + 1), s)),
+                    Err(_) => ok = false,
                 }
             }
-        }
-        if inv_samples.len() < need_views {
-            continue;
-        }
-        let n = m.configuration.kind().invariant_count();
-        let size_floor = size_error_floor(&m.configuration, &stable, params.size_error)
-            .unwrap_or_else(|| vec![0.0; n]);
-        let mut ants = Vec::with_capacity(n + 1);
-        let mut ok = true;
-        for d in 0..n {
-            let xs: Vec<f64> = inv_samples.iter().map(|s| s[d]).collect();
-            let xs = without_outliers(&xs);
-            match FuzzySet::from_samples(&xs, params.beta_floor)
-                .and_then(|s| FuzzySet::bell(s.alpha, s.beta.max(size_floor[d])))
+            if !ok {
+                continue;
+            }
+            if params.colour
+                && col_samples.len() * 2 >= inv_samples.len()
+                && !col_samples.is_empty()
             {
-                Ok(s) => ants.push(Antecedent::linear(format!("inv{}", d + 1), s)),
-                Err(_) => ok = false,
+                if let Some(a) = colour_antecedent(&col_samples) {
+                    ants.push(a);
+                }
             }
+            learned.push(ModelConfiguration {
+                configuration: m.configuration,
+                views_seen: inv_samples.len(),
+                rule: Rule::new(ants, name),
+            });
         }
-        if !ok {
-            continue;
-        }
-        if params.colour && col_samples.len() * 2 >= inv_samples.len() && !col_samples.is_empty() {
-            if let Some(a) = colour_antecedent(&col_samples) {
-                ants.push(a);
-            }
-        }
-        learned.push(ModelConfiguration {
-            configuration: m.configuration,
-            views_seen: inv_samples.len(),
-            rule: Rule::new(ants, name),
-        });
     }
     if learned.is_empty() {
         return Err(RecognitionError::NoConfigurations(name.to_string()));
@@ -325,13 +365,10 @@ pub fn size_error_floor(cfg: &Configuration, prims: &Primitives, e: f64) -> Opti
         return None;
     }
     let base = cfg.invariants(prims)?;
-    let conics: Vec<usize> = match *cfg {
-        Configuration::ConicThreeLines { conic, .. } => vec![conic],
-        Configuration::ConicPair { conics } => conics.to_vec(),
-    };
+    let conics = cfg.conics();
     let mut acc = vec![0.0; base.len()];
     let mut p = prims.clone();
-    for &ci in &conics {
+    for &ci in conics {
         let el = prims.conics.get(ci)?.ellipse;
         for f in [1.0 - e, 1.0 + e] {
             let scaled = crate::geometry::Ellipse::new(

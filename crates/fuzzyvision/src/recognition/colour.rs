@@ -1,7 +1,7 @@
 //! Colour attributes of configurations (paper Eq. 10): HSV measured on the part's material along the configuration's structures.
 //!
 //! Where the samples are taken: on the material the configuration's
-//! structures enclose — for a conic with three lines, between the conic and
+//! structures enclose — for a conic with three (or two) lines, between the conic and
 //! each line (at 35 %, 50 % and 65 % of the way from the conic's boundary
 //! to the line's nearest point); for two separate conics, between their
 //! boundaries on the line of centres; for nested conics (a rim, a tyre), on
@@ -159,29 +159,31 @@ pub fn same_kind(variable: &str, c: &ColourSample) -> bool {
 /// The sample points of a configuration (see the module docs), pixels.
 pub fn sample_points(cfg: &Configuration, prims: &Primitives) -> Vec<[f64; 2]> {
     let mut pts = Vec::new();
-    match *cfg {
-        Configuration::ConicThreeLines { conic, lines } => {
-            let Some(c) = prims.conics.get(conic) else {
-                return pts;
+    let with_lines = |conic: usize, lines: &[usize], pts: &mut Vec<[f64; 2]>| {
+        let Some(c) = prims.conics.get(conic) else {
+            return;
+        };
+        let o = c.ellipse.center;
+        for &li in lines {
+            let Some(l) = prims.lines.get(li) else {
+                continue;
             };
-            let o = c.ellipse.center;
-            for &li in &lines {
-                let Some(l) = prims.lines.get(li) else {
-                    continue;
-                };
-                let q = l.nearest_point(o);
-                let d = dist(o, q);
-                if d <= 1e-9 {
-                    continue;
-                }
-                let u = [(q[0] - o[0]) / d, (q[1] - o[1]) / d];
-                let rb = c.radius_along(u).min(d);
-                for t in [0.35, 0.5, 0.65] {
-                    let r = rb + t * (d - rb);
-                    pts.push([o[0] + r * u[0], o[1] + r * u[1]]);
-                }
+            let q = l.nearest_point(o);
+            let d = dist(o, q);
+            if d <= 1e-9 {
+                continue;
+            }
+            let u = [(q[0] - o[0]) / d, (q[1] - o[1]) / d];
+            let rb = c.radius_along(u).min(d);
+            for t in [0.35, 0.5, 0.65] {
+                let r = rb + t * (d - rb);
+                pts.push([o[0] + r * u[0], o[1] + r * u[1]]);
             }
         }
+    };
+    match *cfg {
+        Configuration::ConicThreeLines { conic, lines } => with_lines(conic, &lines, &mut pts),
+        Configuration::ConicTwoLines { conic, lines } => with_lines(conic, &lines, &mut pts),
         Configuration::ConicPair { conics } => {
             let (Some(c1), Some(c2)) = (prims.conics.get(conics[0]), prims.conics.get(conics[1]))
             else {

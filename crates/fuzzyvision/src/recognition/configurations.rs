@@ -18,6 +18,19 @@
 //! cyclic rotations of the measured order (the invariants are computed once
 //! and only permuted). A conic pair is unordered: swapping the conics swaps
 //! its two invariants, so both orders are queried.
+//!
+//! **The fallback: a conic between two lines.** A slat whose ends and
+//! neighbouring holes are hidden may show nothing but one hole between its
+//! two sides: no three lines near it, no second conic. For such conics
+//! ([`group_two_lines`]) the conic is grouped with every two of its lines
+//! (chosen as for three lines) that run nearly parallel with the conic's
+//! centre between them — one invariant, `I(C, l1, l2)` (Eq. 3), symmetric
+//! in the lines; the lines are ordered by the angle of their nearest point
+//! around the conic and both orders are queried (a half turn swaps them).
+//! Learning measures it for every conic of the model; recognition only for
+//! the conics that no configuration of the paper's two kinds made a
+//! hypothesis of, since one invariant fires the rules of every hole of
+//! every slat (each such hypothesis costs a verification).
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -167,6 +180,17 @@ pub enum Configuration {
         /// The conics.
         conics: [usize; 2],
     },
+    /// A conic between two nearly parallel lines, one on either side (one
+    /// invariant, Eq. 3): a slat's hole between its two sides, a nut's hole
+    /// between opposite sides of its hexagon. Not one of the paper's kinds:
+    /// the fallback for a conic that no richer configuration made a
+    /// hypothesis of (see the module docs).
+    ConicTwoLines {
+        /// The conic.
+        conic: usize,
+        /// The lines, in the order of the angle of their nearest points around the conic.
+        lines: [usize; 2],
+    },
 }
 
 /// Kinds of configuration (one index per kind).
@@ -177,6 +201,8 @@ pub enum ConfigKind {
     ConicThreeLines,
     /// Pair of conics.
     ConicPair,
+    /// Conic between two lines.
+    ConicTwoLines,
 }
 
 impl ConfigKind {
@@ -185,6 +211,7 @@ impl ConfigKind {
         match self {
             ConfigKind::ConicThreeLines => 3,
             ConfigKind::ConicPair => 2,
+            ConfigKind::ConicTwoLines => 1,
         }
     }
 
@@ -192,7 +219,7 @@ impl ConfigKind {
     pub fn orders(self) -> usize {
         match self {
             ConfigKind::ConicThreeLines => 3,
-            ConfigKind::ConicPair => 2,
+            ConfigKind::ConicPair | ConfigKind::ConicTwoLines => 2,
         }
     }
 }
@@ -203,11 +230,12 @@ impl Configuration {
         match self {
             Configuration::ConicThreeLines { .. } => ConfigKind::ConicThreeLines,
             Configuration::ConicPair { .. } => ConfigKind::ConicPair,
+            Configuration::ConicTwoLines { .. } => ConfigKind::ConicTwoLines,
         }
     }
 
     /// The configuration with its parts permuted into query order `order`
-    /// (cyclic rotation of the lines, or swap of the conics).
+    /// (cyclic rotation of the lines, or swap of the conics or of the two lines).
     pub fn reordered(&self, order: usize) -> Configuration {
         match *self {
             Configuration::ConicThreeLines { conic, lines } => Configuration::ConicThreeLines {
@@ -225,6 +253,23 @@ impl Configuration {
                     [conics[1], conics[0]]
                 },
             },
+            Configuration::ConicTwoLines { conic, lines } => Configuration::ConicTwoLines {
+                conic,
+                lines: if order % 2 == 0 {
+                    lines
+                } else {
+                    [lines[1], lines[0]]
+                },
+            },
+        }
+    }
+
+    /// The conics of the configuration.
+    pub fn conics(&self) -> &[usize] {
+        match self {
+            Configuration::ConicThreeLines { conic, .. }
+            | Configuration::ConicTwoLines { conic, .. } => std::slice::from_ref(conic),
+            Configuration::ConicPair { conics } => conics,
         }
     }
 
@@ -244,6 +289,14 @@ impl Configuration {
                 let c1 = &prims.conics.get(conics[0])?.conic;
                 let c2 = &prims.conics.get(conics[1])?.conic;
                 invariants::conic_pair(c1, c2).ok()?.to_vec()
+            }
+            Configuration::ConicTwoLines { conic, lines } => {
+                let c = &prims.conics.get(conic)?.conic;
+                let (l1, l2) = (
+                    &prims.lines.get(lines[0])?.line,
+                    &prims.lines.get(lines[1])?.line,
+                );
+                vec![invariants::conic_two_lines(c, l1, l2).ok()?]
             }
         };
         v.iter().all(|x| x.is_finite()).then_some(v)
@@ -267,6 +320,8 @@ pub fn reorder_invariants(kind: ConfigKind, inv: &[f64], order: usize) -> [f64; 
                 [inv[1], inv[0], 0.0]
             }
         }
+        // I(C, l1, l2) is symmetric in the lines
+        ConfigKind::ConicTwoLines => [inv[0], 0.0, 0.0],
     }
 }
 
@@ -304,6 +359,25 @@ pub struct GroupingParams {
     /// are searched for in the edge points; ≤ 1 switches it off.
     #[serde(default = "default_concentric_max_ratio")]
     pub concentric_max_ratio: f64,
+    /// The two lines of a conic–two-line configuration ([`group_two_lines`])
+    /// differ in direction by at most this, degrees.
+    #[serde(default = "default_two_lines_max_angle_deg")]
+    pub two_lines_max_angle_deg: f64,
+    /// … and are each at least this many semi-major axes long: with one
+    /// invariant, the pose rests on the lines' directions.
+    #[serde(default = "default_two_lines_min_length")]
+    pub two_lines_min_length: f64,
+}
+
+fn default_two_lines_min_length() -> f64 {
+    // a slat's side runs a hole's pitch, 6.7 semi-major axes, past each hole
+    3.0
+}
+
+fn default_two_lines_max_angle_deg() -> f64 {
+    // a slat's sides, or a hexagon's opposite sides, seen in perspective
+    // from up to 75° off the normal converge by a few degrees only
+    20.0
 }
 
 fn default_concentric_max_ratio() -> f64 {
@@ -324,8 +398,104 @@ impl Default for GroupingParams {
             min_semi_minor_px: 2.0,
             min_tangency: 1e-4,
             concentric_max_ratio: default_concentric_max_ratio(),
+            two_lines_max_angle_deg: default_two_lines_max_angle_deg(),
+            two_lines_min_length: default_two_lines_min_length(),
         }
     }
+}
+
+/// The lines grouped with conic `ci`: segments within `line_radius`
+/// semi-major axes of its centre, long enough, not cutting it; the
+/// `max_lines_per_conic` nearest, as (distance, line, angle of the segment's
+/// nearest point around the centre).
+fn near_lines(prims: &Primitives, ci: usize, params: &GroupingParams) -> Vec<(f64, usize, f64)> {
+    let c = &prims.conics[ci];
+    let centre = c.ellipse.center;
+    let a = c.ellipse.semi_axes[0];
+    let b = c.ellipse.semi_axes[1];
+    let reach = params.line_radius * a;
+    let min_len = (params.min_line_length * a).max(params.min_line_length_px);
+    let mut near: Vec<(f64, usize, f64)> = prims
+        .lines
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| l.length >= min_len)
+        .filter_map(|(li, l)| {
+            let d = l.distance_to(centre);
+            let d_line = (l.line[0] * centre[0] + l.line[1] * centre[1] + l.line[2]).abs();
+            (d <= reach && d_line > b).then(|| {
+                let q = l.nearest_point(centre);
+                (d, li, (q[1] - centre[1]).atan2(q[0] - centre[0]))
+            })
+        })
+        .collect();
+    near.sort_by(|x, y| x.0.total_cmp(&y.0));
+    near.truncate(params.max_lines_per_conic);
+    near
+}
+
+/// Conic–two-line configurations ([`Configuration::ConicTwoLines`]) of the
+/// given conics: each conic with every two of its grouped lines (as for
+/// three lines) that run within `two_lines_max_angle_deg` of each other
+/// with the conic's centre between them, each at least
+/// `two_lines_min_length` semi-major axes long. One invariant only, so it tells
+/// a slat's hole from another slat's, or from a nut's, hardly at all; it is
+/// measured for the conics that would otherwise go without a hypothesis —
+/// a slat's middle hole whose neighbours and ends are hidden — and the
+/// verification tells the parts apart.
+pub fn group_two_lines(
+    prims: &Primitives,
+    conics: &[usize],
+    params: &GroupingParams,
+) -> Vec<Measured> {
+    let mut out = Vec::new();
+    let max_angle = params.two_lines_max_angle_deg.to_radians();
+    for &ci in conics {
+        let Some(c) = prims.conics.get(ci) else {
+            continue;
+        };
+        if c.ellipse.semi_axes[1] < params.min_semi_minor_px {
+            continue;
+        }
+        let centre = c.ellipse.center;
+        let min_len = params.two_lines_min_length * c.ellipse.semi_axes[0];
+        let mut near = near_lines(prims, ci, params);
+        near.retain(|&(_, li, _)| prims.lines[li].length >= min_len);
+        // canonical order: by the angle of the nearest point, as for three lines
+        near.sort_by(|x, y| x.2.total_cmp(&y.2));
+        for i in 0..near.len() {
+            for j in i + 1..near.len() {
+                let (a, b) = (&prims.lines[near[i].1], &prims.lines[near[j].1]);
+                let cos = a.line[0] * b.line[0] + a.line[1] * b.line[1];
+                if cos.abs() < max_angle.cos() {
+                    continue;
+                }
+                // the centre between them: on opposite sides once the
+                // normals point the same way
+                let side = |l: &Segment| l.line[0] * centre[0] + l.line[1] * centre[1] + l.line[2];
+                if side(a) * side(b) * cos.signum() >= 0.0 {
+                    continue;
+                }
+                let cfg = Configuration::ConicTwoLines {
+                    conic: ci,
+                    lines: [near[i].1, near[j].1],
+                };
+                if let Some(inv) = cfg.invariants(prims) {
+                    let tangent = [a, b].iter().any(|l| {
+                        invariants::tangency(&c.conic, &l.line)
+                            .map_or(true, |t| t < params.min_tangency)
+                    });
+                    if !tangent {
+                        out.push(Measured {
+                            configuration: cfg,
+                            invariants: inv,
+                        });
+                    }
+                }
+            }
+        }
+    }
+    out
 }
 
 /// Groups primitives into configurations and measures their invariants.
@@ -338,27 +508,7 @@ pub fn group(prims: &Primitives, params: &GroupingParams) -> Vec<Measured> {
     // Conic + three lines.
     for &ci in &usable {
         let c = &prims.conics[ci];
-        let centre = c.ellipse.center;
-        let a = c.ellipse.semi_axes[0];
-        let b = c.ellipse.semi_axes[1];
-        let reach = params.line_radius * a;
-        let min_len = (params.min_line_length * a).max(params.min_line_length_px);
-        let mut near: Vec<(f64, usize, f64)> = prims
-            .lines
-            .iter()
-            .enumerate()
-            .filter(|(_, l)| l.length >= min_len)
-            .filter_map(|(li, l)| {
-                let d = l.distance_to(centre);
-                let d_line = (l.line[0] * centre[0] + l.line[1] * centre[1] + l.line[2]).abs();
-                (d <= reach && d_line > b).then(|| {
-                    let q = l.nearest_point(centre);
-                    (d, li, (q[1] - centre[1]).atan2(q[0] - centre[0]))
-                })
-            })
-            .collect();
-        near.sort_by(|x, y| x.0.total_cmp(&y.0));
-        near.truncate(params.max_lines_per_conic);
+        let near = near_lines(prims, ci, params);
         if near.len() < 3 {
             continue;
         }
@@ -699,5 +849,138 @@ pub(crate) mod tests {
         }
         let m = group(&prims, &GroupingParams::default());
         assert_eq!(m.len(), 40 * 6);
+    }
+
+    #[test]
+    fn a_conic_between_two_lines_is_grouped_once_per_hole_and_survives_a_homography() {
+        use crate::geometry::Homography;
+        // slat_prims' lines: 0 top side, 1 right end, 2 bottom side, 3 left end
+        let prims = slat_prims(5, 7.5, 50.0, 40.0, [300.0, 200.0]);
+        let p = GroupingParams::default();
+        let all: Vec<usize> = (0..prims.conics.len()).collect();
+        let m = group_two_lines(&prims, &all, &p);
+        // every hole between the two sides; an end and a side are not parallel
+        assert_eq!(m.len(), 5, "{m:?}");
+        for x in &m {
+            let Configuration::ConicTwoLines { lines, .. } = x.configuration else {
+                panic!("{x:?}");
+            };
+            let mut l = lines;
+            l.sort_unstable();
+            assert_eq!(l, [0, 2]);
+            assert!((x.invariants[0] - m[0].invariants[0]).abs() < 1e-9);
+        }
+        // a conic beside both lines, not between them, has none
+        let mut beside = prims.clone();
+        beside.conics.push(Conic::new(
+            Ellipse::new([300.0, 240.0], 7.5, 7.5, 0.0).unwrap(),
+        ));
+        assert!(group_two_lines(&beside, &[5], &p).is_empty());
+        // lines shorter than `two_lines_min_length` semi-major axes are not used
+        let short = GroupingParams {
+            two_lines_min_length: 300.0 / 7.5,
+            ..p.clone()
+        };
+        assert!(group_two_lines(&prims, &all, &short).is_empty());
+        // the invariant is projective
+        let h = Homography::new(Matrix3::new(
+            0.9, 0.2, 30.0, -0.15, 0.8, 60.0, 0.0004, 0.0007, 1.0,
+        ))
+        .unwrap();
+        let mapped = tests_map(&prims, &h);
+        let mm = group_two_lines(&mapped, &all, &p);
+        assert_eq!(mm.len(), 5);
+        for (a, b) in m.iter().zip(&mm) {
+            assert!((a.invariants[0] - b.invariants[0]).abs() < 1e-6 * a.invariants[0].abs());
+        }
+    }
+
+    #[test]
+    fn the_pose_of_a_conic_between_two_lines_is_the_similarity_that_made_it() {
+        use super::super::verification::initial_homography;
+        use super::super::verification::synthetic::{map_prims, similarity};
+        let m = slat_prims(3, 7.5, 50.0, 40.0, [100.0, 100.0]);
+        let h = similarity(35.0, 1.3, 40.0, -20.0);
+        let i = map_prims(&m, &h);
+        // the middle hole between the sides (lines 0 and 2)
+        let cfg = Configuration::ConicTwoLines {
+            conic: 1,
+            lines: [0, 2],
+        };
+        let est = initial_homography(&m, &cfg, &i, &cfg).unwrap();
+        for p in [[100.0, 100.0], [130.0, 80.0], [60.0, 120.0]] {
+            let (a, b) = (h.apply_xy(p).unwrap(), est.apply_xy(p).unwrap());
+            assert!(dist(a, b) < 1e-6, "{a:?} vs {b:?}");
+        }
+        // the lines swapped: the half turn about the hole
+        let turned = initial_homography(&m, &cfg, &i, &cfg.reordered(1)).unwrap();
+        let c = h.apply_xy([100.0, 100.0]).unwrap();
+        for p in [[130.0, 80.0], [60.0, 120.0]] {
+            let (a, b) = (h.apply_xy(p).unwrap(), turned.apply_xy(p).unwrap());
+            let mirrored = [2.0 * c[0] - a[0], 2.0 * c[1] - a[1]];
+            assert!(dist(mirrored, b) < 1e-6, "{mirrored:?} vs {b:?}");
+        }
+        // two lines on the same side of the conic give no pose
+        let mut same = i.clone();
+        same.lines[2] = map_prims(
+            &Primitives {
+                lines: vec![Segment::new([0.0, 75.0], [200.0, 75.0]).unwrap()],
+                conics: vec![],
+            },
+            &h,
+        )
+        .lines[0];
+        assert!(initial_homography(&m, &cfg, &same, &cfg).is_none());
+    }
+
+    #[test]
+    fn a_slat3_showing_only_its_middle_hole_between_its_sides_is_found() {
+        use super::super::acquisition::{learn_part_from_features, LearnParams, ViewFeatures};
+        use super::super::verification::synthetic::{map_prims, similarity, view_of};
+        use super::super::{ModelBase, RecognitionParams, Recognizer};
+        use crate::geometry::Homography;
+        // its ends and end holes hidden: no conic pair, no conic with three
+        // lines — only the fallback, the hole between the two sides
+        let slat3 = slat_prims(3, 7.5, 50.0, 40.0, [0.0, 0.0]);
+        let views: Vec<ViewFeatures> = (0..4)
+            .map(|k| {
+                let h = similarity(25.0 * k as f64, 1.0 + 0.05 * k as f64, 320.0, 240.0);
+                let (edges, features) = view_of(&map_prims(&slat3, &h), 640, 480);
+                ViewFeatures {
+                    image: None,
+                    edges,
+                    features,
+                }
+            })
+            .collect();
+        let m3 = learn_part_from_features("slat3", &views, &LearnParams::default()).unwrap();
+        // the middle hole alone has a conic–two-line rule (the end holes
+        // have conic–three-line rules)
+        let two = m3
+            .configurations
+            .iter()
+            .filter(|c| c.configuration.kind() == ConfigKind::ConicTwoLines)
+            .count();
+        assert_eq!(two, 1, "{:?}", m3.configurations);
+        let mut mb = ModelBase::new();
+        mb.upsert(m3);
+        let rec = Recognizer::new(mb);
+        let visible = Primitives {
+            lines: vec![
+                Segment::new([-60.0, -20.0], [60.0, -20.0]).unwrap(),
+                Segment::new([60.0, 20.0], [-60.0, 20.0]).unwrap(),
+            ],
+            conics: vec![slat3.conics[1]],
+        };
+        let h: Homography = similarity(-20.0, 1.1, 300.0, 250.0);
+        let (edges, features) = view_of(&map_prims(&visible, &h), 640, 480);
+        let r = rec.recognize_features(None, &edges, &features, &RecognitionParams::default());
+        assert_eq!(r.detections.len(), 1, "{:?}", r.detections);
+        let want = h.apply_xy([0.0, 0.0]).unwrap();
+        assert!(
+            dist(r.detections[0].center, want) < 3.0,
+            "{:?} vs {want:?}",
+            r.detections[0].center
+        );
     }
 }

@@ -44,6 +44,7 @@ pub struct RuleIndex {
     entries: Vec<Entry>,
     three_lines: KindIndex,
     pair: KindIndex,
+    two_lines: KindIndex,
 }
 
 fn cell_of(u: f64) -> i32 {
@@ -77,7 +78,11 @@ impl RuleIndex {
                     k.wide.push(id);
                     continue;
                 }
-                let (h1, h2) = if n == 3 { (hi[1], hi[2]) } else { (hi[1], 0) };
+                let (h1, h2) = match n {
+                    3 => (hi[1], hi[2]),
+                    2 => (hi[1], 0),
+                    _ => (0, 0),
+                };
                 for a in lo[0]..=hi[0] {
                     for b in lo[1]..=h1 {
                         for c3 in lo[2]..=h2 {
@@ -94,6 +99,7 @@ impl RuleIndex {
         match kind {
             ConfigKind::ConicThreeLines => &mut self.three_lines,
             ConfigKind::ConicPair => &mut self.pair,
+            ConfigKind::ConicTwoLines => &mut self.two_lines,
         }
     }
 
@@ -101,6 +107,7 @@ impl RuleIndex {
         match kind {
             ConfigKind::ConicThreeLines => &self.three_lines,
             ConfigKind::ConicPair => &self.pair,
+            ConfigKind::ConicTwoLines => &self.two_lines,
         }
     }
 
@@ -113,10 +120,10 @@ impl RuleIndex {
     /// `kind.invariant_count()` values are used).
     pub fn query(&self, kind: ConfigKind, inv: &[f64]) -> impl Iterator<Item = Entry> + '_ {
         let k = self.kind(kind);
-        let key = if kind.invariant_count() == 3 {
-            [cell_of(inv[0]), cell_of(inv[1]), cell_of(inv[2])]
-        } else {
-            [cell_of(inv[0]), cell_of(inv[1]), 0]
+        let key = match kind.invariant_count() {
+            3 => [cell_of(inv[0]), cell_of(inv[1]), cell_of(inv[2])],
+            2 => [cell_of(inv[0]), cell_of(inv[1]), 0],
+            _ => [cell_of(inv[0]), 0, 0],
         };
         let finite = inv[..kind.invariant_count()].iter().all(|v| v.is_finite());
         let cell: &[u32] = if finite {

@@ -140,6 +140,11 @@ impl PartModel {
                 Configuration::ConicPair { conics } => {
                     conics.iter().all(|&k| k < self.ellipses.len()) && conics[0] != conics[1]
                 }
+                Configuration::ConicTwoLines { conic, lines } => {
+                    conic < self.ellipses.len()
+                        && lines.iter().all(|&l| l < self.lines.len())
+                        && lines[0] != lines[1]
+                }
             };
             if !ok_idx {
                 return Err(format!(

@@ -8,7 +8,9 @@
 //!    their poles); for a conic pair, an affine map fixed by the two centres
 //!    (translation, rotation, scale along the line of centres) and by the
 //!    conics' conjugate diameters (scale across it) — or, for nested conics,
-//!    by the larger conic's axes.
+//!    by the larger conic's axes; for a conic between two lines (the
+//!    fallback kind), the affine map taking one conic onto the other with
+//!    the direction across the lines kept.
 //! 2. **Refinement** (three rounds, tolerances 6 px/10°, 4 px/6°, 3 px/4°): every
 //!    model ellipse and line is projected and matched to a nearby image
 //!    feature of similar size or direction; the homography is re-estimated
@@ -77,7 +79,8 @@ use nalgebra::{Matrix3, Vector3};
 
 use super::colour;
 use super::configurations::{
-    dist, group, reorder_invariants, Configuration, Conic, Measured, Primitives, Segment,
+    dist, group, group_two_lines, reorder_invariants, Configuration, Conic, Measured, Primitives,
+    Segment,
 };
 use super::index::RuleIndex;
 use super::model_base::{ModelBase, PartModel};
@@ -702,6 +705,8 @@ impl FeatureGrid {
 pub(crate) struct ImageEvidence<'a> {
     pub(crate) prims: Primitives,
     pub(crate) measured: Vec<Measured>,
+    /// Conic–two-line configurations (the fallback), numbered after `measured`.
+    pub(crate) two_lines: Vec<Measured>,
     omap: OrientationMap,
     grid: FeatureGrid,
     image: Option<&'a RgbImage>,
@@ -717,14 +722,24 @@ impl<'a> ImageEvidence<'a> {
         let mut prims = Primitives::from_features(features);
         prims.complete_concentric(edges, grouping.concentric_max_ratio);
         let measured = group(&prims, grouping);
+        let all: Vec<usize> = (0..prims.conics.len()).collect();
+        let two_lines = group_two_lines(&prims, &all, grouping);
         let grid = FeatureGrid::new(&prims);
         ImageEvidence {
             omap: OrientationMap::from_edges(edges),
             prims,
             measured,
+            two_lines,
             grid,
             image,
         }
+    }
+
+    /// Measured configuration `i` (the fallback ones numbered after the others).
+    pub(crate) fn measured_at(&self, i: usize) -> &Measured {
+        self.measured
+            .get(i)
+            .unwrap_or_else(|| &self.two_lines[i - self.measured.len()])
     }
 }
 
@@ -856,15 +871,49 @@ impl Recognizer {
 
     /// Evaluates the rule base on every measured configuration in every
     /// query order (Eqs. 8–9 through the index). Returns the hypotheses
-    /// (best first) and the number of subrule evaluations.
+    /// (best first; those of the fallback kind, conic between two lines,
+    /// after all others and only for conics no other configuration made a
+    /// hypothesis of) and the number of subrule evaluations.
     pub(crate) fn hypotheses(
         &self,
         ev: &ImageEvidence<'_>,
         params: &RecognitionParams,
     ) -> (Vec<Hypothesis>, usize) {
+        let all: Vec<usize> = (0..ev.measured.len()).collect();
+        let (mut hyps, mut evals) = self.hypotheses_of(ev, params, &all);
+        hyps.sort_by(|a, b| b.credibility.total_cmp(&a.credibility));
+        let mut explained = vec![false; ev.prims.conics.len()];
+        for h in &hyps {
+            for &c in ev.measured[h.measured].configuration.conics() {
+                explained[c] = true;
+            }
+        }
+        let fallback: Vec<usize> = (0..ev.two_lines.len())
+            .filter(|&i| {
+                let conics = ev.two_lines[i].configuration.conics();
+                !conics.iter().any(|&c| explained[c])
+            })
+            .map(|i| ev.measured.len() + i)
+            .collect();
+        let (mut more, e) = self.hypotheses_of(ev, params, &fallback);
+        more.sort_by(|a, b| b.credibility.total_cmp(&a.credibility));
+        hyps.extend(more);
+        evals += e;
+        (hyps, evals)
+    }
+
+    /// The hypotheses of the measured configurations numbered `which`
+    /// (see [`ImageEvidence::measured_at`]).
+    fn hypotheses_of(
+        &self,
+        ev: &ImageEvidence<'_>,
+        params: &RecognitionParams,
+        which: &[usize],
+    ) -> (Vec<Hypothesis>, usize) {
         let mut hyps = Vec::new();
         let mut evals = 0usize;
-        for (mi, m) in ev.measured.iter().enumerate() {
+        for &mi in which {
+            let m = ev.measured_at(mi);
             let kind = m.configuration.kind();
             let n = kind.invariant_count();
             let mut colour_cache: Option<Option<colour::ColourSample>> = None;
@@ -912,7 +961,6 @@ impl Recognizer {
                 }
             }
         }
-        hyps.sort_by(|a, b| b.credibility.total_cmp(&a.credibility));
         (hyps, evals)
     }
 
@@ -955,7 +1003,10 @@ impl Recognizer {
             let part = &self.model.parts[hy.part];
             let prep = &self.parts[hy.part];
             let mc = &part.configurations[hy.config];
-            let measured = ev.measured[hy.measured].configuration.reordered(hy.order);
+            let measured = ev
+                .measured_at(hy.measured)
+                .configuration
+                .reordered(hy.order);
             let Some(h0) = initial_homography(&prep.prims, &mc.configuration, &ev.prims, &measured)
             else {
                 note(hy, None, f64::NAN, HypothesisOutcome::NoHomography);
@@ -1921,6 +1972,25 @@ pub(crate) fn initial_homography(
                 (&image.conics[ics[0]], &image.conics[ics[1]]),
             )
         }
+        (
+            Configuration::ConicTwoLines {
+                conic: mc,
+                lines: ml,
+            },
+            Configuration::ConicTwoLines {
+                conic: ic,
+                lines: il,
+            },
+        ) => affine_from_conic_two_lines(
+            (
+                &model.conics[*mc],
+                [&model.lines[ml[0]], &model.lines[ml[1]]],
+            ),
+            (
+                &image.conics[*ic],
+                [&image.lines[il[0]], &image.lines[il[1]]],
+            ),
+        ),
         _ => None,
     }
 }
@@ -1989,6 +2059,64 @@ fn affine_from_conic_pair(model: (&Conic, &Conic), image: (&Conic, &Conic)) -> O
     let dst = Matrix2::from_columns(&[ui * su, vi * sv]);
     let a = dst * src.try_inverse()?;
     let t = 0.5 * (i1 + i2) - a * (0.5 * (m1 + m2));
+    let h = Matrix3::new(
+        a[(0, 0)],
+        a[(0, 1)],
+        t[0],
+        a[(1, 0)],
+        a[(1, 1)],
+        t[1],
+        0.0,
+        0.0,
+        1.0,
+    );
+    Homography::new(h).ok()
+}
+
+/// Affine `image_from_model` from a conic between two lines: in the frames
+/// where each conic is the unit circle (`y = D^½ Rᵀ (x − c)`), the model's
+/// frame is turned so that the direction from its first line's side to its
+/// second's (the difference of the unit vectors from the centre towards
+/// each line) meets the image's. Orientation is kept; `None` when the lines
+/// do not lie on opposite sides of the conic.
+fn affine_from_conic_two_lines(
+    model: (&Conic, [&Segment; 2]),
+    image: (&Conic, [&Segment; 2]),
+) -> Option<Homography> {
+    use nalgebra::{Matrix2, Vector2};
+    // y = U (x − c) with U = D^½ Rᵀ; returns U, U⁻¹ and the unit direction across the lines in y
+    type Frame = (Matrix2<f64>, Matrix2<f64>, Vector2<f64>);
+    let frame = |c: &Conic, ls: [&Segment; 2]| -> Option<Frame> {
+        let e = &c.ellipse;
+        let (s, co) = e.angle_rad.sin_cos();
+        let r = Matrix2::new(co, -s, s, co);
+        let (a, b) = (e.semi_axes[0], e.semi_axes[1]);
+        let u = Matrix2::new(1.0 / a, 0.0, 0.0, 1.0 / b) * r.transpose();
+        let u_inv = r * Matrix2::new(a, 0.0, 0.0, b);
+        let centre = Vector2::new(e.center[0], e.center[1]);
+        // a line n·x + d = 0 is n'·y + d' = 0 with n' = U⁻ᵀn, d' = n·c + d
+        let toward = |l: &Segment| -> Option<Vector2<f64>> {
+            let n = Vector2::new(l.line[0], l.line[1]);
+            let d = n.dot(&centre) + l.line[2];
+            let n2 = u_inv.transpose() * n;
+            let len = n2.norm();
+            (len > 1e-12 && d.abs() > 1e-12).then(|| -d.signum() * n2 / len)
+        };
+        let (f1, f2) = (toward(ls[0])?, toward(ls[1])?);
+        // opposite sides: the two directions point (roughly) away from each other
+        if f1.dot(&f2) >= 0.0 {
+            return None;
+        }
+        let across = f2 - f1;
+        Some((u, u_inv, across / across.norm()))
+    };
+    let (um, _, am) = frame(model.0, model.1)?;
+    let (_, ui_inv, ai) = frame(image.0, image.1)?;
+    let angle = ai[1].atan2(ai[0]) - am[1].atan2(am[0]);
+    let (s, c) = angle.sin_cos();
+    let a = ui_inv * Matrix2::new(c, -s, s, c) * um;
+    let (cm, ci) = (model.0.ellipse.center, image.0.ellipse.center);
+    let t = Vector2::new(ci[0], ci[1]) - a * Vector2::new(cm[0], cm[1]);
     let h = Matrix3::new(
         a[(0, 0)],
         a[(0, 1)],
