@@ -61,7 +61,9 @@
 //!    contour is unseen while the image shows its *next hole* beyond that
 //!    end (the nearest hole moved on by the spacing of the last two, not
 //!    under another detection) is longer than the model there: a 3-hole
-//!    slat inside a longer one, or a slat placed one hole off along itself.
+//!    slat inside a longer one, or a slat placed one hole off along itself —
+//!    unless it is seen whole (score ≥ 0.9): then the hole is a neighbour's
+//!    laid end to end with it.
 //!
 //! Hypotheses are verified best first; one is skipped as a duplicate when
 //! its initial pose puts the part's outline within a fifth of the part's
