@@ -11,8 +11,10 @@
 //!    by the larger conic's axes.
 //! 2. **Refinement** (three rounds, tolerances 6 px/10°, 4 px/6°, 3 px/4°): every
 //!    model ellipse and line is projected and matched to a nearby image
-//!    feature of similar size or direction; the homography is re-estimated
-//!    from all matches by the mixed point/line DLT.
+//!    feature of similar size or direction (a line: the longest, but of
+//!    parallel candidates the innermost — a side wall's foot or a shadow
+//!    runs just outside the top face the model describes); the homography
+//!    is re-estimated from all matches by the mixed point/line DLT.
 //! 3. **Score**: the model's contours are sampled every 2 reference pixels
 //!    and projected; a sample is supported when an edge pixel within one
 //!    pixel has a gradient direction within ±22.5° of the projected normal.
@@ -301,6 +303,8 @@ struct Prepared {
     /// `samples[..line_samples]` are the lines', the rest the conics'.
     line_samples: usize,
     outline_area: f64,
+    /// The part's centre, reference frame (which side of a line is inside).
+    center: [f64; 2],
 }
 
 /// An end of a long model line: the extension samples beyond it
@@ -499,6 +503,7 @@ fn prepare(part: &PartModel) -> Prepared {
         ends,
         interior,
         outline_area: polygon_area(&part.outline).abs().max(1e-9),
+        center: part.center,
     }
 }
 
@@ -2034,7 +2039,8 @@ fn refine_once(
     tol_deg: f64,
     scratch: &mut Scratch,
 ) -> Option<Homography> {
-    let (cm, lm) = match_model_with(h, &prep.prims, ev, tol_px, tol_deg, scratch);
+    let inside = h.apply_xy(prep.center);
+    let (cm, lm) = match_model_with(h, &prep.prims, inside, ev, tol_px, tol_deg, scratch);
     let mut points: Vec<(Vector3<f64>, Vector3<f64>)> = Vec::new();
     let mut lines: Vec<(Vector3<f64>, Vector3<f64>)> = Vec::new();
     for (k, m) in cm.iter().enumerate() {
@@ -2169,11 +2175,19 @@ fn assign(
 /// an ellipse whose centre is within `max(tol_px, 0.4·size)` and whose size
 /// is within 0.7–1.45 of the projected one (the nearest), a segment within
 /// `tol_deg` of the projected direction, within `tol_px` of the projected
-/// line and overlapping the projected segment (the longest). Returns the
-/// image index per model conic and per model line.
+/// line and overlapping the projected segment (the longest; but the
+/// innermost of parallel candidates, see below). Returns the image index
+/// per model conic and per model line.
+///
+/// The model's lines are top-face contours; a side wall's foot or a shadow
+/// runs parallel a few pixels *outside* it (away from the part's centre,
+/// `inside`, projected) and is often the longer, cleaner line. So among
+/// the candidates at least a quarter of the projected length long, the
+/// longest of those within 1 px of the innermost is taken.
 fn match_model_with(
     h: &Homography,
     model: &Primitives,
+    inside: Option<[f64; 2]>,
     ev: &ImageEvidence<'_>,
     tol_px: f64,
     tol_deg: f64,
@@ -2216,7 +2230,12 @@ fn match_model_with(
             continue;
         };
         ev.grid.lines_along(a, b, &mut scratch.ids);
+        // Signed offset from the projected line, positive towards the inside.
+        let side = inside.map_or(0.0, |c| {
+            (pl.line[0] * c[0] + pl.line[1] * c[1] + pl.line[2]).signum()
+        });
         let mut best: Option<(f64, usize)> = None;
+        let mut inner: Vec<(f64, f64, usize)> = Vec::new();
         for &k in &scratch.ids {
             let il = &img.lines[k as usize];
             if lies_along(il, &pl, tol_rad, tol_px).is_none() {
@@ -2231,6 +2250,17 @@ fn match_model_with(
             if best.is_none_or(|bb| il.length > bb.0) {
                 best = Some((il.length, k as usize));
             }
+            if side != 0.0 && il.length >= 0.25 * pl.length {
+                let off = side * (pl.line[0] * mid[0] + pl.line[1] * mid[1] + pl.line[2]);
+                inner.push((off, il.length, k as usize));
+            }
+        }
+        if let Some(inmost) = inner.iter().map(|c| c.0).reduce(f64::max) {
+            best = inner
+                .iter()
+                .filter(|c| c.0 >= inmost - 1.0)
+                .map(|c| (c.1, c.2))
+                .reduce(|x, y| if y.0 > x.0 { y } else { x });
         }
         lm[li] = best.map(|b| b.1);
     }
@@ -2372,6 +2402,46 @@ mod tests {
             let b = est.apply_xy(p).unwrap();
             assert!(dist(a, b) < 1e-6, "{a:?} vs {b:?}");
         }
+    }
+
+    #[test]
+    fn refinement_takes_the_top_face_line_not_the_longer_side_wall_foot() {
+        // A slat's top side (model line y = 180, centre at y = 200) seen as
+        // two pieces on the top-face edge, and a side wall's foot running
+        // whole 3 px outside it (y = 177): the foot is the longest
+        // candidate, the top-face piece the innermost.
+        let model = slat_prims(3, 7.5, 50.0, 40.0, [300.0, 200.0]);
+        let top = &model.lines[0];
+        let mut img = model.clone();
+        img.lines = vec![
+            Segment::new([top.p0[0], 180.2], [top.p0[0] + 60.0, 180.2]).unwrap(),
+            Segment::new([top.p1[0] - 50.0, 180.2], [top.p1[0], 180.2]).unwrap(),
+            Segment::new([top.p0[0] - 3.0, 177.0], [top.p1[0] + 3.0, 177.0]).unwrap(),
+        ];
+        let (edges, features) = synthetic::view_of(&img, 640, 480);
+        let ev = ImageEvidence::new(None, &edges, &features, &Default::default());
+        let foot = ev.prims.lines.iter().position(|l| l.p0[1] < 178.0).unwrap();
+        let id = Homography::new(Matrix3::identity()).unwrap();
+        let mut scratch = Scratch::default();
+        let (_, lm) = match_model_with(
+            &id,
+            &model,
+            Some([300.0, 200.0]),
+            &ev,
+            6.0,
+            10.0,
+            &mut scratch,
+        );
+        let m = lm[0].expect("top side matched");
+        assert!(
+            (ev.prims.lines[m].p0[1] - 180.2).abs() < 1e-6,
+            "{:?}",
+            ev.prims.lines[m]
+        );
+        assert_eq!(ev.prims.lines[m].length, 60.0);
+        // without knowing the inside, the longest (the foot) is taken
+        let (_, lm) = match_model_with(&id, &model, None, &ev, 6.0, 10.0, &mut scratch);
+        assert_eq!(lm[0], Some(foot));
     }
 }
 
