@@ -23,7 +23,11 @@
 //! A line is recovered when some fitted line has an angle within 2° of it,
 //! both of its endpoints within 1.5 px of the true line, and overlaps the
 //! true segment by at least half its visible length. The line angle error is that of the
-//! best (smallest angle error) matching fitted line.
+//! best (smallest angle error) matching fitted line; the coverage of a
+//! recovered line is the largest overlap of a matching fitted line with it,
+//! as a fraction of its visible length (at most 1) — line end points matter
+//! to recognition, and a change that recovers more lines but shortens them
+//! shows here.
 //!
 //! A circle is recovered when some fitted ellipse has its centre within
 //! `max(1.5 px, 0.15 · minor axis)` of the true ellipse centre and both
@@ -79,6 +83,9 @@ struct Tally {
     holes: usize,
     holes_found: usize,
     angle_err_deg: Vec<f64>,
+    /// Of each recovered line: the largest overlap of a matching fitted line
+    /// with the true segment, as a fraction of its visible length (at most 1).
+    coverage: Vec<f64>,
     centre_err_px: Vec<f64>,
     edges_ms: Vec<f64>,
     features_ms: Vec<f64>,
@@ -100,6 +107,7 @@ impl Default for Tally {
             holes: 0,
             holes_found: 0,
             angle_err_deg: Vec::new(),
+            coverage: Vec::new(),
             centre_err_px: Vec::new(),
             edges_ms: Vec::new(),
             features_ms: Vec::new(),
@@ -154,6 +162,7 @@ fn score(truth: &GroundTruth, f: &Features, t: &mut Tally, list: bool, name: &st
             let along = |p: [f64; 2]| (p[0] - l.p0_px[0]) * ux + (p[1] - l.p0_px[1]) * uy;
             let need = 0.5 * l.visible_length_px;
             let mut best: Option<f64> = None;
+            let mut cover: f64 = 0.0;
             for g in &f.lines {
                 let (gx, gy) = (g.p1[0] - g.p0[0], g.p1[1] - g.p0[1]);
                 let gl = gx.hypot(gy);
@@ -170,6 +179,7 @@ fn score(truth: &GroundTruth, f: &Features, t: &mut Tally, list: bool, name: &st
                 if overlap < need {
                     continue;
                 }
+                cover = cover.max((overlap / l.visible_length_px).min(1.0));
                 if best.is_none_or(|e| ang < e) {
                     best = Some(ang);
                 }
@@ -178,6 +188,7 @@ fn score(truth: &GroundTruth, f: &Features, t: &mut Tally, list: bool, name: &st
                 Some(e) => {
                     t.lines_found += 1;
                     t.angle_err_deg.push(e);
+                    t.coverage.push(cover);
                 }
                 None => {
                     if list {
@@ -422,7 +433,7 @@ fn line_found(l: &fuzzyvision_sim::LineTruth, f: &Features) -> bool {
 fn report(name: &str, t: &Tally) {
     println!(
         "{name:9} scenes {:3} | lines {:4}/{:4} recall {:.3} | circles {:3}/{:3} recall {:.3} (holes {}/{}) | \
-         median angle err {:.3} deg (p90 {:.3}) | median centre err {:.3} px (p90 {:.3}) | \
+         median angle err {:.3} deg (p90 {:.3}), coverage mean {:.3} (p10 {:.3}) | median centre err {:.3} px (p90 {:.3}) | \
          median edges {:.2} ms, features {:.2} ms, total {:.2} ms | \
          per image: {:.0} lines, {:.0} ellipses (mean) | digest {:016x}",
         t.scenes,
@@ -436,6 +447,8 @@ fn report(name: &str, t: &Tally) {
         t.holes,
         median(&t.angle_err_deg),
         percentile(&t.angle_err_deg, 0.9),
+        mean(&t.coverage),
+        percentile(&t.coverage, 0.1),
         median(&t.centre_err_px),
         percentile(&t.centre_err_px, 0.9),
         median(&t.edges_ms),
