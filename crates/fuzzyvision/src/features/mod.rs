@@ -260,7 +260,9 @@ pub fn extract(image: &RgbImage, params: &FeatureParams) -> Result<(Edges, Featu
 /// segments (both cut by occlusion), and refits the merged features.
 pub fn extract_from_edges(edges: &Edges, params: &FeatureParams) -> Result<Features> {
     params.validate()?;
-    let mut lines = Vec::new();
+    // Room for the usual count up front (textured scenes give about three
+    // line candidates per chain): no copies of a growing candidate list.
+    let mut lines = Vec::with_capacity(3 * edges.chains.len());
     let mut arcs = Vec::new();
     let mut pts: Vec<[f64; 2]> = Vec::new();
     let mut scratch = segment::Scratch::default();

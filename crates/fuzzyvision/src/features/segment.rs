@@ -690,10 +690,13 @@ pub(super) fn merge_lines(lines: Vec<LineCand>, p: &FeatureParams) -> Vec<LineCa
         .collect();
     order.sort_unstable();
     let mut slots: Vec<Option<LineCand>> = lines.into_iter().map(Some).collect();
-    let mut lines: Vec<LineCand> = order
-        .iter()
-        .filter_map(|&k| slots[k as u32 as usize].take())
-        .collect();
+    // (Sized up front: a `filter_map` collect would grow and copy.)
+    let mut lines: Vec<LineCand> = Vec::with_capacity(order.len());
+    lines.extend(
+        order
+            .iter()
+            .filter_map(|&k| slots[k as u32 as usize].take()),
+    );
     let cos_max = p.merge_angle_deg.to_radians().cos();
     let cos_piece = PIECE_ANGLE_DEG.to_radians().cos();
     let is_piece = |l: &LineFit| l.length_px() < p.min_line_length_px;
@@ -1030,16 +1033,19 @@ impl LineIndex {
         let pi = std::f64::consts::PI;
         let nbins = ((pi / Self::BIN_RAD.max(Self::MIN_BIN_RAD)) as usize).clamp(1, 4096);
         let bin_w = pi / nbins as f64;
-        let kept: Vec<(usize, f64, [f64; 2], [f64; 2])> = lines
-            .iter()
-            .enumerate()
-            .filter(|(_, l)| keep(&l.fit))
-            .filter_map(|(j, l)| {
-                let (th, n) = Self::theta_normal(&l.fit);
-                let m = Self::midpoint(&l.fit);
-                (th.is_finite() && m[0].is_finite() && m[1].is_finite()).then_some((j, th, n, m))
-            })
-            .collect();
+        let mut kept: Vec<(usize, f64, [f64; 2], [f64; 2])> = Vec::with_capacity(lines.len());
+        kept.extend(
+            lines
+                .iter()
+                .enumerate()
+                .filter(|(_, l)| keep(&l.fit))
+                .filter_map(|(j, l)| {
+                    let (th, n) = Self::theta_normal(&l.fit);
+                    let m = Self::midpoint(&l.fit);
+                    (th.is_finite() && m[0].is_finite() && m[1].is_finite())
+                        .then_some((j, th, n, m))
+                }),
+        );
         let [x0, y0, x1, y1] = bounding_box(kept.iter().map(|k| k.3));
         let o = if kept.is_empty() {
             [0.0, 0.0]
