@@ -1,6 +1,6 @@
-//! Thread CPU time of the two costly parts of hypothesis generation before
-//! rule evaluation — concentric completion and grouping into configurations
-//! — per scene kind, with a digest of their output (to check that a speed-up
+//! Thread CPU time of the costly parts of hypothesis generation before
+//! rule evaluation — hole refinement, concentric completion and grouping
+//! into configurations — per scene kind, with a digest of their output (to check that a speed-up
 //! keeps the results).
 //!
 //! ```sh
@@ -38,8 +38,8 @@ fn main() {
     let params = GroupingParams::default();
     let mut names = vec![(format!("scene{}", k + 1), 1u64)];
     names.extend((0..20).map(|s| (kind.to_string(), seed0 + s)));
-    let (mut concentric_ms, mut group_ms) = (0.0, 0.0);
-    let (mut added, mut configurations, mut digest) = (0usize, 0usize, 0.0f64);
+    let (mut refine_ms, mut concentric_ms, mut group_ms) = (0.0, 0.0, 0.0);
+    let (mut refined, mut added, mut configurations, mut digest) = (0usize, 0usize, 0usize, 0.0f64);
     for (name, seed) in &names {
         let scene = Scene::preset(name, *seed).expect("preset");
         let rendered = render_scene(&scene).expect("render");
@@ -48,14 +48,22 @@ fn main() {
                 .expect("features");
         for rep in 0..REPS {
             let mut prims = Primitives::from_features(&features);
+            let tr = thread_cpu_ms();
+            let r = if params.refine_holes {
+                prims.refine_holes(&edges)
+            } else {
+                0
+            };
             let t0 = thread_cpu_ms();
             let n = prims.complete_concentric(&edges, params.concentric_max_ratio);
             let t1 = thread_cpu_ms();
             let measured = group(&prims, &params);
             let t2 = thread_cpu_ms();
+            refine_ms += t0 - tr;
             concentric_ms += t1 - t0;
             group_ms += t2 - t1;
             if rep == 0 {
+                refined += r;
                 added += n;
                 configurations += measured.len();
                 for c in &prims.conics {
@@ -70,9 +78,11 @@ fn main() {
     }
     let n = (names.len() * REPS) as f64;
     println!(
-        "{kind} (seeds {seed0}..): concentric completion {:.2} ms/img, grouping {:.2} ms/img (thread CPU); conics added {}, configurations {}, digest {:.6}",
+        "{kind} (seeds {seed0}..): hole refinement {:.2} ms/img, concentric completion {:.2} ms/img, grouping {:.2} ms/img (thread CPU); conics refined {}, added {}, configurations {}, digest {:.6}",
+        refine_ms / n,
         concentric_ms / n,
         group_ms / n,
+        refined,
         added,
         configurations,
         digest

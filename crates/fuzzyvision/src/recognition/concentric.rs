@@ -29,7 +29,7 @@ use super::configurations::{Conic, Primitives};
 const BIN: f64 = 0.02;
 /// Smallest ratio of sizes searched (either way): closer conics are the two
 /// sides of one thick contour, not two circles.
-const MIN_RATIO: f64 = 1.25;
+pub(super) const MIN_RATIO: f64 = 1.25;
 /// Of 36 sectors (10° each) around the centre, at least this many must hold points.
 pub(crate) const MIN_SECTORS: usize = 15;
 /// Points in the window at least this fraction of the contour length in pixels.
@@ -55,7 +55,7 @@ const MAX_SECOND_GENERATION: usize = 64;
 const CELL: f64 = 8.0;
 
 /// Edge points (x, y, gx, gy) bucketed by cell (counting sort: one allocation).
-struct PointGrid {
+pub(super) struct PointGrid {
     pts: Vec<[f32; 4]>,
     start: Vec<u32>,
     nx: usize,
@@ -63,7 +63,7 @@ struct PointGrid {
 }
 
 impl PointGrid {
-    fn new(edges: &Edges) -> PointGrid {
+    pub(super) fn new(edges: &Edges) -> PointGrid {
         let nx = (edges.width as f64 / CELL).ceil().max(1.0) as usize;
         let ny = (edges.height as f64 / CELL).ceil().max(1.0) as usize;
         // the cell of a point (for x, y ≥ 0 truncation is the floor)
@@ -103,7 +103,7 @@ impl PointGrid {
     /// Calls `f` with every point in the cells that meet the disk of radius
     /// `r` around `c` (a superset of the points within `r`, in the order of
     /// [`PointGrid::for_box`] less the cells that cannot hold one).
-    fn for_disk(&self, c: [f64; 2], r: f64, mut f: impl FnMut(&[f32; 4])) {
+    pub(super) fn for_disk(&self, c: [f64; 2], r: f64, mut f: impl FnMut(&[f32; 4])) {
         let lo = |v: f64| ((v - r) / CELL).floor().max(0.0) as usize;
         let y0 = lo(c[1]);
         let y1 = (((c[1] + r) / CELL).floor() as isize).min(self.ny as isize - 1);
@@ -167,7 +167,14 @@ impl Primitives {
         if !(max_ratio.is_finite() && max_ratio > MIN_RATIO) || self.conics.is_empty() {
             return 0;
         }
-        let grid = PointGrid::new(edges);
+        self.complete_concentric_in(&PointGrid::new(edges), max_ratio)
+    }
+
+    /// [`Primitives::complete_concentric`] on edge points already bucketed.
+    pub(super) fn complete_concentric_in(&mut self, grid: &PointGrid, max_ratio: f64) -> usize {
+        if !(max_ratio.is_finite() && max_ratio > MIN_RATIO) || self.conics.is_empty() {
+            return 0;
+        }
         // The original conics, then once the ones they gave (a hole narrowed
         // by its wall gives the outer edge, which gives the hole's top edge).
         let first = self.conics.len();
@@ -179,9 +186,9 @@ impl Primitives {
             si += 1;
             if seed.semi_axes[1] >= MIN_SEMI_AXIS_PX
                 && seed.semi_axes[0] <= MAX_SEMI_AXIS_PX
-                && self_sectors(&grid, &seed) >= MIN_SECTORS
+                && self_sectors(grid, &seed) >= MIN_SECTORS
             {
-                for e in around(&grid, &seed, max_ratio) {
+                for e in around(grid, &seed, max_ratio) {
                     if !self.has_conic_like(&e) {
                         self.conics.push(Conic::new(e));
                         added += 1;
@@ -352,7 +359,7 @@ fn around(grid: &PointGrid, seed: &Ellipse, max_ratio: f64) -> Vec<Ellipse> {
 
 /// About the same conic: centres within 10 % + 2 px, both axes within 3 % + 0.4 px
 /// (a hole's opening narrowed by its wall is *not* the same as its top edge).
-fn same(o: &Ellipse, e: &Ellipse) -> bool {
+pub(super) fn same(o: &Ellipse, e: &Ellipse) -> bool {
     let near = |x: f64, y: f64| (x - y).abs() <= 0.03 * y + 0.4;
     (o.center[0] - e.center[0]).hypot(o.center[1] - e.center[1]) <= 0.1 * e.semi_axes[0] + 2.0
         && near(o.semi_axes[0], e.semi_axes[0])

@@ -304,6 +304,15 @@ pub struct GroupingParams {
     /// are searched for in the edge points; ≤ 1 switches it off.
     #[serde(default = "default_concentric_max_ratio")]
     pub concentric_max_ratio: f64,
+    /// Hole refinement ([`Primitives::refine_holes`], before concentric
+    /// completion): a conic that is the lit opening of a hole narrowed by
+    /// its wall's shadow is replaced by the hole's top-face rim.
+    #[serde(default = "default_refine_holes")]
+    pub refine_holes: bool,
+}
+
+fn default_refine_holes() -> bool {
+    true
 }
 
 fn default_concentric_max_ratio() -> f64 {
@@ -324,6 +333,7 @@ impl Default for GroupingParams {
             min_semi_minor_px: 2.0,
             min_tangency: 1e-4,
             concentric_max_ratio: default_concentric_max_ratio(),
+            refine_holes: default_refine_holes(),
         }
     }
 }

@@ -24,6 +24,7 @@ pub mod acquisition;
 pub mod colour;
 mod concentric;
 pub mod configurations;
+mod holes;
 pub mod index;
 pub mod model_base;
 pub mod verification;

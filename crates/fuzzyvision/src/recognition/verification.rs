@@ -715,7 +715,7 @@ impl<'a> ImageEvidence<'a> {
         grouping: &super::GroupingParams,
     ) -> ImageEvidence<'a> {
         let mut prims = Primitives::from_features(features);
-        prims.complete_concentric(edges, grouping.concentric_max_ratio);
+        prims.complete(edges, grouping);
         let measured = group(&prims, grouping);
         let grid = FeatureGrid::new(&prims);
         ImageEvidence {
