@@ -134,7 +134,11 @@ fn write_crop(
         for k in 0..720 {
             let t = (k as f64 * 0.5).to_radians();
             let (u, v) = (e.semi_axes[0] * t.cos(), e.semi_axes[1] * t.sin());
-            put(e.center[0] + co * u - s * v, e.center[1] + s * u + co * v, col);
+            put(
+                e.center[0] + co * u - s * v,
+                e.center[1] + s * u + co * v,
+                col,
+            );
         }
     };
     let truth = fuzzyvision::geometry::Ellipse::new(

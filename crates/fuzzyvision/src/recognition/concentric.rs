@@ -208,13 +208,19 @@ impl Primitives {
     }
 }
 
-/// The 10° sector (0–35) of the direction `(u, v)`; a polynomial atan2
-/// (error about 1e-5 rad), as this runs for every edge point searched.
+/// The 10° sector (0–35) of the direction `(u, v)`.
 fn sector(u: f64, v: f64) -> u32 {
+    ((angle(u, v).to_degrees() / 10.0) as u32).min(35)
+}
+
+/// The angle of the direction `(u, v)` in [0, 2π] (0 for the zero vector);
+/// a polynomial atan2 (error about 1e-5 rad), as this runs for every edge
+/// point searched.
+pub(super) fn angle(u: f64, v: f64) -> f64 {
     let (ax, ay) = (u.abs(), v.abs());
     let (lo, hi) = if ax < ay { (ax, ay) } else { (ay, ax) };
     if hi <= 0.0 {
-        return 0;
+        return 0.0;
     }
     let t = lo / hi;
     let t2 = t * t;
@@ -228,7 +234,7 @@ fn sector(u: f64, v: f64) -> u32 {
     if v < 0.0 {
         r = std::f64::consts::TAU - r;
     }
-    ((r.to_degrees() / 10.0) as u32).min(35)
+    r
 }
 
 /// Of 36 sectors around `seed`, how many hold an edge point on it (within

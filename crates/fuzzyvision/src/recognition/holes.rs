@@ -35,7 +35,7 @@ use crate::features::sampson_fn;
 use crate::features::{coverage_deg, fit_ellipse, refine_ellipse};
 use crate::geometry::Ellipse;
 
-use super::concentric::{same, PointGrid};
+use super::concentric::{angle, same, PointGrid};
 use super::configurations::{Conic, GroupingParams, Primitives};
 
 /// Smallest distance searched, in the conic's semi-minor axes: the
@@ -64,6 +64,12 @@ const ROUNDNESS_SLACK: f64 = 0.08;
 const MAX_SHIFT: f64 = 0.6;
 /// Gradients of the rim's points within this angle of its normal (cos).
 const RIM_COS: f64 = 0.9;
+/// An outermost point at least this normalised radius of the conic lies
+/// beyond it (in the gap the rim leaves).
+const BEYOND: f64 = 1.06;
+/// The growth, roundness and centre tests on the direct fit, before its
+/// geometric refinement, are wider by this factor.
+const PRE_SLACK: f64 = 1.1;
 /// Samples of the opening's contour tested against the rim.
 const TOUCH_SAMPLES: usize = 72;
 /// A sample within this Sampson distance of the rim touches it, pixels.
@@ -109,18 +115,22 @@ impl Primitives {
         } else {
             0
         };
-        (refined, self.complete_concentric_in(&grid, grouping.concentric_max_ratio))
+        (
+            refined,
+            self.complete_concentric_in(&grid, grouping.concentric_max_ratio),
+        )
     }
 
     /// [`Primitives::refine_holes`] on edge points already bucketed.
     fn refine_holes_in(&mut self, grid: &PointGrid) -> usize {
         let mut refined = 0;
+        let mut scratch = Scratch::default();
         for i in 0..self.conics.len() {
             let seed = self.conics[i].ellipse;
             if seed.semi_axes[1] < MIN_SEMI_AXIS_PX || seed.semi_axes[0] > MAX_SEMI_AXIS_PX {
                 continue;
             }
-            let Some(rim) = rim_around(grid, &seed) else {
+            let Some(rim) = rim_around(grid, &seed, &mut scratch) else {
                 continue;
             };
             if self
@@ -138,16 +148,28 @@ impl Primitives {
     }
 }
 
+/// A candidate rim point: angle bin, distance from the centre, normalised
+/// radius of the seed through it, position, gradient.
+type Candidate = (usize, f64, f64, [f64; 2], [f64; 2]);
+
+/// Buffers reused from one conic to the next.
+#[derive(Default)]
+struct Scratch {
+    best: Vec<f64>,
+    cand: Vec<Candidate>,
+}
+
 /// The top-face rim around the opening `seed`, if the edge points show one.
-fn rim_around(grid: &PointGrid, seed: &Ellipse) -> Option<Ellipse> {
+fn rim_around(grid: &PointGrid, seed: &Ellipse, scratch: &mut Scratch) -> Option<Ellipse> {
     let (a, b) = (seed.semi_axes[0], seed.semi_axes[1]);
     let (s, c) = seed.angle_rad.sin_cos();
     let size = (a * b).sqrt();
     // about one bin per pixel of contour, at least 10°
     let nb = ((std::f64::consts::TAU * size).round() as usize).clamp(36, 180);
-    let mut best = vec![0f64; nb];
-    // (bin, distance from the centre, normalised radius, point, gradient)
-    let mut cand: Vec<(usize, f64, f64, [f64; 2], [f64; 2])> = Vec::new();
+    let Scratch { best, cand } = scratch;
+    best.clear();
+    best.resize(nb, 0.0);
+    cand.clear();
     // A disk, not a scaled copy of the seed: the seed is narrowed along
     // one direction, the rim may be rounder.
     let (lo, hi) = (RHO_MIN * b, RHO_MAX * a);
@@ -164,24 +186,51 @@ fn rim_around(grid: &PointGrid, seed: &Ellipse) -> Option<Ellipse> {
         }
         let u = (c * dx + s * dy) / a;
         let v = (-s * dx + c * dy) / b;
-        let t = dy.atan2(dx).rem_euclid(std::f64::consts::TAU);
-        let k = ((t / std::f64::consts::TAU * nb as f64) as usize).min(nb - 1);
+        let k = ((angle(dx, dy) / std::f64::consts::TAU * nb as f64) as usize).min(nb - 1);
         let d = d2.sqrt();
         best[k] = best[k].max(d);
-        cand.push((k, d, (u * u + v * v).sqrt(), [p[0] as f64, p[1] as f64], [gx, gy]));
+        cand.push((
+            k,
+            d,
+            (u * u + v * v).sqrt(),
+            [p[0] as f64, p[1] as f64],
+            [gx, gy],
+        ));
     });
     let occupied = best.iter().filter(|&&r| r > 0.0).count();
     if (occupied as f64) < MIN_COVERAGE_DEG / 360.0 * nb as f64 {
         return None;
     }
-    let outer = |q: &&(usize, f64, f64, [f64; 2], [f64; 2])| q.1 >= best[q.0] - OUTER_PX;
-    // nothing reaches beyond the conic's own contour: no rim to find
-    if cand.iter().filter(outer).all(|q| q.2 < MIN_GROWTH) {
+    let outer = |q: &&Candidate| q.1 >= best[q.0] - OUTER_PX;
+    // Nothing reaches beyond the conic's own contour over the 20° of a
+    // gap: no rim to find (most conics; the fit is the costly part).
+    let mut beyond = 0usize;
+    let mut last = usize::MAX;
+    for q in cand.iter().filter(outer) {
+        if q.2 >= BEYOND && q.0 != last {
+            beyond += 1;
+            last = q.0;
+        }
+    }
+    if beyond * 360 < MIN_GAP_SAMPLES * 360 / TOUCH_SAMPLES * nb {
         return None;
     }
     let pts: Vec<[f64; 2]> = cand.iter().filter(outer).map(|q| q.3).collect();
     let all: Vec<[f64; 2]> = cand.iter().map(|q| q.3).collect();
-    let rim = fit_rim(&pts, &all)?;
+    // growth, roundness and centre (`slack` ≥ 1 widens them)
+    let shaped = |e: &Ellipse, slack: f64| {
+        let (ra, rb) = (e.semi_axes[0], e.semi_axes[1]);
+        let growth = (ra * rb).sqrt() / size;
+        let off = (e.center[0] - seed.center[0]).hypot(e.center[1] - seed.center[1]);
+        growth >= MIN_GROWTH / slack
+            && growth <= RHO_MAX * slack
+            && rb / ra >= b / a - ROUNDNESS_SLACK * slack
+            && off <= MAX_SHIFT * rb * slack
+    };
+    let rim = fit_rim(&pts, &all, |e| shaped(e, PRE_SLACK))?;
+    if !shaped(&rim, 1.0) {
+        return None;
+    }
     // The rim's points have their gradient along its normal (a straight
     // edge crossing the search region does not, over most of the arc it
     // would lend the fit) and cover it.
@@ -192,7 +241,10 @@ fn rim_around(grid: &PointGrid, seed: &Ellipse) -> Option<Ellipse> {
         .iter()
         .filter(|q| {
             let (dx, dy) = (q.3[0] - rim.center[0], q.3[1] - rim.center[1]);
-            let (nu, nv) = ((rc * dx + rs * dy) / (ra * ra), (-rs * dx + rc * dy) / (rb * rb));
+            let (nu, nv) = (
+                (rc * dx + rs * dy) / (ra * ra),
+                (-rs * dx + rc * dy) / (rb * rb),
+            );
             let (nx, ny) = (rc * nu - rs * nv, rs * nu + rc * nv);
             let dot = nx * q.4[0] + ny * q.4[1];
             dist(q.3) <= INLIER_PX
@@ -203,15 +255,6 @@ fn rim_around(grid: &PointGrid, seed: &Ellipse) -> Option<Ellipse> {
         .collect();
     let cov = coverage_deg(&rim, &along, max_gap(&rim));
     if cov < MIN_COVERAGE_DEG {
-        return None;
-    }
-    let growth = (ra * rb).sqrt() / size;
-    if !(MIN_GROWTH..=RHO_MAX).contains(&growth) || rb / ra < b / a - ROUNDNESS_SLACK {
-        return None;
-    }
-    // the opening within the rim: centres close
-    let off = (rim.center[0] - seed.center[0]).hypot(rim.center[1] - seed.center[1]);
-    if off > MAX_SHIFT * rb {
         return None;
     }
     // The opening is the rim cut on one side (the wall's): on the other
@@ -259,8 +302,13 @@ fn max_gap(e: &Ellipse) -> f64 {
 }
 
 /// Fits the rim's points `pts`, refitted on the inliers among `all` (the
-/// rim may show behind an edge farther out); `None` unless tight and well covered.
-fn fit_rim(pts: &[[f64; 2]], all: &[[f64; 2]]) -> Option<Ellipse> {
+/// rim may show behind an edge farther out); `None` unless tight and well
+/// covered, or when the direct fit is not `plausible`.
+fn fit_rim(
+    pts: &[[f64; 2]],
+    all: &[[f64; 2]],
+    plausible: impl Fn(&Ellipse) -> bool,
+) -> Option<Ellipse> {
     if pts.len() < 12 {
         return None;
     }
@@ -275,7 +323,9 @@ fn fit_rim(pts: &[[f64; 2]], all: &[[f64; 2]]) -> Option<Ellipse> {
         }
         fit = fit_ellipse(&inliers)?;
     }
+    // cheap tests first: the refinement only polishes a plausible fit
     if fit.rms_px > 2.0 * MAX_RMS_PX
+        || !plausible(&fit.ellipse)
         || coverage_deg(&fit.ellipse, &inliers, max_gap(&fit.ellipse)) < MIN_COVERAGE_DEG
     {
         return None;
@@ -360,8 +410,14 @@ mod tests {
         let mut p = prims(seed);
         assert_eq!(p.refine_holes(&edges), 1);
         let e = p.conics[0].ellipse;
-        assert!((e.center[0] - 100.0).hypot(e.center[1] - 100.0) < 0.2, "{e:?}");
-        assert!((e.semi_axes[0] - 7.0).abs() < 0.2 && (e.semi_axes[1] - 7.0).abs() < 0.2, "{e:?}");
+        assert!(
+            (e.center[0] - 100.0).hypot(e.center[1] - 100.0) < 0.2,
+            "{e:?}"
+        );
+        assert!(
+            (e.semi_axes[0] - 7.0).abs() < 0.2 && (e.semi_axes[1] - 7.0).abs() < 0.2,
+            "{e:?}"
+        );
         // the conic matrix follows the ellipse
         assert_eq!(p.conics[0].conic, e.to_conic());
         // refined once, it stays
