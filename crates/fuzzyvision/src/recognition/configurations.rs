@@ -359,6 +359,11 @@ pub struct GroupingParams {
     /// are searched for in the edge points; ≤ 1 switches it off.
     #[serde(default = "default_concentric_max_ratio")]
     pub concentric_max_ratio: f64,
+    /// Hole refinement ([`Primitives::refine_holes`], before concentric
+    /// completion): a conic that is the lit opening of a hole narrowed by
+    /// its wall's shadow is replaced by the hole's top-face rim.
+    #[serde(default = "default_refine_holes")]
+    pub refine_holes: bool,
     /// The two lines of a conic–two-line configuration ([`group_two_lines`])
     /// differ in direction by at most this, degrees.
     #[serde(default = "default_two_lines_max_angle_deg")]
@@ -380,6 +385,10 @@ fn default_two_lines_max_angle_deg() -> f64 {
     20.0
 }
 
+fn default_refine_holes() -> bool {
+    true
+}
+
 fn default_concentric_max_ratio() -> f64 {
     // the catalogue's largest is a rim's 5.5 (outer edge / hole), up to
     // about 6.9 measured when the hole's wall narrows its opening
@@ -398,6 +407,7 @@ impl Default for GroupingParams {
             min_semi_minor_px: 2.0,
             min_tangency: 1e-4,
             concentric_max_ratio: default_concentric_max_ratio(),
+            refine_holes: default_refine_holes(),
             two_lines_max_angle_deg: default_two_lines_max_angle_deg(),
             two_lines_min_length: default_two_lines_min_length(),
         }

@@ -727,7 +727,7 @@ impl<'a> ImageEvidence<'a> {
         grouping: &super::GroupingParams,
     ) -> ImageEvidence<'a> {
         let mut prims = Primitives::from_features(features);
-        prims.complete_concentric(edges, grouping.concentric_max_ratio);
+        prims.complete(edges, grouping);
         let measured = group(&prims, grouping);
         let all: Vec<usize> = (0..prims.conics.len()).collect();
         let two_lines = group_two_lines(&prims, &all, grouping);
