@@ -12,7 +12,9 @@ use fuzzyvision::robot::HandEye;
 use serde::{Deserialize, Serialize};
 
 /// Version of the demo's cache layout and keys; bump when what is learned changes.
-pub const CACHE_VERSION: u32 = 2;
+/// (3: session 6 — two-line fallback configurations and hole refinement change
+/// what `learn-catalogue` learns.)
+pub const CACHE_VERSION: u32 = 3;
 
 /// Describes what a cached file was learned from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
