@@ -2049,6 +2049,22 @@ fn rho(s: &nalgebra::Matrix2<f64>, u: nalgebra::Vector2<f64>) -> f64 {
     1.0 / u.dot(&(s * u)).sqrt()
 }
 
+/// The homography `x ↦ a·x + t`, or `None` when `a` is singular.
+fn affine_homography(a: &nalgebra::Matrix2<f64>, t: &nalgebra::Vector2<f64>) -> Option<Homography> {
+    let h = Matrix3::new(
+        a[(0, 0)],
+        a[(0, 1)],
+        t[0],
+        a[(1, 0)],
+        a[(1, 1)],
+        t[1],
+        0.0,
+        0.0,
+        1.0,
+    );
+    Homography::new(h).ok()
+}
+
 /// Affine `image_from_model` from a conic pair correspondence (see module docs).
 fn affine_from_conic_pair(model: (&Conic, &Conic), image: (&Conic, &Conic)) -> Option<Homography> {
     use nalgebra::{Matrix2, Vector2};
@@ -2089,18 +2105,7 @@ fn affine_from_conic_pair(model: (&Conic, &Conic), image: (&Conic, &Conic)) -> O
     let dst = Matrix2::from_columns(&[ui * su, vi * sv]);
     let a = dst * src.try_inverse()?;
     let t = 0.5 * (i1 + i2) - a * (0.5 * (m1 + m2));
-    let h = Matrix3::new(
-        a[(0, 0)],
-        a[(0, 1)],
-        t[0],
-        a[(1, 0)],
-        a[(1, 1)],
-        t[1],
-        0.0,
-        0.0,
-        1.0,
-    );
-    Homography::new(h).ok()
+    affine_homography(&a, &t)
 }
 
 /// Affine `image_from_model` from a conic between two lines: in the frames
@@ -2147,18 +2152,7 @@ fn affine_from_conic_two_lines(
     let a = ui_inv * Matrix2::new(c, -s, s, c) * um;
     let (cm, ci) = (model.0.ellipse.center, image.0.ellipse.center);
     let t = Vector2::new(ci[0], ci[1]) - a * Vector2::new(cm[0], cm[1]);
-    let h = Matrix3::new(
-        a[(0, 0)],
-        a[(0, 1)],
-        t[0],
-        a[(1, 0)],
-        a[(1, 1)],
-        t[1],
-        0.0,
-        0.0,
-        1.0,
-    );
-    Homography::new(h).ok()
+    affine_homography(&a, &t)
 }
 
 /// Re-estimates `h` from model features matched to nearby image features.
