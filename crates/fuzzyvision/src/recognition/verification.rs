@@ -206,18 +206,7 @@ impl OrientationMap {
     /// more than one bin away from `bin` (an edge crossing a line whose
     /// normal is `bin`, not running along it).
     fn crossing(&self, x: f64, y: f64, bin: u8) -> bool {
-        let (xi, yi) = (x.round() as i64, y.round() as i64);
-        if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
-            return false;
-        }
-        let b = bin as i32;
-        (-1i64..=1).any(|dy| {
-            (-1i64..=1).any(|dx| {
-                let e = self.bins[(yi + dy) as usize * self.width + (xi + dx) as usize] as i32;
-                let d = (e - b).rem_euclid(BINS);
-                e != 0 && d > 1 && d < BINS - 1
-            })
-        })
+        self.any_edge_near(x, y, bin, |d| d > 1 && d < BINS - 1)
     }
 
     /// Whether an edge pixel within one pixel of `(x, y)` crosses a line
@@ -225,6 +214,14 @@ impl OrientationMap {
     /// quarter of the bins away): an occluder's boundary running on across
     /// a part's side, not wood grain or texture running roughly along it.
     fn crossing_steep(&self, x: f64, y: f64, bin: u8) -> bool {
+        self.any_edge_near(x, y, bin, |d| (BINS / 4..=3 * BINS / 4).contains(&d))
+    }
+
+    /// Whether an edge pixel within one pixel of `(x, y)` (image border
+    /// excluded) has an orientation whose bin distance from `bin`, in
+    /// `0..BINS`, satisfies `turned`.
+    #[inline]
+    fn any_edge_near(&self, x: f64, y: f64, bin: u8, turned: impl Fn(i32) -> bool) -> bool {
         let (xi, yi) = (x.round() as i64, y.round() as i64);
         if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
             return false;
@@ -233,8 +230,7 @@ impl OrientationMap {
         (-1i64..=1).any(|dy| {
             (-1i64..=1).any(|dx| {
                 let e = self.bins[(yi + dy) as usize * self.width + (xi + dx) as usize] as i32;
-                let d = (e - b).rem_euclid(BINS);
-                e != 0 && (BINS / 4..=3 * BINS / 4).contains(&d)
+                e != 0 && turned((e - b).rem_euclid(BINS))
             })
         })
     }
