@@ -124,10 +124,13 @@ struct SpanLine {
 
 /// Ellipse fits of spans of one chain in O(1) moments (prefix sums in one
 /// conditioning frame per chain) plus one residual pass over the span.
+/// The prefix sums are extended only as far as a fit needs them (about
+/// half of a textured scene's chain points are never in a fitted span:
+/// straight chains try no arc at all); they are the same sums either way.
 struct SpanFitter<'a> {
     pts: &'a [[f64; 2]],
     frame: Frame,
-    prefix: &'a [Moments],
+    prefix: &'a mut Vec<Moments>,
 }
 
 impl<'a> SpanFitter<'a> {
@@ -151,23 +154,26 @@ impl<'a> SpanFitter<'a> {
         };
         prefix.clear();
         prefix.reserve(pts.len() + 1);
-        let mut acc = Moments::default();
-        prefix.push(acc);
-        for q in pts {
-            acc.add(&frame, *q);
-            prefix.push(acc);
-        }
+        prefix.push(Moments::default());
         Some(SpanFitter { pts, frame, prefix })
     }
 
     /// Fit of `pts[a..=b]`.
-    fn fit(&self, a: usize, b: usize) -> Option<EllipseFit> {
+    fn fit(&mut self, a: usize, b: usize) -> Option<EllipseFit> {
+        // Prefix sums up to point `b` (the running sum continued).
+        if self.prefix.len() < b + 2 {
+            let mut acc = self.prefix[self.prefix.len() - 1];
+            for q in &self.pts[self.prefix.len() - 1..=b] {
+                acc.add(&self.frame, *q);
+                self.prefix.push(acc);
+            }
+        }
         let m = self.prefix[b + 1].sub(&self.prefix[a]);
         let conic = conic_from_moments(&m, &self.frame)?;
         finish_ellipse(conic, &self.pts[a..=b])
     }
 
-    fn arc(&self, a: usize, b: usize, p: &FeatureParams, min_cov: f64) -> Option<ArcFit> {
+    fn arc(&mut self, a: usize, b: usize, p: &FeatureParams, min_cov: f64) -> Option<ArcFit> {
         if b + 1 < a + 8 {
             return None;
         }
@@ -309,7 +315,7 @@ pub(super) fn split_chain(
         (i..j).all(|k| turns[k].signum() == s0 && turns[k].abs() <= max_turn)
     };
     let npts = seq.len();
-    let Some(fitter) = SpanFitter::new(seq, prefix) else {
+    let Some(mut fitter) = SpanFitter::new(seq, prefix) else {
         return;
     };
     // Model choice between a line and an arc, per polyline segment: a
