@@ -597,13 +597,14 @@ impl LineSums {
         let mut s = LineSums::default();
         for q in pts {
             let (x, y) = (q[0] - o[0], q[1] - o[1]);
-            s.n += 1.0;
             s.sx += x;
             s.sy += y;
             s.sxx += x * x;
             s.sxy += x * y;
             s.syy += y * y;
         }
+        // (Exact: the same value as adding 1 per point.)
+        s.n = pts.len() as f64;
         s
     }
 
@@ -819,7 +820,11 @@ pub(super) fn merge_lines(lines: Vec<LineCand>, p: &FeatureParams) -> Vec<LineCa
                 }
                 // The union's RMS from the sums first (with a hair of slack
                 // for rounding; the exact fit below decides).
-                let cs = *cur_sums.get_or_insert_with(|| LineSums::of(&cur.pts, origin));
+                // (Until it absorbs, the current line's sums are those of
+                // `lines[i]`, which an earlier seed may have computed.)
+                let cs = *cur_sums.get_or_insert_with(|| {
+                    sums[i].unwrap_or_else(|| LineSums::of(&cur.pts, origin))
+                });
                 let sj = *sums[j].get_or_insert_with(|| LineSums::of(&lines[j].pts, origin));
                 let union_sums = cs.add(&sj);
                 if union_sums.tls_rms() > p.line_max_rms_px {
