@@ -456,6 +456,78 @@ pub fn above_relations(parts: &[SeenPart], mask: &EdgeMask) -> Vec<Above> {
     out
 }
 
+/// The image area a prism-like part covers: its top-face outline (seen at
+/// height `top_z_mm`) together with the same outline lowered to
+/// `bottom_z_mm`, as one convex polygon. In an oblique view a part's side
+/// wall covers what lies under it beyond its top face (a rim lying on a nut
+/// hides the nut behind its wall, not its top face), so comparing top-face
+/// outlines alone misses such stacking. Each outline point is followed down
+/// its vertical: the table point under it ([`TableMapping::table_point`] at
+/// the top height) is seen at the bottom height through a local homography
+/// fitted on the outline itself. With a one-plane mapping (no height
+/// information) the outline is returned unchanged, as it is when the local
+/// fit fails.
+pub fn silhouette_px(
+    outline_px: &[[f64; 2]],
+    mapping: &TableMapping,
+    top_z_mm: f64,
+    bottom_z_mm: f64,
+) -> Vec<[f64; 2]> {
+    if !mapping.corrects_height() || outline_px.len() < 4 {
+        return outline_px.to_vec();
+    }
+    let lowered = || -> Option<Vec<[f64; 2]>> {
+        let mut under = Vec::with_capacity(outline_px.len());
+        let mut at_bottom = Vec::with_capacity(outline_px.len());
+        for &p in outline_px {
+            under.push(mapping.table_point(p, top_z_mm).ok()?);
+            at_bottom.push(mapping.table_point(p, bottom_z_mm).ok()?);
+        }
+        // image -> table at the bottom height, near this part
+        let table_from_image = Homography::from_points(outline_px, &at_bottom).ok()?;
+        let image_from_table = table_from_image.inverse();
+        under
+            .iter()
+            .map(|t| image_from_table.apply_xy(*t))
+            .collect()
+    };
+    match lowered() {
+        Some(low) => {
+            let mut all = outline_px.to_vec();
+            all.extend(low);
+            let hull = crate::recognition::acquisition::convex_hull(&all);
+            if hull.len() >= 3 {
+                hull
+            } else {
+                outline_px.to_vec()
+            }
+        }
+        None => outline_px.to_vec(),
+    }
+}
+
+/// Which recognised parts cover which in the image, from the same edge
+/// evidence as [`above_relations`] but comparing the parts' silhouettes
+/// (`silhouettes[i]` for `parts[i]`, e.g. from [`silhouette_px`]) instead of
+/// their top-face outlines: a part whose side wall hides another is found
+/// too. A covered part is not graspable, whether the other lies on it or
+/// stands in front of it; heights should still follow [`above_relations`].
+pub fn covering_relations(
+    parts: &[SeenPart],
+    silhouettes: &[Vec<[f64; 2]>],
+    mask: &EdgeMask,
+) -> Vec<Above> {
+    let widened: Vec<SeenPart> = parts
+        .iter()
+        .zip(silhouettes)
+        .map(|(p, s)| SeenPart {
+            outline_px: s.clone(),
+            ..p.clone()
+        })
+        .collect();
+    above_relations(&widened, mask)
+}
+
 /// Per part: whether no other recognised part lies on it.
 pub fn graspable(count: usize, relations: &[Above]) -> Vec<bool> {
     let mut free = vec![true; count];
@@ -1295,6 +1367,109 @@ mod tests {
         };
         assert_eq!(top_height_mm(1, &parts, &rel, &h), 12.0);
         assert_eq!(top_height_mm(0, &parts, &rel, &h), 6.0);
+    }
+
+    fn polygon_area_px(p: &[[f64; 2]]) -> f64 {
+        let n = p.len();
+        (0..n)
+            .map(|i| {
+                let (a, b) = (p[i], p[(i + 1) % n]);
+                a[0] * b[1] - b[0] * a[1]
+            })
+            .sum::<f64>()
+            .abs()
+            / 2.0
+    }
+
+    #[test]
+    fn the_silhouette_adds_the_outline_lowered_to_the_table() {
+        // an oblique camera, so a 20 mm tall part's wall shows
+        let (f, cx, cy) = (900.0, 383.5, 287.5);
+        let cam = [0.0, -700.0, 700.0];
+        let oblique = |p: [f64; 3]| {
+            // camera axes: x = table x; forward (0, c, −s); image down (0, −s, −c)
+            let (s, c) = 45f64.to_radians().sin_cos();
+            let d = [p[0] - cam[0], p[1] - cam[1], p[2] - cam[2]];
+            let (y, z) = (-s * d[1] - c * d[2], c * d[1] - s * d[2]);
+            [cx + f * d[0] / z, cy + f * y / z]
+        };
+        let touches: Vec<Touch> = [0.0, 40.0]
+            .iter()
+            .flat_map(|&z| {
+                [
+                    [-150.0, -100.0],
+                    [150.0, -100.0],
+                    [150.0, 100.0],
+                    [-150.0, 100.0],
+                    [0.0, 0.0],
+                ]
+                .into_iter()
+                .map(move |q: [f64; 2]| {
+                    let t = [q[0], q[1], z];
+                    Touch {
+                        image_px: oblique(t),
+                        table_mm: t,
+                    }
+                })
+            })
+            .collect();
+        let mapping = TableMapping::fit(&touches).unwrap();
+        let square = [[-20.0, -20.0], [20.0, -20.0], [20.0, 20.0], [-20.0, 20.0]];
+        let top: Vec<[f64; 2]> = square.iter().map(|q| oblique([q[0], q[1], 20.0])).collect();
+        let sil = silhouette_px(&top, &mapping, 20.0, 0.0);
+        for q in &square {
+            let b = oblique([q[0], q[1], 0.0]);
+            assert!(
+                inside(&sil, b) || sil.iter().any(|v| (v[0] - b[0]).hypot(v[1] - b[1]) < 1e-6),
+                "bottom corner {b:?} outside the silhouette {sil:?}"
+            );
+        }
+        // the wall makes the silhouette larger than the top face
+        assert!(polygon_area_px(&sil) > 1.2 * polygon_area_px(&top));
+        // one plane carries no height: the outline is kept
+        let flat = TableMapping::fit(&touches[..5]).unwrap();
+        assert_eq!(silhouette_px(&top, &flat, 20.0, 0.0), top);
+    }
+
+    #[test]
+    fn a_part_whose_wall_hides_another_covers_it() {
+        // the upper part's top face ends above the lower part; its wall
+        // (the silhouette reaching down to y = 130) hides the lower's top
+        let upper_top = rect(100.0, 90.0, 30.0, 20.0);
+        let upper_sil = rect(100.0, 100.0, 30.0, 30.0);
+        let lower = rect(100.0, 140.0, 15.0, 15.0);
+        let lower_visible: Vec<[f64; 2]> = boundary_samples(&lower, 0.5)
+            .into_iter()
+            .filter(|p| !inside(&upper_sil, *p))
+            .collect();
+        let mut e = edges_of(std::slice::from_ref(&upper_sil), 200, 200);
+        e.chains.push(EdgeChain {
+            points: lower_visible
+                .iter()
+                .map(|q| EdgePoint {
+                    x: q[0] as f32,
+                    y: q[1] as f32,
+                    gx: 1.0,
+                    gy: 0.0,
+                })
+                .collect(),
+            closed: false,
+        });
+        let mask = EdgeMask::from_edges(&e);
+        let seen = |name: &str, o: Vec<[f64; 2]>| SeenPart {
+            part: name.into(),
+            center_px: [100.0, 100.0],
+            angle_deg: 0.0,
+            outline_px: o,
+            score: 0.9,
+        };
+        let parts = vec![seen("rim", upper_top.clone()), seen("nut", lower.clone())];
+        // the top-face outlines do not overlap: no evidence
+        assert!(above_relations(&parts, &mask).is_empty());
+        let cover = covering_relations(&parts, &[upper_sil, lower], &mask);
+        assert_eq!(cover.len(), 1, "{cover:?}");
+        assert_eq!((cover[0].upper, cover[0].lower), (0, 1));
+        assert_eq!(graspable(2, &cover), vec![true, false]);
     }
 
     #[test]

@@ -529,6 +529,7 @@ Command: <code>fuzzyvision demo --scene {} --seed {}{}</code></p>
         "table_plane_error_mm": o.table_plane_error,
         "detections": o.view.detections,
         "stacking": o.relations.iter().map(|r| json!({"upper": r.upper, "lower": r.lower, "upper_support": r.upper_support, "lower_support": r.lower_support})).collect::<Vec<_>>(),
+        "covering": o.covering.iter().map(|r| json!({"upper": r.upper, "lower": r.lower, "upper_support": r.upper_support, "lower_support": r.lower_support})).collect::<Vec<_>>(),
         "recall": [o.recall.0, o.recall.1],
         "precision": [o.precision.0, o.precision.1],
         "stage_ms": o.stage_ms,

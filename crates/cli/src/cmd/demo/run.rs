@@ -7,9 +7,9 @@ use std::time::Instant;
 use anyhow::{bail, Context};
 use fuzzyvision::positioning::Offset;
 use fuzzyvision::robot::{
-    above_relations, choose_target, clip_image, dominant_hue, graspable, isolate_target,
-    register_outline, top_height_mm, Above, EdgeMask, ErrorStats, HueMask, IsolateParams, SeenPart,
-    TableMapping, TargetChoice, Touch,
+    above_relations, choose_target, clip_image, covering_relations, dominant_hue, graspable,
+    isolate_target, register_outline, silhouette_px, top_height_mm, Above, EdgeMask, ErrorStats,
+    HueMask, IsolateParams, SeenPart, TableMapping, TargetChoice, Touch,
 };
 use fuzzyvision_sim::{find_part, render_scene, Light, Part, Scene, TablePose};
 use image::RgbImage;
@@ -231,8 +231,10 @@ pub struct Outcome {
     pub check_error: ErrorStats,
     /// Error on the same held-out points of a table-plane-only mapping, mm.
     pub table_plane_error: ErrorStats,
-    /// Stacking evidence.
+    /// Stacking evidence (top-face outlines: which part lies on which).
     pub relations: Vec<Above>,
+    /// Covering evidence (silhouettes: which part's side wall hides which).
+    pub covering: Vec<Above>,
     /// Per recognised part: nothing recognised lies on it.
     pub graspable: Vec<bool>,
     /// The chosen target (index into `view.parts`).
@@ -498,14 +500,25 @@ fn run_scene_inner(
         .count();
 
     // 4. target choice
-    let (relations, free, target) = stages.run("target choice", || {
+    let (relations, covering, free, target) = stages.run("target choice", || {
         let mask = view
             .edges
             .as_ref()
             .map(EdgeMask::from_edges)
             .context("the recogniser kept no edges")?;
         let relations = above_relations(&view.parts, &mask);
-        let free = graspable(view.parts.len(), &relations);
+        // Graspable also means not hidden behind another part's side wall
+        // (oblique views): silhouettes of the parts as if lying on the table.
+        // Heights still follow the top-face relations alone.
+        let silhouettes: Vec<Vec<[f64; 2]>> = view
+            .parts
+            .iter()
+            .map(|p| silhouette_px(&p.outline_px, &mapping, part_height(&p.part).unwrap_or(0.0), 0.0))
+            .collect();
+        let covering = covering_relations(&view.parts, &silhouettes, &mask);
+        let mut blocking = relations.clone();
+        blocking.extend(covering.iter().copied());
+        let free = graspable(view.parts.len(), &blocking);
         let seen: Vec<&str> = view.parts.iter().map(|p| p.part.as_str()).collect();
         let index = match &s.target {
             TargetSpec::Part(name) => match choose_target(&view.parts, &free, name) {
@@ -554,7 +567,7 @@ fn run_scene_inner(
             p.score,
             if below.is_empty() { String::new() } else { format!(", lying on a {}", below.join(" and a ")) }
         );
-        Ok(((relations, free, index), msg))
+        Ok(((relations, covering, free, index), msg))
     })?;
     let target_name = view.parts[target].part.clone();
     let target_part = find_part(&target_name)?;
@@ -900,6 +913,7 @@ fn run_scene_inner(
         check_error,
         table_plane_error,
         relations,
+        covering,
         graspable: free,
         target,
         target_height_mm,
