@@ -126,7 +126,11 @@ pub fn signed_distance(l: &Vector3<f64>, p: [f64; 2]) -> Result<f64> {
 /// Pole of a line with respect to a non-degenerate conic: `p = C⁻¹ l` (unit norm).
 /// The pole of a line maps like a point under homographies.
 pub fn pole(c: &Matrix3<f64>, l: &Vector3<f64>) -> Result<Vector3<f64>> {
-    let ci = conic_inverse(c)?;
+    pole_by_inverse(&conic_inverse(c)?, l)
+}
+
+/// [`pole`] given the conic's [`conic_inverse`] (to invert a conic once for several lines).
+fn pole_by_inverse(ci: &Matrix3<f64>, l: &Vector3<f64>) -> Result<Vector3<f64>> {
     unit(&(ci * unit(l, "line")?), "pole")
 }
 
@@ -562,12 +566,21 @@ impl Homography {
     ) -> Result<Homography> {
         let mut points = Vec::with_capacity(6);
         let mut lines = Vec::with_capacity(3);
+        // each conic inverted once, not once per pole (the same values and
+        // errors, in the same order, as `pole` line by line)
+        let (mut src_inv, mut dst_inv) = (None, None);
         for i in 0..3 {
             lines.push((unit(&src_lines[i], "line")?, unit(&dst_lines[i], "line")?));
-            points.push((
-                pole(src_conic, &src_lines[i])?,
-                pole(dst_conic, &dst_lines[i])?,
-            ));
+            let si = match src_inv {
+                Some(m) => m,
+                None => *src_inv.insert(conic_inverse(src_conic)?),
+            };
+            let ps = pole_by_inverse(&si, &src_lines[i])?;
+            let di = match dst_inv {
+                Some(m) => m,
+                None => *dst_inv.insert(conic_inverse(dst_conic)?),
+            };
+            points.push((ps, pole_by_inverse(&di, &dst_lines[i])?));
         }
         for (i, j) in [(0, 1), (0, 2), (1, 2)] {
             if let (Ok(a), Ok(b)) = (
@@ -778,9 +791,45 @@ pub fn well_conditioned(m: &Matrix3<f64>) -> bool {
     if !m.iter().all(|v| v.is_finite()) {
         return false;
     }
+    // the SVD (most of the cost of a conic inverse or a new homography) only
+    // where the cheap bound cannot decide
+    clearly_well_conditioned(m) || well_conditioned_by_svd(m)
+}
+
+/// The SVD test behind [`well_conditioned`] (finite `m`).
+fn well_conditioned_by_svd(m: &Matrix3<f64>) -> bool {
     let sv = m.singular_values();
     let smax = sv.max();
     smax > 0.0 && sv.min() > CONDITION_EPS * smax
+}
+
+/// Whether `σ_min / σ_max` is, by a cheap lower bound, at least 16 times
+/// [`CONDITION_EPS`]: `σ_min = |det M| / σ₁σ₂ ≥ |det M| / ‖adj M‖_F` (the
+/// singular values of `adj M` are `σ₂σ₃, σ₁σ₃, σ₁σ₂`) and `σ_max ≤ ‖M‖_F`.
+/// The margin is far beyond the rounding of this bound and of the SVD (whose
+/// singular values are within `O(ε)·σ_max` of the exact ones), so where this
+/// holds the SVD test holds too: [`well_conditioned`] decides the same.
+fn clearly_well_conditioned(m: &Matrix3<f64>) -> bool {
+    let f2 = m.norm_squared();
+    // away from over- and underflow of the products below
+    if !(f2 > 1e-100 && f2 < 1e100) {
+        return false;
+    }
+    let a = |r: usize, c: usize| m[(r, c)];
+    let cof = [
+        a(1, 1) * a(2, 2) - a(1, 2) * a(2, 1),
+        a(1, 2) * a(2, 0) - a(1, 0) * a(2, 2),
+        a(1, 0) * a(2, 1) - a(1, 1) * a(2, 0),
+        a(0, 2) * a(2, 1) - a(0, 1) * a(2, 2),
+        a(0, 0) * a(2, 2) - a(0, 2) * a(2, 0),
+        a(0, 1) * a(2, 0) - a(0, 0) * a(2, 1),
+        a(0, 1) * a(1, 2) - a(0, 2) * a(1, 1),
+        a(0, 2) * a(1, 0) - a(0, 0) * a(1, 2),
+        a(0, 0) * a(1, 1) - a(0, 1) * a(1, 0),
+    ];
+    let det = a(0, 0) * cof[0] + a(0, 1) * cof[1] + a(0, 2) * cof[2];
+    let adj2: f64 = cof.iter().map(|c| c * c).sum();
+    det.abs() > 16.0 * CONDITION_EPS * (adj2 * f2).sqrt()
 }
 
 /// Hartley conditioning similarity `T` (new = T · old) for a set of points
@@ -1030,5 +1079,51 @@ mod tests {
         let collinear = [[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [3.0, 3.0]];
         assert!(Homography::from_points(&collinear, &collinear).is_err());
         assert!(Homography::from_points(&collinear[..3], &collinear[..3]).is_err());
+    }
+
+    #[test]
+    fn the_cheap_condition_bound_never_contradicts_the_svd() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x5eed);
+        let rotation = |rng: &mut rand_chacha::ChaCha8Rng| {
+            let m = Matrix3::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            m.qr().q()
+        };
+        let (mut cheap, mut cases) = (0, 0);
+        // σ_min/σ_max from 1 down to 1e-16, across the threshold, at scales
+        // from 1e-30 to 1e30; then conics of small ellipses far from the
+        // origin (pixel coordinates), the ill-conditioned kind the test meets
+        for k in 0..20_000 {
+            let m = if k % 4 == 3 {
+                let e = Ellipse::new(
+                    [
+                        rng.random_range(-800.0..800.0),
+                        rng.random_range(-800.0..800.0),
+                    ],
+                    rng.random_range(2.0..100.0),
+                    rng.random_range(0.5..2.0),
+                    rng.random_range(-1.6..1.6),
+                )
+                .unwrap();
+                normalize_conic(&e.to_conic()).unwrap()
+            } else {
+                let r = 10f64.powf(rng.random_range(-16.0..0.0));
+                let mid = rng.random_range(r..=1.0);
+                let scale = 10f64.powf(rng.random_range(-30.0..30.0));
+                rotation(&mut rng)
+                    * Matrix3::from_diagonal(&Vector3::new(1.0, mid, r))
+                    * rotation(&mut rng).transpose()
+                    * scale
+            };
+            let by_svd = well_conditioned_by_svd(&m);
+            if clearly_well_conditioned(&m) {
+                assert!(by_svd, "{m}");
+                cheap += 1;
+            }
+            cases += usize::from(by_svd);
+            assert_eq!(well_conditioned(&m), by_svd, "{m}");
+        }
+        // and the bound decides most well-conditioned matrices by itself
+        assert!(cheap * 10 > cases * 7, "{cheap} of {cases}");
     }
 }

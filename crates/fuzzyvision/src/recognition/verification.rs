@@ -137,9 +137,37 @@ fn fast_atan2(y: f64, x: f64) -> f64 {
 }
 
 fn orientation_bin(angle_rad: f64) -> u8 {
-    let a = angle_rad.rem_euclid(std::f64::consts::PI);
-    let b = (a / std::f64::consts::PI * BINS as f64).floor() as i32;
+    use std::f64::consts::PI;
+    // `rem_euclid(PI)` is an fmod call; the angles here (atan2 ± π/2) lie in
+    // [−π, 2π), where it is x, x − π (exact, Sterbenz) or x + π (rounded as
+    // `rem_euclid` rounds it): the same value without the call
+    let a = if (0.0..PI).contains(&angle_rad) {
+        angle_rad
+    } else if (PI..2.0 * PI).contains(&angle_rad) {
+        angle_rad - PI
+    } else if angle_rad < 0.0 && angle_rad > -PI {
+        angle_rad + PI
+    } else {
+        angle_rad.rem_euclid(PI)
+    };
+    // a ≥ 0 or NaN: truncation is the floor (and NaN → 0, as before)
+    let b = (a / PI * BINS as f64) as i32;
     (b.clamp(0, BINS - 1) + 1) as u8
+}
+
+/// `x.round() as i64` (half away from zero, saturating, NaN → 0) without
+/// the libm call `f64::round` is on baseline x86-64: `x − trunc(x)` is exact.
+#[inline]
+fn round_i64(x: f64) -> i64 {
+    let t = x as i64;
+    let f = x - t as f64;
+    if f >= 0.5 {
+        t.saturating_add(1)
+    } else if f <= -0.5 {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
 }
 
 impl OrientationMap {
@@ -152,7 +180,7 @@ impl OrientationMap {
         let (w, h) = (width as usize, height as usize);
         let mut bins = vec![0u8; w * h];
         for (x, y, gx, gy) in points {
-            let (xi, yi) = (x.round() as i64, y.round() as i64);
+            let (xi, yi) = (round_i64(x as f64), round_i64(y as f64));
             if xi < 0 || yi < 0 || xi >= w as i64 || yi >= h as i64 {
                 continue;
             }
@@ -180,9 +208,10 @@ impl OrientationMap {
         )
     }
 
-    /// Every compatible edge pixel within one pixel of `(x, y)` (for claiming).
-    fn support_all(&self, x: f64, y: f64, bin: u8, out: &mut Vec<u32>) {
-        let (xi, yi) = (x.round() as i64, y.round() as i64);
+    /// Every compatible edge pixel within one pixel of `(x, y)` (for
+    /// claiming) not marked in `seen` yet: appended to `out` and marked.
+    fn support_all(&self, x: f64, y: f64, bin: u8, out: &mut Vec<u32>, seen: &mut [bool]) {
+        let (xi, yi) = (round_i64(x), round_i64(y));
         if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
             return;
         }
@@ -195,7 +224,8 @@ impl OrientationMap {
                     continue;
                 }
                 let d = (e - b).rem_euclid(BINS);
-                if d <= 1 || d >= BINS - 1 {
+                if (d <= 1 || d >= BINS - 1) && !seen[i] {
+                    seen[i] = true;
                     out.push(i as u32);
                 }
             }
@@ -222,7 +252,7 @@ impl OrientationMap {
     /// `0..BINS`, satisfies `turned`.
     #[inline]
     fn any_edge_near(&self, x: f64, y: f64, bin: u8, turned: impl Fn(i32) -> bool) -> bool {
-        let (xi, yi) = (x.round() as i64, y.round() as i64);
+        let (xi, yi) = (round_i64(x), round_i64(y));
         if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
             return false;
         }
@@ -237,7 +267,7 @@ impl OrientationMap {
 
     /// Whether any edge pixel lies within one pixel of `(x, y)`.
     fn any_edge(&self, x: f64, y: f64) -> bool {
-        let (xi, yi) = (x.round() as i64, y.round() as i64);
+        let (xi, yi) = (round_i64(x), round_i64(y));
         if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
             return false;
         }
@@ -255,7 +285,7 @@ impl OrientationMap {
     /// An unclaimed edge pixel within one pixel of `(x, y)` whose orientation
     /// is within one bin of `bin`; its index.
     fn support(&self, x: f64, y: f64, bin: u8, claimed: Option<&[bool]>) -> Option<u32> {
-        let (xi, yi) = (x.round() as i64, y.round() as i64);
+        let (xi, yi) = (round_i64(x), round_i64(y));
         if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
             return None;
         }
@@ -618,21 +648,95 @@ fn interior_probes(part: &PartModel, prims: &Primitives) -> Vec<[f64; 2]> {
     out
 }
 
+/// Indices bucketed by grid cell: a dense table over a window of cells
+/// (one counting sort, no hashing), a map for the few cells outside it.
+/// Each cell lists its indices in insertion order.
+struct Buckets {
+    /// First cell column and row of the window, and its size in cells.
+    x0: i32,
+    y0: i32,
+    nx: i32,
+    ny: i32,
+    /// `ids[start[k]..start[k + 1]]`: the indices in window cell `k`.
+    start: Vec<u32>,
+    ids: Vec<u32>,
+    far: HashMap<(i32, i32), Vec<u32>>,
+}
+
+impl Buckets {
+    /// `keys`: (cell, index) pairs; `window`: first and last cell, both ways.
+    fn new(keys: &[((i32, i32), u32)], window: ((i32, i32), (i32, i32))) -> Buckets {
+        let ((x0, y0), (x1, y1)) = window;
+        let (nx, ny) = if x1 >= x0 && y1 >= y0 {
+            (x1 - x0 + 1, y1 - y0 + 1)
+        } else {
+            (0, 0)
+        };
+        let mut b = Buckets {
+            x0,
+            y0,
+            nx,
+            ny,
+            start: vec![0u32; nx as usize * ny as usize + 1],
+            ids: Vec::new(),
+            far: HashMap::new(),
+        };
+        let cells = b.start.len() - 1;
+        for e in keys {
+            match b.index(e.0) {
+                Some(k) => b.start[k + 1] += 1,
+                None => b.far.entry(e.0).or_default().push(e.1),
+            }
+        }
+        for k in 0..cells {
+            b.start[k + 1] += b.start[k];
+        }
+        let mut fill = b.start.clone();
+        b.ids = vec![0u32; b.start[cells] as usize];
+        for e in keys {
+            if let Some(k) = b.index(e.0) {
+                b.ids[fill[k] as usize] = e.1;
+                fill[k] += 1;
+            }
+        }
+        b
+    }
+
+    /// The window index of a cell.
+    fn index(&self, (kx, ky): (i32, i32)) -> Option<usize> {
+        let (cx, cy) = (kx as i64 - self.x0 as i64, ky as i64 - self.y0 as i64);
+        (cx >= 0 && cy >= 0 && cx < self.nx as i64 && cy < self.ny as i64)
+            .then(|| cy as usize * self.nx as usize + cx as usize)
+    }
+
+    /// The indices in a cell.
+    fn get(&self, k: (i32, i32)) -> &[u32] {
+        match self.index(k) {
+            Some(i) => &self.ids[self.start[i] as usize..self.start[i + 1] as usize],
+            None => self.far.get(&k).map_or(&[], |v| v.as_slice()),
+        }
+    }
+}
+
 /// Spatial buckets of an image's features, for matching projected model features.
 struct FeatureGrid {
     cell: f64,
-    lines: HashMap<(i32, i32), Vec<u32>>,
-    conics: HashMap<(i32, i32), Vec<u32>>,
+    lines: Buckets,
+    conics: Buckets,
+    /// [`Segment::angle_rad`] of every image line (asked for every pair of
+    /// a projected model line and an image line near it).
+    line_angles: Vec<f64>,
 }
 
 impl FeatureGrid {
     fn new(prims: &Primitives) -> FeatureGrid {
         let cell = 32.0;
         let key = |p: [f64; 2]| ((p[0] / cell).floor() as i32, (p[1] / cell).floor() as i32);
-        let mut lines: HashMap<(i32, i32), Vec<u32>> = HashMap::new();
+        // a line once in every cell it passes
+        let mut line_keys: Vec<((i32, i32), u32)> = Vec::new();
         for (i, l) in prims.lines.iter().enumerate() {
             let n = (l.length / (cell * 0.5)).ceil().max(1.0) as usize;
-            let mut last = None;
+            let first = line_keys.len();
             for k in 0..=n {
                 let t = k as f64 / n as f64;
                 let p = [
@@ -640,26 +744,33 @@ impl FeatureGrid {
                     l.p0[1] + t * (l.p1[1] - l.p0[1]),
                 ];
                 let kk = key(p);
-                if last != Some(kk) {
-                    let v = lines.entry(kk).or_default();
-                    if v.last() != Some(&(i as u32)) {
-                        v.push(i as u32);
-                    }
-                    last = Some(kk);
+                if !line_keys[first..].iter().any(|e| e.0 == kk) {
+                    line_keys.push((kk, i as u32));
                 }
             }
         }
-        let mut conics: HashMap<(i32, i32), Vec<u32>> = HashMap::new();
-        for (i, c) in prims.conics.iter().enumerate() {
-            conics
-                .entry(key(c.ellipse.center))
-                .or_default()
-                .push(i as u32);
-        }
+        let conic_keys: Vec<((i32, i32), u32)> = prims
+            .conics
+            .iter()
+            .enumerate()
+            .map(|(i, c)| (key(c.ellipse.center), i as u32))
+            .collect();
+        // the window: the cells of the lines (within the image, as their
+        // edge points are); a conic's centre may lie far outside
+        let window = line_keys.iter().fold(
+            ((i32::MAX, i32::MAX), (i32::MIN, i32::MIN)),
+            |((x0, y0), (x1, y1)), e| {
+                (
+                    (x0.min(e.0 .0), y0.min(e.0 .1)),
+                    (x1.max(e.0 .0), y1.max(e.0 .1)),
+                )
+            },
+        );
         FeatureGrid {
             cell,
-            lines,
-            conics,
+            lines: Buckets::new(&line_keys, window),
+            conics: Buckets::new(&conic_keys, window),
+            line_angles: prims.lines.iter().map(|l| l.angle_rad()).collect(),
         }
     }
 
@@ -675,9 +786,7 @@ impl FeatureGrid {
         let (kx, ky) = self.key(p);
         for dy in -1..=1 {
             for dx in -1..=1 {
-                if let Some(v) = self.conics.get(&(kx + dx, ky + dy)) {
-                    out.extend_from_slice(v);
-                }
+                out.extend_from_slice(self.conics.get((kx.wrapping_add(dx), ky.wrapping_add(dy))));
             }
         }
     }
@@ -695,9 +804,7 @@ impl FeatureGrid {
                 continue;
             }
             last = Some(kk);
-            if let Some(v) = self.lines.get(&kk) {
-                out.extend_from_slice(v);
-            }
+            out.extend_from_slice(self.lines.get(kk));
         }
         out.sort_unstable();
         out.dedup();
@@ -1332,10 +1439,23 @@ pub(crate) fn detection_of(
 
 #[derive(Default)]
 struct Scratch {
+    /// Distinct edge pixels supporting the last scored pose.
     hits: Vec<u32>,
+    /// Per pixel: in `hits` (all false between scorings), so `hits` stays
+    /// distinct without a sort.
+    seen: Vec<bool>,
     ids: Vec<u32>,
     sample_hit: Vec<bool>,
     ext_hit: Vec<bool>,
+}
+
+impl Scratch {
+    /// Clears the `seen` marks of `hits` (they stay listed).
+    fn unmark_hits(&mut self) {
+        for &p in &self.hits {
+            self.seen[p as usize] = false;
+        }
+    }
 }
 
 /// `x' = Hx` on a Euclidean point, written out for the scoring loops
@@ -1374,6 +1494,7 @@ fn score_samples(
         omap.support(a[0], a[1], bin, claimed)
     };
     scratch.hits.clear();
+    scratch.seen.resize(omap.bins.len(), false);
     let mut supported = 0usize;
     scratch.sample_hit.clear();
     let n = prep.samples.len().max(1) as f64;
@@ -1384,8 +1505,7 @@ fn score_samples(
     let total = prep.samples.len();
     for (k, s) in prep.samples.iter().enumerate() {
         if ((supported + total - k) as f64) < accept_score * n {
-            scratch.hits.sort_unstable();
-            scratch.hits.dedup();
+            scratch.unmark_hits();
             return ((supported + total - k) as f64 / n, scratch.hits.len());
         }
         let projected = at(s);
@@ -1395,7 +1515,7 @@ fn score_samples(
         if let (true, Some((a, bin))) = (hit, projected) {
             supported += 1;
             // claim every compatible pixel around the sample
-            omap.support_all(a[0], a[1], bin, &mut scratch.hits);
+            omap.support_all(a[0], a[1], bin, &mut scratch.hits, &mut scratch.seen);
         }
     }
     let mut contradicted = 0usize;
@@ -1426,8 +1546,7 @@ fn score_samples(
             ext >= END_EXTENSION_SUPPORTED && end < END_CONTOUR_UNSUPPORTED
         });
     }
-    scratch.hits.sort_unstable();
-    scratch.hits.dedup();
+    scratch.unmark_hits();
     let mut score = (supported as f64 - contradiction_weight * contradicted as f64) / n;
     if end_contradicted {
         score = score.min(0.0);
@@ -2260,9 +2379,12 @@ pub(crate) fn match_model_exclusive(
             continue;
         };
         ev.grid.lines_along(a, b, &mut ids);
+        let pl_angle = pl.angle_rad();
         for &k in &ids {
             let il = &img.lines[k as usize];
-            let Some((d0, d1)) = lies_along(il, &pl, tol_rad, tol_px) else {
+            let il_angle = ev.grid.line_angles[k as usize];
+            let Some((d0, d1)) = lies_along((il, il_angle), (&pl, pl_angle), tol_rad, tol_px)
+            else {
                 continue;
             };
             // overlap of the image segment with the projected one, along it
@@ -2286,8 +2408,15 @@ pub(crate) fn match_model_exclusive(
 /// segment `pl`'s line when `il` lies along it — direction within `tol_rad`
 /// (lines are undirected) and both endpoints within `tol_px` (plus 2 % of its
 /// length for slight bends) — otherwise `None`.
-fn lies_along(il: &Segment, pl: &Segment, tol_rad: f64, tol_px: f64) -> Option<(f64, f64)> {
-    let mut da = (il.angle_rad() - pl.angle_rad()).abs();
+///
+/// `il_angle`, `pl_angle`: their [`Segment::angle_rad`], computed once per line.
+fn lies_along(
+    (il, il_angle): (&Segment, f64),
+    (pl, pl_angle): (&Segment, f64),
+    tol_rad: f64,
+    tol_px: f64,
+) -> Option<(f64, f64)> {
+    let mut da = (il_angle - pl_angle).abs();
     if da > std::f64::consts::FRAC_PI_2 {
         da = std::f64::consts::PI - da;
     }
@@ -2379,9 +2508,11 @@ fn match_model_with(
         });
         let mut best: Option<(f64, usize)> = None;
         let mut inner: Vec<(f64, f64, usize)> = Vec::new();
+        let pl_angle = pl.angle_rad();
         for &k in &scratch.ids {
             let il = &img.lines[k as usize];
-            if lies_along(il, &pl, tol_rad, tol_px).is_none() {
+            let il_angle = ev.grid.line_angles[k as usize];
+            if lies_along((il, il_angle), (&pl, pl_angle), tol_rad, tol_px).is_none() {
                 continue;
             }
             let mid = il.midpoint();
@@ -2487,6 +2618,57 @@ mod tests {
         let long = vec![[-50.0, -5.0], [50.0, -5.0], [50.0, 5.0], [-50.0, 5.0]];
         let across: Vec<[f64; 2]> = long.iter().map(|p| [p[1], p[0]]).collect();
         assert!(outline_overlap(&long, &across) < DUPLICATE_OVERLAP);
+    }
+
+    #[test]
+    fn orientation_bin_and_round_match_the_library_functions() {
+        use rand::{Rng, SeedableRng};
+        use std::f64::consts::PI;
+        let bin_ref = |a: f64| {
+            let a = a.rem_euclid(PI);
+            let b = (a / PI * BINS as f64).floor() as i32;
+            (b.clamp(0, BINS - 1) + 1) as u8
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut special = vec![
+            0.0,
+            -0.0,
+            PI,
+            -PI,
+            2.0 * PI,
+            -2.0 * PI,
+            0.5,
+            -0.5,
+            1.5,
+            -1.5,
+            2.5,
+            0.499_999_999_999_999_94,
+            -0.499_999_999_999_999_94,
+            4_503_599_627_370_495.5,
+            9.3e18,
+            -9.3e18,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+        ];
+        for k in -64..=64 {
+            // a bin boundary and its neighbours one ulp either side
+            let b = k as f64 * PI / BINS as f64;
+            let (up, down) = (
+                f64::from_bits(b.to_bits() + 1),
+                f64::from_bits(b.to_bits() - 1),
+            );
+            special.extend([b, up, down]);
+        }
+        for x in special.into_iter().chain((0..220_000).map(|k| {
+            let r = if k < 200_000 { 7.0 } else { 1e6 };
+            rng.random_range(-r..r)
+        })) {
+            assert_eq!(orientation_bin(x), bin_ref(x), "{x}");
+            assert_eq!(round_i64(x), x.round() as i64, "{x}");
+        }
     }
 
     #[test]
