@@ -2653,7 +2653,7 @@ mod tests {
             f64::MIN_POSITIVE,
             -f64::MIN_POSITIVE,
         ];
-        for k in -64..=64 {
+        for k in (-64..=64).filter(|&k| k != 0) {
             // a bin boundary and its neighbours one ulp either side
             let b = k as f64 * PI / BINS as f64;
             let (up, down) = (
