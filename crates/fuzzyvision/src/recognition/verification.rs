@@ -65,7 +65,13 @@
 //!    under another detection) is longer than the model there: a 3-hole
 //!    slat inside a longer one, or a slat placed one hole off along itself —
 //!    unless it is seen whole (score ≥ 0.9): then the hole is a neighbour's
-//!    laid end to end with it.
+//!    laid end to end with it. That next hole is also looked for in the
+//!    image's colours, where no conic was fitted to it (texture or a weak
+//!    wall breaks its contour up): a ring around its place shows the
+//!    material of the part's face (the hue of the interior probes' majority
+//!    colour; a shadow across the face keeps it) while its middle does not
+//!    (what lies under the part shows through) — a real end under an
+//!    occluder shows the occluder's surface there, not a hole in the part.
 //!
 //! Hypotheses are verified best first; one is skipped as a duplicate when
 //! its initial pose puts the part's outline within a fifth of the part's
@@ -507,6 +513,116 @@ fn prepare(part: &PartModel) -> Prepared {
         center: part.center,
     }
 }
+
+/// Two colours are of one material: both chromatic with hues within
+/// [`SAME_HUE_DEG`] — and, when `lit` (the same light too), intensities
+/// within [`SAME_INTENSITY`] — or both achromatic with intensities within
+/// [`SAME_INTENSITY`]. A shadow falling across a coloured face keeps its
+/// hue; what shows through a hole is another material or far darker.
+fn same_material(face: &colour::ColourSample, hsv: (f64, f64, f64), lit: bool) -> bool {
+    let (h, s, v) = hsv;
+    let bright = (255.0 * v - face.intensity).abs() <= SAME_INTENSITY;
+    if face.saturation >= colour::SATURATED {
+        let d = (h - face.hue_deg).rem_euclid(360.0);
+        s >= 0.5 * face.saturation && d.min(360.0 - d) <= SAME_HUE_DEG && (bright || !lit)
+    } else {
+        s < colour::SATURATED && bright
+    }
+}
+
+/// Hue difference within which two chromatic colours are one material, degrees.
+const SAME_HUE_DEG: f64 = 12.0;
+/// Intensity difference (0–255) within which two achromatic colours are one material.
+const SAME_INTENSITY: f64 = 20.0;
+
+/// Whether the image shows the part's next hole beyond one of its ends whose
+/// contour is unseen — as the material does, not as a fitted conic (which
+/// [`hole_beyond_end`] looks for; texture or a weak wall often breaks the
+/// hole's contour up): at the next hole's place ([`EndCheck::next_hole`],
+/// not `hidden`), a ring around it shows the face's own material (the
+/// interior probes' majority colour) while the hole's middle does not —
+/// what lies under the part shows through. A part continuing there has a
+/// hole there; a real end under an occluder shows the occluder's surface,
+/// not a hole in the part's material.
+fn next_hole_seen(
+    h: &Homography,
+    prep: &Prepared,
+    image: &RgbImage,
+    sample_hit: &[bool],
+    hidden: &dyn Fn([f64; 2]) -> bool,
+) -> bool {
+    let proj = projector(h.matrix());
+    let (w, hgt) = (image.width() as f64, image.height() as f64);
+    let in_view = |q: [f64; 2]| q[0] >= 1.0 && q[1] >= 1.0 && q[0] <= w - 2.0 && q[1] <= hgt - 2.0;
+    let material = |q: [f64; 2]| {
+        let px = image.get_pixel(q[0].round() as u32, q[1].round() as u32).0;
+        colour::rgb_to_hsv(px)
+    };
+    let mut fc: Option<Option<colour::ColourSample>> = None;
+    prep.ends.iter().any(|e| {
+        let Some((c, r)) = e.next_hole else {
+            return false;
+        };
+        if e.end.len() < 3 {
+            return false;
+        }
+        let seen = e.end.iter().filter(|&&k| sample_hit[k]).count();
+        if seen as f64 >= END_CONTOUR_UNSUPPORTED * e.end.len() as f64 {
+            return false;
+        }
+        // the face's material, measured once (lazily: most ends are seen)
+        let face = *fc.get_or_insert_with(|| {
+            let pts: Vec<[f64; 2]> = prep
+                .interior
+                .iter()
+                .filter_map(|&p| proj(p))
+                .filter(|&q| in_view(q) && !hidden(q))
+                .collect();
+            (pts.len() >= MIN_FACE_PROBES)
+                .then(|| colour::measure(image, &pts))
+                .flatten()
+        });
+        let Some(face) = face else {
+            return false;
+        };
+        // `r` is the hole's size (geometric mean of its semi-axes)
+        let ring_at = |k: usize, f: f64| {
+            let a = k as f64 * std::f64::consts::TAU / 8.0;
+            [c[0] + f * r * a.cos(), c[1] + f * r * a.sin()]
+        };
+        let (mut ring, mut ring_same) = (0usize, 0usize);
+        for k in 0..8 {
+            let Some(q) = proj(ring_at(k, HOLE_RING)) else { continue };
+            if !in_view(q) || hidden(q) {
+                continue;
+            }
+            ring += 1;
+            ring_same += usize::from(same_material(&face, material(q), false));
+        }
+        let (mut mid, mut mid_other) = (0usize, 0usize);
+        for k in 0..5 {
+            let p = if k == 0 { c } else { ring_at(2 * (k - 1), HOLE_MIDDLE) };
+            let Some(q) = proj(p) else { continue };
+            if !in_view(q) || hidden(q) {
+                continue;
+            }
+            mid += 1;
+            mid_other += usize::from(!same_material(&face, material(q), true));
+        }
+        ring >= 6
+            && ring_same as f64 >= HOLE_RING_SAME * ring as f64
+            && mid >= 4
+            && mid_other as f64 >= HOLE_RING_SAME * mid as f64
+    })
+}
+
+/// Ring probes around a predicted hole, in hole sizes from its centre.
+const HOLE_RING: f64 = 1.7;
+/// Probes of a predicted hole's middle, in hole sizes from its centre.
+const HOLE_MIDDLE: f64 = 0.35;
+/// Fraction of the ring showing the face's material, and of the middle not
+/// showing it, for a hole to be seen.
+const HOLE_RING_SAME: f64 = 0.75;
 
 /// The next hole of the model's row of holes beyond the end at `e` with
 /// outward direction `out`: the two holes nearest the end, if they are of
@@ -1206,7 +1322,7 @@ impl Recognizer {
     /// Whether candidate `c` (index `ci` in resolution order) is contradicted
     /// by the image: a shorter part's end inside it, a textured face, a long
     /// side ending in an unexplained unseen stretch, or its next hole seen
-    /// beyond an unseen end — with what lies under the detections accepted
+    /// beyond an unseen end (as a conic, or in the image's colours) — with what lies under the detections accepted
     /// so far (`accepted`) or under other candidates seen whole (`whole`)
     /// left out.
     #[allow(clippy::too_many_arguments)]
@@ -1250,7 +1366,11 @@ impl Recognizer {
             return false;
         }
         let hit = sample_support(&c.h, prep, &ev.omap);
-        hole_beyond_end(&c.h, prep, ev, &hit, &hidden, &mut scratch.ids)
+        if hole_beyond_end(&c.h, prep, ev, &hit, &hidden, &mut scratch.ids) {
+            return true;
+        }
+        ev.image
+            .is_some_and(|img| next_hole_seen(&c.h, prep, img, &hit, &hidden))
     }
 
     /// Verification score of part `pi` under `h`; also the number of
@@ -3103,5 +3223,63 @@ mod shorter_part {
             "{:?}",
             r.detections[0].center
         );
+    }
+    #[test]
+    fn a_slat_one_hole_off_along_itself_shows_its_next_hole_in_colour() {
+        // a blue slat7 with holes showing the table through them: the model
+        // laid one hole along it stops short of the real end, where the
+        // real slat's next hole shows blue around and table inside
+        let (rec, reference) = slat7_recognizer();
+        let prep = &rec.parts[0];
+        let h7 = similarity(10.0, 1.0, 320.0, 240.0);
+        let inv = h7.matrix().try_inverse().unwrap();
+        let paint = |occluded_below: Option<f64>| {
+            RgbImage::from_fn(640, 480, |x, y| {
+                let v = inv * Vector3::new(x as f64, y as f64, 1.0);
+                let u = [v[0] / v[2], v[1] / v[2]];
+                let blue = image::Rgb([40, 60, 200]);
+                // a blue unknown part over the slat's end, without holes
+                if occluded_below.is_some_and(|x0| u[0] < x0 && u[1].abs() <= 30.0) {
+                    return blue;
+                }
+                let on_slat = u[0].abs() <= 175.0 && u[1].abs() <= 20.0;
+                let in_hole = (0..7).any(|i| {
+                    let cx = (i as f64 - 3.0) * 50.0;
+                    (u[0] - cx).powi(2) + u[1].powi(2) <= 7.5 * 7.5
+                });
+                if on_slat && !in_hole {
+                    blue
+                } else {
+                    image::Rgb([200, 190, 170])
+                }
+            })
+        };
+        let pose = |dx: f64| {
+            let shift = similarity(0.0, 1.0, dx, 0.0);
+            Homography::new(
+                h7.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap(),
+            )
+            .unwrap()
+        };
+        // no end contour seen: only the colours decide
+        let unseen = vec![false; prep.samples.len()];
+        let img = paint(None);
+        for dx in [-50.0, 50.0] {
+            assert!(
+                next_hole_seen(&pose(dx), prep, &img, &unseen, &|_| false),
+                "{dx}"
+            );
+            // unless a detection lies over where that hole shows
+            assert!(
+                !next_hole_seen(&pose(dx), prep, &img, &unseen, &|_| true),
+                "{dx}"
+            );
+        }
+        // in its own place the slat's next holes would lie on the table
+        assert!(!next_hole_seen(&pose(0.0), prep, &img, &unseen, &|_| false));
+        // a real end under an occluder of the same colour shows no hole: the
+        // model one hole along stops short where the occluder begins
+        let covered = paint(Some(-110.0));
+        assert!(!next_hole_seen(&pose(50.0), prep, &covered, &unseen, &|_| false));
     }
 }
