@@ -592,7 +592,9 @@ fn next_hole_seen(
         };
         let (mut ring, mut ring_same) = (0usize, 0usize);
         for k in 0..8 {
-            let Some(q) = proj(ring_at(k, HOLE_RING)) else { continue };
+            let Some(q) = proj(ring_at(k, HOLE_RING)) else {
+                continue;
+            };
             if !in_view(q) || hidden(q) {
                 continue;
             }
@@ -601,7 +603,11 @@ fn next_hole_seen(
         }
         let (mut mid, mut mid_other) = (0usize, 0usize);
         for k in 0..5 {
-            let p = if k == 0 { c } else { ring_at(2 * (k - 1), HOLE_MIDDLE) };
+            let p = if k == 0 {
+                c
+            } else {
+                ring_at(2 * (k - 1), HOLE_MIDDLE)
+            };
             let Some(q) = proj(p) else { continue };
             if !in_view(q) || hidden(q) {
                 continue;
@@ -3280,6 +3286,12 @@ mod shorter_part {
         // a real end under an occluder of the same colour shows no hole: the
         // model one hole along stops short where the occluder begins
         let covered = paint(Some(-110.0));
-        assert!(!next_hole_seen(&pose(50.0), prep, &covered, &unseen, &|_| false));
+        assert!(!next_hole_seen(
+            &pose(50.0),
+            prep,
+            &covered,
+            &unseen,
+            &|_| false
+        ));
     }
 }
