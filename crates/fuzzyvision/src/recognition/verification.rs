@@ -72,6 +72,8 @@
 //!    colour; a shadow across the face keeps it) while its middle does not
 //!    (what lies under the part shows through) — a real end under an
 //!    occluder shows the occluder's surface there, not a hole in the part.
+//!    For both, an end contour supported only by edges a detection accepted
+//!    already explains (its boundary, lying over the end) counts as unseen.
 //!
 //! Hypotheses are verified best first; one is skipped as a duplicate when
 //! its initial pose puts the part's outline within a fifth of the part's
@@ -1296,7 +1298,16 @@ impl Recognizer {
                 }
             }
             if score >= params.accept_score
-                && self.contradicted(&c, ci, ev, &whole, &accepted_outlines, params, &mut scratch)
+                && self.contradicted(
+                    &c,
+                    ci,
+                    ev,
+                    &whole,
+                    &accepted_outlines,
+                    &claimed,
+                    params,
+                    &mut scratch,
+                )
             {
                 score = 0.0;
             }
@@ -1339,6 +1350,7 @@ impl Recognizer {
         ev: &ImageEvidence<'_>,
         whole: &[(usize, Vec<[f64; 2]>)],
         accepted: &[Vec<[f64; 2]>],
+        claimed: &[bool],
         params: &RecognitionParams,
         scratch: &mut Scratch,
     ) -> bool {
@@ -1371,7 +1383,10 @@ impl Recognizer {
         if c.score >= WHOLE_SCORE {
             return false;
         }
-        let hit = sample_support(&c.h, prep, &ev.omap);
+        // an end contour seen only on edges a detection accepted already
+        // explains (its own boundary, where it lies over the end) is no
+        // end of this part's
+        let hit = sample_support_unclaimed(&c.h, prep, &ev.omap, Some(claimed));
         if hole_beyond_end(&c.h, prep, ev, &hit, &hidden, &mut scratch.ids) {
             return true;
         }
@@ -1659,7 +1674,19 @@ fn hole_beyond_end(
 }
 
 /// The model samples of `prep` under `h` that an edge supports (no claims).
+#[cfg(test)]
 fn sample_support(h: &Homography, prep: &Prepared, omap: &OrientationMap) -> Vec<bool> {
+    sample_support_unclaimed(h, prep, omap, None)
+}
+
+/// The model samples of `prep` under `h` that an edge not in `claimed`
+/// supports.
+fn sample_support_unclaimed(
+    h: &Homography,
+    prep: &Prepared,
+    omap: &OrientationMap,
+    claimed: Option<&[bool]>,
+) -> Vec<bool> {
     let proj = projector(h.matrix());
     prep.samples
         .iter()
@@ -1668,7 +1695,7 @@ fn sample_support(h: &Homography, prep: &Prepared, omap: &OrientationMap) -> Vec
                 return false;
             };
             let normal = fast_atan2(b[1] - a[1], b[0] - a[0]) + std::f64::consts::FRAC_PI_2;
-            omap.support(a[0], a[1], orientation_bin(normal), None)
+            omap.support(a[0], a[1], orientation_bin(normal), claimed)
                 .is_some()
         })
         .collect()
@@ -3293,5 +3320,45 @@ mod shorter_part {
             &unseen,
             &|_| false
         ));
+    }
+    #[test]
+    fn an_end_seen_only_on_a_detections_edge_is_unseen() {
+        // the slat7 model laid one hole along the real slat, its short end
+        // on another part's straight boundary crossing the slat there: that
+        // edge supports the end contour, so the next hole beyond is not
+        // looked for — unless a detection accepted already explains it
+        let (rec, reference) = slat7_recognizer();
+        let params = RecognitionParams::default();
+        let mut prims = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+        prims
+            .lines
+            .push(Segment::new([-125.0, -15.0], [-125.0, 15.0]).unwrap());
+        let h7 = similarity(10.0, 1.0, 320.0, 240.0);
+        let (edges, features) = view_of(&map_prims(&prims, &h7), 640, 480);
+        let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+        let prep = &rec.parts[0];
+        let shift = similarity(0.0, 1.0, 50.0, 0.0);
+        let h = Homography::new(
+            h7.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap(),
+        )
+        .unwrap();
+        let mut ids = Vec::new();
+        let hit = sample_support(&h, prep, &ev.omap);
+        assert!(!hole_beyond_end(&h, prep, &ev, &hit, &|_| false, &mut ids));
+        // the crossing boundary's pixels claimed by a detection
+        let (a, b) = (
+            h7.apply_xy([-125.0, -15.0]).unwrap(),
+            h7.apply_xy([-125.0, 15.0]).unwrap(),
+        );
+        let (w, hgt) = (ev.omap.width, ev.omap.height);
+        let mut claimed = vec![false; w * hgt];
+        for y in 0..hgt {
+            for x in 0..w {
+                let p = [x as f64, y as f64];
+                claimed[y * w + x] = segment_distance(a, b, p) <= 3.0;
+            }
+        }
+        let hit = sample_support_unclaimed(&h, prep, &ev.omap, Some(&claimed));
+        assert!(hole_beyond_end(&h, prep, &ev, &hit, &|_| false, &mut ids));
     }
 }
