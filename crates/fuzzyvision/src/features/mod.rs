@@ -264,6 +264,10 @@ pub fn extract_from_edges(edges: &Edges, params: &FeatureParams) -> Result<Featu
     // line candidates per chain): no copies of a growing candidate list.
     let mut lines = Vec::with_capacity(3 * edges.chains.len());
     let mut arcs = Vec::new();
+    // The line candidates' supports, in one buffer (room for every chain
+    // point and half as many again for merged lines' unions).
+    let mut store: Vec<[f64; 2]> =
+        Vec::with_capacity(edges.chains.iter().map(|c| c.points.len()).sum::<usize>() * 3 / 2);
     let mut pts: Vec<[f64; 2]> = Vec::new();
     let mut scratch = segment::Scratch::default();
     for chain in &edges.chains {
@@ -281,7 +285,7 @@ pub fn extract_from_edges(edges: &Edges, params: &FeatureParams) -> Result<Featu
         if pts.len() < segment::MIN_CHAIN_POINTS {
             // At most a short piece, for the collinear merge.
             if params.merge_piece_gap_px > 0.0 {
-                lines.extend(segment::short_chain_piece(&pts, params));
+                lines.extend(segment::short_chain_piece(&pts, params, &mut store));
             }
             continue;
         }
@@ -291,23 +295,24 @@ pub fn extract_from_edges(edges: &Edges, params: &FeatureParams) -> Result<Featu
             params,
             &mut scratch,
             &mut lines,
+            &mut store,
             &mut arcs,
         );
     }
     let arcs = segment::merge_arcs(arcs, params);
-    let mut lines = segment::merge_lines(lines, params);
+    let mut lines = segment::merge_lines(lines, &mut store, params);
     // Pieces that merged into no line are dropped. Lines that pieces made
     // (cut at texture junctions, ≥ `min_line_length_px` only once merged)
     // had no collinear partner across a larger gap during the first pass:
     // a second pass lets them merge as lines.
     lines.retain(|l| l.fit.length_px() >= params.min_line_length_px);
     if params.merge_piece_gap_px > 0.0 {
-        lines = segment::merge_lines(lines, params);
+        lines = segment::merge_lines(lines, &mut store, params);
     }
     let mut features = Features {
         lines: lines
             .into_iter()
-            .map(|l| LineFeature::from_fit(&l.fit, to_f32(&l.pts)))
+            .map(|l| LineFeature::from_fit(&l.fit, to_f32(l.support(&store))))
             .collect(),
         ellipses: arcs
             .into_iter()

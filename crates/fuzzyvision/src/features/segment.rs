@@ -15,10 +15,30 @@ use super::fit::{
 };
 use super::FeatureParams;
 
-/// A line candidate with its support.
+/// A line candidate with its support: the points `store[pts[0]..pts[1]]`
+/// of one point store shared by all candidates of an image (no allocation
+/// per candidate, of which a textured scene has about 4000).
+#[derive(Clone, Copy)]
 pub(super) struct LineCand {
     pub fit: LineFit,
-    pub pts: Vec<[f64; 2]>,
+    pub pts: [usize; 2],
+}
+
+impl LineCand {
+    /// The candidate of `fit` with support `span`, appended to `store`.
+    fn stored(fit: LineFit, span: &[[f64; 2]], store: &mut Vec<[f64; 2]>) -> LineCand {
+        let start = store.len();
+        store.extend_from_slice(span);
+        LineCand {
+            fit,
+            pts: [start, store.len()],
+        }
+    }
+
+    /// The support in `store`.
+    pub fn support<'a>(&self, store: &'a [[f64; 2]]) -> &'a [[f64; 2]] {
+        &store[self.pts[0]..self.pts[1]]
+    }
 }
 
 /// An arc candidate with its support.
@@ -47,8 +67,12 @@ const PIECE_OFFSET_PX: f64 = 1.0;
 const PIECE_ANGLE_DEG: f64 = 20.0;
 
 /// Short pieces of chains too short to be split: a line piece when straight.
-pub(super) fn short_chain_piece(pts: &[[f64; 2]], p: &FeatureParams) -> Option<LineCand> {
-    line_from(pts, p, MIN_PIECE_PX)
+pub(super) fn short_chain_piece(
+    pts: &[[f64; 2]],
+    p: &FeatureParams,
+    store: &mut Vec<[f64; 2]>,
+) -> Option<LineCand> {
+    line_from(pts, p, MIN_PIECE_PX, store)
 }
 
 /// Largest gap (eccentric anomaly) counted as covered, degrees.
@@ -249,6 +273,7 @@ pub(super) fn split_chain(
     p: &FeatureParams,
     scratch: &mut Scratch,
     lines: &mut Vec<LineCand>,
+    store: &mut Vec<[f64; 2]>,
     arcs: &mut Vec<ArcCand>,
 ) {
     if pts.len() < MIN_CHAIN_POINTS {
@@ -466,11 +491,8 @@ pub(super) fn split_chain(
             // at least `min_line_length_px` long is one of at least `MIN_PIECE_PX`).
             let whole = (best.0, best.1) == (bp[k], bp[k + 1] + 1);
             if let Some(l) = seg_lines[k].take().filter(|_| whole) {
-                lines.push(LineCand {
-                    fit: l.fit,
-                    pts: seq[l.lo..l.hi].to_vec(),
-                });
-            } else if let Some(l) = line_from(&seq[best.0..best.1], p, MIN_PIECE_PX) {
+                lines.push(LineCand::stored(l.fit, &seq[l.lo..l.hi], store));
+            } else if let Some(l) = line_from(&seq[best.0..best.1], p, MIN_PIECE_PX, store) {
                 lines.push(l);
             }
         }
@@ -479,12 +501,14 @@ pub(super) fn split_chain(
 
 /// TLS line over a span, ends trimmed of points that bend away; `None` when
 /// shorter than `min_len` or too rough.
-fn line_from(span: &[[f64; 2]], p: &FeatureParams, min_len: f64) -> Option<LineCand> {
+fn line_from(
+    span: &[[f64; 2]],
+    p: &FeatureParams,
+    min_len: f64,
+    store: &mut Vec<[f64; 2]>,
+) -> Option<LineCand> {
     let (fit, lo, hi) = line_fit(span, p, min_len)?;
-    Some(LineCand {
-        fit,
-        pts: span[lo..hi].to_vec(),
-    })
+    Some(LineCand::stored(fit, &span[lo..hi], store))
 }
 
 /// The fit of [`line_from`] and the trimmed range `lo..hi` of `span` it is fitted to.
@@ -686,7 +710,13 @@ impl LineSums {
 /// both ends (a piece passing the gates has an endpoint in it: it is not
 /// longer than the current line). The union's RMS is tested from point sums
 /// before a union is built.
-pub(super) fn merge_lines(lines: Vec<LineCand>, p: &FeatureParams) -> Vec<LineCand> {
+///
+/// A merged line's support is appended to `store`.
+pub(super) fn merge_lines(
+    lines: Vec<LineCand>,
+    store: &mut Vec<[f64; 2]>,
+    p: &FeatureParams,
+) -> Vec<LineCand> {
     // Longest first, ties in input order (the order of a stable sort),
     // sorting keys rather than moving the candidates: one integer per line
     // whose order is (length descending by `total_cmp`, index ascending).
@@ -696,14 +726,7 @@ pub(super) fn merge_lines(lines: Vec<LineCand>, p: &FeatureParams) -> Vec<LineCa
         .map(|(j, l)| (u128::from(!total_order_key(l.fit.length_px())) << 32) | j as u128)
         .collect();
     order.sort_unstable();
-    let mut slots: Vec<Option<LineCand>> = lines.into_iter().map(Some).collect();
-    // (Sized up front: a `filter_map` collect would grow and copy.)
-    let mut lines: Vec<LineCand> = Vec::with_capacity(order.len());
-    lines.extend(
-        order
-            .iter()
-            .filter_map(|&k| slots[k as u32 as usize].take()),
-    );
+    let lines: Vec<LineCand> = order.iter().map(|&k| lines[k as u32 as usize]).collect();
     let cos_max = p.merge_angle_deg.to_radians().cos();
     let cos_piece = PIECE_ANGLE_DEG.to_radians().cos();
     let is_piece = |l: &LineFit| l.length_px() < p.min_line_length_px;
@@ -731,10 +754,7 @@ pub(super) fn merge_lines(lines: Vec<LineCand>, p: &FeatureParams) -> Vec<LineCa
             continue;
         }
         taken[i] = true;
-        let mut cur = LineCand {
-            fit: lines[i].fit,
-            pts: std::mem::take(&mut lines[i].pts),
-        };
+        let mut cur = lines[i];
         // The current line's sums: those of `lines[i]` until it absorbs.
         let mut cur_sums: Option<LineSums> = None;
         absorbed_ids.clear();
@@ -823,9 +843,10 @@ pub(super) fn merge_lines(lines: Vec<LineCand>, p: &FeatureParams) -> Vec<LineCa
                 // (Until it absorbs, the current line's sums are those of
                 // `lines[i]`, which an earlier seed may have computed.)
                 let cs = *cur_sums.get_or_insert_with(|| {
-                    sums[i].unwrap_or_else(|| LineSums::of(&cur.pts, origin))
+                    sums[i].unwrap_or_else(|| LineSums::of(cur.support(store), origin))
                 });
-                let sj = *sums[j].get_or_insert_with(|| LineSums::of(&lines[j].pts, origin));
+                let sj =
+                    *sums[j].get_or_insert_with(|| LineSums::of(lines[j].support(store), origin));
                 let union_sums = cs.add(&sj);
                 if union_sums.tls_rms() > p.line_max_rms_px {
                     continue;
@@ -847,18 +868,16 @@ pub(super) fn merge_lines(lines: Vec<LineCand>, p: &FeatureParams) -> Vec<LineCa
             }
         }
         if !absorbed_ids.is_empty() {
-            // The union's support in merge order (not along the line).
-            let total = cur.pts.len()
-                + absorbed_ids
-                    .iter()
-                    .map(|&j| lines[j].pts.len())
-                    .sum::<usize>();
-            cur.pts.reserve_exact(total - cur.pts.len());
+            // The union's support in merge order (not along the line),
+            // appended to the store.
+            let start = store.len();
+            store.extend_from_within(cur.pts[0]..cur.pts[1]);
             for &j in &absorbed_ids {
-                cur.pts.extend_from_slice(&lines[j].pts);
+                store.extend_from_within(lines[j].pts[0]..lines[j].pts[1]);
             }
+            cur.pts = [start, store.len()];
             // Its exact fit, oriented like the fit from the sums.
-            if let Some(nf) = fit_line(&cur.pts) {
+            if let Some(nf) = fit_line(cur.support(store)) {
                 cur.fit = nf.oriented_like(cur.fit.direction);
             }
         }
