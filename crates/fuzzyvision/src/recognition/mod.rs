@@ -194,6 +194,8 @@ pub struct TracedHypothesis {
     pub score: f64,
     /// What became of it.
     pub outcome: HypothesisOutcome,
+    /// The refined `image_from_model` of a verified hypothesis, row-major.
+    pub homography: Option<[f64; 9]>,
 }
 
 /// One candidate as traced through conflict resolution.

@@ -16,7 +16,11 @@
 //!    feature of similar size or direction (a line: the longest, but of
 //!    parallel candidates the innermost — a side wall's foot or a shadow
 //!    runs just outside the top face the model describes); the homography
-//!    is re-estimated from all matches by the mixed point/line DLT.
+//!    is re-estimated from all matches by the mixed point/line DLT. When
+//!    every matched line is nearly parallel (a slat without its end lines)
+//!    the poles of the lines with respect to the matched conics are added
+//!    as points: centres on the axis and sides parallel to it leave a
+//!    shear along the axis free.
 //! 3. **Score**: the model's contours are sampled every 2 reference pixels
 //!    and projected; a sample is supported when an edge pixel within one
 //!    pixel has a gradient direction within ±22.5° of the projected normal.
@@ -872,6 +876,40 @@ impl Recognizer {
         }
     }
 
+    /// Diagnostics: the verification score of part `name` under
+    /// `image_from_model` `h` (row-major) in `image`, and after refinement
+    /// from it: `(score, refined score, refined homography)`; `None` for an
+    /// unknown part or a singular `h`.
+    pub fn score_pose(
+        &self,
+        image: &RgbImage,
+        params: &RecognitionParams,
+        name: &str,
+        h: [f64; 9],
+    ) -> Result<Option<(f64, f64, [f64; 9])>> {
+        check_image(image)?;
+        let Some(pi) = self.model.parts.iter().position(|p| p.name == name) else {
+            return Ok(None);
+        };
+        let Ok(h) = Homography::new(Matrix3::from_row_slice(&h)) else {
+            return Ok(None);
+        };
+        let edges = crate::edges::canny_rgb(image, &params.features.canny)
+            .map_err(|e| RecognitionError::Stage(format!("edge detection: {e}")))?;
+        let features = crate::features::extract_from_edges(&edges, &params.features)
+            .map_err(|e| RecognitionError::Stage(format!("feature extraction: {e}")))?;
+        let ev = ImageEvidence::new(Some(image), &edges, &features, &params.grouping);
+        let mut scratch = Scratch::default();
+        let (s0, _) = self.score(&h, pi, &ev, None, params, &mut scratch);
+        let part = &self.model.parts[pi];
+        let prep = &self.parts[pi];
+        let r = refine(h, prep, &ev, &mut scratch, |h| {
+            plausible(h, part, prep, params).is_some()
+        });
+        let (s1, _) = self.score(&r, pi, &ev, None, params, &mut scratch);
+        Ok(Some((s0, s1, detection_of(part, &r, 0.0, 0.0).homography)))
+    }
+
     /// Evaluates the rule base on every measured configuration in every
     /// query order (Eqs. 8–9 through the index). Returns the hypotheses
     /// (best first; those of the fallback kind, conic between two lines,
@@ -986,9 +1024,14 @@ impl Recognizer {
         params: &RecognitionParams,
         mut trace: Option<&mut Trace>,
     ) -> (Vec<Candidate>, usize) {
-        let mut note = |hy: &Hypothesis, center: Option<[f64; 2]>, score: f64, outcome| {
+        let mut note = |hy: &Hypothesis,
+                        center: Option<[f64; 2]>,
+                        score: f64,
+                        outcome,
+                        hm: Option<[f64; 9]>| {
             if let Some(t) = trace.as_deref_mut() {
                 t.hypotheses.push(TracedHypothesis {
+                    homography: hm,
                     part: self.model.parts[hy.part].name.clone(),
                     credibility: hy.credibility,
                     center: center.unwrap_or([f64::NAN; 2]),
@@ -1012,15 +1055,15 @@ impl Recognizer {
                 .reordered(hy.order);
             let Some(h0) = initial_homography(&prep.prims, &mc.configuration, &ev.prims, &measured)
             else {
-                note(hy, None, f64::NAN, HypothesisOutcome::NoHomography);
+                note(hy, None, f64::NAN, HypothesisOutcome::NoHomography, None);
                 continue;
             };
             let Some(c0) = h0.apply_xy(part.center) else {
-                note(hy, None, f64::NAN, HypothesisOutcome::Implausible);
+                note(hy, None, f64::NAN, HypothesisOutcome::Implausible, None);
                 continue;
             };
             let Some(scale0) = plausible(&h0, part, prep, params) else {
-                note(hy, Some(c0), f64::NAN, HypothesisOutcome::Implausible);
+                note(hy, Some(c0), f64::NAN, HypothesisOutcome::Implausible, None);
                 continue;
             };
             let size0 = scale0 * prep.outline_area.sqrt();
@@ -1046,7 +1089,7 @@ impl Recognizer {
                     && pose_distance(h, &h0, &part.outline) < DUPLICATE_POSE * size0
             });
             if near_accepted || seen_pose || any_pose >= MAX_REJECTED_AROUND {
-                note(hy, Some(c0), f64::NAN, HypothesisOutcome::Duplicate);
+                note(hy, Some(c0), f64::NAN, HypothesisOutcome::Duplicate, None);
                 continue;
             }
             verified += 1;
@@ -1065,6 +1108,9 @@ impl Recognizer {
                 } else {
                     HypothesisOutcome::Rejected
                 },
+                params
+                    .trace
+                    .then(|| detection_of(part, &h, 0.0, 0.0).homography),
             );
             if score >= params.accept_score {
                 // another hypothesis may land on an instance already found after refinement
@@ -2174,6 +2220,25 @@ fn refine(
     h
 }
 
+/// A matched line gives a pole of a matched conic for refinement when its
+/// distance from the conic's centre is between these many semi-major axes
+/// (nearer, the pole runs off towards infinity and is ill-conditioned;
+/// farther, it falls onto the centre and adds nothing).
+const POLE_NEAR: f64 = 1.2;
+const POLE_FAR: f64 = 4.0;
+/// Matched lines all within this angle of each other leave the pose
+/// degenerate (see [`refine_once`]).
+const PARALLEL_DEG: f64 = 20.0;
+
+/// One round of refinement: the model matched under `h`, and `h`
+/// re-estimated from the matches (conic centres and lines) by the mixed
+/// point/line DLT. When every matched line is nearly parallel — a slat
+/// seen without its end lines — the hole centres, collinear on the axis,
+/// and the sides, parallel to it, leave a shear along the axis free (an
+/// elation with the axis as its axis: the DLT's solution is then noise,
+/// often implausible, and refinement stopped at the initial pose); the
+/// poles of the matched lines with respect to the matched conics
+/// (covariant, as in the initial pose) lie off the axis and fix it.
 fn refine_once(
     h: &Homography,
     prep: &Prepared,
@@ -2200,6 +2265,34 @@ fn refine_once(
     }
     if points.len() + lines.len() < 5 {
         return None;
+    }
+    let matched: Vec<usize> = (0..lm.len()).filter(|&k| lm[k].is_some()).collect();
+    let turn = |k: usize| {
+        let d = (prep.prims.lines[k].angle_rad() - prep.prims.lines[matched[0]].angle_rad())
+            .rem_euclid(std::f64::consts::PI);
+        d.min(std::f64::consts::PI - d)
+    };
+    if matched.iter().all(|&k| turn(k) < PARALLEL_DEG.to_radians()) {
+        for (k, m) in cm.iter().enumerate() {
+            let Some(i) = *m else { continue };
+            let (mc, ic) = (&prep.prims.conics[k], &ev.prims.conics[i]);
+            let a = mc.ellipse.semi_axes[0].max(mc.ellipse.semi_axes[1]);
+            let c = mc.ellipse.center;
+            for &j in &matched {
+                let l = &prep.prims.lines[j].line;
+                let d = (l[0] * c[0] + l[1] * c[1] + l[2]).abs();
+                if !(POLE_NEAR * a..=POLE_FAR * a).contains(&d) {
+                    continue;
+                }
+                let il = &ev.prims.lines[lm[j].expect("matched")].line;
+                if let (Ok(p), Ok(q)) = (
+                    crate::geometry::pole(&mc.conic, l),
+                    crate::geometry::pole(&ic.conic, il),
+                ) {
+                    points.push((p, q));
+                }
+            }
+        }
     }
     Homography::from_points_and_lines(&points, &lines).ok()
 }
@@ -2951,6 +3044,57 @@ mod shorter_part {
             &|_| false,
         );
         assert!(f.textured(), "{f:?}");
+    }
+
+    #[test]
+    fn refinement_of_a_slat_without_its_end_lines_is_not_sheared() {
+        // a slat7 seen in perspective with both end lines unseen: the hole
+        // centres lie on the axis and the sides run parallel to it, so the
+        // lines and centres alone leave a shear along the axis free; the
+        // poles of the sides with respect to the holes fix it
+        let (rec, reference) = slat7_recognizer();
+        let prep = &rec.parts[0];
+        let part = &rec.model.parts[0];
+        let persp = Homography::new(Matrix3::new(
+            1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 3e-4, 1e-4, 1.0,
+        ))
+        .unwrap();
+        let truth = persp
+            .compose(&similarity(15.0, 0.9, 300.0, 230.0))
+            .compose(&reference.inverse());
+        let mut seen = map_prims(&prep.prims, &truth);
+        let longest = seen.lines.iter().map(|l| l.length).fold(0.0, f64::max);
+        seen.lines.retain(|l| l.length > 0.5 * longest);
+        assert_eq!(seen.lines.len(), 2, "the two sides");
+        let (edges, features) = view_of(&seen, 640, 480);
+        let ev = ImageEvidence::new(None, &edges, &features, &Default::default());
+        // start a little off: shifted along the slat and turned by 1°
+        let (s, c) = 1f64.to_radians().sin_cos();
+        let m = part.center;
+        let off = Homography::new(Matrix3::new(
+            c,
+            -s,
+            m[0] - c * m[0] + s * m[1] + 2.0,
+            s,
+            c,
+            m[1] - s * m[0] - c * m[1] + 1.0,
+            0.0,
+            0.0,
+            1.0,
+        ))
+        .unwrap();
+        let h0 = truth.compose(&off);
+        let params = RecognitionParams::default();
+        let mut scratch = Scratch::default();
+        let h = refine(h0, prep, &ev, &mut scratch, |h| {
+            plausible(h, part, prep, &params).is_some()
+        });
+        let err = part
+            .outline
+            .iter()
+            .map(|&p| dist(h.apply_xy(p).unwrap(), truth.apply_xy(p).unwrap()))
+            .fold(0.0, f64::max);
+        assert!(err < 0.5, "outline off by {err:.2} px");
     }
 
     #[test]
