@@ -3363,10 +3363,8 @@ mod shorter_part {
         let (rec, reference) = slat7_recognizer();
         let prep = &rec.parts[0];
         let part = &rec.model.parts[0];
-        let persp = Homography::new(Matrix3::new(
-            1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 3e-4, 1e-4, 1.0,
-        ))
-        .unwrap();
+        let persp =
+            Homography::new(Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 3e-4, 1e-4, 1.0)).unwrap();
         let truth = persp
             .compose(&similarity(15.0, 0.9, 300.0, 230.0))
             .compose(&reference.inverse());
