@@ -74,27 +74,28 @@ impl PointGrid {
             let (cx, cy) = ((x as f64 / CELL) as usize, (y as f64 / CELL) as usize);
             (cx < nx && cy < ny).then(|| (cy * nx + cx) as u32)
         };
-        // one pass over the chains: each valid point with its cell
-        let mut keyed: Vec<(u32, [f32; 4])> =
-            Vec::with_capacity(edges.chains.iter().map(|c| c.points.len()).sum::<usize>());
+        // two passes over the chains (count per cell, then place), in chain
+        // order within each cell, with no intermediate list
+        let points = || {
+            edges
+                .chains
+                .iter()
+                .flat_map(|c| &c.points)
+                .filter(|p| p.gx.is_finite() && p.gy.is_finite())
+                .filter_map(|p| cell_of(p.x, p.y).map(|k| (k, p)))
+        };
         let mut start = vec![0u32; nx * ny + 1];
-        for p in edges.chains.iter().flat_map(|c| &c.points) {
-            if !(p.gx.is_finite() && p.gy.is_finite()) {
-                continue;
-            }
-            if let Some(k) = cell_of(p.x, p.y) {
-                start[k as usize + 1] += 1;
-                keyed.push((k, [p.x, p.y, p.gx, p.gy]));
-            }
+        for (k, _) in points() {
+            start[k as usize + 1] += 1;
         }
         for k in 0..nx * ny {
             start[k + 1] += start[k];
         }
         let mut fill = start.clone();
-        let mut pts = vec![[0f32; 4]; keyed.len()];
-        for (k, q) in keyed {
+        let mut pts = vec![[0f32; 4]; start[nx * ny] as usize];
+        for (k, p) in points() {
             let f = &mut fill[k as usize];
-            pts[*f as usize] = q;
+            pts[*f as usize] = [p.x, p.y, p.gx, p.gy];
             *f += 1;
         }
         PointGrid { pts, start, nx, ny }

@@ -430,6 +430,17 @@ fn near_lines(prims: &Primitives, ci: usize, params: &GroupingParams) -> Vec<(f6
         .iter()
         .enumerate()
         .filter(|(_, l)| l.length >= min_len)
+        .filter(|(_, l)| {
+            // the segment's nearest point lies in its bounding box: a box
+            // clearly beyond `reach` (a margin far above rounding) cannot
+            // pass the test below, so the division is spared
+            let gap = |v: f64, e0: f64, e1: f64| (e0.min(e1) - v).max(v - e0.max(e1)).max(0.0);
+            let (gx, gy) = (
+                gap(centre[0], l.p0[0], l.p1[0]),
+                gap(centre[1], l.p0[1], l.p1[1]),
+            );
+            gx * gx + gy * gy <= (reach * (1.0 + 1e-6)).powi(2)
+        })
         .filter_map(|(li, l)| {
             let d = l.distance_to(centre);
             let d_line = (l.line[0] * centre[0] + l.line[1] * centre[1] + l.line[2]).abs();
