@@ -1287,6 +1287,33 @@ mod tests {
         ]
     }
 
+    /// An open edge chain through `points` (gradient along x).
+    fn open_chain(points: &[[f64; 2]]) -> EdgeChain {
+        EdgeChain {
+            points: points
+                .iter()
+                .map(|q| EdgePoint {
+                    x: q[0] as f32,
+                    y: q[1] as f32,
+                    gx: 1.0,
+                    gy: 0.0,
+                })
+                .collect(),
+            closed: false,
+        }
+    }
+
+    /// A recognised part with the given outline (centre and score do not matter here).
+    fn seen(name: &str, outline_px: Vec<[f64; 2]>) -> SeenPart {
+        SeenPart {
+            part: name.into(),
+            center_px: [100.0, 100.0],
+            angle_deg: 0.0,
+            outline_px,
+            score: 0.9,
+        }
+    }
+
     fn edges_of(polys: &[Vec<[f64; 2]>], w: u32, h: u32) -> Edges {
         let chains = polys
             .iter()
@@ -1322,26 +1349,8 @@ mod tests {
             .filter(|p| !inside(&above, *p))
             .collect();
         let mut e = edges_of(std::slice::from_ref(&above), 200, 200);
-        e.chains.push(EdgeChain {
-            points: lower_visible
-                .iter()
-                .map(|q| EdgePoint {
-                    x: q[0] as f32,
-                    y: q[1] as f32,
-                    gx: 1.0,
-                    gy: 0.0,
-                })
-                .collect(),
-            closed: false,
-        });
+        e.chains.push(open_chain(&lower_visible));
         let mask = EdgeMask::from_edges(&e);
-        let seen = |name: &str, o: Vec<[f64; 2]>| SeenPart {
-            part: name.into(),
-            center_px: [100.0, 100.0],
-            angle_deg: 0.0,
-            outline_px: o,
-            score: 0.9,
-        };
         let parts = vec![
             seen("slat7", below),
             seen("slat3", above),
@@ -1443,26 +1452,8 @@ mod tests {
             .filter(|p| !inside(&upper_sil, *p))
             .collect();
         let mut e = edges_of(std::slice::from_ref(&upper_sil), 200, 200);
-        e.chains.push(EdgeChain {
-            points: lower_visible
-                .iter()
-                .map(|q| EdgePoint {
-                    x: q[0] as f32,
-                    y: q[1] as f32,
-                    gx: 1.0,
-                    gy: 0.0,
-                })
-                .collect(),
-            closed: false,
-        });
+        e.chains.push(open_chain(&lower_visible));
         let mask = EdgeMask::from_edges(&e);
-        let seen = |name: &str, o: Vec<[f64; 2]>| SeenPart {
-            part: name.into(),
-            center_px: [100.0, 100.0],
-            angle_deg: 0.0,
-            outline_px: o,
-            score: 0.9,
-        };
         let parts = vec![seen("rim", upper_top.clone()), seen("nut", lower.clone())];
         // the top-face outlines do not overlap: no evidence
         assert!(above_relations(&parts, &mask).is_empty());
