@@ -1,11 +1,15 @@
 //! Recall and accuracy of the feature stage against the simulator's ground truth.
 //!
-//! `cargo run --release -p fuzzyvision --example feature_recall -- [N_PER_KIND] [--list] [--why]`
+//! `cargo run --release -p fuzzyvision --example feature_recall -- [N_PER_KIND] [--list] [--why] [--trim]`
 //!
-//! `--list` prints every missed primitive; `--why` sorts the missed lines by
-//! cause: merge (the unmerged line pieces — extraction with merging off —
-//! cover half the visible length, no merged line does; "polluted" when a
-//! merged line lies on it but fails the match test); otherwise edges missing
+//! `--trim` turns on `FeatureParams::trim_bent_line_ends`.
+//!
+//! `--list` prints every missed primitive (and every recovered line with
+//! its angle error and coverage, to compare two runs line by line);
+//! `--why` sorts the missed lines by cause: merge (the unmerged line
+//! pieces — extraction with merging off — cover half the visible length, no
+//! merged line does; "polluted" when a merged line lies on it but fails the
+//! match test); otherwise edges missing
 //! (edge points within 1 px with a gradient within 20° of the normal cover
 //! less than half), broken chains (they do, but no single chain does), or
 //! segmentation (one chain does, its line pieces do not).
@@ -165,6 +169,12 @@ fn score(truth: &GroundTruth, f: &Features, t: &mut Tally, list: bool, name: &st
                     t.lines_found += 1;
                     t.angle_err_deg.push(e);
                     t.coverage.push(cover);
+                    if list {
+                        println!(
+                            "  hit line {name} {} #{} {:?}->{:?} angle err {e:.3} coverage {cover:.3}",
+                            inst.part, l.index, l.p0_px, l.p1_px
+                        );
+                    }
                 }
                 None => {
                     if list {
@@ -460,7 +470,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build_global()?;
-    let params = FeatureParams::default();
+    let params = FeatureParams {
+        trim_bent_line_ends: args.iter().any(|a| a == "--trim"),
+        ..FeatureParams::default()
+    };
     let mut scenes: Vec<(String, Scene, bool)> = Vec::new();
     for (p, textured) in [("scene1", false), ("scene2", true), ("scene3", false)] {
         scenes.push((p.to_string(), Scene::preset(p, 1)?, textured));

@@ -48,6 +48,7 @@ pub struct Features {
 
 mod fit;
 mod segment;
+mod trim;
 
 pub(crate) use fit::sampson_fn;
 pub use fit::{
@@ -114,6 +115,12 @@ pub struct FeatureParams {
     /// pieces that merge into nothing of at least `min_line_length_px` are
     /// dropped.
     pub merge_piece_gap_px: f64,
+    /// Cut line ends bent into a rounded corner against a robust line of
+    /// the run (see `features/trim.rs`). Off by default: it raises textured
+    /// line recall (0.847 → 0.861 in `examples/feature_recall -- 50`), but
+    /// recognition with it was mixed (better on some scene kinds and seed
+    /// sets, worse on others).
+    pub trim_bent_line_ends: bool,
 }
 
 impl Default for FeatureParams {
@@ -134,6 +141,7 @@ impl Default for FeatureParams {
             merge_offset_px: 1.5,
             merge_gap_px: 80.0,
             merge_piece_gap_px: 6.0,
+            trim_bent_line_ends: false,
         }
     }
 }

@@ -13,6 +13,7 @@ use super::fit::{
     conic_from_moments, coverage_deg, finish_ellipse, fit_ellipse, fit_line, sampson_stats,
     EllipseFit, Frame, LineFit, Moments,
 };
+use super::trim::trim_to_core;
 use super::FeatureParams;
 
 /// A line candidate with its support.
@@ -460,9 +461,10 @@ pub(super) fn split_chain(
             // at least `min_line_length_px` long is one of at least `MIN_PIECE_PX`).
             let whole = (best.0, best.1) == (bp[k], bp[k + 1] + 1);
             if let Some(l) = seg_lines[k].take().filter(|_| whole) {
+                let (fit, lo, hi) = trim(p, seq, l.fit, l.lo, l.hi);
                 lines.push(LineCand {
-                    fit: l.fit,
-                    pts: seq[l.lo..l.hi].to_vec(),
+                    fit,
+                    pts: seq[lo..hi].to_vec(),
                 });
             } else if let Some(l) = line_from(&seq[best.0..best.1], p, MIN_PIECE_PX) {
                 lines.push(l);
@@ -475,10 +477,26 @@ pub(super) fn split_chain(
 /// shorter than `min_len` or too rough.
 fn line_from(span: &[[f64; 2]], p: &FeatureParams, min_len: f64) -> Option<LineCand> {
     let (fit, lo, hi) = line_fit(span, p, min_len)?;
+    let (fit, lo, hi) = trim(p, span, fit, lo, hi);
     Some(LineCand {
         fit,
         pts: span[lo..hi].to_vec(),
     })
+}
+
+/// [`trim_to_core`] when `trim_bent_line_ends` is on.
+fn trim(
+    p: &FeatureParams,
+    span: &[[f64; 2]],
+    fit: LineFit,
+    lo: usize,
+    hi: usize,
+) -> (LineFit, usize, usize) {
+    if p.trim_bent_line_ends {
+        trim_to_core(span, fit, lo, hi)
+    } else {
+        (fit, lo, hi)
+    }
 }
 
 /// The fit of [`line_from`] and the trimmed range `lo..hi` of `span` it is fitted to.
