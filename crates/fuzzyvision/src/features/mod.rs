@@ -117,9 +117,13 @@ pub struct FeatureParams {
     pub merge_piece_gap_px: f64,
     /// Cut line ends bent into a rounded corner against a robust line of
     /// the run (see `features/trim.rs`). Off by default: it raises textured
-    /// line recall (0.847 → 0.861 in `examples/feature_recall -- 50`), but
-    /// recognition with it was mixed (better on some scene kinds and seed
-    /// sets, worse on others).
+    /// line recall (0.847 → 0.861 in `examples/feature_recall -- 50`) at
+    /// about 0.35 ms more per textured image, but `recognition_bench` loses
+    /// scene3's preset slat3 under the slat5 (a detection in a wrong pose
+    /// that scored just over the acceptance threshold, now just under) and
+    /// one slat3 of random1 5018 (the model's hue sets move by a few degrees,
+    /// reordering near-equal credibilities, and the correct hypothesis comes
+    /// after three rejections there and is skipped): `examples/trim_ab`.
     pub trim_bent_line_ends: bool,
 }
 
