@@ -5,7 +5,9 @@
 //! four whether the instance of PART near X,Y was detected (score,
 //! credibility); `HYP=1` lists the traced hypotheses of that part within
 //! 80 px (credibility, centre, score, outcome, in verification order), where
-//! a reordering of near-equal credibilities shows. Last, the line features
+//! a reordering of near-equal credibilities shows, and its candidates
+//! (index in the trace, for `fp_view`; score before → after conflict
+//! resolution). Last, the line features
 //! within RADIUS (default 60) px of X,Y that the trim changes in the scene.
 //!
 //! ```sh
@@ -82,6 +84,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     println!(
                         "    credibility {:.3} at [{:.0}, {:.0}] score {:.3} {:?}",
                         h.credibility, h.center[0], h.center[1], h.score, h.outcome
+                    );
+                }
+            }
+            let cands = out.trace.iter().flat_map(|t| &t.candidates).enumerate();
+            for (i, c) in cands {
+                if &c.part == part && dist(c.center, at) < 80.0 {
+                    println!(
+                        "    candidate {i} at [{:.0}, {:.0}] score {:.3} -> {:.3}{}",
+                        c.center[0],
+                        c.center[1],
+                        c.score,
+                        c.rescored,
+                        if c.accepted { " accepted" } else { "" }
                     );
                 }
             }

@@ -119,8 +119,10 @@ pub struct FeatureParams {
     /// the run (see `features/trim.rs`). Off by default: it raises textured
     /// line recall (0.847 → 0.861 in `examples/feature_recall -- 50`) at
     /// about 0.35 ms more per textured image, but `recognition_bench` loses
-    /// scene3's preset slat3 under the slat5 (a detection in a wrong pose
-    /// that scored just over the acceptance threshold, now just under) and
+    /// scene3's preset slat3 under the slat5 (a detection in a wrong pose —
+    /// stretched along the slat to past its end, its centre still within the
+    /// bench's 15 px — that scored 0.457, just over the acceptance score,
+    /// and with the trim 0.452, lost in conflict resolution) and
     /// one slat3 of random1 5018 (the model's hue sets move by a few degrees,
     /// reordering near-equal credibilities, and the correct hypothesis comes
     /// after three rejections there and is skipped): `examples/trim_ab`.
