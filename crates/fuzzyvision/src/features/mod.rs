@@ -48,6 +48,7 @@ pub struct Features {
 
 mod fit;
 mod segment;
+mod trim;
 
 pub(crate) use fit::sampson_fn;
 pub use fit::{
@@ -114,6 +115,18 @@ pub struct FeatureParams {
     /// pieces that merge into nothing of at least `min_line_length_px` are
     /// dropped.
     pub merge_piece_gap_px: f64,
+    /// Cut line ends bent into a rounded corner against a robust line of
+    /// the run (see `features/trim.rs`). Off by default: it raises textured
+    /// line recall (0.847 → 0.861 in `examples/feature_recall -- 50`) at
+    /// about 0.35 ms more per textured image, but `recognition_bench` loses
+    /// scene3's preset slat3 under the slat5 (a detection in a wrong pose —
+    /// stretched along the slat to past its end, its centre still within the
+    /// bench's 15 px — that scored 0.457, just over the acceptance score,
+    /// and with the trim 0.452, lost in conflict resolution) and
+    /// one slat3 of random1 5018 (the model's hue sets move by a few degrees,
+    /// reordering near-equal credibilities, and the correct hypothesis comes
+    /// after three rejections there and is skipped): `examples/trim_ab`.
+    pub trim_bent_line_ends: bool,
 }
 
 impl Default for FeatureParams {
@@ -134,6 +147,7 @@ impl Default for FeatureParams {
             merge_offset_px: 1.5,
             merge_gap_px: 80.0,
             merge_piece_gap_px: 6.0,
+            trim_bent_line_ends: false,
         }
     }
 }

@@ -13,6 +13,7 @@ use super::fit::{
     conic_from_moments, coverage_deg, finish_ellipse, fit_ellipse, fit_line, sampson_stats,
     EllipseFit, Frame, LineFit, Moments,
 };
+use super::trim::trim_to_core;
 use super::FeatureParams;
 
 /// A line candidate with its support: the points `store[pts[0]..pts[1]]`
@@ -491,7 +492,8 @@ pub(super) fn split_chain(
             // at least `min_line_length_px` long is one of at least `MIN_PIECE_PX`).
             let whole = (best.0, best.1) == (bp[k], bp[k + 1] + 1);
             if let Some(l) = seg_lines[k].take().filter(|_| whole) {
-                lines.push(LineCand::stored(l.fit, &seq[l.lo..l.hi], store));
+                let (fit, lo, hi) = trim(p, seq, l.fit, l.lo, l.hi);
+                lines.push(LineCand::stored(fit, &seq[lo..hi], store));
             } else if let Some(l) = line_from(&seq[best.0..best.1], p, MIN_PIECE_PX, store) {
                 lines.push(l);
             }
@@ -508,7 +510,23 @@ fn line_from(
     store: &mut Vec<[f64; 2]>,
 ) -> Option<LineCand> {
     let (fit, lo, hi) = line_fit(span, p, min_len)?;
+    let (fit, lo, hi) = trim(p, span, fit, lo, hi);
     Some(LineCand::stored(fit, &span[lo..hi], store))
+}
+
+/// [`trim_to_core`] when `trim_bent_line_ends` is on.
+fn trim(
+    p: &FeatureParams,
+    span: &[[f64; 2]],
+    fit: LineFit,
+    lo: usize,
+    hi: usize,
+) -> (LineFit, usize, usize) {
+    if p.trim_bent_line_ends {
+        trim_to_core(span, fit, lo, hi)
+    } else {
+        (fit, lo, hi)
+    }
 }
 
 /// The fit of [`line_from`] and the trimmed range `lo..hi` of `span` it is fitted to.
