@@ -1,8 +1,8 @@
 //! Recall and accuracy of the feature stage against the simulator's ground truth.
 //!
-//! `cargo run --release -p fuzzyvision --example feature_recall -- [N_PER_KIND] [--list] [--why] [--trim]`
+//! `cargo run --release -p fuzzyvision --example feature_recall -- [N_PER_KIND] [--list] [--why] [--no-trim]`
 //!
-//! `--trim` turns on `FeatureParams::trim_bent_line_ends`.
+//! `--no-trim` turns off `FeatureParams::trim_bent_line_ends` (on by default).
 //!
 //! `--list` prints every missed primitive (and every recovered line with
 //! its angle error and coverage, to compare two runs line by line);
@@ -471,7 +471,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .num_threads(1)
         .build_global()?;
     let params = FeatureParams {
-        trim_bent_line_ends: args.iter().any(|a| a == "--trim"),
+        trim_bent_line_ends: !args.iter().any(|a| a == "--no-trim"),
         ..FeatureParams::default()
     };
     let mut scenes: Vec<(String, Scene, bool)> = Vec::new();

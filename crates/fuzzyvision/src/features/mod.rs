@@ -116,16 +116,17 @@ pub struct FeatureParams {
     /// dropped.
     pub merge_piece_gap_px: f64,
     /// Cut line ends bent into a rounded corner against a robust line of
-    /// the run (see `features/trim.rs`). Off by default: it raises textured
-    /// line recall (0.847 → 0.861 in `examples/feature_recall -- 50`) at
-    /// about 0.35 ms more per textured image, but `recognition_bench` loses
-    /// scene3's preset slat3 under the slat5 (a detection in a wrong pose —
-    /// stretched along the slat to past its end, its centre still within the
-    /// bench's 15 px — that scored 0.457, just over the acceptance score,
-    /// and with the trim 0.452, lost in conflict resolution) and
-    /// one slat3 of random1 5018 (the model's hue sets move by a few degrees,
-    /// reordering near-equal credibilities, and the correct hypothesis comes
-    /// after three rejections there and is skipped): `examples/trim_ab`.
+    /// the run (see `features/trim.rs`). On by default (session 8): it
+    /// raises textured line recall (0.847 → 0.861 in
+    /// `examples/feature_recall -- 50`; plain 0.963 → 0.966) at about
+    /// 0.35 ms more per textured image. In `recognition_bench` the random
+    /// scenes of 8 seed sets gain (scene1 +1, scene2 +2, scene3 +1
+    /// instances, no false detection more); what it loses is scene3's
+    /// preset slat3 under the slat5, which without the trim was accepted
+    /// only in a wrong pose (stretched along the slat past its end, its
+    /// centre still within the bench's 15 px, score 0.457 just over the
+    /// acceptance score; with the trim 0.452, lost in conflict resolution):
+    /// `examples/trim_ab` separates the model's effect from the scene's.
     pub trim_bent_line_ends: bool,
 }
 
@@ -147,7 +148,7 @@ impl Default for FeatureParams {
             merge_offset_px: 1.5,
             merge_gap_px: 80.0,
             merge_piece_gap_px: 6.0,
-            trim_bent_line_ends: false,
+            trim_bent_line_ends: true,
         }
     }
 }

@@ -13,8 +13,9 @@ use serde::{Deserialize, Serialize};
 
 /// Version of the demo's cache layout and keys; bump when what is learned changes.
 /// (3: session 6 — two-line fallback configurations and hole refinement change
-/// what `learn-catalogue` learns.)
-pub const CACHE_VERSION: u32 = 3;
+/// what `learn-catalogue` learns; 4: session 8 — line end trimming changes
+/// the features learned from.)
+pub const CACHE_VERSION: u32 = 4;
 
 /// Describes what a cached file was learned from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
