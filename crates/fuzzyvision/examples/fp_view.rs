@@ -201,8 +201,17 @@ fn main() {
             for (k, c) in tr.candidates.iter().enumerate() {
                 if dist(c.center, d.center) < 150.0 {
                     eprintln!(
-                        "   cand#{k} {} at [{:.0},{:.0}] score {:.2} rescored {:.2} accepted {}",
-                        c.part, c.center[0], c.center[1], c.score, c.rescored, c.accepted
+                        "   cand#{k} {} at [{:.0},{:.0}] score {:.2} rescored {:.2} accepted {}{}",
+                        c.part,
+                        c.center[0],
+                        c.center[1],
+                        c.score,
+                        c.rescored,
+                        c.accepted,
+                        c.rejected_by
+                            .as_deref()
+                            .map(|r| format!(" (rejected: {r})"))
+                            .unwrap_or_default()
                     );
                 }
             }

@@ -211,6 +211,11 @@ pub struct TracedCandidate {
     pub rescored: f64,
     /// Whether it became a detection.
     pub accepted: bool,
+    /// Why it did not (when its rescored evidence sufficed): the test that
+    /// rejected it, e.g. `"duplicate"`, `"shorter part"`, `"textured face"`,
+    /// `"side end"`, `"hole beyond end"`, `"hole seen in colour"`.
+    #[serde(default)]
+    pub rejected_by: Option<String>,
     /// Its `image_from_model`, row-major (as in [`Detection::homography`]).
     pub homography: [f64; 9],
 }

@@ -1438,6 +1438,7 @@ impl Recognizer {
         let mut scratch = Scratch::default();
         for (ci, mut c) in cands.into_iter().enumerate() {
             let (mut score, _) = self.score(&c.h, c.part, ev, Some(&claimed), params, &mut scratch);
+            let mut rejected_by = None;
             if score >= params.accept_score {
                 // one instance reported twice: the outlines of two detections
                 // of one part cannot mostly overlap
@@ -1447,11 +1448,11 @@ impl Recognizer {
                     .zip(&accepted_outlines)
                     .any(|(&p, o)| p == c.part && outline_overlap(&outline, o) > DUPLICATE_OVERLAP);
                 if duplicate {
-                    score = 0.0;
+                    rejected_by = Some("duplicate");
                 }
             }
-            if score >= params.accept_score
-                && self.contradicted(
+            if score >= params.accept_score && rejected_by.is_none() {
+                rejected_by = self.contradicted(
                     &c,
                     ci,
                     ev,
@@ -1460,8 +1461,9 @@ impl Recognizer {
                     &claimed,
                     params,
                     &mut scratch,
-                )
-            {
+                );
+            }
+            if rejected_by.is_some() {
                 score = 0.0;
             }
             if let Some(t) = trace.as_deref_mut() {
@@ -1471,6 +1473,7 @@ impl Recognizer {
                     score: c.score,
                     rescored: score,
                     accepted: score >= params.accept_score,
+                    rejected_by: rejected_by.map(str::to_string),
                     homography: detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).homography,
                 });
             }
@@ -1494,7 +1497,7 @@ impl Recognizer {
     /// side ending in an unexplained unseen stretch, or its next hole seen
     /// beyond an unseen end (as a conic, or in the image's colours) — with what lies under the detections accepted
     /// so far (`accepted`) or under other candidates seen whole (`whole`)
-    /// left out.
+    /// left out. Returns the test that contradicts it (for the trace).
     #[allow(clippy::too_many_arguments)]
     fn contradicted(
         &self,
@@ -1506,9 +1509,9 @@ impl Recognizer {
         claimed: &[bool],
         params: &RecognitionParams,
         scratch: &mut Scratch,
-    ) -> bool {
+    ) -> Option<&'static str> {
         if params.contradiction_weight <= 0.0 {
-            return false;
+            return None;
         }
         let prep = &self.parts[c.part];
         let occluded = |q: [f64; 2]| {
@@ -1517,16 +1520,17 @@ impl Recognizer {
                 .any(|(i, poly)| *i != ci && inside_polygon(poly, q))
         };
         if shorter_part(&c.h, prep, &ev.omap, &occluded) {
-            return true;
+            return Some("shorter part");
         }
         // contradicting evidence on the face and at the ends of the long
         // sides, with what lies over the part left out
         let hidden =
             |q: [f64; 2]| accepted.iter().any(|poly| inside_polygon(poly, q)) || occluded(q);
-        if face_evidence(&c.h, prep, &ev.omap, &hidden).textured()
-            || unexplained_side_end(&c.h, prep, &ev.omap, &hidden)
-        {
-            return true;
+        if face_evidence(&c.h, prep, &ev.omap, &hidden).textured() {
+            return Some("textured face");
+        }
+        if unexplained_side_end(&c.h, prep, &ev.omap, &hidden) {
+            return Some("side end");
         }
         // the part's next hole seen beyond an unseen end — unless the part
         // is seen whole: then its contour is explained almost entirely, and a
@@ -1534,17 +1538,18 @@ impl Recognizer {
         // its own continuation (a shorter part inside a longer one, or one
         // placed a hole off, leaves an end and a hole unseen)
         if c.score >= WHOLE_SCORE {
-            return false;
+            return None;
         }
         // an end contour seen only on edges a detection accepted already
         // explains (its own boundary, where it lies over the end) is no
         // end of this part's
         let hit = sample_support_unclaimed(&c.h, prep, &ev.omap, Some(claimed));
         if hole_beyond_end(&c.h, prep, ev, &hit, &hidden, &mut scratch.ids) {
-            return true;
+            return Some("hole beyond end");
         }
         ev.image
             .is_some_and(|img| next_hole_seen(&c.h, prep, img, &hit, &hidden))
+            .then_some("hole seen in colour")
     }
 
     /// Verification score of part `pi` under `h`; also the number of
