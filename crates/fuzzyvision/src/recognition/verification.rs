@@ -393,6 +393,11 @@ const SHIFTED_END_SUPPORTED: f64 = 0.6;
 const OCCLUDED_FACE: f64 = 0.25;
 /// A candidate scoring at least this is seen whole: it may occlude others.
 const WHOLE_SCORE: f64 = 0.9;
+/// A candidate scoring at least this is well seen: a hole of it beyond
+/// another part's end is a neighbour's, laid end to end with that part…
+const NEIGHBOUR_SCORE: f64 = 0.85;
+/// …when their outlines overlap by less than this (intersection over union).
+const NEIGHBOUR_OVERLAP: f64 = 0.4;
 /// Farthest inward shift of an end contour, fraction of the line's length.
 const MAX_END_SHIFT: f64 = 0.7;
 
@@ -1431,6 +1436,19 @@ impl Recognizer {
                 )
             })
             .collect();
+        // parts well seen may lie end to end with another and show their
+        // holes beyond its end
+        let neighbours: Vec<(usize, Vec<[f64; 2]>)> = cands
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.score >= NEIGHBOUR_SCORE)
+            .map(|(i, c)| {
+                (
+                    i,
+                    detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline,
+                )
+            })
+            .collect();
         let mut claimed = vec![false; ev.omap.width * ev.omap.height];
         let mut out = Vec::new();
         let mut accepted_outlines: Vec<Vec<[f64; 2]>> = Vec::new();
@@ -1457,6 +1475,7 @@ impl Recognizer {
                     ci,
                     ev,
                     &whole,
+                    &neighbours,
                     &accepted_outlines,
                     &claimed,
                     params,
@@ -1505,6 +1524,7 @@ impl Recognizer {
         ci: usize,
         ev: &ImageEvidence<'_>,
         whole: &[(usize, Vec<[f64; 2]>)],
+        neighbours: &[(usize, Vec<[f64; 2]>)],
         accepted: &[Vec<[f64; 2]>],
         claimed: &[bool],
         params: &RecognitionParams,
@@ -1544,12 +1564,26 @@ impl Recognizer {
         // explains (its own boundary, where it lies over the end) is no
         // end of this part's
         let hit = sample_support_unclaimed(&c.h, prep, &ev.omap, Some(claimed));
-        if hole_beyond_end(&c.h, prep, ev, &hit, &hidden, &mut scratch.ids) {
-            return Some("hole beyond end");
+        let mut hole_seen = |hidden: &dyn Fn([f64; 2]) -> bool| {
+            if hole_beyond_end(&c.h, prep, ev, &hit, hidden, &mut scratch.ids) {
+                return Some("hole beyond end");
+            }
+            ev.image
+                .is_some_and(|img| next_hole_seen(&c.h, prep, img, &hit, hidden))
+                .then_some("hole seen in colour")
+        };
+        let reason = hole_seen(&hidden)?;
+        // the hole may be a neighbour's laid end to end with this part: a
+        // part well seen whose outline does not overlap this one's (a longer
+        // part this one lies inside, or one a hole off, overlaps it)
+        let outline = detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline;
+        let beside = beside(&outline, ci, neighbours);
+        if beside.is_empty() {
+            return Some(reason);
         }
-        ev.image
-            .is_some_and(|img| next_hole_seen(&c.h, prep, img, &hit, &hidden))
-            .then_some("hole seen in colour")
+        let hidden_or_beside =
+            |q: [f64; 2]| hidden(q) || beside.iter().any(|poly| inside_polygon(poly, q));
+        hole_seen(&hidden_or_beside)
     }
 
     /// Verification score of part `pi` under `h`; also the number of
@@ -1971,6 +2005,23 @@ fn unexplained_side_end(
         }
     }
     false
+}
+
+/// The outlines of the well-seen candidates `neighbours` (index, outline)
+/// other than candidate `ci` that lie beside `outline`, overlapping it by
+/// less than [`NEIGHBOUR_OVERLAP`]: laid end to end with it, or over its end
+/// (bolted through its last hole), but not a longer part it lies inside or
+/// the same part placed a hole off, which share most of its face.
+fn beside<'a>(
+    outline: &[[f64; 2]],
+    ci: usize,
+    neighbours: &'a [(usize, Vec<[f64; 2]>)],
+) -> Vec<&'a [[f64; 2]]> {
+    neighbours
+        .iter()
+        .filter(|(i, poly)| *i != ci && outline_overlap(outline, poly) < NEIGHBOUR_OVERLAP)
+        .map(|(_, poly)| poly.as_slice())
+        .collect()
 }
 
 /// Two detections of one part whose outlines overlap by more than this
@@ -3586,6 +3637,55 @@ mod shorter_part {
             r.detections[0].center
         );
     }
+    #[test]
+    fn a_hole_of_a_part_beside_the_end_is_no_continuation() {
+        // the slat7 scene of `a_slat_one_hole_off_along_itself_sees_its_next_hole`:
+        // the model laid one hole off stops short of the real end, and the
+        // real slat's next hole shows beyond. The real slat (a well-seen
+        // candidate) shares most of the shifted one's face, so that hole still
+        // counts; a part beside the end — a slat3 over it, bolted through
+        // the hole — would own it.
+        let (rec, reference) = slat7_recognizer();
+        let params = RecognitionParams::default();
+        let part = &rec.model.parts[0];
+        let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+        let h7 = similarity(10.0, 1.0, 320.0, 240.0);
+        let (edges, features) = view_of(&map_prims(&slat7, &h7), 640, 480);
+        let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+        let prep = &rec.parts[0];
+        let pose = |dx: f64| {
+            let shift = similarity(0.0, 1.0, dx, 0.0);
+            Homography::new(
+                h7.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap(),
+            )
+            .unwrap()
+        };
+        let outline_at = |dx: f64| detection_of(part, &pose(dx), 0.0, 0.0).outline;
+        let shifted = pose(-50.0);
+        let hit = sample_support(&shifted, prep, &ev.omap);
+        let mut ids = Vec::new();
+        // the real slat: it overlaps the shifted one mostly, so it is not beside it
+        let real = vec![(0usize, outline_at(0.0)), (1usize, outline_at(-50.0))];
+        let b = beside(&outline_at(-50.0), 1, &real);
+        assert!(b.is_empty(), "{}", b.len());
+        let under = |q: [f64; 2]| b.iter().any(|poly| inside_polygon(poly, q));
+        assert!(hole_beyond_end(&shifted, prep, &ev, &hit, &under, &mut ids));
+        // a slat3 over the real end, bolted through its last two holes (at
+        // x = 100 and 150 of the slat's frame): it overlaps the shifted slat
+        // by one hole's length
+        let slat3: Vec<[f64; 2]> = [[75.0, -20.0], [225.0, -20.0], [225.0, 20.0], [75.0, 20.0]]
+            .iter()
+            .map(|&p| h7.apply_xy(p).unwrap())
+            .collect();
+        let nb = vec![(1usize, outline_at(-50.0)), (2usize, slat3)];
+        let b = beside(&outline_at(-50.0), 1, &nb);
+        assert_eq!(b.len(), 1);
+        let under = |q: [f64; 2]| b.iter().any(|poly| inside_polygon(poly, q));
+        assert!(!hole_beyond_end(
+            &shifted, prep, &ev, &hit, &under, &mut ids
+        ));
+    }
+
     #[test]
     fn a_slat_one_hole_off_along_itself_shows_its_next_hole_in_colour() {
         // a blue slat7 with holes showing the table through them: the model
