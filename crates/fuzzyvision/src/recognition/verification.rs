@@ -393,6 +393,15 @@ const SHIFTED_END_SUPPORTED: f64 = 0.6;
 const OCCLUDED_FACE: f64 = 0.25;
 /// A candidate scoring at least this is seen whole: it may occlude others.
 const WHOLE_SCORE: f64 = 0.9;
+/// See [`Recognizer::promote_better_seen`]: score margin…
+const PAIR_MARGIN: f64 = 0.2;
+/// …outline overlap (intersection over union)…
+const PAIR_OVERLAP: f64 = 0.3;
+/// …and the least fraction of the supported samples outside the better
+/// one's outline that is evidence of the part's own.
+const PAIR_OWN: f64 = 0.2;
+/// A sample within this of the better one's outline lies on it, pixels.
+const PAIR_EDGE_PX: f64 = 3.0;
 /// A candidate scoring at least this is well seen: a hole of it beyond
 /// another part's end is a neighbour's, laid end to end with that part…
 const NEIGHBOUR_SCORE: f64 = 0.85;
@@ -1423,7 +1432,8 @@ impl Recognizer {
                 .then(b.score.total_cmp(&a.score))
                 .then(b.credibility.total_cmp(&a.credibility))
         });
-        let cands: Vec<Candidate> = keyed.into_iter().map(|(_, c)| c).collect();
+        let mut cands: Vec<Candidate> = keyed.into_iter().map(|(_, c)| c).collect();
+        self.promote_better_seen(ev, &mut cands);
         // parts seen whole may lie over others and explain their missing rest
         let whole: Vec<(usize, Vec<[f64; 2]>)> = cands
             .iter()
@@ -1509,6 +1519,65 @@ impl Recognizer {
         }
         out.sort_by(|a, b| b.score.total_cmp(&a.score));
         out
+    }
+
+    /// Reorders candidates in resolution order: a candidate goes before an
+    /// earlier one (not seen whole) that it shares most of its face with
+    /// (outlines IoU ≥ [`PAIR_OVERLAP`]) when it scores at least
+    /// [`PAIR_MARGIN`] more and the earlier one has hardly any evidence of
+    /// its own beyond it (less than [`PAIR_OWN`] of its supported contour
+    /// samples outside its outline): a longer part laid over a shorter one,
+    /// its extra length only "explained" by what it would lie under, loses
+    /// to the shorter one; a longer part whose rest shows beyond the
+    /// occluder keeps its place.
+    fn promote_better_seen(&self, ev: &ImageEvidence<'_>, cands: &mut Vec<Candidate>) {
+        let outl: Vec<Vec<[f64; 2]>> = cands
+            .iter()
+            .map(|c| detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline)
+            .collect();
+        let own_beyond = |a: usize, b: usize| {
+            let c = &cands[a];
+            let prep = &self.parts[c.part];
+            let hit = sample_support_unclaimed(&c.h, prep, &ev.omap, None);
+            let (mut n, mut out) = (0usize, 0usize);
+            for (s, _) in prep.samples.iter().zip(&hit).filter(|(_, &h)| h) {
+                if let Some(q) = c.h.apply_xy(s.p) {
+                    // contour on the other's outline (a shared side) is not beyond it
+                    let poly = &outl[b];
+                    let on_edge = (0..poly.len()).any(|j| {
+                        segment_distance(poly[j], poly[(j + 1) % poly.len()], q) <= PAIR_EDGE_PX
+                    });
+                    n += 1;
+                    out += usize::from(!on_edge && !inside_polygon(poly, q));
+                }
+            }
+            out as f64 >= PAIR_OWN * n.max(1) as f64
+        };
+        let mut order: Vec<usize> = (0..cands.len()).collect();
+        let mut i = 0;
+        while i < order.len() {
+            let a = order[i];
+            let better = (i + 1..order.len()).find(|&k| {
+                let b = order[k];
+                cands[a].score < WHOLE_SCORE
+                    && cands[b].score >= cands[a].score + PAIR_MARGIN
+                    && outline_overlap(&outl[a], &outl[b]) >= PAIR_OVERLAP
+                    && !own_beyond(a, b)
+            });
+            match better {
+                Some(k) => {
+                    let b = order.remove(k);
+                    order.insert(i, b);
+                }
+                None => i += 1,
+            }
+        }
+        let mut taken: Vec<Option<Candidate>> =
+            std::mem::take(cands).into_iter().map(Some).collect();
+        *cands = order
+            .iter()
+            .map(|&k| taken[k].take().expect("each candidate once"))
+            .collect();
     }
 
     /// Whether candidate `c` (index `ci` in resolution order) is contradicted
@@ -3684,6 +3753,48 @@ mod shorter_part {
         assert!(!hole_beyond_end(
             &shifted, prep, &ev, &hit, &under, &mut ids
         ));
+    }
+
+    #[test]
+    fn a_better_seen_candidate_goes_before_one_with_no_evidence_beyond_it() {
+        // a slat7 in plain view; candidates in the model laid along it
+        let (rec, reference) = slat7_recognizer();
+        let params = RecognitionParams::default();
+        let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+        let h7 = similarity(10.0, 1.0, 320.0, 240.0);
+        let (edges, features) = view_of(&map_prims(&slat7, &h7), 640, 480);
+        let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+        let pose = |dx: f64| {
+            let shift = similarity(0.0, 1.0, dx, 0.0);
+            Homography::new(
+                h7.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap(),
+            )
+            .unwrap()
+        };
+        let cand = |dx: f64, score: f64| Candidate {
+            part: 0,
+            h: pose(dx),
+            score,
+            credibility: 1.0,
+            pixels: 100,
+            center: pose(dx).apply_xy(rec.model.parts[0].center).unwrap(),
+        };
+        // laid one hole off, it runs on past the real end into nothing: all
+        // its support lies inside the real slat's outline, which, scoring
+        // far better, goes first
+        let mut cands = vec![cand(-50.0, 0.5), cand(0.0, 0.8)];
+        rec.promote_better_seen(&ev, &mut cands);
+        assert!(cands[0].score == 0.8 && cands[1].score == 0.5);
+        // the real slat, scored low, against one two holes off scored high:
+        // the real one's own end shows beyond the other's outline, so it
+        // keeps its place
+        let mut cands = vec![cand(0.0, 0.5), cand(100.0, 0.8)];
+        rec.promote_better_seen(&ev, &mut cands);
+        assert!(cands[0].score == 0.5 && cands[1].score == 0.8);
+        // nor does a small margin reorder them
+        let mut cands = vec![cand(-50.0, 0.7), cand(0.0, 0.8)];
+        rec.promote_better_seen(&ev, &mut cands);
+        assert!(cands[0].score == 0.7);
     }
 
     #[test]
