@@ -393,6 +393,20 @@ const SHIFTED_END_SUPPORTED: f64 = 0.6;
 const OCCLUDED_FACE: f64 = 0.25;
 /// A candidate scoring at least this is seen whole: it may occlude others.
 const WHOLE_SCORE: f64 = 0.9;
+/// See [`Recognizer::promote_better_seen`]: score margin…
+const PAIR_MARGIN: f64 = 0.2;
+/// …outline overlap (intersection over union)…
+const PAIR_OVERLAP: f64 = 0.3;
+/// …and the least fraction of the supported samples outside the better
+/// one's outline that is evidence of the part's own.
+const PAIR_OWN: f64 = 0.2;
+/// A sample within this of the better one's outline lies on it, pixels.
+const PAIR_EDGE_PX: f64 = 3.0;
+/// A candidate scoring at least this is well seen: a hole of it beyond
+/// another part's end is a neighbour's, laid end to end with that part…
+const NEIGHBOUR_SCORE: f64 = 0.85;
+/// …when their outlines overlap by less than this (intersection over union).
+const NEIGHBOUR_OVERLAP: f64 = 0.4;
 /// Farthest inward shift of an end contour, fraction of the line's length.
 const MAX_END_SHIFT: f64 = 0.7;
 
@@ -1418,12 +1432,26 @@ impl Recognizer {
                 .then(b.score.total_cmp(&a.score))
                 .then(b.credibility.total_cmp(&a.credibility))
         });
-        let cands: Vec<Candidate> = keyed.into_iter().map(|(_, c)| c).collect();
+        let mut cands: Vec<Candidate> = keyed.into_iter().map(|(_, c)| c).collect();
+        self.promote_better_seen(ev, &mut cands);
         // parts seen whole may lie over others and explain their missing rest
         let whole: Vec<(usize, Vec<[f64; 2]>)> = cands
             .iter()
             .enumerate()
             .filter(|(_, c)| c.score >= WHOLE_SCORE)
+            .map(|(i, c)| {
+                (
+                    i,
+                    detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline,
+                )
+            })
+            .collect();
+        // parts well seen may lie end to end with another and show their
+        // holes beyond its end
+        let neighbours: Vec<(usize, Vec<[f64; 2]>)> = cands
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.score >= NEIGHBOUR_SCORE)
             .map(|(i, c)| {
                 (
                     i,
@@ -1438,6 +1466,7 @@ impl Recognizer {
         let mut scratch = Scratch::default();
         for (ci, mut c) in cands.into_iter().enumerate() {
             let (mut score, _) = self.score(&c.h, c.part, ev, Some(&claimed), params, &mut scratch);
+            let mut rejected_by = None;
             if score >= params.accept_score {
                 // one instance reported twice: the outlines of two detections
                 // of one part cannot mostly overlap
@@ -1447,21 +1476,23 @@ impl Recognizer {
                     .zip(&accepted_outlines)
                     .any(|(&p, o)| p == c.part && outline_overlap(&outline, o) > DUPLICATE_OVERLAP);
                 if duplicate {
-                    score = 0.0;
+                    rejected_by = Some("duplicate");
                 }
             }
-            if score >= params.accept_score
-                && self.contradicted(
+            if score >= params.accept_score && rejected_by.is_none() {
+                rejected_by = self.contradicted(
                     &c,
                     ci,
                     ev,
                     &whole,
+                    &neighbours,
                     &accepted_outlines,
                     &claimed,
                     params,
                     &mut scratch,
-                )
-            {
+                );
+            }
+            if rejected_by.is_some() {
                 score = 0.0;
             }
             if let Some(t) = trace.as_deref_mut() {
@@ -1471,6 +1502,7 @@ impl Recognizer {
                     score: c.score,
                     rescored: score,
                     accepted: score >= params.accept_score,
+                    rejected_by: rejected_by.map(str::to_string),
                     homography: detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).homography,
                 });
             }
@@ -1489,12 +1521,71 @@ impl Recognizer {
         out
     }
 
+    /// Reorders candidates in resolution order: a candidate goes before an
+    /// earlier one (not seen whole) that it shares most of its face with
+    /// (outlines IoU ≥ [`PAIR_OVERLAP`]) when it scores at least
+    /// [`PAIR_MARGIN`] more and the earlier one has hardly any evidence of
+    /// its own beyond it (less than [`PAIR_OWN`] of its supported contour
+    /// samples outside its outline): a longer part laid over a shorter one,
+    /// its extra length only "explained" by what it would lie under, loses
+    /// to the shorter one; a longer part whose rest shows beyond the
+    /// occluder keeps its place.
+    fn promote_better_seen(&self, ev: &ImageEvidence<'_>, cands: &mut Vec<Candidate>) {
+        let outl: Vec<Vec<[f64; 2]>> = cands
+            .iter()
+            .map(|c| detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline)
+            .collect();
+        let own_beyond = |a: usize, b: usize| {
+            let c = &cands[a];
+            let prep = &self.parts[c.part];
+            let hit = sample_support_unclaimed(&c.h, prep, &ev.omap, None);
+            let (mut n, mut out) = (0usize, 0usize);
+            for (s, _) in prep.samples.iter().zip(&hit).filter(|(_, &h)| h) {
+                if let Some(q) = c.h.apply_xy(s.p) {
+                    // contour on the other's outline (a shared side) is not beyond it
+                    let poly = &outl[b];
+                    let on_edge = (0..poly.len()).any(|j| {
+                        segment_distance(poly[j], poly[(j + 1) % poly.len()], q) <= PAIR_EDGE_PX
+                    });
+                    n += 1;
+                    out += usize::from(!on_edge && !inside_polygon(poly, q));
+                }
+            }
+            out as f64 >= PAIR_OWN * n.max(1) as f64
+        };
+        let mut order: Vec<usize> = (0..cands.len()).collect();
+        let mut i = 0;
+        while i < order.len() {
+            let a = order[i];
+            let better = (i + 1..order.len()).find(|&k| {
+                let b = order[k];
+                cands[a].score < WHOLE_SCORE
+                    && cands[b].score >= cands[a].score + PAIR_MARGIN
+                    && outline_overlap(&outl[a], &outl[b]) >= PAIR_OVERLAP
+                    && !own_beyond(a, b)
+            });
+            match better {
+                Some(k) => {
+                    let b = order.remove(k);
+                    order.insert(i, b);
+                }
+                None => i += 1,
+            }
+        }
+        let mut taken: Vec<Option<Candidate>> =
+            std::mem::take(cands).into_iter().map(Some).collect();
+        *cands = order
+            .iter()
+            .map(|&k| taken[k].take().expect("each candidate once"))
+            .collect();
+    }
+
     /// Whether candidate `c` (index `ci` in resolution order) is contradicted
     /// by the image: a shorter part's end inside it, a textured face, a long
     /// side ending in an unexplained unseen stretch, or its next hole seen
     /// beyond an unseen end (as a conic, or in the image's colours) — with what lies under the detections accepted
     /// so far (`accepted`) or under other candidates seen whole (`whole`)
-    /// left out.
+    /// left out. Returns the test that contradicts it (for the trace).
     #[allow(clippy::too_many_arguments)]
     fn contradicted(
         &self,
@@ -1502,13 +1593,14 @@ impl Recognizer {
         ci: usize,
         ev: &ImageEvidence<'_>,
         whole: &[(usize, Vec<[f64; 2]>)],
+        neighbours: &[(usize, Vec<[f64; 2]>)],
         accepted: &[Vec<[f64; 2]>],
         claimed: &[bool],
         params: &RecognitionParams,
         scratch: &mut Scratch,
-    ) -> bool {
+    ) -> Option<&'static str> {
         if params.contradiction_weight <= 0.0 {
-            return false;
+            return None;
         }
         let prep = &self.parts[c.part];
         let occluded = |q: [f64; 2]| {
@@ -1517,16 +1609,17 @@ impl Recognizer {
                 .any(|(i, poly)| *i != ci && inside_polygon(poly, q))
         };
         if shorter_part(&c.h, prep, &ev.omap, &occluded) {
-            return true;
+            return Some("shorter part");
         }
         // contradicting evidence on the face and at the ends of the long
         // sides, with what lies over the part left out
         let hidden =
             |q: [f64; 2]| accepted.iter().any(|poly| inside_polygon(poly, q)) || occluded(q);
-        if face_evidence(&c.h, prep, &ev.omap, &hidden).textured()
-            || unexplained_side_end(&c.h, prep, &ev.omap, &hidden)
-        {
-            return true;
+        if face_evidence(&c.h, prep, &ev.omap, &hidden).textured() {
+            return Some("textured face");
+        }
+        if unexplained_side_end(&c.h, prep, &ev.omap, &hidden) {
+            return Some("side end");
         }
         // the part's next hole seen beyond an unseen end — unless the part
         // is seen whole: then its contour is explained almost entirely, and a
@@ -1534,17 +1627,32 @@ impl Recognizer {
         // its own continuation (a shorter part inside a longer one, or one
         // placed a hole off, leaves an end and a hole unseen)
         if c.score >= WHOLE_SCORE {
-            return false;
+            return None;
         }
         // an end contour seen only on edges a detection accepted already
         // explains (its own boundary, where it lies over the end) is no
         // end of this part's
         let hit = sample_support_unclaimed(&c.h, prep, &ev.omap, Some(claimed));
-        if hole_beyond_end(&c.h, prep, ev, &hit, &hidden, &mut scratch.ids) {
-            return true;
+        let mut hole_seen = |hidden: &dyn Fn([f64; 2]) -> bool| {
+            if hole_beyond_end(&c.h, prep, ev, &hit, hidden, &mut scratch.ids) {
+                return Some("hole beyond end");
+            }
+            ev.image
+                .is_some_and(|img| next_hole_seen(&c.h, prep, img, &hit, hidden))
+                .then_some("hole seen in colour")
+        };
+        let reason = hole_seen(&hidden)?;
+        // the hole may be a neighbour's laid end to end with this part: a
+        // part well seen whose outline does not overlap this one's (a longer
+        // part this one lies inside, or one a hole off, overlaps it)
+        let outline = detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline;
+        let beside = beside(&outline, ci, neighbours);
+        if beside.is_empty() {
+            return Some(reason);
         }
-        ev.image
-            .is_some_and(|img| next_hole_seen(&c.h, prep, img, &hit, &hidden))
+        let hidden_or_beside =
+            |q: [f64; 2]| hidden(q) || beside.iter().any(|poly| inside_polygon(poly, q));
+        hole_seen(&hidden_or_beside)
     }
 
     /// Verification score of part `pi` under `h`; also the number of
@@ -1966,6 +2074,23 @@ fn unexplained_side_end(
         }
     }
     false
+}
+
+/// The outlines of the well-seen candidates `neighbours` (index, outline)
+/// other than candidate `ci` that lie beside `outline`, overlapping it by
+/// less than [`NEIGHBOUR_OVERLAP`]: laid end to end with it, or over its end
+/// (bolted through its last hole), but not a longer part it lies inside or
+/// the same part placed a hole off, which share most of its face.
+fn beside<'a>(
+    outline: &[[f64; 2]],
+    ci: usize,
+    neighbours: &'a [(usize, Vec<[f64; 2]>)],
+) -> Vec<&'a [[f64; 2]]> {
+    neighbours
+        .iter()
+        .filter(|(i, poly)| *i != ci && outline_overlap(outline, poly) < NEIGHBOUR_OVERLAP)
+        .map(|(_, poly)| poly.as_slice())
+        .collect()
 }
 
 /// Two detections of one part whose outlines overlap by more than this
@@ -3581,6 +3706,97 @@ mod shorter_part {
             r.detections[0].center
         );
     }
+    #[test]
+    fn a_hole_of_a_part_beside_the_end_is_no_continuation() {
+        // the slat7 scene of `a_slat_one_hole_off_along_itself_sees_its_next_hole`:
+        // the model laid one hole off stops short of the real end, and the
+        // real slat's next hole shows beyond. The real slat (a well-seen
+        // candidate) shares most of the shifted one's face, so that hole still
+        // counts; a part beside the end — a slat3 over it, bolted through
+        // the hole — would own it.
+        let (rec, reference) = slat7_recognizer();
+        let params = RecognitionParams::default();
+        let part = &rec.model.parts[0];
+        let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+        let h7 = similarity(10.0, 1.0, 320.0, 240.0);
+        let (edges, features) = view_of(&map_prims(&slat7, &h7), 640, 480);
+        let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+        let prep = &rec.parts[0];
+        let pose = |dx: f64| {
+            let shift = similarity(0.0, 1.0, dx, 0.0);
+            Homography::new(
+                h7.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap(),
+            )
+            .unwrap()
+        };
+        let outline_at = |dx: f64| detection_of(part, &pose(dx), 0.0, 0.0).outline;
+        let shifted = pose(-50.0);
+        let hit = sample_support(&shifted, prep, &ev.omap);
+        let mut ids = Vec::new();
+        // the real slat: it overlaps the shifted one mostly, so it is not beside it
+        let real = vec![(0usize, outline_at(0.0)), (1usize, outline_at(-50.0))];
+        let b = beside(&outline_at(-50.0), 1, &real);
+        assert!(b.is_empty(), "{}", b.len());
+        let under = |q: [f64; 2]| b.iter().any(|poly| inside_polygon(poly, q));
+        assert!(hole_beyond_end(&shifted, prep, &ev, &hit, &under, &mut ids));
+        // a slat3 over the real end, bolted through its last two holes (at
+        // x = 100 and 150 of the slat's frame): it overlaps the shifted slat
+        // by one hole's length
+        let slat3: Vec<[f64; 2]> = [[75.0, -20.0], [225.0, -20.0], [225.0, 20.0], [75.0, 20.0]]
+            .iter()
+            .map(|&p| h7.apply_xy(p).unwrap())
+            .collect();
+        let nb = vec![(1usize, outline_at(-50.0)), (2usize, slat3)];
+        let b = beside(&outline_at(-50.0), 1, &nb);
+        assert_eq!(b.len(), 1);
+        let under = |q: [f64; 2]| b.iter().any(|poly| inside_polygon(poly, q));
+        assert!(!hole_beyond_end(
+            &shifted, prep, &ev, &hit, &under, &mut ids
+        ));
+    }
+
+    #[test]
+    fn a_better_seen_candidate_goes_before_one_with_no_evidence_beyond_it() {
+        // a slat7 in plain view; candidates in the model laid along it
+        let (rec, reference) = slat7_recognizer();
+        let params = RecognitionParams::default();
+        let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+        let h7 = similarity(10.0, 1.0, 320.0, 240.0);
+        let (edges, features) = view_of(&map_prims(&slat7, &h7), 640, 480);
+        let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+        let pose = |dx: f64| {
+            let shift = similarity(0.0, 1.0, dx, 0.0);
+            Homography::new(
+                h7.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap(),
+            )
+            .unwrap()
+        };
+        let cand = |dx: f64, score: f64| Candidate {
+            part: 0,
+            h: pose(dx),
+            score,
+            credibility: 1.0,
+            pixels: 100,
+            center: pose(dx).apply_xy(rec.model.parts[0].center).unwrap(),
+        };
+        // laid one hole off, it runs on past the real end into nothing: all
+        // its support lies inside the real slat's outline, which, scoring
+        // far better, goes first
+        let mut cands = vec![cand(-50.0, 0.5), cand(0.0, 0.8)];
+        rec.promote_better_seen(&ev, &mut cands);
+        assert!(cands[0].score == 0.8 && cands[1].score == 0.5);
+        // the real slat, scored low, against one two holes off scored high:
+        // the real one's own end shows beyond the other's outline, so it
+        // keeps its place
+        let mut cands = vec![cand(0.0, 0.5), cand(100.0, 0.8)];
+        rec.promote_better_seen(&ev, &mut cands);
+        assert!(cands[0].score == 0.5 && cands[1].score == 0.8);
+        // nor does a small margin reorder them
+        let mut cands = vec![cand(-50.0, 0.7), cand(0.0, 0.8)];
+        rec.promote_better_seen(&ev, &mut cands);
+        assert!(cands[0].score == 0.7);
+    }
+
     #[test]
     fn a_slat_one_hole_off_along_itself_shows_its_next_hole_in_colour() {
         // a blue slat7 with holes showing the table through them: the model
