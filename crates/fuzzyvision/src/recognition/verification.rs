@@ -2225,9 +2225,10 @@ fn shorter_part(
 
 /// Whether, at end `e`, the image shows the part ending *earlier*: the
 /// predicted end contour is not seen, but the same contour shifted inward
-/// along the line is (at least [`SHIFTED_END_SUPPORTED`] of it), it does not
-/// continue beyond the part's width on either side (an occluder's edge
-/// crossing the part would), and the line's own samples between there and
+/// along the line is (at least [`SHIFTED_END_SUPPORTED`] of it), it is no
+/// occluder's edge — one crossing the part continues beyond both its sides,
+/// or beyond one side when just past the shifted end lies another part found
+/// whole (`occluded`) — and the line's own samples between there and
 /// the predicted end are mostly unsupported. That is a shorter part's end
 /// (a 5-hole slat taken for a 7-hole one whose rest lies off the image or
 /// in a plain region), not an occlusion. `supported_at(p, t)`: an edge at
@@ -2306,7 +2307,20 @@ fn shorter_end_inside(
                     .count()
                     >= 2
             };
-            if !outside(1.0) && !outside(-1.0) {
+            // an occluder lying over the part crosses it: its edge shows
+            // beyond both sides, or beyond one (its corner over the part)
+            // when the shifted end is the boundary of a part found whole; an
+            // edge beyond one side only with nothing found whole past the
+            // end is more likely a part's boundary running under this one
+            // near its real end
+            let (plus, minus) = (outside(1.0), outside(-1.0));
+            let under_whole = || {
+                [3.0, 6.0].iter().any(|&a: &f64| {
+                    at_image([mid[0] + a * e.out[0], mid[1] + a * e.out[1]]).is_some_and(occluded)
+                })
+            };
+            let occluder_edge = (plus && minus) || ((plus || minus) && under_whole());
+            if !occluder_edge {
                 // the model's conic samples (holes) between the shifted and
                 // the predicted end: a longer part visible there shows them
                 let (mut n, mut k) = (0usize, 0usize);
@@ -3428,6 +3442,67 @@ mod shorter_part {
         let r = rec.recognize_features(None, &edges, &features, &params);
         assert!(r.hypotheses > 0);
         assert!(r.detections.is_empty(), "{:?}", r.detections);
+    }
+
+    /// The slat5 scene of the tests above plus an edge beyond one of its
+    /// sides at its right end (x = 125), continuing the end contour
+    /// outward, and the slat7 laid over it from its left end.
+    fn slat5_with_an_edge_beyond_one_side() -> (Recognizer, Homography, Scene5) {
+        let (rec, reference) = slat7_recognizer();
+        let mut scene = slat_prims(5, 7.5, 50.0, 40.0, [0.0, 0.0]);
+        scene
+            .lines
+            .push(Segment::new([125.0, 21.0], [125.0, 90.0]).unwrap());
+        let h5 = similarity(10.0, 1.0, 300.0, 240.0);
+        let (edges, features) = view_of(&map_prims(&scene, &h5), 640, 480);
+        let shift = similarity(0.0, 1.0, 50.0, 0.0);
+        let h = Homography::new(
+            h5.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap(),
+        )
+        .unwrap();
+        (
+            rec,
+            h,
+            Scene5 {
+                edges,
+                features,
+                h5,
+            },
+        )
+    }
+
+    /// The scene's evidence and the slat5's pose.
+    struct Scene5 {
+        edges: Edges,
+        features: Features,
+        h5: Homography,
+    }
+
+    #[test]
+    fn an_edge_beyond_one_side_only_is_no_occluder() {
+        // a part's boundary running under the slat5 near its end shows
+        // beyond one side only: with nothing found whole there the slat5's
+        // end still shows the slat7 shorter
+        let (rec, h, o) = slat5_with_an_edge_beyond_one_side();
+        let params = RecognitionParams::default();
+        let ev = ImageEvidence::new(None, &o.edges, &o.features, &params.grouping);
+        assert!(shorter_part(&h, &rec.parts[0], &ev.omap, &|_| false));
+    }
+
+    #[test]
+    fn an_edge_beyond_one_side_of_a_part_found_whole_is_an_occluder() {
+        // the same edge, but a part found whole lies just past the shifted
+        // end (model x in 125…140, under a sixth of the face up to the
+        // predicted end): its corner over the slat explains the end
+        let (rec, h, o) = slat5_with_an_edge_beyond_one_side();
+        let params = RecognitionParams::default();
+        let ev = ImageEvidence::new(None, &o.edges, &o.features, &params.grouping);
+        let inv = Homography::new(o.h5.matrix().try_inverse().unwrap()).unwrap();
+        let whole = |q: [f64; 2]| {
+            inv.apply_xy(q)
+                .is_some_and(|p| (125.0..140.0).contains(&p[0]) && p[1].abs() < 30.0)
+        };
+        assert!(!shorter_part(&h, &rec.parts[0], &ev.omap, &whole));
     }
 
     #[test]
