@@ -1318,16 +1318,8 @@ mod tests {
         let chains = polys
             .iter()
             .map(|p| EdgeChain {
-                points: boundary_samples(p, 0.5)
-                    .into_iter()
-                    .map(|q| EdgePoint {
-                        x: q[0] as f32,
-                        y: q[1] as f32,
-                        gx: 1.0,
-                        gy: 0.0,
-                    })
-                    .collect(),
                 closed: true,
+                ..open_chain(&boundary_samples(p, 0.5))
             })
             .collect();
         Edges {

@@ -623,10 +623,12 @@ fn total_order_key(v: f64) -> u64 {
     ((b ^ (((b >> 63) as u64) >> 1) as i64) as u64) ^ (1 << 63)
 }
 
-/// Sums of a point set about a fixed origin: TLS fits of unions in O(1).
+/// Sums of a point set about a fixed origin: TLS fits of unions in O(1)
+/// (and, in `trim.rs`, of growing point sets without a second pass).
 #[derive(Debug, Clone, Copy, Default)]
-struct LineSums {
-    n: f64,
+pub(super) struct LineSums {
+    /// Number of points.
+    pub(super) n: f64,
     sx: f64,
     sy: f64,
     sxx: f64,
@@ -635,6 +637,46 @@ struct LineSums {
 }
 
 impl LineSums {
+    /// Adds one point, in coordinates about the origin.
+    pub(super) fn push(&mut self, x: f64, y: f64) {
+        self.n += 1.0;
+        self.sx += x;
+        self.sy += y;
+        self.sxx += x * x;
+        self.sxy += x * y;
+        self.syy += y * y;
+    }
+
+    /// The mean and the central second moments `[mx, my, cxx, cxy, cyy]`.
+    fn moments(&self) -> [f64; 5] {
+        let (mx, my) = (self.sx / self.n, self.sy / self.n);
+        let cxx = self.sxx / self.n - mx * mx;
+        let cxy = self.sxy / self.n - mx * my;
+        let cyy = self.syy / self.n - my * my;
+        [mx, my, cxx, cxy, cyy]
+    }
+
+    /// The moments when there are two points or more and they are not all
+    /// one point (a spread the TLS direction is defined for).
+    fn spread_moments(&self) -> Option<[f64; 5]> {
+        if self.n < 2.0 {
+            return None;
+        }
+        let m = self.moments();
+        let spread = m[2] + m[4];
+        (spread > 1e-18 && spread.is_finite()).then_some(m)
+    }
+
+    /// The TLS line `(nx, ny, c)` (unit normal, coordinates about the
+    /// origin) and the RMS distance of the points from it.
+    pub(super) fn tls_line(&self) -> Option<([f64; 3], f64)> {
+        let m = self.spread_moments()?;
+        let [mx, my, cxx, cxy, cyy] = m;
+        let (s, c) = (0.5 * (2.0 * cxy).atan2(cxx - cyy)).sin_cos();
+        let (nx, ny) = (-s, c);
+        Some(([nx, ny, -(nx * mx + ny * my)], min_eigen_root(m)))
+    }
+
     fn of(pts: &[[f64; 2]], o: [f64; 2]) -> LineSums {
         let mut s = LineSums::default();
         for q in pts {
@@ -665,16 +707,7 @@ impl LineSums {
     /// direction oriented like `orient` and the extent of the projections of
     /// `ends` (the endpoints of the merged segments); `max_px` is the RMS.
     fn fit(&self, o: [f64; 2], ends: [[f64; 2]; 4], orient: [f64; 2]) -> Option<LineFit> {
-        if self.n < 2.0 {
-            return None;
-        }
-        let (mx, my) = (self.sx / self.n, self.sy / self.n);
-        let cxx = self.sxx / self.n - mx * mx;
-        let cxy = self.sxy / self.n - mx * my;
-        let cyy = self.syy / self.n - my * my;
-        if !(cxx + cyy > 1e-18 && (cxx + cyy).is_finite()) {
-            return None;
-        }
+        let [mx, my, cxx, cxy, cyy] = self.spread_moments()?;
         let theta = 0.5 * (2.0 * cxy).atan2(cxx - cyy);
         let (sn, cs) = theta.sin_cos();
         let mut dir = [cs, sn];
@@ -704,13 +737,15 @@ impl LineSums {
     /// RMS orthogonal distance from the TLS line (the smaller eigenvalue of
     /// the covariance), pixels; what [`fit_line`] reports as `rms_px`.
     fn tls_rms(&self) -> f64 {
-        let (mx, my) = (self.sx / self.n, self.sy / self.n);
-        let cxx = self.sxx / self.n - mx * mx;
-        let cxy = self.sxy / self.n - mx * my;
-        let cyy = self.syy / self.n - my * my;
-        let lam = 0.5 * (cxx + cyy) - (0.25 * (cxx - cyy).powi(2) + cxy * cxy).sqrt();
-        lam.max(0.0).sqrt()
+        min_eigen_root(self.moments())
     }
+}
+
+/// The root of the smaller eigenvalue of the covariance in `[mx, my, cxx,
+/// cxy, cyy]`: the RMS orthogonal distance from the TLS line.
+fn min_eigen_root([_, _, cxx, cxy, cyy]: [f64; 5]) -> f64 {
+    let lam = 0.5 * (cxx + cyy) - (0.25 * (cxx - cyy).powi(2) + cxy * cxy).sqrt();
+    lam.max(0.0).sqrt()
 }
 
 /// Merges collinear segments (greedy, longest first).

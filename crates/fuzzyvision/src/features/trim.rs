@@ -12,6 +12,7 @@
 //! not tilt it and cut good ends.
 
 use super::fit::{fit_line, LineFit};
+use super::segment::LineSums;
 
 /// Fewest points of a run for the robust test.
 const MIN_RUN_POINTS: usize = 12;
@@ -30,47 +31,6 @@ const TRIM_FLOOR_PX: f64 = 0.25;
 
 /// Smallest change of direction for which a trimmed fit replaces the input, degrees.
 const MIN_TURN_DEG: f64 = 1.0;
-
-/// Point sums about an origin: a TLS line without a second pass.
-#[derive(Clone, Copy, Default)]
-struct Sums {
-    n: f64,
-    sx: f64,
-    sy: f64,
-    sxx: f64,
-    sxy: f64,
-    syy: f64,
-}
-
-impl Sums {
-    fn add(&mut self, x: f64, y: f64) {
-        self.n += 1.0;
-        self.sx += x;
-        self.sy += y;
-        self.sxx += x * x;
-        self.sxy += x * y;
-        self.syy += y * y;
-    }
-
-    /// The TLS line `(nx, ny, c)` (unit normal, coordinates about the
-    /// origin) and the RMS distance of the points from it.
-    fn line(&self) -> Option<([f64; 3], f64)> {
-        if self.n < 2.0 {
-            return None;
-        }
-        let (mx, my) = (self.sx / self.n, self.sy / self.n);
-        let cxx = self.sxx / self.n - mx * mx;
-        let cxy = self.sxy / self.n - mx * my;
-        let cyy = self.syy / self.n - my * my;
-        if !(cxx + cyy > 1e-18 && (cxx + cyy).is_finite()) {
-            return None;
-        }
-        let (s, c) = (0.5 * (2.0 * cxy).atan2(cxx - cyy)).sin_cos();
-        let (nx, ny) = (-s, c);
-        let lam = 0.5 * (cxx + cyy) - (0.25 * (cxx - cyy).powi(2) + cxy * cxy).sqrt();
-        Some(([nx, ny, -(nx * mx + ny * my)], lam.max(0.0).sqrt()))
-    }
-}
 
 /// `pts[lo..hi]` trimmed at both ends of the points farther from its robust
 /// line than its noise allows, with the line refitted (by total least
@@ -95,22 +55,22 @@ pub(super) fn trim_to_core(
     let n_ = fit.line;
     let whole = [n_.x, n_.y, n_.z + n_.x * o[0] + n_.y * o[1]];
     let q = n / 4;
-    let mut s = Sums::default();
+    let mut s = LineSums::default();
     for p in &run[q..n - q] {
-        s.add(p[0] - o[0], p[1] - o[1]);
+        s.push(p[0] - o[0], p[1] - o[1]);
     }
-    let Some((mid, _)) = s.line() else {
+    let Some((mid, _)) = s.tls_line() else {
         return (fit, lo, hi);
     };
     // One pass: the inliers of both candidates, counted and summed.
-    let (mut sw, mut sm) = (Sums::default(), Sums::default());
+    let (mut sw, mut sm) = (LineSums::default(), LineSums::default());
     for p in run {
         let (x, y) = (p[0] - o[0], p[1] - o[1]);
         if d(&whole, p) <= INLIER_PX {
-            sw.add(x, y);
+            sw.push(x, y);
         }
         if d(&mid, p) <= INLIER_PX {
-            sm.add(x, y);
+            sm.push(x, y);
         }
     }
     // The candidate more points lie on (ties: the whole run's line),
@@ -121,12 +81,14 @@ pub(super) fn trim_to_core(
         if 2.0 * inl.n < n as f64 {
             break;
         }
-        let Some((l, rms)) = inl.line() else { break };
+        let Some((l, rms)) = inl.tls_line() else {
+            break;
+        };
         robust = Some((l, rms));
         if refit + 1 < REFITS {
-            inl = Sums::default();
+            inl = LineSums::default();
             for p in run.iter().filter(|p| d(&l, p) <= INLIER_PX) {
-                inl.add(p[0] - o[0], p[1] - o[1]);
+                inl.push(p[0] - o[0], p[1] - o[1]);
             }
         }
     }
