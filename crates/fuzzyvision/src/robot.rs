@@ -1287,6 +1287,14 @@ mod tests {
         ]
     }
 
+    /// The boundary samples of `poly` that `occluder` does not hide.
+    fn visible_outside(poly: &[[f64; 2]], occluder: &[[f64; 2]]) -> Vec<[f64; 2]> {
+        boundary_samples(poly, 0.5)
+            .into_iter()
+            .filter(|p| !inside(occluder, *p))
+            .collect()
+    }
+
     /// An open edge chain through `points` (gradient along x).
     fn open_chain(points: &[[f64; 2]]) -> EdgeChain {
         EdgeChain {
@@ -1336,10 +1344,7 @@ mod tests {
         let below = rect(100.0, 100.0, 80.0, 12.0);
         let above = rect(100.0, 100.0, 12.0, 40.0);
         // visible edges: the upper part complete, the lower part only outside the upper
-        let lower_visible: Vec<[f64; 2]> = boundary_samples(&below, 0.5)
-            .into_iter()
-            .filter(|p| !inside(&above, *p))
-            .collect();
+        let lower_visible = visible_outside(&below, &above);
         let mut e = edges_of(std::slice::from_ref(&above), 200, 200);
         e.chains.push(open_chain(&lower_visible));
         let mask = EdgeMask::from_edges(&e);
@@ -1439,10 +1444,7 @@ mod tests {
         let upper_top = rect(100.0, 90.0, 30.0, 20.0);
         let upper_sil = rect(100.0, 100.0, 30.0, 30.0);
         let lower = rect(100.0, 140.0, 15.0, 15.0);
-        let lower_visible: Vec<[f64; 2]> = boundary_samples(&lower, 0.5)
-            .into_iter()
-            .filter(|p| !inside(&upper_sil, *p))
-            .collect();
+        let lower_visible = visible_outside(&lower, &upper_sil);
         let mut e = edges_of(std::slice::from_ref(&upper_sil), 200, 200);
         e.chains.push(open_chain(&lower_visible));
         let mask = EdgeMask::from_edges(&e);

@@ -106,7 +106,7 @@ pub(super) fn median(v: &mut [f64]) -> f64 {
 }
 
 /// Absolute difference of two angles on the circle, degrees in [0, 180].
-fn angle_diff_deg(a: f64, b: f64) -> f64 {
+pub(super) fn angle_diff_deg(a: f64, b: f64) -> f64 {
     let d = (a - b).rem_euclid(360.0);
     d.min(360.0 - d)
 }

@@ -573,8 +573,9 @@ fn same_material(face: &colour::ColourSample, hsv: (f64, f64, f64), lit: bool) -
     let (h, s, v) = hsv;
     let bright = (255.0 * v - face.intensity).abs() <= SAME_INTENSITY;
     if face.saturation >= colour::SATURATED {
-        let d = (h - face.hue_deg).rem_euclid(360.0);
-        s >= 0.5 * face.saturation && d.min(360.0 - d) <= SAME_HUE_DEG && (bright || !lit)
+        s >= 0.5 * face.saturation
+            && colour::angle_diff_deg(h, face.hue_deg) <= SAME_HUE_DEG
+            && (bright || !lit)
     } else {
         s < colour::SATURATED && bright
     }
