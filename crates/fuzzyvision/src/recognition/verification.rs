@@ -1360,10 +1360,13 @@ impl Recognizer {
             );
             if score >= params.accept_score {
                 // another hypothesis may land on an instance already found after refinement
-                if let Some(c) = cands
-                    .iter_mut()
-                    .find(|c| c.part == hy.part && dist(c.center, center) < 0.2 * size0)
-                {
+                // (same centre is not enough: two slats crossing at their
+                // middles share it)
+                if let Some(c) = cands.iter_mut().find(|c| {
+                    c.part == hy.part
+                        && dist(c.center, center) < 0.2 * size0
+                        && pose_distance(&c.h, &h, &part.outline) < DUPLICATE_POSE * size0
+                }) {
                     if score > c.score {
                         c.h = h;
                         c.score = score;
