@@ -345,9 +345,21 @@ struct Prepared {
     sides: Vec<SideCheck>,
     /// `samples[..line_samples]` are the lines', the rest the conics'.
     line_samples: usize,
+    /// The holes through the part's face, with a ring of probes on the face
+    /// around each (see [`two_materials`]).
+    holes: Vec<HoleRing>,
     outline_area: f64,
     /// The part's centre, reference frame (which side of a line is inside).
     center: [f64; 2],
+}
+
+/// A hole through a part's face: its contour samples
+/// `samples[range.0..range.1]` and probes on the face around it
+/// ([`HOLE_RING`] hole sizes from its centre), reference frame.
+#[derive(Debug, Clone)]
+struct HoleRing {
+    range: (usize, usize),
+    ring: Vec<[f64; 2]>,
 }
 
 /// An end of a long model line: the extension samples beyond it
@@ -529,7 +541,28 @@ fn prepare(part: &PartModel) -> Prepared {
             }
         })
         .collect();
+    let mut holes = Vec::new();
     for c in &prims.conics {
+        // a hole: its ring lies on the face, inside the outline and no other conic
+        let ring: Vec<[f64; 2]> = (0..8)
+            .map(|k| {
+                let a = k as f64 * std::f64::consts::TAU / 8.0;
+                let r = HOLE_RING * c.size();
+                [
+                    c.ellipse.center[0] + r * a.cos(),
+                    c.ellipse.center[1] + r * a.sin(),
+                ]
+            })
+            .collect();
+        let on_face = ring.iter().all(|&q| {
+            inside_polygon(&part.outline, q)
+                && prims.conics.iter().all(|o| {
+                    let d = [q[0] - o.ellipse.center[0], q[1] - o.ellipse.center[1]];
+                    (d[0] * d[0] + d[1] * d[1]).sqrt()
+                        > o.ellipse.semi_axes[0].max(o.ellipse.semi_axes[1])
+                })
+        });
+        let start = samples.len();
         let e = &c.ellipse;
         let (a, b) = (e.semi_axes[0], e.semi_axes[1]);
         let h = ((a - b) / (a + b)).powi(2);
@@ -549,11 +582,18 @@ fn prepare(part: &PartModel) -> Prepared {
                 t: [tx / tn, ty / tn],
             });
         }
+        if on_face {
+            holes.push(HoleRing {
+                range: (start, samples.len()),
+                ring,
+            });
+        }
     }
     let interior = interior_probes(part, &prims);
     Prepared {
         sides,
         line_samples,
+        holes,
         prims,
         samples,
         extensions,
@@ -680,6 +720,67 @@ const HOLE_MIDDLE: f64 = 0.35;
 /// Fraction of the ring showing the face's material, and of the middle not
 /// showing it, for a hole to be seen.
 const HOLE_RING_SAME: f64 = 0.75;
+
+/// Whether the holes of `prep` seen under `h` (at least [`HOLE_SEEN`] of
+/// their contour supported, `sample_hit`) are ringed by two materials: a
+/// part is of one material, so a candidate whose seen holes lie in faces of
+/// different colours — two holes of each at least — spans two parts (a
+/// slat laid over the ends of two slats lying end to end). A ring counts only when it is of one colour
+/// itself ([`HOLE_RING_SAME`] of its probes): a ring crossed by an edge of
+/// an occluder or a shadow proves nothing.
+fn two_materials(h: &Homography, prep: &Prepared, image: &RgbImage, sample_hit: &[bool]) -> bool {
+    if prep.holes.len() < 2 {
+        return false;
+    }
+    let proj = projector(h.matrix());
+    let (w, hgt) = (image.width() as f64, image.height() as f64);
+    let in_view = |q: [f64; 2]| q[0] >= 1.0 && q[1] >= 1.0 && q[0] <= w - 2.0 && q[1] <= hgt - 2.0;
+    let mut rings: Vec<colour::ColourSample> = Vec::new();
+    for hole in &prep.holes {
+        let (a, b) = hole.range;
+        let seen = sample_hit[a..b].iter().filter(|&&x| x).count();
+        if (seen as f64) < HOLE_SEEN * (b - a) as f64 {
+            continue;
+        }
+        let pts: Vec<[f64; 2]> = hole
+            .ring
+            .iter()
+            .filter_map(|&p| proj(p))
+            .filter(|&q| in_view(q))
+            .collect();
+        if pts.len() < 6 {
+            continue;
+        }
+        let Some(ring) = colour::measure(image, &pts) else {
+            continue;
+        };
+        let alike = pts
+            .iter()
+            .filter(|q| {
+                let px = image.get_pixel(q[0].round() as u32, q[1].round() as u32).0;
+                same_material(&ring, colour::rgb_to_hsv(px), false)
+            })
+            .count();
+        if (alike as f64) >= HOLE_RING_SAME * pts.len() as f64 {
+            rings.push(ring);
+        }
+    }
+    let hsv = |c: &colour::ColourSample| (c.hue_deg, c.saturation, c.intensity / 255.0);
+    let alike = |a: &colour::ColourSample, b: &colour::ColourSample| {
+        same_material(a, hsv(b), false) || same_material(b, hsv(a), false)
+    };
+    // each material around two holes at least: one hole ringed otherwise
+    // may be a hole of a part over this one, bolted through it
+    let around = |a: &colour::ColourSample| rings.iter().filter(|b| alike(a, b)).count();
+    rings.iter().enumerate().any(|(i, a)| {
+        rings[i + 1..]
+            .iter()
+            .any(|b| !alike(a, b) && around(a) >= 2 && around(b) >= 2)
+    })
+}
+
+/// A hole counts as seen when at least this fraction of its contour is supported.
+const HOLE_SEEN: f64 = 0.7;
 
 /// The next hole of the model's row of holes beyond the end at `e` with
 /// outward direction `out`: the two holes nearest the end, if they are of
@@ -1614,6 +1715,12 @@ impl Recognizer {
         };
         if shorter_part(&c.h, prep, &ev.omap, &occluded) {
             return Some("shorter part");
+        }
+        if let Some(img) = ev.image {
+            let seen = sample_support_unclaimed(&c.h, prep, &ev.omap, None);
+            if two_materials(&c.h, prep, img, &seen) {
+                return Some("two materials");
+            }
         }
         // contradicting evidence on the face and at the ends of the long
         // sides, with what lies over the part left out
