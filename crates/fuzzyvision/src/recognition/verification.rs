@@ -419,6 +419,9 @@ const PAIR_EDGE_PX: f64 = 3.0;
 const NEIGHBOUR_SCORE: f64 = 0.85;
 /// …when their outlines overlap by less than this (intersection over union).
 const NEIGHBOUR_OVERLAP: f64 = 0.4;
+/// The face's material seen on at least this fraction of the face beyond a
+/// shorter part's end shows the part running on (see [`shorter_end_inside`]).
+const FACE_RUNS_ON: f64 = 0.3;
 /// Farthest inward shift of an end contour, fraction of the line's length.
 const MAX_END_SHIFT: f64 = 0.7;
 
@@ -1713,7 +1716,7 @@ impl Recognizer {
                 .iter()
                 .any(|(i, poly)| *i != ci && inside_polygon(poly, q))
         };
-        if shorter_part(&c.h, prep, &ev.omap, &occluded) {
+        if shorter_part(&c.h, prep, &ev.omap, ev.image, &occluded) {
             return Some("shorter part");
         }
         if let Some(img) = ev.image {
@@ -2307,6 +2310,7 @@ fn shorter_part(
     h: &Homography,
     prep: &Prepared,
     omap: &OrientationMap,
+    image: Option<&RgbImage>,
     occluded: &dyn Fn([f64; 2]) -> bool,
 ) -> bool {
     let proj = projector(h.matrix());
@@ -2329,9 +2333,18 @@ fn shorter_part(
         .iter()
         .map(|s| supported_at(s.p, s.t))
         .collect();
-    prep.ends
-        .iter()
-        .any(|e| shorter_end_inside(e, prep, &hit, &supported_at, &crossing_at, &proj, occluded))
+    prep.ends.iter().any(|e| {
+        shorter_end_inside(
+            e,
+            prep,
+            &hit,
+            &supported_at,
+            &crossing_at,
+            &proj,
+            image,
+            occluded,
+        )
+    })
 }
 
 /// Whether, at end `e`, the image shows the part ending *earlier*: the
@@ -2339,13 +2352,16 @@ fn shorter_part(
 /// along the line is (at least [`SHIFTED_END_SUPPORTED`] of it), it is no
 /// occluder's edge — one crossing the part continues beyond both its sides,
 /// or beyond one side when just past the shifted end lies another part found
-/// whole (`occluded`) — and the line's own samples between there and
-/// the predicted end are mostly unsupported. That is a shorter part's end
+/// whole (`occluded`) — and the model's holes between there and the
+/// predicted end are mostly unsupported, and the face's material (measured
+/// on the face kept, `image`) shows on less than [`FACE_RUNS_ON`] of the
+/// face beyond. That is a shorter part's end
 /// (a 5-hole slat taken for a 7-hole one whose rest lies off the image or
 /// in a plain region), not an occlusion. `supported_at(p, t)`: an edge at
 /// model point `p` agreeing with tangent `t`; `crossing_at(p, t)`: an edge
 /// there crossing `t` at 45° or more (texture running roughly along the
 /// part — wood grain — is no occluder's boundary).
+#[allow(clippy::too_many_arguments)]
 fn shorter_end_inside(
     e: &EndCheck,
     prep: &Prepared,
@@ -2353,6 +2369,7 @@ fn shorter_end_inside(
     supported_at: &dyn Fn([f64; 2], [f64; 2]) -> bool,
     crossing_at: &dyn Fn([f64; 2], [f64; 2]) -> bool,
     at_image: &dyn Fn([f64; 2]) -> Option<[f64; 2]>,
+    image: Option<&RgbImage>,
     occluded: &dyn Fn([f64; 2]) -> bool,
 ) -> bool {
     if e.end.len() < 3 {
@@ -2456,7 +2473,43 @@ fn shorter_end_inside(
                     }
                 }
                 let explained = covered as f64 > OCCLUDED_FACE * probes as f64;
-                if frac(k, n) < END_CONTOUR_UNSUPPORTED && !explained {
+                // nor does the face's material show on past the shifted end
+                // (the part running on under an occluder crossing it; a
+                // side's edge would not do: wood grain runs along parts)
+                let face_runs_on = image.is_some_and(|img| {
+                    let (w, hgt) = (img.width() as f64, img.height() as f64);
+                    let in_view = |q: &[f64; 2]| {
+                        q[0] >= 1.0 && q[1] >= 1.0 && q[0] <= w - 2.0 && q[1] <= hgt - 2.0
+                    };
+                    let (mut kept, mut beyond) = (Vec::new(), Vec::new());
+                    for &p in &prep.interior {
+                        let a = along_in(p);
+                        let Some(q) = at_image(p).filter(in_view) else {
+                            continue;
+                        };
+                        if a >= 0.0 && a < d - 2.0 * SAMPLE_STEP {
+                            beyond.push(q);
+                        } else if a > d + 2.0 * SAMPLE_STEP {
+                            kept.push(q);
+                        }
+                    }
+                    let Some(face) = (kept.len() >= MIN_FACE_PROBES)
+                        .then(|| colour::measure(img, &kept))
+                        .flatten()
+                    else {
+                        return false;
+                    };
+                    let same = beyond
+                        .iter()
+                        .filter(|q| {
+                            let px = img.get_pixel(q[0].round() as u32, q[1].round() as u32).0;
+                            same_material(&face, colour::rgb_to_hsv(px), false)
+                        })
+                        .count();
+                    beyond.len() >= MIN_FACE_PROBES
+                        && same as f64 >= FACE_RUNS_ON * beyond.len() as f64
+                });
+                if frac(k, n) < END_CONTOUR_UNSUPPORTED && !explained && !face_runs_on {
                     return true;
                 }
             }
@@ -3549,7 +3602,7 @@ mod shorter_part {
         .unwrap();
         let (score, _) = rec.score(&h, 0, &ev, None, &params, &mut Scratch::default());
         assert!(score >= params.accept_score, "{score}");
-        assert!(shorter_part(&h, &rec.parts[0], &ev.omap, &|_| false));
+        assert!(shorter_part(&h, &rec.parts[0], &ev.omap, None, &|_| false));
         let r = rec.recognize_features(None, &edges, &features, &params);
         assert!(r.hypotheses > 0);
         assert!(r.detections.is_empty(), "{:?}", r.detections);
@@ -3597,7 +3650,7 @@ mod shorter_part {
         let (rec, h, o) = slat5_with_an_edge_beyond_one_side();
         let params = RecognitionParams::default();
         let ev = ImageEvidence::new(None, &o.edges, &o.features, &params.grouping);
-        assert!(shorter_part(&h, &rec.parts[0], &ev.omap, &|_| false));
+        assert!(shorter_part(&h, &rec.parts[0], &ev.omap, None, &|_| false));
     }
 
     #[test]
@@ -3613,7 +3666,7 @@ mod shorter_part {
             inv.apply_xy(q)
                 .is_some_and(|p| (125.0..140.0).contains(&p[0]) && p[1].abs() < 30.0)
         };
-        assert!(!shorter_part(&h, &rec.parts[0], &ev.omap, &whole));
+        assert!(!shorter_part(&h, &rec.parts[0], &ev.omap, None, &whole));
     }
 
     #[test]
