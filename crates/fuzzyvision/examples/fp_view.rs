@@ -14,7 +14,8 @@
 //! stderr, for each false detection, the truth instances near it, the
 //! verification outcome of the hypotheses of the truth instances there, and
 //! the candidates near it with their scores before and after conflict
-//! resolution.
+//! resolution. With `FOCUS=X,Y` in the environment, also the candidates
+//! within 60 px of that place (a missed instance's centre, say).
 use fuzzyvision::overlay::{draw_edges, draw_label, draw_polygon, draw_segment, put_pixel};
 use fuzzyvision::recognition::{ModelBase, PartModel, RecognitionParams, Recognizer};
 use fuzzyvision_sim::{render_scene, Scene};
@@ -148,6 +149,30 @@ fn main() {
         );
     }
     let tr = out.trace.as_ref().expect("traced");
+    // FOCUS=X,Y: the candidates near a place (a missed instance, say)
+    if let Some(f) = std::env::var("FOCUS").ok().and_then(|v| {
+        let (x, y) = v.split_once(',')?;
+        Some([x.trim().parse::<f64>().ok()?, y.trim().parse::<f64>().ok()?])
+    }) {
+        eprintln!("FOCUS [{:.0},{:.0}]", f[0], f[1]);
+        for (k, c) in tr.candidates.iter().enumerate() {
+            if dist(c.center, f) < 60.0 {
+                eprintln!(
+                    "   cand#{k} {} at [{:.0},{:.0}] score {:.2} rescored {:.2} accepted {}{}",
+                    c.part,
+                    c.center[0],
+                    c.center[1],
+                    c.score,
+                    c.rescored,
+                    c.accepted,
+                    c.rejected_by
+                        .as_deref()
+                        .map(|r| format!(" (rejected: {r})"))
+                        .unwrap_or_default()
+                );
+            }
+        }
+    }
     for d in &out.detections {
         let ok = r
             .truth
