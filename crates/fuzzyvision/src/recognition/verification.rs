@@ -4140,4 +4140,275 @@ mod shorter_part {
         let hit = sample_support_unclaimed(&h, prep, &ev.omap, Some(&claimed));
         assert!(hole_beyond_end(&h, prep, &ev, &hit, &|_| false, &mut ids));
     }
+
+    const BLUE: image::Rgb<u8> = image::Rgb([40, 60, 200]);
+    const RED: image::Rgb<u8> = image::Rgb([200, 40, 40]);
+    const GREY: image::Rgb<u8> = image::Rgb([110, 110, 110]);
+    const TABLE: image::Rgb<u8> = image::Rgb([200, 190, 170]);
+
+    /// A 640 × 480 image painted in the frame of `pose` (slat frame point →
+    /// colour), through its inverse.
+    fn paint_in(pose: &Homography, colour_at: impl Fn([f64; 2]) -> image::Rgb<u8>) -> RgbImage {
+        let inv = pose.matrix().try_inverse().unwrap();
+        RgbImage::from_fn(640, 480, |x, y| {
+            let v = inv * Vector3::new(x as f64, y as f64, 1.0);
+            colour_at([v[0] / v[2], v[1] / v[2]])
+        })
+    }
+
+    /// Whether slat frame point `u` lies in a hole of a slat of `n` holes
+    /// (radius 7.5, every 50 px, centred on the origin).
+    fn in_hole_of(n: usize, u: [f64; 2]) -> bool {
+        (0..n).any(|i| {
+            let cx = (i as f64 - (n as f64 - 1.0) / 2.0) * 50.0;
+            (u[0] - cx).powi(2) + u[1].powi(2) <= 7.5 * 7.5
+        })
+    }
+
+    #[test]
+    fn holes_ringed_by_two_materials_span_two_parts() {
+        // a slat7 whose holes 0–2 (x = −150…−50) lie in a red face and 3–6
+        // in a blue one: two slats end to end under the candidate
+        let (rec, reference) = slat7_recognizer();
+        let prep = &rec.parts[0];
+        let h7 = similarity(10.0, 1.0, 320.0, 240.0);
+        let h = Homography::new(h7.matrix() * reference.matrix().try_inverse().unwrap()).unwrap();
+        let slat = |face: &dyn Fn([f64; 2]) -> image::Rgb<u8>| {
+            paint_in(&h7, |u| {
+                if u[0].abs() <= 175.0 && u[1].abs() <= 20.0 && !in_hole_of(7, u) {
+                    face(u)
+                } else {
+                    TABLE
+                }
+            })
+        };
+        // each ringed hole's place along the slat (slat frame x)
+        let inv7 = h7.inverse();
+        let hole_x: Vec<f64> = prep
+            .holes
+            .iter()
+            .map(|hr| {
+                let (a, b) = hr.range;
+                let x: f64 = prep.samples[a..b]
+                    .iter()
+                    .map(|s| inv7.apply_xy(h.apply_xy(s.p).unwrap()).unwrap()[0])
+                    .sum();
+                x / (b - a) as f64
+            })
+            .collect();
+        assert_eq!(hole_x.len(), 7, "{hole_x:?}");
+        // the contour samples supported: a hole's fraction `seen(x)` of them
+        let hit_with = |seen: &dyn Fn(f64) -> f64| {
+            let mut hit = vec![true; prep.samples.len()];
+            for (hr, &x) in prep.holes.iter().zip(&hole_x) {
+                let (a, b) = hr.range;
+                let k = (seen(x) * (b - a) as f64).ceil() as usize;
+                for v in &mut hit[a + k..b] {
+                    *v = false;
+                }
+            }
+            hit
+        };
+        let all = hit_with(&|_| 1.0);
+        let two = slat(&|u| if u[0] < -25.0 { RED } else { BLUE });
+        assert!(two_materials(&h, prep, &two, &all));
+        // one material: one part
+        let blue = slat(&|_| BLUE);
+        assert!(!two_materials(&h, prep, &blue, &all));
+        // one hole ringed red (a red part bolted over hole 0) is let be
+        let bolted = slat(&|u| {
+            if (u[0] + 150.0).powi(2) + u[1].powi(2) <= 19.0 * 19.0 {
+                RED
+            } else {
+                BLUE
+            }
+        });
+        assert!(!two_materials(&h, prep, &bolted, &all));
+        // holes not seen do not count: with holes 0 and 1 unseen one red
+        // hole is left…
+        let from = |x0: f64| move |x: f64| if x > x0 { 1.0 } else { 0.0 };
+        assert!(!two_materials(&h, prep, &two, &hit_with(&from(-75.0))));
+        // …with hole 0 unseen two are
+        assert!(two_materials(&h, prep, &two, &hit_with(&from(-125.0))));
+        // a hole counts as seen from HOLE_SEEN of its contour on
+        let hole1 = |f: f64| {
+            move |x: f64| {
+                if x > -75.0 {
+                    1.0
+                } else if x > -125.0 {
+                    f
+                } else {
+                    0.0
+                }
+            }
+        };
+        assert!(two_materials(&h, prep, &two, &hit_with(&hole1(0.8))));
+        assert!(!two_materials(&h, prep, &two, &hit_with(&hole1(0.5))));
+    }
+
+    #[test]
+    fn a_face_running_on_past_a_crossing_edge_is_no_shorter_part() {
+        // the scene of `an_edge_beyond_one_side_only_is_no_occluder` (the
+        // slat7 laid over a slat5 from its left end, an edge beyond one of
+        // its sides at the slat5's right end, x = 125), now in colour: when
+        // the blue face shows on past that edge the part runs on under
+        // something crossing it; when the table shows there it ends
+        let (rec, h, o) = slat5_with_an_edge_beyond_one_side();
+        let params = RecognitionParams::default();
+        let ev = ImageEvidence::new(None, &o.edges, &o.features, &params.grouping);
+        let prep = &rec.parts[0];
+        // the face blue for x in −125…`to`, `between` over x in 125…`x1`
+        let paint = |to: f64, between: Option<(image::Rgb<u8>, f64)>| {
+            paint_in(&o.h5, |u| {
+                if u[1].abs() > 20.0 || u[0] < -125.0 || u[0] > to {
+                    return TABLE;
+                }
+                if let Some((c, x1)) = between {
+                    if (125.0..x1).contains(&u[0]) {
+                        return c;
+                    }
+                }
+                if in_hole_of(5, u) {
+                    TABLE
+                } else {
+                    BLUE
+                }
+            })
+        };
+        // the table beyond the slat5's end: a shorter part
+        let ends = paint(125.0, None);
+        assert!(shorter_part(&h, prep, &ev.omap, Some(&ends), &|_| false));
+        // the face on as far as the slat7's end
+        let on = paint(225.0, None);
+        assert!(!shorter_part(&h, prep, &ev.omap, Some(&on), &|_| false));
+        // on past a grey occluder crossing it over x = 125…175
+        let under = paint(225.0, Some((GREY, 175.0)));
+        assert!(!shorter_part(&h, prep, &ev.omap, Some(&under), &|_| false));
+        // a sliver of blue at the far end (under FACE_RUNS_ON of the face
+        // beyond) is no part running on
+        let sliver = paint(225.0, Some((TABLE, 210.0)));
+        assert!(shorter_part(&h, prep, &ev.omap, Some(&sliver), &|_| false));
+    }
+
+    /// `s`'s pieces outside the strip `|n·p| <= half` (`n` a unit normal).
+    fn outside_strip(s: &Segment, n: [f64; 2], half: f64) -> Vec<Segment> {
+        let f = |p: [f64; 2]| n[0] * p[0] + n[1] * p[1];
+        let (f0, f1) = (f(s.p0), f(s.p1));
+        if (f1 - f0).abs() < 1e-9 {
+            return if f0.abs() > half { vec![*s] } else { vec![] };
+        }
+        let (ta, tb) = ((-half - f0) / (f1 - f0), (half - f0) / (f1 - f0));
+        let (lo, hi) = (ta.min(tb), ta.max(tb));
+        let at = |t: f64| {
+            [
+                s.p0[0] + t * (s.p1[0] - s.p0[0]),
+                s.p0[1] + t * (s.p1[1] - s.p0[1]),
+            ]
+        };
+        [(0.0, lo.min(1.0)), (hi.max(0.0), 1.0)]
+            .iter()
+            .filter(|(a, b)| b - a > 1e-3)
+            .filter_map(|&(a, b)| Segment::new(at(a), at(b)))
+            .collect()
+    }
+
+    /// Two slat7s crossing at their middles (image point (320, 240)), at
+    /// 10° and at 70°, the latter on top: the one beneath shows its contour
+    /// outside the top one only (its middle hole is the top one's). With
+    /// `cover_top_end` the top one's end beyond x = 125 (its last hole)
+    /// lies under an occluder whose edge crosses it there.
+    fn crossing_slats(cover_top_end: bool) -> Primitives {
+        let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+        let hb = similarity(70.0, 1.0, 320.0, 240.0);
+        let mut top = Primitives::default();
+        // the top slat's own frame: its end x > 125 under a square
+        let cut = if cover_top_end { 125.0 } else { f64::INFINITY };
+        for l in &slat7.lines {
+            let (a, b) = (l.p0, l.p1);
+            if a[0] >= cut && b[0] >= cut {
+                continue;
+            }
+            let clip = |p: [f64; 2]| [p[0].min(cut), p[1]];
+            top.lines.extend(Segment::new(clip(a), clip(b)));
+        }
+        top.conics.extend(
+            slat7
+                .conics
+                .iter()
+                .filter(|c| c.ellipse.center[0] < cut)
+                .cloned(),
+        );
+        if cover_top_end {
+            let sq = [
+                [cut, -80.0],
+                [cut + 160.0, -80.0],
+                [cut + 160.0, 80.0],
+                [cut, 80.0],
+            ];
+            for i in 0..4 {
+                top.lines
+                    .push(Segment::new(sq[i], sq[(i + 1) % 4]).unwrap());
+            }
+        }
+        let mut scene = map_prims(&top, &hb);
+        // the top slat's axis normal, image frame
+        let (s, c) = 70f64.to_radians().sin_cos();
+        let n = [-s, c];
+        let off = |p: [f64; 2]| [p[0] - 320.0, p[1] - 240.0];
+        let back = |p: [f64; 2]| [p[0] + 320.0, p[1] + 240.0];
+        let beneath = map_prims(&slat7, &similarity(10.0, 1.0, 320.0, 240.0));
+        for l in &beneath.lines {
+            let local = Segment::new(off(l.p0), off(l.p1)).unwrap();
+            for piece in outside_strip(&local, n, 20.0) {
+                scene
+                    .lines
+                    .push(Segment::new(back(piece.p0), back(piece.p1)).unwrap());
+            }
+        }
+        scene.conics.extend(beneath.conics.iter().filter(|cn| {
+            let q = off(cn.ellipse.center);
+            (n[0] * q[0] + n[1] * q[1]).abs() > 20.0 + 7.5
+        }));
+        scene
+    }
+
+    /// Whether `r` holds a slat7 centred at (320, 240) with its axis at
+    /// `want` degrees (mod 180).
+    fn found_at(r: &Recognition, want: f64) -> bool {
+        r.detections.iter().any(|d| {
+            let da = (d.angle_deg - want).rem_euclid(180.0);
+            d.part == "slat7" && dist(d.center, [320.0, 240.0]) < 3.0 && da.min(180.0 - da) < 2.0
+        })
+    }
+
+    #[test]
+    fn two_slats_crossing_at_their_middles_are_both_found() {
+        // neither seen whole (the top one's end covered, the one beneath
+        // crossed by it): they share the centre, but a pose of one is no
+        // duplicate of the other, and refined they must not merge
+        let (rec, _) = slat7_recognizer();
+        let params = RecognitionParams::default();
+        let scene = crossing_slats(true);
+        assert_eq!(scene.conics.len(), 6 + 6);
+        assert_eq!(scene.lines.len(), 3 + 4 + 6);
+        let (edges, features) = view_of(&scene, 640, 480);
+        let r = rec.recognize_features(None, &edges, &features, &params);
+        assert_eq!(r.detections.len(), 2, "{:?}", r.detections);
+        assert!(found_at(&r, 10.0), "{:?}", r.detections);
+        assert!(found_at(&r, 70.0), "{:?}", r.detections);
+    }
+
+    #[test]
+    #[ignore = "a candidate seen whole shadows every hypothesis near its centre, in any pose"]
+    fn a_slat_crossing_one_seen_whole_at_its_middle_is_found() {
+        // the top slat seen whole: the one beneath, centred on the same
+        // point, is still another instance
+        let (rec, _) = slat7_recognizer();
+        let params = RecognitionParams::default();
+        let (edges, features) = view_of(&crossing_slats(false), 640, 480);
+        let r = rec.recognize_features(None, &edges, &features, &params);
+        assert_eq!(r.detections.len(), 2, "{:?}", r.detections);
+        assert!(found_at(&r, 10.0), "{:?}", r.detections);
+        assert!(found_at(&r, 70.0), "{:?}", r.detections);
+    }
 }
