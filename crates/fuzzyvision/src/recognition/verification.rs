@@ -764,7 +764,11 @@ fn two_materials(h: &Homography, prep: &Prepared, image: &RgbImage, sample_hit: 
                 same_material(&ring, colour::rgb_to_hsv(px), false)
             })
             .count();
-        if (alike as f64) >= HOLE_RING_SAME * pts.len() as f64 {
+        // chromatic rings only: a grey or white face half in shadow keeps
+        // no hue to tell it by, only an intensity that the shadow changes
+        if ring.saturation >= colour::SATURATED
+            && (alike as f64) >= HOLE_RING_SAME * pts.len() as f64
+        {
             rings.push(ring);
         }
     }
@@ -1420,13 +1424,17 @@ impl Recognizer {
             // a duplicate only when it would put the part where a candidate
             // already lies — not merely near it: a hypothesis shifted by one
             // hole must not shadow the correct one
-            // (a candidate seen whole cannot be bettered: anything near it is
-            // a duplicate)
+            // (a candidate seen whole cannot be bettered: anything roughly in
+            // its pose is a duplicate)
             let near_accepted = cands.iter().any(|c| {
                 c.part == hy.part
                     && dist(c.center, c0) < 0.2 * size0
-                    && (c.score >= WHOLE_SCORE
-                        || pose_distance(&c.h, &h0, &part.outline) < DUPLICATE_POSE * size0)
+                    && pose_distance(&c.h, &h0, &part.outline)
+                        < if c.score >= WHOLE_SCORE {
+                            DUPLICATE_POSE_WHOLE
+                        } else {
+                            DUPLICATE_POSE
+                        } * size0
             });
             let any_pose = rejected
                 .iter()
@@ -2268,6 +2276,10 @@ const MAX_REJECTED_AROUND: usize = 3;
 /// A hypothesis whose initial pose puts every outline vertex within this
 /// fraction of the part's size of an accepted candidate's is its duplicate.
 const DUPLICATE_POSE: f64 = 0.2;
+/// …or within this of a candidate seen whole's (it cannot be bettered, so
+/// anything roughly in its pose is a duplicate — but not a part crossing it
+/// at its middle).
+const DUPLICATE_POSE_WHOLE: f64 = 1.0;
 
 /// Largest distance between the images of the outline vertices under `a` and
 /// under `b`, pixels (infinite when a vertex cannot be mapped).
@@ -4399,7 +4411,6 @@ mod shorter_part {
     }
 
     #[test]
-    #[ignore = "a candidate seen whole shadows every hypothesis near its centre, in any pose"]
     fn a_slat_crossing_one_seen_whole_at_its_middle_is_found() {
         // the top slat seen whole: the one beneath, centred on the same
         // point, is still another instance
