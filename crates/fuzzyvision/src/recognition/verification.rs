@@ -709,9 +709,9 @@ fn next_hole_seen(
             mid += 1;
             mid_other += usize::from(!same_material(&face, material(q), true));
         }
-        ring >= 6
+        ring >= 5
             && ring_same as f64 >= HOLE_RING_SAME * ring as f64
-            && mid >= 4
+            && mid >= 3
             && mid_other as f64 >= HOLE_RING_SAME * mid as f64
     })
 }
