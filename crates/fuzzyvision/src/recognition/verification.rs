@@ -732,7 +732,7 @@ const HOLE_RING_SAME: f64 = 0.75;
 /// itself ([`HOLE_RING_SAME`] of its probes): a ring crossed by an edge of
 /// an occluder or a shadow proves nothing.
 fn two_materials(h: &Homography, prep: &Prepared, image: &RgbImage, sample_hit: &[bool]) -> bool {
-    if prep.holes.len() < 2 {
+    if prep.holes.len() < 4 {
         return false;
     }
     let proj = projector(h.matrix());
@@ -1727,7 +1727,9 @@ impl Recognizer {
         if shorter_part(&c.h, prep, &ev.omap, ev.image, &occluded) {
             return Some("shorter part");
         }
-        if let Some(img) = ev.image {
+        // (two holes of each material: parts with fewer holes are spared
+        // the support pass)
+        if let Some(img) = ev.image.filter(|_| prep.holes.len() >= 4) {
             let seen = sample_support_unclaimed(&c.h, prep, &ev.omap, None);
             if two_materials(&c.h, prep, img, &seen) {
                 return Some("two materials");
@@ -2488,40 +2490,42 @@ fn shorter_end_inside(
                 // nor does the face's material show on past the shifted end
                 // (the part running on under an occluder crossing it; a
                 // side's edge would not do: wood grain runs along parts)
-                let face_runs_on = image.is_some_and(|img| {
-                    let (w, hgt) = (img.width() as f64, img.height() as f64);
-                    let in_view = |q: &[f64; 2]| {
-                        q[0] >= 1.0 && q[1] >= 1.0 && q[0] <= w - 2.0 && q[1] <= hgt - 2.0
-                    };
-                    let (mut kept, mut beyond) = (Vec::new(), Vec::new());
-                    for &p in &prep.interior {
-                        let a = along_in(p);
-                        let Some(q) = at_image(p).filter(in_view) else {
-                            continue;
+                let face_runs_on = || {
+                    image.is_some_and(|img| {
+                        let (w, hgt) = (img.width() as f64, img.height() as f64);
+                        let in_view = |q: &[f64; 2]| {
+                            q[0] >= 1.0 && q[1] >= 1.0 && q[0] <= w - 2.0 && q[1] <= hgt - 2.0
                         };
-                        if a >= 0.0 && a < d - 2.0 * SAMPLE_STEP {
-                            beyond.push(q);
-                        } else if a > d + 2.0 * SAMPLE_STEP {
-                            kept.push(q);
+                        let (mut kept, mut beyond) = (Vec::new(), Vec::new());
+                        for &p in &prep.interior {
+                            let a = along_in(p);
+                            let Some(q) = at_image(p).filter(in_view) else {
+                                continue;
+                            };
+                            if a >= 0.0 && a < d - 2.0 * SAMPLE_STEP {
+                                beyond.push(q);
+                            } else if a > d + 2.0 * SAMPLE_STEP {
+                                kept.push(q);
+                            }
                         }
-                    }
-                    let Some(face) = (kept.len() >= MIN_FACE_PROBES)
-                        .then(|| colour::measure(img, &kept))
-                        .flatten()
-                    else {
-                        return false;
-                    };
-                    let same = beyond
-                        .iter()
-                        .filter(|q| {
-                            let px = img.get_pixel(q[0].round() as u32, q[1].round() as u32).0;
-                            same_material(&face, colour::rgb_to_hsv(px), false)
-                        })
-                        .count();
-                    beyond.len() >= MIN_FACE_PROBES
-                        && same as f64 >= FACE_RUNS_ON * beyond.len() as f64
-                });
-                if frac(k, n) < END_CONTOUR_UNSUPPORTED && !explained && !face_runs_on {
+                        let Some(face) = (kept.len() >= MIN_FACE_PROBES)
+                            .then(|| colour::measure(img, &kept))
+                            .flatten()
+                        else {
+                            return false;
+                        };
+                        let same = beyond
+                            .iter()
+                            .filter(|q| {
+                                let px = img.get_pixel(q[0].round() as u32, q[1].round() as u32).0;
+                                same_material(&face, colour::rgb_to_hsv(px), false)
+                            })
+                            .count();
+                        beyond.len() >= MIN_FACE_PROBES
+                            && same as f64 >= FACE_RUNS_ON * beyond.len() as f64
+                    })
+                };
+                if frac(k, n) < END_CONTOUR_UNSUPPORTED && !explained && !face_runs_on() {
                     return true;
                 }
             }
