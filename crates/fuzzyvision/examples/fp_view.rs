@@ -33,6 +33,23 @@ fn ap(m: &[f64; 9], p: [f64; 2]) -> [f64; 2] {
     ]
 }
 
+/// One line of the trace's candidate `k`: part, centre, scores, outcome.
+fn print_candidate(k: usize, c: &fuzzyvision::recognition::TracedCandidate) {
+    eprintln!(
+        "   cand#{k} {} at [{:.0},{:.0}] score {:.2} rescored {:.2} accepted {}{}",
+        c.part,
+        c.center[0],
+        c.center[1],
+        c.score,
+        c.rescored,
+        c.accepted,
+        c.rejected_by
+            .as_deref()
+            .map(|r| format!(" (rejected: {r})"))
+            .unwrap_or_default()
+    );
+}
+
 fn crop(img: &RgbImage, c: [f64; 2], path: &str) {
     let (cx, cy) = (c[0] as i64, c[1] as i64);
     let half = 110i64;
@@ -157,19 +174,7 @@ fn main() {
         eprintln!("FOCUS [{:.0},{:.0}]", f[0], f[1]);
         for (k, c) in tr.candidates.iter().enumerate() {
             if dist(c.center, f) < 60.0 {
-                eprintln!(
-                    "   cand#{k} {} at [{:.0},{:.0}] score {:.2} rescored {:.2} accepted {}{}",
-                    c.part,
-                    c.center[0],
-                    c.center[1],
-                    c.score,
-                    c.rescored,
-                    c.accepted,
-                    c.rejected_by
-                        .as_deref()
-                        .map(|r| format!(" (rejected: {r})"))
-                        .unwrap_or_default()
-                );
+                print_candidate(k, c);
             }
         }
     }
@@ -225,19 +230,7 @@ fn main() {
             }
             for (k, c) in tr.candidates.iter().enumerate() {
                 if dist(c.center, d.center) < 150.0 {
-                    eprintln!(
-                        "   cand#{k} {} at [{:.0},{:.0}] score {:.2} rescored {:.2} accepted {}{}",
-                        c.part,
-                        c.center[0],
-                        c.center[1],
-                        c.score,
-                        c.rescored,
-                        c.accepted,
-                        c.rejected_by
-                            .as_deref()
-                            .map(|r| format!(" (rejected: {r})"))
-                            .unwrap_or_default()
-                    );
+                    print_candidate(k, c);
                 }
             }
         }

@@ -624,6 +624,17 @@ fn same_material(face: &colour::ColourSample, hsv: (f64, f64, f64), lit: bool) -
     }
 }
 
+/// How many of the image points `pts` (in view) show `face`'s material, in
+/// any light ([`same_material`] with `lit` false).
+fn count_same_material(image: &RgbImage, face: &colour::ColourSample, pts: &[[f64; 2]]) -> usize {
+    pts.iter()
+        .filter(|q| {
+            let px = image.get_pixel(q[0].round() as u32, q[1].round() as u32).0;
+            same_material(face, colour::rgb_to_hsv(px), false)
+        })
+        .count()
+}
+
 /// Hue difference within which two chromatic colours are one material, degrees.
 const SAME_HUE_DEG: f64 = 12.0;
 /// Intensity difference (0–255) within which two achromatic colours are one material.
@@ -757,13 +768,7 @@ fn two_materials(h: &Homography, prep: &Prepared, image: &RgbImage, sample_hit: 
         let Some(ring) = colour::measure(image, &pts) else {
             continue;
         };
-        let alike = pts
-            .iter()
-            .filter(|q| {
-                let px = image.get_pixel(q[0].round() as u32, q[1].round() as u32).0;
-                same_material(&ring, colour::rgb_to_hsv(px), false)
-            })
-            .count();
+        let alike = count_same_material(image, &ring, &pts);
         // chromatic rings only: a grey or white face half in shadow keeps
         // no hue to tell it by, only an intensity that the shadow changes
         if ring.saturation >= colour::SATURATED
@@ -2514,13 +2519,7 @@ fn shorter_end_inside(
                         else {
                             return false;
                         };
-                        let same = beyond
-                            .iter()
-                            .filter(|q| {
-                                let px = img.get_pixel(q[0].round() as u32, q[1].round() as u32).0;
-                                same_material(&face, colour::rgb_to_hsv(px), false)
-                            })
-                            .count();
+                        let same = count_same_material(img, &face, &beyond);
                         beyond.len() >= MIN_FACE_PROBES
                             && same as f64 >= FACE_RUNS_ON * beyond.len() as f64
                     })
@@ -3838,17 +3837,7 @@ mod shorter_part {
                 .cloned(),
         );
         // the occluder: a square whose left edge is at the cut
-        let sq = [
-            [cut, -80.0],
-            [cut + 160.0, -80.0],
-            [cut + 160.0, 80.0],
-            [cut, 80.0],
-        ];
-        for i in 0..4 {
-            visible
-                .lines
-                .push(Segment::new(sq[i], sq[(i + 1) % 4]).unwrap());
-        }
+        visible.lines.extend(occluder_square(cut));
         let h = similarity(10.0, 1.0, 300.0, 240.0);
         let (edges, features) = view_of(&map_prims(&visible, &h), 640, 480);
         let r = rec.recognize_features(None, &edges, &features, &params);
@@ -4333,6 +4322,20 @@ mod shorter_part {
     /// outside the top one only (its middle hole is the top one's). With
     /// `cover_top_end` the top one's end beyond x = 125 (its last hole)
     /// lies under an occluder whose edge crosses it there.
+    /// The four sides of a 160 × 160 square occluder whose left side is at
+    /// x = `cut`, centred on the x axis, reference frame.
+    fn occluder_square(cut: f64) -> Vec<Segment> {
+        let sq = [
+            [cut, -80.0],
+            [cut + 160.0, -80.0],
+            [cut + 160.0, 80.0],
+            [cut, 80.0],
+        ];
+        (0..4)
+            .map(|i| Segment::new(sq[i], sq[(i + 1) % 4]).unwrap())
+            .collect()
+    }
+
     fn crossing_slats(cover_top_end: bool) -> Primitives {
         let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
         let hb = similarity(70.0, 1.0, 320.0, 240.0);
@@ -4355,16 +4358,7 @@ mod shorter_part {
                 .cloned(),
         );
         if cover_top_end {
-            let sq = [
-                [cut, -80.0],
-                [cut + 160.0, -80.0],
-                [cut + 160.0, 80.0],
-                [cut, 80.0],
-            ];
-            for i in 0..4 {
-                top.lines
-                    .push(Segment::new(sq[i], sq[(i + 1) % 4]).unwrap());
-            }
+            top.lines.extend(occluder_square(cut));
         }
         let mut scene = map_prims(&top, &hb);
         // the top slat's axis normal, image frame
