@@ -3695,13 +3695,7 @@ mod shorter_part {
         let h5 = similarity(10.0, 1.0, 300.0, 240.0);
         let (edges, features) = view_of(&map_prims(&slat5, &h5), 640, 480);
         let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
-        let to_image = |dx: f64| {
-            let shift = similarity(0.0, 1.0, dx, 0.0);
-            Homography::new(
-                h5.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap(),
-            )
-            .unwrap()
-        };
+        let to_image = |dx: f64| shifted_pose(&h5, &reference, dx);
         let prep = &rec.parts[0];
         assert!(unexplained_side_end(
             &to_image(50.0),
@@ -3915,13 +3909,7 @@ mod shorter_part {
         let (edges, features) = view_of(&map_prims(&slat7, &h7), 640, 480);
         let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
         let prep = &rec.parts[0];
-        let pose = |dx: f64| {
-            let shift = similarity(0.0, 1.0, dx, 0.0);
-            Homography::new(
-                h7.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap(),
-            )
-            .unwrap()
-        };
+        let pose = |dx: f64| shifted_pose(&h7, &reference, dx);
         let mut ids = Vec::new();
         for dx in [-50.0, 50.0] {
             let h = pose(dx);
@@ -3966,13 +3954,7 @@ mod shorter_part {
         let (edges, features) = view_of(&map_prims(&slat7, &h7), 640, 480);
         let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
         let prep = &rec.parts[0];
-        let pose = |dx: f64| {
-            let shift = similarity(0.0, 1.0, dx, 0.0);
-            Homography::new(
-                h7.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap(),
-            )
-            .unwrap()
-        };
+        let pose = |dx: f64| shifted_pose(&h7, &reference, dx);
         let outline_at = |dx: f64| detection_of(part, &pose(dx), 0.0, 0.0).outline;
         let shifted = pose(-50.0);
         let hit = sample_support(&shifted, prep, &ev.omap);
@@ -4008,13 +3990,7 @@ mod shorter_part {
         let h7 = similarity(10.0, 1.0, 320.0, 240.0);
         let (edges, features) = view_of(&map_prims(&slat7, &h7), 640, 480);
         let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
-        let pose = |dx: f64| {
-            let shift = similarity(0.0, 1.0, dx, 0.0);
-            Homography::new(
-                h7.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap(),
-            )
-            .unwrap()
-        };
+        let pose = |dx: f64| shifted_pose(&h7, &reference, dx);
         let cand = |dx: f64, score: f64| Candidate {
             part: 0,
             h: pose(dx),
@@ -4071,13 +4047,7 @@ mod shorter_part {
                 }
             })
         };
-        let pose = |dx: f64| {
-            let shift = similarity(0.0, 1.0, dx, 0.0);
-            Homography::new(
-                h7.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap(),
-            )
-            .unwrap()
-        };
+        let pose = |dx: f64| shifted_pose(&h7, &reference, dx);
         // no end contour seen: only the colours decide
         let unseen = vec![false; prep.samples.len()];
         let img = paint(None);
@@ -4324,6 +4294,15 @@ mod shorter_part {
     /// lies under an occluder whose edge crosses it there.
     /// The four sides of a 160 × 160 square occluder whose left side is at
     /// x = `cut`, centred on the x axis, reference frame.
+    /// `image_from_model` of the part laid `dx` reference pixels along its
+    /// axis from where `h` puts it (`h`: image from the part's own frame,
+    /// `reference`: the learned model's frame from the part's own).
+    fn shifted_pose(h: &Homography, reference: &Homography, dx: f64) -> Homography {
+        let shift = similarity(0.0, 1.0, dx, 0.0);
+        Homography::new(h.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap())
+            .unwrap()
+    }
+
     fn occluder_square(cut: f64) -> Vec<Segment> {
         let sq = [
             [cut, -80.0],
