@@ -1555,31 +1555,25 @@ impl Recognizer {
         });
         let mut cands: Vec<Candidate> = keyed.into_iter().map(|(_, c)| c).collect();
         self.promote_better_seen(ev, &mut cands);
+        // the candidates scoring at least `min`, with their outlines
+        let outlined = |min: f64| -> Vec<(usize, Vec<[f64; 2]>)> {
+            cands
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| c.score >= min)
+                .map(|(i, c)| {
+                    (
+                        i,
+                        detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline,
+                    )
+                })
+                .collect()
+        };
         // parts seen whole may lie over others and explain their missing rest
-        let whole: Vec<(usize, Vec<[f64; 2]>)> = cands
-            .iter()
-            .enumerate()
-            .filter(|(_, c)| c.score >= WHOLE_SCORE)
-            .map(|(i, c)| {
-                (
-                    i,
-                    detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline,
-                )
-            })
-            .collect();
+        let whole = outlined(WHOLE_SCORE);
         // parts well seen may lie end to end with another and show their
         // holes beyond its end
-        let neighbours: Vec<(usize, Vec<[f64; 2]>)> = cands
-            .iter()
-            .enumerate()
-            .filter(|(_, c)| c.score >= NEIGHBOUR_SCORE)
-            .map(|(i, c)| {
-                (
-                    i,
-                    detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline,
-                )
-            })
-            .collect();
+        let neighbours = outlined(NEIGHBOUR_SCORE);
         let mut claimed = vec![false; ev.omap.width * ev.omap.height];
         let mut out = Vec::new();
         let mut accepted_outlines: Vec<Vec<[f64; 2]>> = Vec::new();
