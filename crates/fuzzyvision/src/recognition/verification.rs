@@ -624,6 +624,15 @@ fn same_material(face: &colour::ColourSample, hsv: (f64, f64, f64), lit: bool) -
     }
 }
 
+/// Whether image point `q` lies inside `image` by a pixel's margin (where
+/// its colour can be read with the pixel's neighbours).
+fn in_image(image: &RgbImage, q: [f64; 2]) -> bool {
+    q[0] >= 1.0
+        && q[1] >= 1.0
+        && q[0] <= image.width() as f64 - 2.0
+        && q[1] <= image.height() as f64 - 2.0
+}
+
 /// How many of the image points `pts` (in view) show `face`'s material, in
 /// any light ([`same_material`] with `lit` false).
 fn count_same_material(image: &RgbImage, face: &colour::ColourSample, pts: &[[f64; 2]]) -> usize {
@@ -657,8 +666,7 @@ fn next_hole_seen(
     hidden: &dyn Fn([f64; 2]) -> bool,
 ) -> bool {
     let proj = projector(h.matrix());
-    let (w, hgt) = (image.width() as f64, image.height() as f64);
-    let in_view = |q: [f64; 2]| q[0] >= 1.0 && q[1] >= 1.0 && q[0] <= w - 2.0 && q[1] <= hgt - 2.0;
+    let in_view = |q: [f64; 2]| in_image(image, q);
     let material = |q: [f64; 2]| {
         let px = image.get_pixel(q[0].round() as u32, q[1].round() as u32).0;
         colour::rgb_to_hsv(px)
@@ -739,16 +747,14 @@ const HOLE_RING_SAME: f64 = 0.75;
 /// their contour supported, `sample_hit`) are ringed by two materials: a
 /// part is of one material, so a candidate whose seen holes lie in faces of
 /// different colours — two holes of each at least — spans two parts (a
-/// slat laid over the ends of two slats lying end to end). A ring counts only when it is of one colour
-/// itself ([`HOLE_RING_SAME`] of its probes): a ring crossed by an edge of
-/// an occluder or a shadow proves nothing.
+/// slat laid over the ends of two slats lying end to end). A ring counts
+/// only when it is of one colour itself ([`HOLE_RING_SAME`] of its probes):
+/// a ring crossed by an edge of an occluder or a shadow proves nothing.
 fn two_materials(h: &Homography, prep: &Prepared, image: &RgbImage, sample_hit: &[bool]) -> bool {
     if prep.holes.len() < 4 {
         return false;
     }
     let proj = projector(h.matrix());
-    let (w, hgt) = (image.width() as f64, image.height() as f64);
-    let in_view = |q: [f64; 2]| q[0] >= 1.0 && q[1] >= 1.0 && q[0] <= w - 2.0 && q[1] <= hgt - 2.0;
     let mut rings: Vec<colour::ColourSample> = Vec::new();
     for hole in &prep.holes {
         let (a, b) = hole.range;
@@ -760,7 +766,7 @@ fn two_materials(h: &Homography, prep: &Prepared, image: &RgbImage, sample_hit: 
             .ring
             .iter()
             .filter_map(|&p| proj(p))
-            .filter(|&q| in_view(q))
+            .filter(|&q| in_image(image, q))
             .collect();
         if pts.len() < 6 {
             continue;
@@ -1727,9 +1733,9 @@ impl Recognizer {
             return Some("shorter part");
         }
         // (two holes of each material: parts with fewer holes are spared
-        // the support pass)
+        // the support pass, and only the holes' samples are looked at)
         if let Some(img) = ev.image.filter(|_| prep.holes.len() >= 4) {
-            let seen = sample_support_unclaimed(&c.h, prep, &ev.omap, None);
+            let seen = hole_support(&c.h, prep, &ev.omap);
             if two_materials(&c.h, prep, img, &seen) {
                 return Some("two materials");
             }
@@ -2086,15 +2092,38 @@ fn sample_support_unclaimed(
     let proj = projector(h.matrix());
     prep.samples
         .iter()
-        .map(|s| {
-            let (Some(a), Some(b)) = (proj(s.p), proj([s.p[0] + s.t[0], s.p[1] + s.t[1]])) else {
-                return false;
-            };
-            let normal = fast_atan2(b[1] - a[1], b[0] - a[0]) + std::f64::consts::FRAC_PI_2;
-            omap.support(a[0], a[1], orientation_bin(normal), claimed)
-                .is_some()
-        })
+        .map(|s| sample_supported(&proj, s, omap, claimed))
         .collect()
+}
+
+/// [`sample_support_unclaimed`] (nothing claimed) for the samples of the
+/// holes (`prep.holes`) only; every other sample is left unsupported.
+fn hole_support(h: &Homography, prep: &Prepared, omap: &OrientationMap) -> Vec<bool> {
+    let proj = projector(h.matrix());
+    let mut hit = vec![false; prep.samples.len()];
+    for hole in &prep.holes {
+        let (a, b) = hole.range;
+        for (hit, s) in hit[a..b].iter_mut().zip(&prep.samples[a..b]) {
+            *hit = sample_supported(&proj, s, omap, None);
+        }
+    }
+    hit
+}
+
+/// Whether model contour sample `s`, projected by `proj`, has an edge with
+/// agreeing gradient direction under it (not `claimed`).
+fn sample_supported(
+    proj: &dyn Fn([f64; 2]) -> Option<[f64; 2]>,
+    s: &Sample,
+    omap: &OrientationMap,
+    claimed: Option<&[bool]>,
+) -> bool {
+    let (Some(a), Some(b)) = (proj(s.p), proj([s.p[0] + s.t[0], s.p[1] + s.t[1]])) else {
+        return false;
+    };
+    let normal = fast_atan2(b[1] - a[1], b[0] - a[0]) + std::f64::consts::FRAC_PI_2;
+    omap.support(a[0], a[1], orientation_bin(normal), claimed)
+        .is_some()
 }
 
 /// A stretch of a long side left unexplained counts when it holds at least
@@ -2491,10 +2520,7 @@ fn shorter_end_inside(
                 // side's edge would not do: wood grain runs along parts)
                 let face_runs_on = || {
                     image.is_some_and(|img| {
-                        let (w, hgt) = (img.width() as f64, img.height() as f64);
-                        let in_view = |q: &[f64; 2]| {
-                            q[0] >= 1.0 && q[1] >= 1.0 && q[0] <= w - 2.0 && q[1] <= hgt - 2.0
-                        };
+                        let in_view = |q: &[f64; 2]| in_image(img, *q);
                         let (mut kept, mut beyond) = (Vec::new(), Vec::new());
                         for &p in &prep.interior {
                             let a = along_in(p);
