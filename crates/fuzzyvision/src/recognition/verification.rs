@@ -78,6 +78,11 @@
 //!    occluder shows the occluder's surface there, not a hole in the part.
 //!    For both, an end contour supported only by edges a detection accepted
 //!    already explains (its boundary, lying over the end) counts as unseen.
+//!    Last, a candidate whose face's material runs on just past an unseen
+//!    end, into another candidate of a longer part that holds it (80 % of
+//!    its outline) and scores at most 0.15 less, is that longer part seen
+//!    with its rest hidden (a 5-hole slat at the seen end of a 7-hole one
+//!    whose far end lies under an occluder) and gives way to it.
 //!
 //! Hypotheses are verified best first; one is skipped as a duplicate when
 //! its initial pose puts the part's outline within a fifth of the part's
@@ -379,6 +384,11 @@ struct EndCheck {
     /// end (centre and size, reference frame): the hole nearest the end
     /// moved on by the spacing of the last two (see [`hole_beyond_end`]).
     next_hole: Option<([f64; 2], f64)>,
+    /// Probes just beyond the end, across the middle half of its width
+    /// (reference frame): where a part ending here shows what lies beyond
+    /// it, and a part continuing shows its own face (see
+    /// [`face_beyond_end`]).
+    beyond: Vec<[f64; 2]>,
 }
 
 /// A long side of an elongated part: its samples `samples[range.0..range.1]`
@@ -521,7 +531,7 @@ fn prepare(part: &PartModel) -> Prepared {
     let ends = ends
         .into_iter()
         .map(|(a, b, e, out, len, gap)| {
-            let end = (0..line_samples)
+            let end: Vec<usize> = (0..line_samples)
                 .filter(|&k| {
                     let s = &samples[k];
                     let d = [s.p[0] - e[0], s.p[1] - e[1]];
@@ -534,6 +544,7 @@ fn prepare(part: &PartModel) -> Prepared {
                         && across <= 0.5 * longest
                 })
                 .collect();
+            let beyond = beyond_end(&samples, &end, e, out, len);
             EndCheck {
                 ext: (a, b),
                 end,
@@ -541,6 +552,7 @@ fn prepare(part: &PartModel) -> Prepared {
                 out,
                 length: len,
                 next_hole: next_hole(&prims, e, out),
+                beyond,
             }
         })
         .collect();
@@ -684,17 +696,7 @@ fn next_hole_seen(
             return false;
         }
         // the face's material, measured once (lazily: most ends are seen)
-        let face = *fc.get_or_insert_with(|| {
-            let pts: Vec<[f64; 2]> = prep
-                .interior
-                .iter()
-                .filter_map(|&p| proj(p))
-                .filter(|&q| in_view(q) && !hidden(q))
-                .collect();
-            (pts.len() >= MIN_FACE_PROBES)
-                .then(|| colour::measure(image, &pts))
-                .flatten()
-        });
+        let face = *fc.get_or_insert_with(|| face_material(h, prep, image, hidden));
         let Some(face) = face else {
             return false;
         };
@@ -733,6 +735,117 @@ fn next_hole_seen(
             && mid >= 3
             && mid_other as f64 >= HOLE_RING_SAME * mid as f64
     })
+}
+
+/// The majority colour of the part's face under `h`: its interior probes in
+/// view and not `hidden` (at least [`MIN_FACE_PROBES`] of them).
+fn face_material(
+    h: &Homography,
+    prep: &Prepared,
+    image: &RgbImage,
+    hidden: &dyn Fn([f64; 2]) -> bool,
+) -> Option<colour::ColourSample> {
+    let proj = projector(h.matrix());
+    let pts: Vec<[f64; 2]> = prep
+        .interior
+        .iter()
+        .filter_map(|&p| proj(p))
+        .filter(|&q| in_image(image, q) && !hidden(q))
+        .collect();
+    (pts.len() >= MIN_FACE_PROBES)
+        .then(|| colour::measure(image, &pts))
+        .flatten()
+}
+
+/// Where the face's own material runs on just beyond one of the part's
+/// ends whose contour is unseen: the probes there in view and not `hidden`
+/// ([`EndCheck::beyond`], image frame), when there are at least
+/// [`BEYOND_SEEN`] of them and [`HOLE_RING_SAME`] of them show the face's
+/// material. The part continues there — a shorter part taken at
+/// the seen end of a longer one whose rest is hidden, or one placed a hole
+/// off. An end under an occluder shows the occluder beyond it.
+fn face_beyond_end(
+    h: &Homography,
+    prep: &Prepared,
+    image: &RgbImage,
+    sample_hit: &[bool],
+    hidden: &dyn Fn([f64; 2]) -> bool,
+) -> Option<Vec<[f64; 2]>> {
+    let proj = projector(h.matrix());
+    let mut fc: Option<Option<colour::ColourSample>> = None;
+    prep.ends.iter().find_map(|e| {
+        if e.end.len() < 3 || e.beyond.is_empty() {
+            return None;
+        }
+        let seen = e.end.iter().filter(|&&k| sample_hit[k]).count();
+        if seen as f64 >= END_CONTOUR_UNSUPPORTED * e.end.len() as f64 {
+            return None;
+        }
+        let pts: Vec<[f64; 2]> = e
+            .beyond
+            .iter()
+            .filter_map(|&p| proj(p))
+            .filter(|&q| in_image(image, q) && !hidden(q))
+            .collect();
+        if pts.len() < BEYOND_SEEN {
+            return None;
+        }
+        // the face's material, measured once (lazily: most ends are seen)
+        let face = (*fc.get_or_insert_with(|| face_material(h, prep, image, hidden)))?;
+        let same = count_same_material(image, &face, &pts);
+        (same as f64 >= HOLE_RING_SAME * pts.len() as f64).then_some(pts)
+    })
+}
+
+/// A candidate lies inside a longer one ([`Recognizer::contradicted`]'s
+/// face-beyond-end test) when the other's outline is larger by this factor
+/// at least…
+const LONGER_AREA: f64 = 1.15;
+/// …holds this fraction of its outline's vertices at least (within twice
+/// [`PAIR_EDGE_PX`] of it)…
+const LONGER_INSIDE: f64 = 0.8;
+/// …and scores at most this much less.
+const LONGER_MARGIN: f64 = 0.15;
+
+/// Probes beyond an end in view needed for [`face_beyond_end`].
+const BEYOND_SEEN: usize = 4;
+
+/// The probes of [`EndCheck::beyond`] for the end contour samples `end` of
+/// the long line ending at `e` (outward `out`): a quarter and a half of the
+/// end's width beyond its outermost sample, at the middle of the end and a
+/// quarter of the width to either side.
+fn beyond_end(
+    samples: &[Sample],
+    end: &[usize],
+    e: [f64; 2],
+    out: [f64; 2],
+    length: f64,
+) -> Vec<[f64; 2]> {
+    if end.len() < 3 {
+        return Vec::new();
+    }
+    let n = [out[1], -out[0]];
+    let (mut tip, mut lo, mut hi) = (f64::MIN, f64::MAX, f64::MIN);
+    for &k in end {
+        let d = [samples[k].p[0] - e[0], samples[k].p[1] - e[1]];
+        tip = tip.max(d[0] * out[0] + d[1] * out[1]);
+        let across = d[0] * n[0] + d[1] * n[1];
+        lo = lo.min(across);
+        hi = hi.max(across);
+    }
+    let (w, mid) = (hi - lo, 0.5 * (hi + lo));
+    if w <= 0.0 || length < ELONGATED * w {
+        return Vec::new();
+    }
+    let mut probes = Vec::new();
+    for along in [0.25, 0.5] {
+        for across in [-0.3, -0.15, 0.0, 0.15, 0.3] {
+            let a = tip + along * w;
+            let c = mid + across * w;
+            probes.push([e[0] + a * out[0] + c * n[0], e[1] + a * out[1] + c * n[1]]);
+        }
+    }
+    probes
 }
 
 /// Ring probes around a predicted hole, in hole sizes from its centre.
@@ -1580,6 +1693,11 @@ impl Recognizer {
         // parts well seen may lie end to end with another and show their
         // holes beyond its end
         let neighbours = outlined(NEIGHBOUR_SCORE);
+        // every candidate, for a longer one a candidate may lie inside
+        let all: Vec<(usize, f64, Vec<[f64; 2]>)> = outlined(0.0)
+            .into_iter()
+            .map(|(i, o)| (i, cands[i].score, o))
+            .collect();
         let mut claimed = vec![false; ev.omap.width * ev.omap.height];
         let mut out = Vec::new();
         let mut accepted_outlines: Vec<Vec<[f64; 2]>> = Vec::new();
@@ -1607,6 +1725,7 @@ impl Recognizer {
                     ev,
                     &whole,
                     &neighbours,
+                    &all,
                     &accepted_outlines,
                     &claimed,
                     params,
@@ -1715,6 +1834,7 @@ impl Recognizer {
         ev: &ImageEvidence<'_>,
         whole: &[(usize, Vec<[f64; 2]>)],
         neighbours: &[(usize, Vec<[f64; 2]>)],
+        all: &[(usize, f64, Vec<[f64; 2]>)],
         accepted: &[Vec<[f64; 2]>],
         claimed: &[bool],
         params: &RecognitionParams,
@@ -1770,6 +1890,35 @@ impl Recognizer {
                 .is_some_and(|img| next_hole_seen(&c.h, prep, img, &hit, hidden))
                 .then_some("hole seen in colour")
         };
+        // the face running on past an unseen end, into a longer candidate
+        // that explains this one nearly as well: the longer part is what is
+        // seen, its rest hidden (this one would leave the face beyond its
+        // end unexplained)
+        if let Some(pts) = ev
+            .image
+            .and_then(|img| face_beyond_end(&c.h, prep, img, &hit, &hidden))
+        {
+            let outline = detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline;
+            let area = polygon_area(&outline).abs();
+            let within = |poly: &[[f64; 2]], q: [f64; 2]| {
+                inside_polygon(poly, q)
+                    || (0..poly.len()).any(|j| {
+                        segment_distance(poly[j], poly[(j + 1) % poly.len()], q)
+                            <= 2.0 * PAIR_EDGE_PX
+                    })
+            };
+            let longer = all.iter().any(|(j, score, poly)| {
+                *j != ci
+                    && *score >= c.score - LONGER_MARGIN
+                    && polygon_area(poly).abs() > LONGER_AREA * area
+                    && pts.iter().all(|&q| inside_polygon(poly, q))
+                    && outline.iter().filter(|&&q| within(poly, q)).count() as f64
+                        >= LONGER_INSIDE * outline.len() as f64
+            });
+            if longer {
+                return Some("face beyond end");
+            }
+        }
         let reason = hole_seen(&hidden)?;
         // the hole may be a neighbour's laid end to end with this part: a
         // part well seen whose outline does not overlap this one's (a longer
@@ -4158,6 +4307,48 @@ mod shorter_part {
             let cx = (i as f64 - (n as f64 - 1.0) / 2.0) * 50.0;
             (u[0] - cx).powi(2) + u[1].powi(2) <= 7.5 * 7.5
         })
+    }
+
+    #[test]
+    fn a_face_running_on_past_an_unseen_end_is_found() {
+        // a slat7 candidate over x = −175…175 of a blue face painted on as
+        // far as `to`, then `beyond` (the table, or an occluder) up to 300
+        let (rec, reference) = slat7_recognizer();
+        let prep = &rec.parts[0];
+        let h7 = similarity(10.0, 1.0, 300.0, 240.0);
+        let h = Homography::new(h7.matrix() * reference.matrix().try_inverse().unwrap()).unwrap();
+        let paint = |to: f64, beyond: image::Rgb<u8>| {
+            paint_in(&h7, |u| {
+                if u[1].abs() > 20.0 || u[0] < -175.0 || u[0] > 300.0 {
+                    TABLE
+                } else if u[0] > to {
+                    beyond
+                } else if in_hole_of(7, u) {
+                    TABLE
+                } else {
+                    BLUE
+                }
+            })
+        };
+        let unseen = vec![false; prep.samples.len()];
+        let seen = vec![true; prep.samples.len()];
+        let nothing = |_: [f64; 2]| false;
+        // the face runs on past the unseen right end: found there
+        let runs_on = paint(300.0, BLUE);
+        let pts = face_beyond_end(&h, prep, &runs_on, &unseen, &nothing)
+            .expect("the face beyond the end");
+        let x = |q: [f64; 2]| h7.inverse().apply_xy(q).unwrap()[0];
+        assert!(pts.iter().all(|&q| x(q) > 175.0), "{pts:?}");
+        // an end whose contour is seen is an end
+        assert!(face_beyond_end(&h, prep, &runs_on, &seen, &nothing).is_none());
+        // what lies beyond hidden under another detection proves nothing
+        let right = |q: [f64; 2]| x(q) > 175.0;
+        assert!(face_beyond_end(&h, prep, &runs_on, &unseen, &right).is_none());
+        // the table, or a grey occluder, beyond the end: no face there
+        for beyond in [TABLE, GREY] {
+            let ends = paint(178.0, beyond);
+            assert!(face_beyond_end(&h, prep, &ends, &unseen, &nothing).is_none());
+        }
     }
 
     #[test]
