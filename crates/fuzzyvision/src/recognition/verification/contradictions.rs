@@ -1,0 +1,789 @@
+//! Image tests that reject a candidate: face material, holes and faces
+//! beyond an end, unexplained side ends, shorter parts, neighbours and
+//! duplicates.
+
+use image::RgbImage;
+
+use super::evidence::{
+    fast_atan2, orientation_bin, projector, ImageEvidence, OrientationMap, END_CONTOUR_UNSUPPORTED,
+};
+use super::prepare::{inside_polygon, EndCheck, Prepared, ELONGATED, HOLE_RING, SAMPLE_STEP};
+use crate::geometry::Homography;
+use crate::recognition::colour;
+use crate::recognition::configurations::dist;
+
+/// An end contour counts as seen at a shifted place when at least this
+/// fraction of its samples is supported there…
+const SHIFTED_END_SUPPORTED: f64 = 0.6;
+/// The rest of a part beyond a shorter part's end is explained as occluded
+/// when more than this fraction of it lies under parts found whole.
+const OCCLUDED_FACE: f64 = 0.25;
+/// …when their outlines overlap by less than this (intersection over union).
+const NEIGHBOUR_OVERLAP: f64 = 0.4;
+/// The face's material seen on at least this fraction of the face beyond a
+/// shorter part's end shows the part running on (see [`shorter_end_inside`]).
+const FACE_RUNS_ON: f64 = 0.3;
+/// Farthest inward shift of an end contour, fraction of the line's length.
+const MAX_END_SHIFT: f64 = 0.7;
+
+/// Two colours are of one material: both chromatic with hues within
+/// [`SAME_HUE_DEG`] — and, when `lit` (the same light too), intensities
+/// within [`SAME_INTENSITY`] — or both achromatic with intensities within
+/// [`SAME_INTENSITY`]. A shadow falling across a coloured face keeps its
+/// hue; what shows through a hole is another material or far darker.
+fn same_material(face: &colour::ColourSample, hsv: (f64, f64, f64), lit: bool) -> bool {
+    let (h, s, v) = hsv;
+    let bright = (255.0 * v - face.intensity).abs() <= SAME_INTENSITY;
+    if face.saturation >= colour::SATURATED {
+        s >= 0.5 * face.saturation
+            && colour::angle_diff_deg(h, face.hue_deg) <= SAME_HUE_DEG
+            && (bright || !lit)
+    } else {
+        s < colour::SATURATED && bright
+    }
+}
+
+/// Whether image point `q` lies inside `image` by a pixel's margin (where
+/// its colour can be read with the pixel's neighbours).
+fn in_image(image: &RgbImage, q: [f64; 2]) -> bool {
+    q[0] >= 1.0
+        && q[1] >= 1.0
+        && q[0] <= image.width() as f64 - 2.0
+        && q[1] <= image.height() as f64 - 2.0
+}
+
+/// How many of the image points `pts` (in view) show `face`'s material, in
+/// any light ([`same_material`] with `lit` false).
+fn count_same_material(image: &RgbImage, face: &colour::ColourSample, pts: &[[f64; 2]]) -> usize {
+    pts.iter()
+        .filter(|q| {
+            let px = image.get_pixel(q[0].round() as u32, q[1].round() as u32).0;
+            same_material(face, colour::rgb_to_hsv(px), false)
+        })
+        .count()
+}
+
+/// Hue difference within which two chromatic colours are one material, degrees.
+const SAME_HUE_DEG: f64 = 12.0;
+/// Intensity difference (0–255) within which two achromatic colours are one material.
+const SAME_INTENSITY: f64 = 20.0;
+
+/// Whether the image shows the part's next hole beyond one of its ends whose
+/// contour is unseen — as the material does, not as a fitted conic (which
+/// [`hole_beyond_end`] looks for; texture or a weak wall often breaks the
+/// hole's contour up): at the next hole's place ([`EndCheck::next_hole`],
+/// not `hidden`), a ring around it shows the face's own material (the
+/// interior probes' majority colour) while the hole's middle does not —
+/// what lies under the part shows through. A part continuing there has a
+/// hole there; a real end under an occluder shows the occluder's surface,
+/// not a hole in the part's material.
+pub(super) fn next_hole_seen(
+    h: &Homography,
+    prep: &Prepared,
+    image: &RgbImage,
+    sample_hit: &[bool],
+    hidden: &dyn Fn([f64; 2]) -> bool,
+) -> bool {
+    let proj = projector(h.matrix());
+    let in_view = |q: [f64; 2]| in_image(image, q);
+    let material = |q: [f64; 2]| {
+        let px = image.get_pixel(q[0].round() as u32, q[1].round() as u32).0;
+        colour::rgb_to_hsv(px)
+    };
+    let mut fc: Option<Option<colour::ColourSample>> = None;
+    prep.ends.iter().any(|e| {
+        let Some((c, r)) = e.next_hole else {
+            return false;
+        };
+        if e.end.len() < 3 {
+            return false;
+        }
+        let seen = e.end.iter().filter(|&&k| sample_hit[k]).count();
+        if seen as f64 >= END_CONTOUR_UNSUPPORTED * e.end.len() as f64 {
+            return false;
+        }
+        // the face's material, measured once (lazily: most ends are seen)
+        let face = *fc.get_or_insert_with(|| face_material(h, prep, image, hidden));
+        let Some(face) = face else {
+            return false;
+        };
+        // `r` is the hole's size (geometric mean of its semi-axes)
+        let ring_at = |k: usize, f: f64| {
+            let a = k as f64 * std::f64::consts::TAU / 8.0;
+            [c[0] + f * r * a.cos(), c[1] + f * r * a.sin()]
+        };
+        let (mut ring, mut ring_same) = (0usize, 0usize);
+        for k in 0..8 {
+            let Some(q) = proj(ring_at(k, HOLE_RING)) else {
+                continue;
+            };
+            if !in_view(q) || hidden(q) {
+                continue;
+            }
+            ring += 1;
+            ring_same += usize::from(same_material(&face, material(q), false));
+        }
+        let (mut mid, mut mid_other) = (0usize, 0usize);
+        for k in 0..5 {
+            let p = if k == 0 {
+                c
+            } else {
+                ring_at(2 * (k - 1), HOLE_MIDDLE)
+            };
+            let Some(q) = proj(p) else { continue };
+            if !in_view(q) || hidden(q) {
+                continue;
+            }
+            mid += 1;
+            mid_other += usize::from(!same_material(&face, material(q), true));
+        }
+        ring >= 5
+            && ring_same as f64 >= HOLE_RING_SAME * ring as f64
+            && mid >= 3
+            && mid_other as f64 >= HOLE_RING_SAME * mid as f64
+    })
+}
+
+/// The majority colour of the part's face under `h`: its interior probes in
+/// view and not `hidden` (at least [`MIN_FACE_PROBES`] of them).
+fn face_material(
+    h: &Homography,
+    prep: &Prepared,
+    image: &RgbImage,
+    hidden: &dyn Fn([f64; 2]) -> bool,
+) -> Option<colour::ColourSample> {
+    let proj = projector(h.matrix());
+    let pts: Vec<[f64; 2]> = prep
+        .interior
+        .iter()
+        .filter_map(|&p| proj(p))
+        .filter(|&q| in_image(image, q) && !hidden(q))
+        .collect();
+    (pts.len() >= MIN_FACE_PROBES)
+        .then(|| colour::measure(image, &pts))
+        .flatten()
+}
+
+/// Where the face's own material runs on just beyond one of the part's
+/// ends whose contour is unseen: the probes there in view and not `hidden`
+/// ([`EndCheck::beyond`], image frame), when there are at least
+/// [`BEYOND_SEEN`] of them and [`HOLE_RING_SAME`] of them show the face's
+/// material. The part continues there — a shorter part taken at
+/// the seen end of a longer one whose rest is hidden, or one placed a hole
+/// off. An end under an occluder shows the occluder beyond it.
+pub(super) fn face_beyond_end(
+    h: &Homography,
+    prep: &Prepared,
+    image: &RgbImage,
+    sample_hit: &[bool],
+    hidden: &dyn Fn([f64; 2]) -> bool,
+) -> Option<Vec<[f64; 2]>> {
+    let proj = projector(h.matrix());
+    let mut fc: Option<Option<colour::ColourSample>> = None;
+    prep.ends.iter().find_map(|e| {
+        if e.end.len() < 3 || e.beyond.is_empty() {
+            return None;
+        }
+        let seen = e.end.iter().filter(|&&k| sample_hit[k]).count();
+        if seen as f64 >= END_CONTOUR_UNSUPPORTED * e.end.len() as f64 {
+            return None;
+        }
+        let pts: Vec<[f64; 2]> = e
+            .beyond
+            .iter()
+            .filter_map(|&p| proj(p))
+            .filter(|&q| in_image(image, q) && !hidden(q))
+            .collect();
+        if pts.len() < BEYOND_SEEN {
+            return None;
+        }
+        // the face's material, measured once (lazily: most ends are seen)
+        let face = (*fc.get_or_insert_with(|| face_material(h, prep, image, hidden)))?;
+        let same = count_same_material(image, &face, &pts);
+        (same as f64 >= HOLE_RING_SAME * pts.len() as f64).then_some(pts)
+    })
+}
+
+/// Probes beyond an end in view needed for [`face_beyond_end`].
+const BEYOND_SEEN: usize = 4;
+
+/// Probes of a predicted hole's middle, in hole sizes from its centre.
+const HOLE_MIDDLE: f64 = 0.35;
+/// Fraction of the ring showing the face's material, and of the middle not
+/// showing it, for a hole to be seen.
+const HOLE_RING_SAME: f64 = 0.75;
+
+/// Whether the holes of `prep` seen under `h` (at least [`HOLE_SEEN`] of
+/// their contour supported, `sample_hit`) are ringed by two materials: a
+/// part is of one material, so a candidate whose seen holes lie in faces of
+/// different colours — two holes of each at least — spans two parts (a
+/// slat laid over the ends of two slats lying end to end). A ring counts
+/// only when it is of one colour itself ([`HOLE_RING_SAME`] of its probes):
+/// a ring crossed by an edge of an occluder or a shadow proves nothing.
+pub(super) fn two_materials(
+    h: &Homography,
+    prep: &Prepared,
+    image: &RgbImage,
+    sample_hit: &[bool],
+) -> bool {
+    if prep.holes.len() < 4 {
+        return false;
+    }
+    let proj = projector(h.matrix());
+    let mut rings: Vec<colour::ColourSample> = Vec::new();
+    for hole in &prep.holes {
+        let (a, b) = hole.range;
+        let seen = sample_hit[a..b].iter().filter(|&&x| x).count();
+        if (seen as f64) < HOLE_SEEN * (b - a) as f64 {
+            continue;
+        }
+        let pts: Vec<[f64; 2]> = hole
+            .ring
+            .iter()
+            .filter_map(|&p| proj(p))
+            .filter(|&q| in_image(image, q))
+            .collect();
+        if pts.len() < 6 {
+            continue;
+        }
+        let Some(ring) = colour::measure(image, &pts) else {
+            continue;
+        };
+        let alike = count_same_material(image, &ring, &pts);
+        // chromatic rings only: a grey or white face half in shadow keeps
+        // no hue to tell it by, only an intensity that the shadow changes
+        if ring.saturation >= colour::SATURATED
+            && (alike as f64) >= HOLE_RING_SAME * pts.len() as f64
+        {
+            rings.push(ring);
+        }
+    }
+    let hsv = |c: &colour::ColourSample| (c.hue_deg, c.saturation, c.intensity / 255.0);
+    let alike = |a: &colour::ColourSample, b: &colour::ColourSample| {
+        same_material(a, hsv(b), false) || same_material(b, hsv(a), false)
+    };
+    // each material around two holes at least: one hole ringed otherwise
+    // may be a hole of a part over this one, bolted through it
+    let around = |a: &colour::ColourSample| rings.iter().filter(|b| alike(a, b)).count();
+    rings.iter().enumerate().any(|(i, a)| {
+        rings[i + 1..]
+            .iter()
+            .any(|b| !alike(a, b) && around(a) >= 2 && around(b) >= 2)
+    })
+}
+
+/// A hole counts as seen when at least this fraction of its contour is supported.
+const HOLE_SEEN: f64 = 0.7;
+
+/// The edges on the part's top face under a candidate's pose.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct FaceEvidence {
+    /// Interior probes in the image and not under another detection…
+    pub(super) probes: usize,
+    /// …of which this many have an edge within one pixel.
+    textured: usize,
+}
+
+/// A part's top face is plain: when more than this fraction of its interior
+/// probes (not under another detection) has an edge within a pixel, the
+/// "face" is texture (wood, cloth, clutter, a textured unknown object), not a
+/// part. An occluder's boundary crossing the face touches far fewer.
+const MAX_TEXTURED: f64 = 0.4;
+/// The texture test needs at least this many probes.
+pub(super) const MIN_FACE_PROBES: usize = 20;
+
+/// The edges on the top face of `prep` under `h`: its interior probes
+/// ([`interior_probes`](super::prepare::interior_probes)) in the image, leaving out those for which
+/// `hidden(q)` (under another detection), and how many of them have an
+/// edge pixel within one pixel.
+pub(super) fn face_evidence(
+    h: &Homography,
+    prep: &Prepared,
+    omap: &OrientationMap,
+    hidden: &dyn Fn([f64; 2]) -> bool,
+) -> FaceEvidence {
+    let proj = projector(h.matrix());
+    let mut f = FaceEvidence::default();
+    for &p in &prep.interior {
+        let Some(q) = proj(p) else { continue };
+        if q[0] < 1.0
+            || q[1] < 1.0
+            || q[0] > omap.width as f64 - 2.0
+            || q[1] > omap.height as f64 - 2.0
+            || hidden(q)
+        {
+            continue;
+        }
+        f.probes += 1;
+        f.textured += usize::from(omap.any_edge(q[0], q[1]));
+    }
+    f
+}
+
+impl FaceEvidence {
+    /// Whether the face is texture rather than a part's plain top face.
+    pub(super) fn textured(&self) -> bool {
+        self.probes >= MIN_FACE_PROBES && self.textured as f64 > MAX_TEXTURED * self.probes as f64
+    }
+}
+
+/// Whether an end of `prep` under `h` is unseen while the image shows the
+/// part's next hole beyond it ([`EndCheck::next_hole`]: an image ellipse of
+/// the projected size, within a third of it of the projected centre, not
+/// `hidden` under another detection): the part is longer than the model
+/// there (a 3-hole slat taken inside a longer one, or a slat placed one
+/// hole off along itself). `sample_hit`: the model samples supported.
+pub(super) fn hole_beyond_end(
+    h: &Homography,
+    prep: &Prepared,
+    ev: &ImageEvidence<'_>,
+    sample_hit: &[bool],
+    hidden: &dyn Fn([f64; 2]) -> bool,
+    ids: &mut Vec<u32>,
+) -> bool {
+    prep.ends.iter().any(|e| {
+        let Some((c, r)) = e.next_hole else {
+            return false;
+        };
+        if e.end.len() < 3 {
+            return false;
+        }
+        let seen = e.end.iter().filter(|&&k| sample_hit[k]).count();
+        if seen as f64 >= END_CONTOUR_UNSUPPORTED * e.end.len() as f64 {
+            return false;
+        }
+        let (Some(pc), Some(pa), Some(pb)) = (
+            h.apply_xy(c),
+            h.apply_xy([c[0] + r, c[1]]),
+            h.apply_xy([c[0], c[1] + r]),
+        ) else {
+            return false;
+        };
+        if hidden(pc) {
+            return false;
+        }
+        let size = (dist(pc, pa) * dist(pc, pb)).sqrt();
+        ev.grid.conics_near(pc, ids);
+        ids.iter().any(|&k| {
+            let ic = &ev.prims.conics[k as usize];
+            let ratio = ic.size() / size.max(1e-9);
+            dist(ic.ellipse.center, pc) <= (0.35 * size).max(1.5) && (0.75..=1.33).contains(&ratio)
+        })
+    })
+}
+
+/// A stretch of a long side left unexplained counts when it holds at least
+/// this fraction of the side's samples (and at least three).
+const UNEXPLAINED_RUN: f64 = 0.15;
+
+/// Whether an end of a long side of `prep` under `h` is missing without an
+/// occluder to hide it. Walking from each end of the side inward to its
+/// first supported sample, the samples there are hidden (`hidden(q)`: under
+/// another detection, or off the image) or unseen. When at least
+/// [`UNEXPLAINED_RUN`] of the side is unseen, something must explain it:
+/// - the side goes from supported to hidden under another detection and then
+///   on to unseen: the part would come out from under that detection into
+///   plain view, and nothing covers it there — contradicted;
+/// - the side goes from supported straight to unseen where an edge crosses
+///   the part just inside its side but none shows just outside it: that is
+///   a shorter part's end contour (an occluder's edge would run on across
+///   the side, as in [`shorter_end_inside`]) — contradicted;
+/// - otherwise (an occluder's edge crossing, or no edge at all: a weak
+///   contour next to a stronger one) the end is not held against the part.
+///
+/// This is a short slat's sides with a detection or another slat next to
+/// its end taken for a longer slat.
+pub(super) fn unexplained_side_end(
+    h: &Homography,
+    prep: &Prepared,
+    omap: &OrientationMap,
+    hidden: &dyn Fn([f64; 2]) -> bool,
+) -> bool {
+    #[derive(Clone, Copy, PartialEq)]
+    enum Seen {
+        Supported,
+        Hidden,
+        Unseen,
+    }
+    let proj = projector(h.matrix());
+    let at = |p: [f64; 2], t: [f64; 2]| -> Option<([f64; 2], u8)> {
+        let a = proj(p)?;
+        let b = proj([p[0] + t[0], p[1] + t[1]])?;
+        let normal = fast_atan2(b[1] - a[1], b[0] - a[0]) + std::f64::consts::FRAC_PI_2;
+        Some((a, orientation_bin(normal)))
+    };
+    let (w, hgt) = (omap.width as f64, omap.height as f64);
+    let mut seen = Vec::new();
+    for side in &prep.sides {
+        seen.clear();
+        for s in &prep.samples[side.range.0..side.range.1] {
+            seen.push(match at(s.p, s.t) {
+                None => Seen::Hidden,
+                Some((q, _)) if q[0] < 2.0 || q[1] < 2.0 || q[0] > w - 3.0 || q[1] > hgt - 3.0 => {
+                    Seen::Hidden
+                }
+                Some((q, _)) if hidden(q) => Seen::Hidden,
+                Some((q, bin)) if omap.support(q[0], q[1], bin, None).is_some() => Seen::Supported,
+                Some(_) => Seen::Unseen,
+            });
+        }
+        let m = seen.len();
+        let Some(first) = seen.iter().position(|&x| x == Seen::Supported) else {
+            continue;
+        };
+        let last = seen
+            .iter()
+            .rposition(|&x| x == Seen::Supported)
+            .unwrap_or(first);
+        let need = (UNEXPLAINED_RUN * m as f64).max(3.0);
+        // (run from the end, index of the supported sample, index next to it)
+        for (run, inner, next) in [
+            (&seen[..first], first, first.wrapping_sub(1)),
+            (&seen[last + 1..], last, last + 1),
+        ] {
+            let unseen = run.iter().filter(|&&x| x == Seen::Unseen).count();
+            if (unseen as f64) < need || next >= m {
+                continue;
+            }
+            if seen[next] == Seen::Hidden {
+                return true;
+            }
+            // the occluder's edge: just outside the side, near the transition
+            let pos = (0.5 * (inner + next) as f64 + 0.5) * side.step;
+            let tp = [side.p0[0] + pos * side.t[0], side.p0[1] + pos * side.t[1]];
+            let crossing = |sign: f64| {
+                [3.0, 6.0, 9.0]
+                    .iter()
+                    .filter(|&&r| {
+                        [-6.0, -3.0, 0.0, 3.0, 6.0].iter().any(|&a: &f64| {
+                            let p = [
+                                tp[0] + sign * r * side.out[0] + a * side.t[0],
+                                tp[1] + sign * r * side.out[1] + a * side.t[1],
+                            ];
+                            at(p, side.t).is_some_and(|(q, bin)| omap.crossing(q[0], q[1], bin))
+                        })
+                    })
+                    .count()
+                    >= 2
+            };
+            if crossing(-1.0) && !crossing(1.0) {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+/// The outlines of the well-seen candidates `neighbours` (index, outline)
+/// other than candidate `ci` that lie beside `outline`, overlapping it by
+/// less than [`NEIGHBOUR_OVERLAP`]: laid end to end with it, or over its end
+/// (bolted through its last hole), but not a longer part it lies inside or
+/// the same part placed a hole off, which share most of its face.
+pub(super) fn beside<'a>(
+    outline: &[[f64; 2]],
+    ci: usize,
+    neighbours: &'a [(usize, Vec<[f64; 2]>)],
+) -> Vec<&'a [[f64; 2]]> {
+    neighbours
+        .iter()
+        .filter(|(i, poly)| *i != ci && outline_overlap(outline, poly) < NEIGHBOUR_OVERLAP)
+        .map(|(_, poly)| poly.as_slice())
+        .collect()
+}
+
+/// Intersection over union of two image polygons, estimated on a grid of
+/// 24 × 24 points over their common bounding box (0 when they do not meet).
+pub(super) fn outline_overlap(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
+    if a.len() < 3 || b.len() < 3 {
+        return 0.0;
+    }
+    let bbox = |p: &[[f64; 2]]| {
+        p.iter().fold(
+            [
+                f64::INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NEG_INFINITY,
+            ],
+            |m, q| {
+                [
+                    m[0].min(q[0]),
+                    m[1].min(q[1]),
+                    m[2].max(q[0]),
+                    m[3].max(q[1]),
+                ]
+            },
+        )
+    };
+    let (ba, bb) = (bbox(a), bbox(b));
+    if ba[2] < bb[0] || bb[2] < ba[0] || ba[3] < bb[1] || bb[3] < ba[1] {
+        return 0.0;
+    }
+    let (x0, y0) = (ba[0].min(bb[0]), ba[1].min(bb[1]));
+    let (x1, y1) = (ba[2].max(bb[2]), ba[3].max(bb[3]));
+    const N: usize = 24;
+    let (mut both, mut either) = (0usize, 0usize);
+    for i in 0..N {
+        for j in 0..N {
+            let q = [
+                x0 + (i as f64 + 0.5) / N as f64 * (x1 - x0),
+                y0 + (j as f64 + 0.5) / N as f64 * (y1 - y0),
+            ];
+            let (ia, ib) = (inside_polygon(a, q), inside_polygon(b, q));
+            both += usize::from(ia && ib);
+            either += usize::from(ia || ib);
+        }
+    }
+    if either == 0 {
+        0.0
+    } else {
+        both as f64 / either as f64
+    }
+}
+
+/// Largest distance between the images of the outline vertices under `a` and
+/// under `b`, pixels (infinite when a vertex cannot be mapped).
+pub(super) fn pose_distance(a: &Homography, b: &Homography, outline: &[[f64; 2]]) -> f64 {
+    outline
+        .iter()
+        .map(|&p| match (a.apply_xy(p), b.apply_xy(p)) {
+            (Some(u), Some(v)) => dist(u, v),
+            _ => f64::INFINITY,
+        })
+        .fold(0.0, f64::max)
+}
+
+/// Image positions of the model contour samples of `prep` under `h` that no
+/// edge supports.
+pub(super) fn unseen_samples(
+    h: &Homography,
+    prep: &Prepared,
+    omap: &OrientationMap,
+) -> Vec<[f64; 2]> {
+    let mut out = Vec::new();
+    for s in &prep.samples {
+        let (Some(a), Some(b)) = (
+            h.apply_xy(s.p),
+            h.apply_xy([s.p[0] + s.t[0], s.p[1] + s.t[1]]),
+        ) else {
+            continue;
+        };
+        let normal = fast_atan2(b[1] - a[1], b[0] - a[0]) + std::f64::consts::FRAC_PI_2;
+        if omap
+            .support(a[0], a[1], orientation_bin(normal), None)
+            .is_none()
+        {
+            out.push(a);
+        }
+    }
+    out
+}
+
+/// Whether the image shows part `prep` under `h` ending earlier than the
+/// model at one of its ends ([`shorter_end_inside`]); `occluded(q)`: image
+/// point `q` lies under another part found whole.
+pub(super) fn shorter_part(
+    h: &Homography,
+    prep: &Prepared,
+    omap: &OrientationMap,
+    image: Option<&RgbImage>,
+    occluded: &dyn Fn([f64; 2]) -> bool,
+) -> bool {
+    let proj = projector(h.matrix());
+    let at = |p: [f64; 2], t: [f64; 2]| -> Option<([f64; 2], u8)> {
+        let a = proj(p)?;
+        let b = proj([p[0] + t[0], p[1] + t[1]])?;
+        let normal = fast_atan2(b[1] - a[1], b[0] - a[0]) + std::f64::consts::FRAC_PI_2;
+        Some((a, orientation_bin(normal)))
+    };
+    let supported_at = |p: [f64; 2], t: [f64; 2]| {
+        at(p, t).is_some_and(|(a, bin)| omap.support(a[0], a[1], bin, None).is_some())
+    };
+    // the shifted end contour crosses the part nearly square, so an
+    // occluder's boundary supporting it crosses the sides steeply too
+    let crossing_at = |p: [f64; 2], t: [f64; 2]| {
+        at(p, t).is_some_and(|(a, bin)| omap.crossing_steep(a[0], a[1], bin))
+    };
+    let hit: Vec<bool> = prep
+        .samples
+        .iter()
+        .map(|s| supported_at(s.p, s.t))
+        .collect();
+    prep.ends.iter().any(|e| {
+        shorter_end_inside(
+            e,
+            prep,
+            &hit,
+            &supported_at,
+            &crossing_at,
+            &proj,
+            image,
+            occluded,
+        )
+    })
+}
+
+/// Whether, at end `e`, the image shows the part ending *earlier*: the
+/// predicted end contour is not seen, but the same contour shifted inward
+/// along the line is (at least [`SHIFTED_END_SUPPORTED`] of it), it is no
+/// occluder's edge — one crossing the part continues beyond both its sides,
+/// or beyond one side when just past the shifted end lies another part found
+/// whole (`occluded`) — and the model's holes between there and the
+/// predicted end are mostly unsupported, and the face's material (measured
+/// on the face kept, `image`) shows on less than [`FACE_RUNS_ON`] of the
+/// face beyond. That is a shorter part's end
+/// (a 5-hole slat taken for a 7-hole one whose rest lies off the image or
+/// in a plain region), not an occlusion. `supported_at(p, t)`: an edge at
+/// model point `p` agreeing with tangent `t`; `crossing_at(p, t)`: an edge
+/// there crossing `t` at 45° or more (texture running roughly along the
+/// part — wood grain — is no occluder's boundary).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn shorter_end_inside(
+    e: &EndCheck,
+    prep: &Prepared,
+    sample_hit: &[bool],
+    supported_at: &dyn Fn([f64; 2], [f64; 2]) -> bool,
+    crossing_at: &dyn Fn([f64; 2], [f64; 2]) -> bool,
+    at_image: &dyn Fn([f64; 2]) -> Option<[f64; 2]>,
+    image: Option<&RgbImage>,
+    occluded: &dyn Fn([f64; 2]) -> bool,
+) -> bool {
+    if e.end.len() < 3 {
+        return false;
+    }
+    let frac = |k: usize, n: usize| k as f64 / n.max(1) as f64;
+    // the end is seen where predicted: nothing to explain
+    let seen = e.end.iter().filter(|&&k| sample_hit[k]).count();
+    if frac(seen, e.end.len()) >= END_CONTOUR_UNSUPPORTED {
+        return false;
+    }
+    // the end contour's extent across the line (its two extreme samples)
+    let across = |p: [f64; 2]| (p[0] - e.at[0]) * e.out[1] - (p[1] - e.at[1]) * e.out[0];
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for &k in &e.end {
+        let a = across(prep.samples[k].p);
+        lo = lo.min(a);
+        hi = hi.max(a);
+    }
+    let width = hi - lo;
+    if width <= 0.0 || e.length < ELONGATED * width {
+        return false;
+    }
+    // the crosswise direction (unit, from `lo` to `hi`)
+    let cross = [e.out[1], -e.out[0]];
+    let along_in = |p: [f64; 2]| -((p[0] - e.at[0]) * e.out[0] + (p[1] - e.at[1]) * e.out[1]);
+    let mut d = 2.0 * SAMPLE_STEP + 0.1 * e.length;
+    while d <= MAX_END_SHIFT * e.length {
+        let shift = [-d * e.out[0], -d * e.out[1]];
+        let at = |p: [f64; 2]| [p[0] + shift[0], p[1] + shift[1]];
+        let hits = e
+            .end
+            .iter()
+            .filter(|&&k| {
+                let s = &prep.samples[k];
+                supported_at(at(s.p), s.t)
+            })
+            .count();
+        if frac(hits, e.end.len()) >= SHIFTED_END_SUPPORTED {
+            // does the edge continue outside the part? an occluder's edge
+            // crossing it shows just beyond either side, near where the
+            // shifted end lies (any edge not parallel to the part's sides)
+            let mid = at([
+                e.at[0] + 0.5 * (lo + hi) * cross[0],
+                e.at[1] + 0.5 * (lo + hi) * cross[1],
+            ]);
+            let outside = |sign: f64| {
+                let radii = [3.0, 6.0, 9.0];
+                radii
+                    .iter()
+                    .filter(|&&r| {
+                        let r = 0.5 * width + r;
+                        [-6.0, -3.0, 0.0, 3.0, 6.0].iter().any(|&a: &f64| {
+                            crossing_at(
+                                [
+                                    mid[0] + sign * r * cross[0] + a * e.out[0],
+                                    mid[1] + sign * r * cross[1] + a * e.out[1],
+                                ],
+                                e.out,
+                            )
+                        })
+                    })
+                    .count()
+                    >= 2
+            };
+            // an occluder lying over the part crosses it: its edge shows
+            // beyond both sides, or beyond one (its corner over the part)
+            // when the shifted end is the boundary of a part found whole; an
+            // edge beyond one side only with nothing found whole past the
+            // end is more likely a part's boundary running under this one
+            // near its real end
+            let (plus, minus) = (outside(1.0), outside(-1.0));
+            let under_whole = || {
+                [3.0, 6.0].iter().any(|&a: &f64| {
+                    at_image([mid[0] + a * e.out[0], mid[1] + a * e.out[1]]).is_some_and(occluded)
+                })
+            };
+            let occluder_edge = (plus && minus) || ((plus || minus) && under_whole());
+            if !occluder_edge {
+                // the model's conic samples (holes) between the shifted and
+                // the predicted end: a longer part visible there shows them
+                let (mut n, mut k) = (0usize, 0usize);
+                let conics = prep.samples.iter().zip(sample_hit).skip(prep.line_samples);
+                for (s, &hit) in conics {
+                    let a = along_in(s.p);
+                    if a >= 0.0 && a < d - 2.0 * SAMPLE_STEP {
+                        n += 1;
+                        k += usize::from(hit);
+                    }
+                }
+                // and the face there is not under another part found whole
+                // (a fully seen part lying over it explains the missing rest)
+                let (mut probes, mut covered) = (0usize, 0usize);
+                for &p in &prep.interior {
+                    let a = along_in(p);
+                    if a >= 0.0 && a < d - 2.0 * SAMPLE_STEP {
+                        if let Some(q) = at_image(p) {
+                            probes += 1;
+                            covered += usize::from(occluded(q));
+                        }
+                    }
+                }
+                let explained = covered as f64 > OCCLUDED_FACE * probes as f64;
+                // nor does the face's material show on past the shifted end
+                // (the part running on under an occluder crossing it; a
+                // side's edge would not do: wood grain runs along parts)
+                let face_runs_on = || {
+                    image.is_some_and(|img| {
+                        let in_view = |q: &[f64; 2]| in_image(img, *q);
+                        let (mut kept, mut beyond) = (Vec::new(), Vec::new());
+                        for &p in &prep.interior {
+                            let a = along_in(p);
+                            let Some(q) = at_image(p).filter(in_view) else {
+                                continue;
+                            };
+                            if a >= 0.0 && a < d - 2.0 * SAMPLE_STEP {
+                                beyond.push(q);
+                            } else if a > d + 2.0 * SAMPLE_STEP {
+                                kept.push(q);
+                            }
+                        }
+                        let Some(face) = (kept.len() >= MIN_FACE_PROBES)
+                            .then(|| colour::measure(img, &kept))
+                            .flatten()
+                        else {
+                            return false;
+                        };
+                        let same = count_same_material(img, &face, &beyond);
+                        beyond.len() >= MIN_FACE_PROBES
+                            && same as f64 >= FACE_RUNS_ON * beyond.len() as f64
+                    })
+                };
+                if frac(k, n) < END_CONTOUR_UNSUPPORTED && !explained && !face_runs_on() {
+                    return true;
+                }
+            }
+        }
+        d += SAMPLE_STEP;
+    }
+    false
+}

@@ -1,0 +1,603 @@
+//! Image evidence for verification: the edge orientation map, the feature
+//! grid, and the edge support of projected model samples.
+
+use std::collections::HashMap;
+
+use image::RgbImage;
+use nalgebra::Matrix3;
+
+use super::prepare::{Prepared, Sample};
+use crate::edges::Edges;
+use crate::features::Features;
+use crate::geometry::Homography;
+use crate::recognition::configurations::{dist, group, group_two_lines, Measured, Primitives};
+
+/// Orientation bins over 180° in the edge orientation map.
+pub(super) const BINS: i32 = 16;
+
+/// Per-pixel edge presence and gradient orientation (one of 16 bins mod 180°).
+#[derive(Debug, Clone)]
+pub struct OrientationMap {
+    pub(super) width: usize,
+    pub(super) height: usize,
+    bins: Vec<u8>,
+}
+
+/// `atan2(y, x)` to within 2e-5 rad (a degree-9 odd minimax polynomial on
+/// [0, 1] and the octant symmetries): orientation bins are 11.25° wide.
+pub(super) fn fast_atan2(y: f64, x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    let (mn, mx) = if ax < ay { (ax, ay) } else { (ay, ax) };
+    if mx == 0.0 {
+        return 0.0;
+    }
+    let t = mn / mx;
+    let t2 = t * t;
+    let mut r = t
+        * (0.999_866_0
+            + t2 * (-0.330_299_5 + t2 * (0.180_141_0 + t2 * (-0.085_133_0 + t2 * 0.020_835_1))));
+    if ay > ax {
+        r = FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    if y < 0.0 {
+        -r
+    } else {
+        r
+    }
+}
+
+pub(super) fn orientation_bin(angle_rad: f64) -> u8 {
+    use std::f64::consts::PI;
+    // `rem_euclid(PI)` is an fmod call; the angles here (atan2 ± π/2) lie in
+    // [−π, 2π), where it is x, x − π (exact, Sterbenz) or x + π (rounded as
+    // `rem_euclid` rounds it): the same value without the call
+    let a = if (0.0..PI).contains(&angle_rad) {
+        angle_rad
+    } else if (PI..2.0 * PI).contains(&angle_rad) {
+        angle_rad - PI
+    } else if angle_rad < 0.0 && angle_rad > -PI {
+        angle_rad + PI
+    } else {
+        angle_rad.rem_euclid(PI)
+    };
+    // a ≥ 0 or NaN: truncation is the floor (and NaN → 0, as before)
+    let b = (a / PI * BINS as f64) as i32;
+    (b.clamp(0, BINS - 1) + 1) as u8
+}
+
+/// `x.round() as i64` (half away from zero, saturating, NaN → 0) without
+/// the libm call `f64::round` is on baseline x86-64: `x − trunc(x)` is exact.
+#[inline]
+pub(super) fn round_i64(x: f64) -> i64 {
+    let t = x as i64;
+    let f = x - t as f64;
+    if f >= 0.5 {
+        t.saturating_add(1)
+    } else if f <= -0.5 {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
+}
+
+impl OrientationMap {
+    /// From edge points `(x, y, gx, gy)`.
+    pub fn from_points(
+        width: u32,
+        height: u32,
+        points: impl IntoIterator<Item = (f32, f32, f32, f32)>,
+    ) -> OrientationMap {
+        let (w, h) = (width as usize, height as usize);
+        let mut bins = vec![0u8; w * h];
+        for (x, y, gx, gy) in points {
+            let (xi, yi) = (round_i64(x as f64), round_i64(y as f64));
+            if xi < 0 || yi < 0 || xi >= w as i64 || yi >= h as i64 {
+                continue;
+            }
+            if gx == 0.0 && gy == 0.0 {
+                continue;
+            }
+            bins[yi as usize * w + xi as usize] = orientation_bin(fast_atan2(gy as f64, gx as f64));
+        }
+        OrientationMap {
+            width: w,
+            height: h,
+            bins,
+        }
+    }
+
+    /// From Canny chains.
+    pub fn from_edges(edges: &Edges) -> OrientationMap {
+        OrientationMap::from_points(
+            edges.width,
+            edges.height,
+            edges
+                .chains
+                .iter()
+                .flat_map(|c| c.points.iter().map(|p| (p.x, p.y, p.gx, p.gy))),
+        )
+    }
+
+    /// Every compatible edge pixel within one pixel of `(x, y)` (for
+    /// claiming) not marked in `seen` yet: appended to `out` and marked.
+    fn support_all(&self, x: f64, y: f64, bin: u8, out: &mut Vec<u32>, seen: &mut [bool]) {
+        let (xi, yi) = (round_i64(x), round_i64(y));
+        if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
+            return;
+        }
+        let b = bin as i32;
+        for dy in [-1i64, 0, 1] {
+            for dx in [-1i64, 0, 1] {
+                let i = (yi + dy) as usize * self.width + (xi + dx) as usize;
+                let e = self.bins[i] as i32;
+                if e == 0 {
+                    continue;
+                }
+                let d = (e - b).rem_euclid(BINS);
+                if (d <= 1 || d >= BINS - 1) && !seen[i] {
+                    seen[i] = true;
+                    out.push(i as u32);
+                }
+            }
+        }
+    }
+
+    /// Whether an edge pixel within one pixel of `(x, y)` has an orientation
+    /// more than one bin away from `bin` (an edge crossing a line whose
+    /// normal is `bin`, not running along it).
+    pub(super) fn crossing(&self, x: f64, y: f64, bin: u8) -> bool {
+        self.any_edge_near(x, y, bin, |d| d > 1 && d < BINS - 1)
+    }
+
+    /// Whether an edge pixel within one pixel of `(x, y)` crosses a line
+    /// whose normal is `bin` at 45° or more (its orientation at least a
+    /// quarter of the bins away): an occluder's boundary running on across
+    /// a part's side, not wood grain or texture running roughly along it.
+    pub(super) fn crossing_steep(&self, x: f64, y: f64, bin: u8) -> bool {
+        self.any_edge_near(x, y, bin, |d| (BINS / 4..=3 * BINS / 4).contains(&d))
+    }
+
+    /// Whether an edge pixel within one pixel of `(x, y)` (image border
+    /// excluded) has an orientation whose bin distance from `bin`, in
+    /// `0..BINS`, satisfies `turned`.
+    #[inline]
+    fn any_edge_near(&self, x: f64, y: f64, bin: u8, turned: impl Fn(i32) -> bool) -> bool {
+        let (xi, yi) = (round_i64(x), round_i64(y));
+        if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
+            return false;
+        }
+        let b = bin as i32;
+        (-1i64..=1).any(|dy| {
+            (-1i64..=1).any(|dx| {
+                let e = self.bins[(yi + dy) as usize * self.width + (xi + dx) as usize] as i32;
+                e != 0 && turned((e - b).rem_euclid(BINS))
+            })
+        })
+    }
+
+    /// Whether any edge pixel lies within one pixel of `(x, y)`.
+    pub(super) fn any_edge(&self, x: f64, y: f64) -> bool {
+        let (xi, yi) = (round_i64(x), round_i64(y));
+        if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
+            return false;
+        }
+        (-1i64..=1).any(|dy| {
+            (-1i64..=1)
+                .any(|dx| self.bins[(yi + dy) as usize * self.width + (xi + dx) as usize] != 0)
+        })
+    }
+
+    /// Number of edge pixels.
+    pub fn count(&self) -> usize {
+        self.bins.iter().filter(|&&b| b != 0).count()
+    }
+
+    /// An unclaimed edge pixel within one pixel of `(x, y)` whose orientation
+    /// is within one bin of `bin`; its index.
+    pub(super) fn support(&self, x: f64, y: f64, bin: u8, claimed: Option<&[bool]>) -> Option<u32> {
+        let (xi, yi) = (round_i64(x), round_i64(y));
+        if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
+            return None;
+        }
+        let b = bin as i32;
+        for dy in [0i64, -1, 1] {
+            for dx in [0i64, -1, 1] {
+                let i = (yi + dy) as usize * self.width + (xi + dx) as usize;
+                let e = self.bins[i] as i32;
+                if e == 0 {
+                    continue;
+                }
+                let d = (e - b).rem_euclid(BINS);
+                if d <= 1 || d >= BINS - 1 {
+                    if claimed.is_some_and(|c| c[i]) {
+                        continue;
+                    }
+                    return Some(i as u32);
+                }
+            }
+        }
+        None
+    }
+}
+
+/// An end is contradicted when at least this fraction of its extension is supported…
+const END_EXTENSION_SUPPORTED: f64 = 0.5;
+/// …while less than this fraction of its end contour is.
+pub(super) const END_CONTOUR_UNSUPPORTED: f64 = 0.3;
+
+/// Indices bucketed by grid cell: a dense table over a window of cells
+/// (one counting sort, no hashing), a map for the few cells outside it.
+/// Each cell lists its indices in insertion order.
+struct Buckets {
+    /// First cell column and row of the window, and its size in cells.
+    x0: i32,
+    y0: i32,
+    nx: i32,
+    ny: i32,
+    /// `ids[start[k]..start[k + 1]]`: the indices in window cell `k`.
+    start: Vec<u32>,
+    ids: Vec<u32>,
+    far: HashMap<(i32, i32), Vec<u32>>,
+}
+
+impl Buckets {
+    /// `keys`: (cell, index) pairs; `window`: first and last cell, both ways.
+    fn new(keys: &[((i32, i32), u32)], window: ((i32, i32), (i32, i32))) -> Buckets {
+        let ((x0, y0), (x1, y1)) = window;
+        let (nx, ny) = if x1 >= x0 && y1 >= y0 {
+            (x1 - x0 + 1, y1 - y0 + 1)
+        } else {
+            (0, 0)
+        };
+        let mut b = Buckets {
+            x0,
+            y0,
+            nx,
+            ny,
+            start: vec![0u32; nx as usize * ny as usize + 1],
+            ids: Vec::new(),
+            far: HashMap::new(),
+        };
+        let cells = b.start.len() - 1;
+        for e in keys {
+            match b.index(e.0) {
+                Some(k) => b.start[k + 1] += 1,
+                None => b.far.entry(e.0).or_default().push(e.1),
+            }
+        }
+        for k in 0..cells {
+            b.start[k + 1] += b.start[k];
+        }
+        let mut fill = b.start.clone();
+        b.ids = vec![0u32; b.start[cells] as usize];
+        for e in keys {
+            if let Some(k) = b.index(e.0) {
+                b.ids[fill[k] as usize] = e.1;
+                fill[k] += 1;
+            }
+        }
+        b
+    }
+
+    /// The window index of a cell.
+    fn index(&self, (kx, ky): (i32, i32)) -> Option<usize> {
+        let (cx, cy) = (kx as i64 - self.x0 as i64, ky as i64 - self.y0 as i64);
+        (cx >= 0 && cy >= 0 && cx < self.nx as i64 && cy < self.ny as i64)
+            .then(|| cy as usize * self.nx as usize + cx as usize)
+    }
+
+    /// The indices in a cell.
+    fn get(&self, k: (i32, i32)) -> &[u32] {
+        match self.index(k) {
+            Some(i) => &self.ids[self.start[i] as usize..self.start[i + 1] as usize],
+            None => self.far.get(&k).map_or(&[], |v| v.as_slice()),
+        }
+    }
+}
+
+/// Spatial buckets of an image's features, for matching projected model features.
+pub(super) struct FeatureGrid {
+    cell: f64,
+    lines: Buckets,
+    conics: Buckets,
+    /// [`Segment::angle_rad`](crate::recognition::configurations::Segment::angle_rad) of every image line (asked for every pair of
+    /// a projected model line and an image line near it).
+    pub(super) line_angles: Vec<f64>,
+}
+
+impl FeatureGrid {
+    fn new(prims: &Primitives) -> FeatureGrid {
+        let cell = 32.0;
+        let key = |p: [f64; 2]| ((p[0] / cell).floor() as i32, (p[1] / cell).floor() as i32);
+        // a line once in every cell it passes
+        let mut line_keys: Vec<((i32, i32), u32)> = Vec::new();
+        for (i, l) in prims.lines.iter().enumerate() {
+            let n = (l.length / (cell * 0.5)).ceil().max(1.0) as usize;
+            let first = line_keys.len();
+            for k in 0..=n {
+                let t = k as f64 / n as f64;
+                let p = [
+                    l.p0[0] + t * (l.p1[0] - l.p0[0]),
+                    l.p0[1] + t * (l.p1[1] - l.p0[1]),
+                ];
+                let kk = key(p);
+                if !line_keys[first..].iter().any(|e| e.0 == kk) {
+                    line_keys.push((kk, i as u32));
+                }
+            }
+        }
+        let conic_keys: Vec<((i32, i32), u32)> = prims
+            .conics
+            .iter()
+            .enumerate()
+            .map(|(i, c)| (key(c.ellipse.center), i as u32))
+            .collect();
+        // the window: the cells of the lines (within the image, as their
+        // edge points are); a conic's centre may lie far outside
+        let window = line_keys.iter().fold(
+            ((i32::MAX, i32::MAX), (i32::MIN, i32::MIN)),
+            |((x0, y0), (x1, y1)), e| {
+                (
+                    (x0.min(e.0 .0), y0.min(e.0 .1)),
+                    (x1.max(e.0 .0), y1.max(e.0 .1)),
+                )
+            },
+        );
+        FeatureGrid {
+            cell,
+            lines: Buckets::new(&line_keys, window),
+            conics: Buckets::new(&conic_keys, window),
+            line_angles: prims.lines.iter().map(|l| l.angle_rad()).collect(),
+        }
+    }
+
+    fn key(&self, p: [f64; 2]) -> (i32, i32) {
+        (
+            (p[0] / self.cell).floor() as i32,
+            (p[1] / self.cell).floor() as i32,
+        )
+    }
+
+    pub(super) fn conics_near(&self, p: [f64; 2], out: &mut Vec<u32>) {
+        out.clear();
+        let (kx, ky) = self.key(p);
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                out.extend_from_slice(self.conics.get((kx.wrapping_add(dx), ky.wrapping_add(dy))));
+            }
+        }
+    }
+
+    pub(super) fn lines_along(&self, p0: [f64; 2], p1: [f64; 2], out: &mut Vec<u32>) {
+        out.clear();
+        let len = dist(p0, p1);
+        let n = (len / (self.cell * 0.5)).ceil().clamp(1.0, 512.0) as usize;
+        let mut last = None;
+        for k in 0..=n {
+            let t = k as f64 / n as f64;
+            let p = [p0[0] + t * (p1[0] - p0[0]), p0[1] + t * (p1[1] - p0[1])];
+            let kk = self.key(p);
+            if last == Some(kk) {
+                continue;
+            }
+            last = Some(kk);
+            out.extend_from_slice(self.lines.get(kk));
+        }
+        out.sort_unstable();
+        out.dedup();
+    }
+}
+
+/// Everything measured once per image.
+pub(crate) struct ImageEvidence<'a> {
+    pub(crate) prims: Primitives,
+    pub(crate) measured: Vec<Measured>,
+    /// Conic–two-line configurations (the fallback), numbered after `measured`.
+    pub(crate) two_lines: Vec<Measured>,
+    pub(super) omap: OrientationMap,
+    pub(super) grid: FeatureGrid,
+    pub(super) image: Option<&'a RgbImage>,
+}
+
+impl<'a> ImageEvidence<'a> {
+    pub(crate) fn new(
+        image: Option<&'a RgbImage>,
+        edges: &Edges,
+        features: &Features,
+        grouping: &crate::recognition::GroupingParams,
+    ) -> ImageEvidence<'a> {
+        let mut prims = Primitives::from_features(features);
+        prims.complete(edges, grouping);
+        let measured = group(&prims, grouping);
+        let all: Vec<usize> = (0..prims.conics.len()).collect();
+        let two_lines = group_two_lines(&prims, &all, grouping);
+        let grid = FeatureGrid::new(&prims);
+        ImageEvidence {
+            omap: OrientationMap::from_edges(edges),
+            prims,
+            measured,
+            two_lines,
+            grid,
+            image,
+        }
+    }
+
+    /// Measured configuration `i` (the fallback ones numbered after the others).
+    pub(crate) fn measured_at(&self, i: usize) -> &Measured {
+        self.measured
+            .get(i)
+            .unwrap_or_else(|| &self.two_lines[i - self.measured.len()])
+    }
+}
+
+#[derive(Default)]
+pub(super) struct Scratch {
+    /// Distinct edge pixels supporting the last scored pose.
+    pub(super) hits: Vec<u32>,
+    /// Per pixel: in `hits` (all false between scorings), so `hits` stays
+    /// distinct without a sort.
+    seen: Vec<bool>,
+    pub(super) ids: Vec<u32>,
+    sample_hit: Vec<bool>,
+    ext_hit: Vec<bool>,
+}
+
+impl Scratch {
+    /// Clears the `seen` marks of `hits` (they stay listed).
+    fn unmark_hits(&mut self) {
+        for &p in &self.hits {
+            self.seen[p as usize] = false;
+        }
+    }
+}
+
+/// `x' = Hx` on a Euclidean point, written out for the scoring loops
+/// (`None` where the point goes to infinity).
+pub(super) fn projector(m: &Matrix3<f64>) -> impl Fn([f64; 2]) -> Option<[f64; 2]> + '_ {
+    move |p| {
+        let w = m[(2, 0)] * p[0] + m[(2, 1)] * p[1] + m[(2, 2)];
+        if w.abs() < 1e-12 {
+            return None;
+        }
+        Some([
+            (m[(0, 0)] * p[0] + m[(0, 1)] * p[1] + m[(0, 2)]) / w,
+            (m[(1, 0)] * p[0] + m[(1, 1)] * p[1] + m[(1, 2)]) / w,
+        ])
+    }
+}
+
+pub(super) fn score_samples(
+    h: &Homography,
+    prep: &Prepared,
+    omap: &OrientationMap,
+    claimed: Option<&[bool]>,
+    contradiction_weight: f64,
+    accept_score: f64,
+    scratch: &mut Scratch,
+) -> (f64, usize) {
+    let proj = projector(h.matrix());
+    let at = |s: &Sample| -> Option<([f64; 2], u8)> {
+        let a = proj(s.p)?;
+        let b = proj([s.p[0] + s.t[0], s.p[1] + s.t[1]])?;
+        let normal = fast_atan2(b[1] - a[1], b[0] - a[0]) + std::f64::consts::FRAC_PI_2;
+        Some((a, orientation_bin(normal)))
+    };
+    let check = |s: &Sample| -> Option<u32> {
+        let (a, bin) = at(s)?;
+        omap.support(a[0], a[1], bin, claimed)
+    };
+    scratch.hits.clear();
+    scratch.seen.resize(omap.bins.len(), false);
+    let mut supported = 0usize;
+    scratch.sample_hit.clear();
+    let n = prep.samples.len().max(1) as f64;
+    // the score only falls from here (extensions subtract), so once even
+    // every remaining sample supported could not reach `accept_score`, stop:
+    // the hypothesis is rejected either way (the value returned is then an
+    // upper bound below the threshold)
+    let total = prep.samples.len();
+    for (k, s) in prep.samples.iter().enumerate() {
+        if ((supported + total - k) as f64) < accept_score * n {
+            scratch.unmark_hits();
+            return ((supported + total - k) as f64 / n, scratch.hits.len());
+        }
+        let projected = at(s);
+        let hit =
+            projected.is_some_and(|(a, bin)| omap.support(a[0], a[1], bin, claimed).is_some());
+        scratch.sample_hit.push(hit);
+        if let (true, Some((a, bin))) = (hit, projected) {
+            supported += 1;
+            // claim every compatible pixel around the sample
+            omap.support_all(a[0], a[1], bin, &mut scratch.hits, &mut scratch.seen);
+        }
+    }
+    let mut contradicted = 0usize;
+    let mut end_contradicted = false;
+    if contradiction_weight > 0.0 {
+        scratch.ext_hit.clear();
+        for s in &prep.extensions {
+            let hit = check(s).is_some();
+            scratch.ext_hit.push(hit);
+            if hit {
+                contradicted += 1;
+            }
+        }
+        // an end whose contour is missing while the long sides run on past
+        // it: the part continues there (a short slat inside a longer one).
+        // An occluded end shows neither and is not held against the part.
+        end_contradicted = prep.ends.iter().any(|e| {
+            if e.end.is_empty() || e.ext.1 <= e.ext.0 {
+                return false;
+            }
+            let ext = scratch.ext_hit[e.ext.0..e.ext.1]
+                .iter()
+                .filter(|&&h| h)
+                .count() as f64
+                / (e.ext.1 - e.ext.0) as f64;
+            let end = e.end.iter().filter(|&&k| scratch.sample_hit[k]).count() as f64
+                / e.end.len() as f64;
+            ext >= END_EXTENSION_SUPPORTED && end < END_CONTOUR_UNSUPPORTED
+        });
+    }
+    scratch.unmark_hits();
+    let mut score = (supported as f64 - contradiction_weight * contradicted as f64) / n;
+    if end_contradicted {
+        score = score.min(0.0);
+    }
+    (score, scratch.hits.len())
+}
+
+/// The model samples of `prep` under `h` that an edge supports (no claims).
+#[cfg(test)]
+pub(super) fn sample_support(h: &Homography, prep: &Prepared, omap: &OrientationMap) -> Vec<bool> {
+    sample_support_unclaimed(h, prep, omap, None)
+}
+
+/// The model samples of `prep` under `h` that an edge not in `claimed`
+/// supports.
+pub(super) fn sample_support_unclaimed(
+    h: &Homography,
+    prep: &Prepared,
+    omap: &OrientationMap,
+    claimed: Option<&[bool]>,
+) -> Vec<bool> {
+    let proj = projector(h.matrix());
+    prep.samples
+        .iter()
+        .map(|s| sample_supported(&proj, s, omap, claimed))
+        .collect()
+}
+
+/// [`sample_support_unclaimed`] (nothing claimed) for the samples of the
+/// holes (`prep.holes`) only; every other sample is left unsupported.
+pub(super) fn hole_support(h: &Homography, prep: &Prepared, omap: &OrientationMap) -> Vec<bool> {
+    let proj = projector(h.matrix());
+    let mut hit = vec![false; prep.samples.len()];
+    for hole in &prep.holes {
+        let (a, b) = hole.range;
+        for (hit, s) in hit[a..b].iter_mut().zip(&prep.samples[a..b]) {
+            *hit = sample_supported(&proj, s, omap, None);
+        }
+    }
+    hit
+}
+
+/// Whether model contour sample `s`, projected by `proj`, has an edge with
+/// agreeing gradient direction under it (not `claimed`).
+fn sample_supported(
+    proj: &dyn Fn([f64; 2]) -> Option<[f64; 2]>,
+    s: &Sample,
+    omap: &OrientationMap,
+    claimed: Option<&[bool]>,
+) -> bool {
+    let (Some(a), Some(b)) = (proj(s.p), proj([s.p[0] + s.t[0], s.p[1] + s.t[1]])) else {
+        return false;
+    };
+    let normal = fast_atan2(b[1] - a[1], b[0] - a[0]) + std::f64::consts::FRAC_PI_2;
+    omap.support(a[0], a[1], orientation_bin(normal), claimed)
+        .is_some()
+}

@@ -1,0 +1,958 @@
+//! Hypothesis generation and verification: homography from the configuration correspondence, refinement on matched features, edge support of the projected model, conflict resolution.
+//!
+//! For one hypothesis (a measured configuration, the order it was queried
+//! in, and the subrule it fired):
+//!
+//! 1. **Initial homography** `image_from_model`: for a conic with three lines,
+//!    [`Homography::from_conic_and_lines`] (lines, their intersections and
+//!    their poles); for a conic pair, an affine map fixed by the two centres
+//!    (translation, rotation, scale along the line of centres) and by the
+//!    conics' conjugate diameters (scale across it) — or, for nested conics,
+//!    by the larger conic's axes; for a conic between two lines (the
+//!    fallback kind), the affine map taking one conic onto the other with
+//!    the direction across the lines kept.
+//! 2. **Refinement** (three rounds, tolerances 6 px/10°, 4 px/6°, 3 px/4°): every
+//!    model ellipse and line is projected and matched to a nearby image
+//!    feature of similar size or direction (a line: the longest, but of
+//!    parallel candidates the innermost — a side wall's foot or a shadow
+//!    runs just outside the top face the model describes); the homography
+//!    is re-estimated from all matches by the mixed point/line DLT. When
+//!    every matched line is nearly parallel (a slat without its end lines)
+//!    the poles of the lines with respect to the matched conics are added
+//!    as points: centres on the axis and sides parallel to it leave a
+//!    shear along the axis free.
+//! 3. **Score**: the model's contours are sampled every 2 reference pixels
+//!    and projected; a sample is supported when an edge pixel within one
+//!    pixel has a gradient direction within ±22.5° of the projected normal.
+//!    score = supported length / model length − w · (supported length of
+//!    the *extensions* of the model's long lines beyond their ends) / model
+//!    length. Edges continuing straight past where the model says a part
+//!    ends contradict the hypothesis (this is what separates a 5-hole slat
+//!    from the 7-hole slat it is a sub-shape of). Each end of a long line is
+//!    also checked on its own: when at least half of its extension is
+//!    supported while less than 30 % of the model's crosswise end contour
+//!    there (the short end of a slat) is, the part visibly continues past
+//!    that end and the hypothesis is rejected (score 0) — a 3-hole slat laid
+//!    inside a 7-hole one. An occluded end shows neither and is not held
+//!    against the part.
+//! 4. **Conflict resolution**: candidates above threshold are taken in order
+//!    of their description gain — edge pixels explained minus half the
+//!    model contour predicted but not seen (contour unseen under another
+//!    candidate seen whole, score ≥ 0.9, is occluded, not missing) — so that a part whose middle is
+//!    covered (explaining both visible ends) wins over a shorter part laid
+//!    over one end, and a longer part laid over a shorter one loses to it; each is re-scored without
+//!    the pixels already claimed by accepted detections and accepted if it
+//!    still passes. Duplicates of one instance and sub-shapes of a larger
+//!    accepted part thus fall away. A candidate that passes is also checked
+//!    for a *shorter part's end inside it*: at an end of an elongated part
+//!    whose predicted end contour is not seen, the same end contour shifted
+//!    inward (10–70 % of the line's length) is seen, no edge there continues
+//!    beyond the part's sides (an occluder's edge crossing the part would),
+//!    the model's holes beyond it are unseen and that rest is not under a
+//!    candidate seen whole (score ≥ 0.9) — then the image shows a shorter
+//!    part (a 5-hole slat taken for a 7-hole one running on into plain
+//!    background, texture or off the image) and the candidate is rejected.
+//!    A candidate whose outline overlaps an accepted detection of the same
+//!    part by more than half (intersection over union) is that instance
+//!    reported twice (a tyre's foot seen at 45° taken for a second tyre).
+//!    Two more contradictions reject a passing candidate, with what lies
+//!    under detections accepted already or seen whole left out: its top face
+//!    full of edges (more than 40 % of the interior probes: texture — wood,
+//!    clutter, a textured unknown object — not a plain part), and a long
+//!    side of an elongated part whose end stretch (≥ 15 % of it) is unseen
+//!    without an occluder: the side emerges from under another detection
+//!    into plain view, or it stops where an edge crosses it from inside
+//!    without running on outside (another part's end, not an occluder's
+//!    boundary). And an elongated part with a row of holes whose end
+//!    contour is unseen while the image shows its *next hole* beyond that
+//!    end (the nearest hole moved on by the spacing of the last two, not
+//!    under another detection) is longer than the model there: a 3-hole
+//!    slat inside a longer one, or a slat placed one hole off along itself —
+//!    unless it is seen whole (score ≥ 0.9): then the hole is a neighbour's
+//!    laid end to end with it. That next hole is also looked for in the
+//!    image's colours, where no conic was fitted to it (texture or a weak
+//!    wall breaks its contour up): a ring around its place shows the
+//!    material of the part's face (the hue of the interior probes' majority
+//!    colour; a shadow across the face keeps it) while its middle does not
+//!    (what lies under the part shows through) — a real end under an
+//!    occluder shows the occluder's surface there, not a hole in the part.
+//!    For both, an end contour supported only by edges a detection accepted
+//!    already explains (its boundary, lying over the end) counts as unseen.
+//!    Last, a candidate whose face's material runs on just past an unseen
+//!    end, into another candidate of a longer part that holds it (80 % of
+//!    its outline) and scores at most 0.15 less, is that longer part seen
+//!    with its rest hidden (a 5-hole slat at the seen end of a 7-hole one
+//!    whose far end lies under an occluder) and gives way to it.
+//!
+//! Hypotheses are verified best first; one is skipped as a duplicate when
+//! its initial pose puts the part's outline within a fifth of the part's
+//! size of a hypothesis verified already or of a candidate's refined pose,
+//! when it lies near a candidate seen whole (score ≥ 0.9), or after three
+//! rejections around the same place — a nearby hypothesis in another pose
+//! (shifted by one hole, or mirrored by a bad conic-pair correspondence) is
+//! still verified, so a poor first pose cannot shadow the correct one.
+
+mod contradictions;
+mod evidence;
+mod pose;
+mod prepare;
+
+#[cfg(test)]
+mod end_to_end;
+#[cfg(test)]
+mod shorter_part;
+#[cfg(test)]
+pub(crate) mod synthetic;
+#[cfg(test)]
+mod tests;
+
+use std::time::Instant;
+
+use image::RgbImage;
+use nalgebra::Matrix3;
+
+use super::colour;
+use super::configurations::{dist, reorder_invariants};
+use super::index::RuleIndex;
+use super::model_base::{ModelBase, PartModel};
+use super::{
+    check_image, ms_since, Detection, HypothesisOutcome, Recognition, RecognitionError,
+    RecognitionParams, Result, Trace, TracedCandidate, TracedHypothesis,
+};
+use crate::edges::Edges;
+use crate::features::Features;
+use crate::geometry::Homography;
+
+use contradictions::{
+    beside, face_beyond_end, face_evidence, hole_beyond_end, next_hole_seen, outline_overlap,
+    pose_distance, shorter_part, two_materials, unexplained_side_end, unseen_samples,
+};
+pub(crate) use evidence::ImageEvidence;
+pub use evidence::OrientationMap;
+use evidence::{hole_support, sample_support_unclaimed, score_samples, Scratch};
+pub use pose::MAX_ANISOTROPY;
+pub(crate) use pose::{initial_homography, match_model_exclusive};
+use pose::{plausible, refine};
+use prepare::{inside_polygon, polygon_area, prepare, segment_distance, Prepared};
+
+/// A candidate scoring at least this is seen whole: it may occlude others.
+const WHOLE_SCORE: f64 = 0.9;
+/// See [`Recognizer::promote_better_seen`]: score margin…
+const PAIR_MARGIN: f64 = 0.2;
+/// …outline overlap (intersection over union)…
+const PAIR_OVERLAP: f64 = 0.3;
+/// …and the least fraction of the supported samples outside the better
+/// one's outline that is evidence of the part's own.
+const PAIR_OWN: f64 = 0.2;
+/// A sample within this of the better one's outline lies on it, pixels.
+const PAIR_EDGE_PX: f64 = 3.0;
+/// A candidate scoring at least this is well seen: a hole of it beyond
+/// another part's end is a neighbour's, laid end to end with that part…
+const NEIGHBOUR_SCORE: f64 = 0.85;
+/// A candidate lies inside a longer one ([`Recognizer::contradicted`]'s
+/// face-beyond-end test) when the other's outline is larger by this factor
+/// at least…
+const LONGER_AREA: f64 = 1.15;
+/// …holds this fraction of its outline's vertices at least (within twice
+/// [`PAIR_EDGE_PX`] of it)…
+const LONGER_INSIDE: f64 = 0.8;
+/// …and scores at most this much less.
+const LONGER_MARGIN: f64 = 0.15;
+
+/// A hypothesis: measured configuration `measured` queried in `order`
+/// fired subrule `config` of part `part` with `credibility`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Hypothesis {
+    pub(crate) part: usize,
+    pub(crate) config: usize,
+    pub(crate) measured: usize,
+    pub(crate) order: usize,
+    pub(crate) credibility: f64,
+}
+
+/// A verified candidate.
+#[derive(Debug, Clone)]
+pub(crate) struct Candidate {
+    pub(crate) part: usize,
+    pub(crate) h: Homography,
+    pub(crate) score: f64,
+    pub(crate) credibility: f64,
+    pub(crate) pixels: usize,
+    pub(crate) center: [f64; 2],
+}
+
+/// Weight of a predicted but unsupported model contour sample against a
+/// supported one in [`Candidate::gain_with_occlusion`].
+pub const MISSING_WEIGHT: f64 = 0.5;
+
+impl Candidate {
+    /// Description gain: edge pixels explained, minus [`MISSING_WEIGHT`]
+    /// times the (pixel-equivalent) model contour predicted but not seen —
+    /// `pixels · (1 − w · (1/score − 1 − occluded/score))`, since `score` is
+    /// the supported fraction of the model's contour — where the fraction
+    /// `occluded` of the model's contour is unseen because another candidate
+    /// seen whole (score ≥ 0.9) lies over it: that is explained by
+    /// occlusion, not counted as missing.
+    fn gain_with_occlusion(&self, occluded: f64) -> f64 {
+        let s = self.score.max(1e-6);
+        let missing = (1.0 / s - 1.0 - occluded / s).max(0.0);
+        self.pixels as f64 * (1.0 - MISSING_WEIGHT * missing)
+    }
+}
+
+/// A model base prepared for recognition: the invariant index and the
+/// sampled contours of every part.
+#[derive(Debug, Clone)]
+pub struct Recognizer {
+    model: ModelBase,
+    index: RuleIndex,
+    parts: Vec<Prepared>,
+}
+
+impl Recognizer {
+    /// Prepares a model base (validated on load) for recognition.
+    pub fn new(model: ModelBase) -> Recognizer {
+        let index = RuleIndex::new(&model);
+        let parts = model.parts.iter().map(prepare).collect();
+        Recognizer {
+            model,
+            index,
+            parts,
+        }
+    }
+
+    /// The model base.
+    pub fn model(&self) -> &ModelBase {
+        &self.model
+    }
+
+    /// Recognises the known parts in an RGB image: edges, features,
+    /// configurations, hypotheses, verification.
+    pub fn recognize(&self, image: &RgbImage, params: &RecognitionParams) -> Result<Recognition> {
+        check_image(image)?;
+        let t0 = Instant::now();
+        let edges = crate::edges::canny_rgb(image, &params.features.canny)
+            .map_err(|e| RecognitionError::Stage(format!("edge detection: {e}")))?;
+        let edges_ms = ms_since(t0);
+        let t1 = Instant::now();
+        let features = crate::features::extract_from_edges(&edges, &params.features)
+            .map_err(|e| RecognitionError::Stage(format!("feature extraction: {e}")))?;
+        let features_ms = ms_since(t1);
+        let mut r = self.recognize_features(Some(image), &edges, &features, params);
+        r.timings.edges_ms = edges_ms;
+        r.timings.features_ms = features_ms;
+        if params.keep_intermediate {
+            r.edges = Some(edges);
+            r.features = Some(features);
+        }
+        Ok(r)
+    }
+
+    /// Recognition from already extracted edges and features (the image, if
+    /// given, is used for colour attributes).
+    pub fn recognize_features(
+        &self,
+        image: Option<&RgbImage>,
+        edges: &Edges,
+        features: &Features,
+        params: &RecognitionParams,
+    ) -> Recognition {
+        let t0 = Instant::now();
+        let ev = ImageEvidence::new(image, edges, features, &params.grouping);
+        let (hyps, evals) = self.hypotheses(&ev, params);
+        let indexing_ms = ms_since(t0);
+        let t1 = Instant::now();
+        let mut trace = params.trace.then(Trace::default);
+        let (cands, verified) = self.verify_traced(&ev, &hyps, params, trace.as_mut());
+        let accepted = self.resolve_traced(&ev, cands, params, trace.as_mut());
+        let detections = accepted.iter().map(|c| self.detection(c)).collect();
+        let verification_ms = ms_since(t1);
+        Recognition {
+            detections,
+            hypotheses: hyps.len(),
+            rule_evaluations: evals,
+            configurations: ev.measured.len(),
+            verified,
+            timings: super::StageTimings {
+                edges_ms: 0.0,
+                features_ms: 0.0,
+                indexing_ms,
+                verification_ms,
+            },
+            edges: None,
+            features: None,
+            trace,
+        }
+    }
+
+    /// Diagnostics: the verification score of part `name` under
+    /// `image_from_model` `h` (row-major) in `image`, and after refinement
+    /// from it: `(score, refined score, refined homography)`; `None` for an
+    /// unknown part or a singular `h`.
+    pub fn score_pose(
+        &self,
+        image: &RgbImage,
+        params: &RecognitionParams,
+        name: &str,
+        h: [f64; 9],
+    ) -> Result<Option<(f64, f64, [f64; 9])>> {
+        check_image(image)?;
+        let Some(pi) = self.model.parts.iter().position(|p| p.name == name) else {
+            return Ok(None);
+        };
+        let Ok(h) = Homography::new(Matrix3::from_row_slice(&h)) else {
+            return Ok(None);
+        };
+        let edges = crate::edges::canny_rgb(image, &params.features.canny)
+            .map_err(|e| RecognitionError::Stage(format!("edge detection: {e}")))?;
+        let features = crate::features::extract_from_edges(&edges, &params.features)
+            .map_err(|e| RecognitionError::Stage(format!("feature extraction: {e}")))?;
+        let ev = ImageEvidence::new(Some(image), &edges, &features, &params.grouping);
+        let mut scratch = Scratch::default();
+        let (s0, _) = self.score(&h, pi, &ev, None, params, &mut scratch);
+        let part = &self.model.parts[pi];
+        let prep = &self.parts[pi];
+        let r = refine(h, prep, &ev, &mut scratch, |h| {
+            plausible(h, part, prep, params).is_some()
+        });
+        let (s1, _) = self.score(&r, pi, &ev, None, params, &mut scratch);
+        Ok(Some((s0, s1, detection_of(part, &r, 0.0, 0.0).homography)))
+    }
+
+    /// Evaluates the rule base on every measured configuration in every
+    /// query order (Eqs. 8–9 through the index). Returns the hypotheses
+    /// (best first; those of the fallback kind, conic between two lines,
+    /// after all others and only for conics no other configuration made a
+    /// hypothesis of) and the number of subrule evaluations.
+    pub(crate) fn hypotheses(
+        &self,
+        ev: &ImageEvidence<'_>,
+        params: &RecognitionParams,
+    ) -> (Vec<Hypothesis>, usize) {
+        let all: Vec<usize> = (0..ev.measured.len()).collect();
+        let (mut hyps, mut evals) = self.hypotheses_of(ev, params, &all);
+        hyps.sort_by(|a, b| b.credibility.total_cmp(&a.credibility));
+        let mut explained = vec![false; ev.prims.conics.len()];
+        for h in &hyps {
+            for &c in ev.measured[h.measured].configuration.conics() {
+                explained[c] = true;
+            }
+        }
+        let fallback: Vec<usize> = (0..ev.two_lines.len())
+            .filter(|&i| {
+                let conics = ev.two_lines[i].configuration.conics();
+                !conics.iter().any(|&c| explained[c])
+            })
+            .map(|i| ev.measured.len() + i)
+            .collect();
+        let (mut more, e) = self.hypotheses_of(ev, params, &fallback);
+        more.sort_by(|a, b| b.credibility.total_cmp(&a.credibility));
+        hyps.extend(more);
+        evals += e;
+        (hyps, evals)
+    }
+
+    /// The hypotheses of the measured configurations numbered `which`
+    /// (see [`ImageEvidence::measured_at`]).
+    fn hypotheses_of(
+        &self,
+        ev: &ImageEvidence<'_>,
+        params: &RecognitionParams,
+        which: &[usize],
+    ) -> (Vec<Hypothesis>, usize) {
+        let mut hyps = Vec::new();
+        let mut evals = 0usize;
+        for &mi in which {
+            let m = ev.measured_at(mi);
+            let kind = m.configuration.kind();
+            let n = kind.invariant_count();
+            let mut colour_cache: Option<Option<colour::ColourSample>> = None;
+            for o in 0..kind.orders() {
+                let inv = reorder_invariants(kind, &m.invariants, o);
+                for e in self.index.query(kind, &inv) {
+                    evals += 1;
+                    let mc = &self.model.parts[e.part].configurations[e.config];
+                    let mut mu = mc.rule.evaluate_prefix(&inv[..n], params.inference);
+                    if mu < params.credibility_threshold {
+                        continue;
+                    }
+                    if params.use_colour && mc.has_colour() {
+                        if let Some(img) = ev.image {
+                            let c = colour_cache.get_or_insert_with(|| {
+                                colour::measure(
+                                    img,
+                                    &colour::sample_points(&m.configuration, &ev.prims),
+                                )
+                            });
+                            if let Some(c) = c {
+                                let a = &mc.rule.antecedents[n];
+                                let v = if a.variable == "hue" {
+                                    c.hue_deg
+                                } else {
+                                    c.intensity
+                                };
+                                mu = if colour::same_kind(&a.variable, c) {
+                                    mu.min(a.membership(v, params.inference))
+                                } else {
+                                    0.0
+                                };
+                            }
+                        }
+                    }
+                    if mu >= params.credibility_threshold {
+                        hyps.push(Hypothesis {
+                            part: e.part,
+                            config: e.config,
+                            measured: mi,
+                            order: o,
+                            credibility: mu,
+                        });
+                    }
+                }
+            }
+        }
+        (hyps, evals)
+    }
+
+    /// Verifies hypotheses (skipping duplicates of an instance already
+    /// verified); returns the candidates at or above the acceptance score
+    /// and how many hypotheses were verified.
+    pub(crate) fn verify(
+        &self,
+        ev: &ImageEvidence<'_>,
+        hyps: &[Hypothesis],
+        params: &RecognitionParams,
+    ) -> (Vec<Candidate>, usize) {
+        self.verify_traced(ev, hyps, params, None)
+    }
+
+    fn verify_traced(
+        &self,
+        ev: &ImageEvidence<'_>,
+        hyps: &[Hypothesis],
+        params: &RecognitionParams,
+        mut trace: Option<&mut Trace>,
+    ) -> (Vec<Candidate>, usize) {
+        let mut note = |hy: &Hypothesis,
+                        center: Option<[f64; 2]>,
+                        score: f64,
+                        outcome,
+                        hm: Option<[f64; 9]>| {
+            if let Some(t) = trace.as_deref_mut() {
+                t.hypotheses.push(TracedHypothesis {
+                    homography: hm,
+                    part: self.model.parts[hy.part].name.clone(),
+                    credibility: hy.credibility,
+                    center: center.unwrap_or([f64::NAN; 2]),
+                    score,
+                    outcome,
+                });
+            }
+        };
+        let mut cands: Vec<Candidate> = Vec::new();
+        let mut rejected: Vec<(usize, [f64; 2], f64)> = Vec::new();
+        let mut verified = 0usize;
+        let mut verified_poses: Vec<(usize, [f64; 2], Homography)> = Vec::new();
+        let mut scratch = Scratch::default();
+        for hy in hyps {
+            let part = &self.model.parts[hy.part];
+            let prep = &self.parts[hy.part];
+            let mc = &part.configurations[hy.config];
+            let measured = ev
+                .measured_at(hy.measured)
+                .configuration
+                .reordered(hy.order);
+            let Some(h0) = initial_homography(&prep.prims, &mc.configuration, &ev.prims, &measured)
+            else {
+                note(hy, None, f64::NAN, HypothesisOutcome::NoHomography, None);
+                continue;
+            };
+            let Some(c0) = h0.apply_xy(part.center) else {
+                note(hy, None, f64::NAN, HypothesisOutcome::Implausible, None);
+                continue;
+            };
+            let Some(scale0) = plausible(&h0, part, prep, params) else {
+                note(hy, Some(c0), f64::NAN, HypothesisOutcome::Implausible, None);
+                continue;
+            };
+            let size0 = scale0 * prep.outline_area.sqrt();
+            // a duplicate only when it would put the part where a candidate
+            // already lies — not merely near it: a hypothesis shifted by one
+            // hole must not shadow the correct one
+            // (a candidate seen whole cannot be bettered: anything roughly in
+            // its pose is a duplicate)
+            let near_accepted = cands.iter().any(|c| {
+                c.part == hy.part
+                    && dist(c.center, c0) < 0.2 * size0
+                    && pose_distance(&c.h, &h0, &part.outline)
+                        < if c.score >= WHOLE_SCORE {
+                            DUPLICATE_POSE_WHOLE
+                        } else {
+                            DUPLICATE_POSE
+                        } * size0
+            });
+            let any_pose = rejected
+                .iter()
+                .filter(|r| r.0 == hy.part && dist(r.1, c0) < 0.1 * r.2.max(size0))
+                .count();
+            // a hypothesis in the pose of one verified already refines the same
+            let seen_pose = verified_poses.iter().any(|(p, c, h)| {
+                *p == hy.part
+                    && dist(*c, c0) < 0.2 * size0
+                    && pose_distance(h, &h0, &part.outline) < DUPLICATE_POSE * size0
+            });
+            if near_accepted || seen_pose || any_pose >= MAX_REJECTED_AROUND {
+                note(hy, Some(c0), f64::NAN, HypothesisOutcome::Duplicate, None);
+                continue;
+            }
+            verified += 1;
+            verified_poses.push((hy.part, c0, h0));
+            let h = refine(h0, prep, ev, &mut scratch, |h| {
+                plausible(h, part, prep, params).is_some()
+            });
+            let (score, pixels) = self.score(&h, hy.part, ev, None, params, &mut scratch);
+            let center = h.apply_xy(part.center).unwrap_or(c0);
+            note(
+                hy,
+                Some(center),
+                score,
+                if score >= params.accept_score {
+                    HypothesisOutcome::Candidate
+                } else {
+                    HypothesisOutcome::Rejected
+                },
+                params
+                    .trace
+                    .then(|| detection_of(part, &h, 0.0, 0.0).homography),
+            );
+            if score >= params.accept_score {
+                // another hypothesis may land on an instance already found after refinement
+                // (same centre is not enough: two slats crossing at their
+                // middles share it)
+                if let Some(c) = cands.iter_mut().find(|c| {
+                    c.part == hy.part
+                        && dist(c.center, center) < 0.2 * size0
+                        && pose_distance(&c.h, &h, &part.outline) < DUPLICATE_POSE * size0
+                }) {
+                    if score > c.score {
+                        c.h = h;
+                        c.score = score;
+                        c.pixels = pixels;
+                        c.center = center;
+                    }
+                    c.credibility = c.credibility.max(hy.credibility);
+                    continue;
+                }
+                cands.push(Candidate {
+                    part: hy.part,
+                    h,
+                    score,
+                    credibility: hy.credibility,
+                    pixels,
+                    center,
+                });
+            } else {
+                rejected.push((hy.part, c0, size0));
+            }
+        }
+        (cands, verified)
+    }
+
+    /// Greedy conflict resolution over shared edge evidence.
+    fn resolve_traced(
+        &self,
+        ev: &ImageEvidence<'_>,
+        cands: Vec<Candidate>,
+        params: &RecognitionParams,
+        mut trace: Option<&mut Trace>,
+    ) -> Vec<Candidate> {
+        // the candidate with the largest description gain first (see
+        // `Candidate::gain_with_occlusion`): a part whose middle is covered explains both
+        // its visible ends and wins over a shorter part laid over one of
+        // them, while a longer part laid over a shorter one gains nothing
+        // for the contour it predicts in vain
+        // model contour predicted but unseen under another candidate seen
+        // whole is explained by occlusion and not held against the gain
+        let outlines: Vec<Option<Vec<[f64; 2]>>> = cands
+            .iter()
+            .map(|c| {
+                (c.score >= WHOLE_SCORE)
+                    .then(|| detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline)
+            })
+            .collect();
+        let mut keyed: Vec<(f64, Candidate)> = cands
+            .into_iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let prep = &self.parts[c.part];
+                let unseen = unseen_samples(&c.h, prep, &ev.omap);
+                let occluded = unseen
+                    .iter()
+                    .filter(|&&q| {
+                        outlines.iter().enumerate().any(|(j, o)| {
+                            j != i && o.as_ref().is_some_and(|poly| inside_polygon(poly, q))
+                        })
+                    })
+                    .count();
+                let occ = occluded as f64 / prep.samples.len().max(1) as f64;
+                (c.gain_with_occlusion(occ), c)
+            })
+            .collect();
+        keyed.sort_by(|(ga, a), (gb, b)| {
+            gb.total_cmp(ga)
+                .then(b.score.total_cmp(&a.score))
+                .then(b.credibility.total_cmp(&a.credibility))
+        });
+        let mut cands: Vec<Candidate> = keyed.into_iter().map(|(_, c)| c).collect();
+        self.promote_better_seen(ev, &mut cands);
+        // the candidates scoring at least `min`, with their outlines
+        let outlined = |min: f64| -> Vec<(usize, Vec<[f64; 2]>)> {
+            cands
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| c.score >= min)
+                .map(|(i, c)| {
+                    (
+                        i,
+                        detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline,
+                    )
+                })
+                .collect()
+        };
+        // parts seen whole may lie over others and explain their missing rest
+        let whole = outlined(WHOLE_SCORE);
+        // parts well seen may lie end to end with another and show their
+        // holes beyond its end
+        let neighbours = outlined(NEIGHBOUR_SCORE);
+        // every candidate, for a longer one a candidate may lie inside
+        let all: Vec<(usize, f64, Vec<[f64; 2]>)> = outlined(0.0)
+            .into_iter()
+            .map(|(i, o)| (i, cands[i].score, o))
+            .collect();
+        let mut claimed = vec![false; ev.omap.width * ev.omap.height];
+        let mut out = Vec::new();
+        let mut accepted_outlines: Vec<Vec<[f64; 2]>> = Vec::new();
+        let mut accepted_parts: Vec<usize> = Vec::new();
+        let mut scratch = Scratch::default();
+        for (ci, mut c) in cands.into_iter().enumerate() {
+            let (mut score, _) = self.score(&c.h, c.part, ev, Some(&claimed), params, &mut scratch);
+            let mut rejected_by = None;
+            if score >= params.accept_score {
+                // one instance reported twice: the outlines of two detections
+                // of one part cannot mostly overlap
+                let outline = detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline;
+                let duplicate = accepted_parts
+                    .iter()
+                    .zip(&accepted_outlines)
+                    .any(|(&p, o)| p == c.part && outline_overlap(&outline, o) > DUPLICATE_OVERLAP);
+                if duplicate {
+                    rejected_by = Some("duplicate");
+                }
+            }
+            if score >= params.accept_score && rejected_by.is_none() {
+                rejected_by = self.contradicted(
+                    &c,
+                    ci,
+                    ev,
+                    &whole,
+                    &neighbours,
+                    &all,
+                    &accepted_outlines,
+                    &claimed,
+                    params,
+                    &mut scratch,
+                );
+            }
+            if rejected_by.is_some() {
+                score = 0.0;
+            }
+            if let Some(t) = trace.as_deref_mut() {
+                t.candidates.push(TracedCandidate {
+                    part: self.model.parts[c.part].name.clone(),
+                    center: c.center,
+                    score: c.score,
+                    rescored: score,
+                    accepted: score >= params.accept_score,
+                    rejected_by: rejected_by.map(str::to_string),
+                    homography: detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).homography,
+                });
+            }
+            if score >= params.accept_score {
+                for &p in &scratch.hits {
+                    claimed[p as usize] = true;
+                }
+                c.score = score;
+                accepted_outlines
+                    .push(detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline);
+                accepted_parts.push(c.part);
+                out.push(c);
+            }
+        }
+        out.sort_by(|a, b| b.score.total_cmp(&a.score));
+        out
+    }
+
+    /// Reorders candidates in resolution order: a candidate goes before an
+    /// earlier one (not seen whole) that it shares most of its face with
+    /// (outlines IoU ≥ [`PAIR_OVERLAP`]) when it scores at least
+    /// [`PAIR_MARGIN`] more and the earlier one has hardly any evidence of
+    /// its own beyond it (less than [`PAIR_OWN`] of its supported contour
+    /// samples outside its outline): a longer part laid over a shorter one,
+    /// its extra length only "explained" by what it would lie under, loses
+    /// to the shorter one; a longer part whose rest shows beyond the
+    /// occluder keeps its place.
+    fn promote_better_seen(&self, ev: &ImageEvidence<'_>, cands: &mut Vec<Candidate>) {
+        let outl: Vec<Vec<[f64; 2]>> = cands
+            .iter()
+            .map(|c| detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline)
+            .collect();
+        let own_beyond = |a: usize, b: usize| {
+            let c = &cands[a];
+            let prep = &self.parts[c.part];
+            let hit = sample_support_unclaimed(&c.h, prep, &ev.omap, None);
+            let (mut n, mut out) = (0usize, 0usize);
+            for (s, _) in prep.samples.iter().zip(&hit).filter(|(_, &h)| h) {
+                if let Some(q) = c.h.apply_xy(s.p) {
+                    // contour on the other's outline (a shared side) is not beyond it
+                    let poly = &outl[b];
+                    let on_edge = (0..poly.len()).any(|j| {
+                        segment_distance(poly[j], poly[(j + 1) % poly.len()], q) <= PAIR_EDGE_PX
+                    });
+                    n += 1;
+                    out += usize::from(!on_edge && !inside_polygon(poly, q));
+                }
+            }
+            out as f64 >= PAIR_OWN * n.max(1) as f64
+        };
+        let mut order: Vec<usize> = (0..cands.len()).collect();
+        let mut i = 0;
+        while i < order.len() {
+            let a = order[i];
+            let better = (i + 1..order.len()).find(|&k| {
+                let b = order[k];
+                cands[a].score < WHOLE_SCORE
+                    && cands[b].score >= cands[a].score + PAIR_MARGIN
+                    && outline_overlap(&outl[a], &outl[b]) >= PAIR_OVERLAP
+                    && !own_beyond(a, b)
+            });
+            match better {
+                Some(k) => {
+                    let b = order.remove(k);
+                    order.insert(i, b);
+                }
+                None => i += 1,
+            }
+        }
+        let mut taken: Vec<Option<Candidate>> =
+            std::mem::take(cands).into_iter().map(Some).collect();
+        *cands = order
+            .iter()
+            .map(|&k| taken[k].take().expect("each candidate once"))
+            .collect();
+    }
+
+    /// Whether candidate `c` (index `ci` in resolution order) is contradicted
+    /// by the image: a shorter part's end inside it, a textured face, a long
+    /// side ending in an unexplained unseen stretch, or its next hole seen
+    /// beyond an unseen end (as a conic, or in the image's colours) — with what lies under the detections accepted
+    /// so far (`accepted`) or under other candidates seen whole (`whole`)
+    /// left out. Returns the test that contradicts it (for the trace).
+    #[allow(clippy::too_many_arguments)]
+    fn contradicted(
+        &self,
+        c: &Candidate,
+        ci: usize,
+        ev: &ImageEvidence<'_>,
+        whole: &[(usize, Vec<[f64; 2]>)],
+        neighbours: &[(usize, Vec<[f64; 2]>)],
+        all: &[(usize, f64, Vec<[f64; 2]>)],
+        accepted: &[Vec<[f64; 2]>],
+        claimed: &[bool],
+        params: &RecognitionParams,
+        scratch: &mut Scratch,
+    ) -> Option<&'static str> {
+        if params.contradiction_weight <= 0.0 {
+            return None;
+        }
+        let prep = &self.parts[c.part];
+        let occluded = |q: [f64; 2]| {
+            whole
+                .iter()
+                .any(|(i, poly)| *i != ci && inside_polygon(poly, q))
+        };
+        if shorter_part(&c.h, prep, &ev.omap, ev.image, &occluded) {
+            return Some("shorter part");
+        }
+        // (two holes of each material: parts with fewer holes are spared
+        // the support pass, and only the holes' samples are looked at)
+        if let Some(img) = ev.image.filter(|_| prep.holes.len() >= 4) {
+            let seen = hole_support(&c.h, prep, &ev.omap);
+            if two_materials(&c.h, prep, img, &seen) {
+                return Some("two materials");
+            }
+        }
+        // contradicting evidence on the face and at the ends of the long
+        // sides, with what lies over the part left out
+        let hidden =
+            |q: [f64; 2]| accepted.iter().any(|poly| inside_polygon(poly, q)) || occluded(q);
+        if face_evidence(&c.h, prep, &ev.omap, &hidden).textured() {
+            return Some("textured face");
+        }
+        if unexplained_side_end(&c.h, prep, &ev.omap, &hidden) {
+            return Some("side end");
+        }
+        // the part's next hole seen beyond an unseen end — unless the part
+        // is seen whole: then its contour is explained almost entirely, and a
+        // hole there belongs to a neighbour laid end to end with it, not to
+        // its own continuation (a shorter part inside a longer one, or one
+        // placed a hole off, leaves an end and a hole unseen)
+        if c.score >= WHOLE_SCORE {
+            return None;
+        }
+        // an end contour seen only on edges a detection accepted already
+        // explains (its own boundary, where it lies over the end) is no
+        // end of this part's
+        let hit = sample_support_unclaimed(&c.h, prep, &ev.omap, Some(claimed));
+        let mut hole_seen = |hidden: &dyn Fn([f64; 2]) -> bool| {
+            if hole_beyond_end(&c.h, prep, ev, &hit, hidden, &mut scratch.ids) {
+                return Some("hole beyond end");
+            }
+            ev.image
+                .is_some_and(|img| next_hole_seen(&c.h, prep, img, &hit, hidden))
+                .then_some("hole seen in colour")
+        };
+        // the face running on past an unseen end, into a longer candidate
+        // that explains this one nearly as well: the longer part is what is
+        // seen, its rest hidden (this one would leave the face beyond its
+        // end unexplained)
+        if let Some(pts) = ev
+            .image
+            .and_then(|img| face_beyond_end(&c.h, prep, img, &hit, &hidden))
+        {
+            let outline = detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline;
+            let area = polygon_area(&outline).abs();
+            let within = |poly: &[[f64; 2]], q: [f64; 2]| {
+                inside_polygon(poly, q)
+                    || (0..poly.len()).any(|j| {
+                        segment_distance(poly[j], poly[(j + 1) % poly.len()], q)
+                            <= 2.0 * PAIR_EDGE_PX
+                    })
+            };
+            let longer = all.iter().any(|(j, score, poly)| {
+                *j != ci
+                    && *score >= c.score - LONGER_MARGIN
+                    && polygon_area(poly).abs() > LONGER_AREA * area
+                    && pts.iter().all(|&q| inside_polygon(poly, q))
+                    && outline.iter().filter(|&&q| within(poly, q)).count() as f64
+                        >= LONGER_INSIDE * outline.len() as f64
+            });
+            if longer {
+                return Some("face beyond end");
+            }
+        }
+        let reason = hole_seen(&hidden)?;
+        // the hole may be a neighbour's laid end to end with this part: a
+        // part well seen whose outline does not overlap this one's (a longer
+        // part this one lies inside, or one a hole off, overlaps it)
+        let outline = detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline;
+        let beside = beside(&outline, ci, neighbours);
+        if beside.is_empty() {
+            return Some(reason);
+        }
+        let hidden_or_beside =
+            |q: [f64; 2]| hidden(q) || beside.iter().any(|poly| inside_polygon(poly, q));
+        hole_seen(&hidden_or_beside)
+    }
+
+    /// Verification score of part `pi` under `h`; also the number of
+    /// distinct supporting edge pixels (left in `scratch.hits`).
+    fn score(
+        &self,
+        h: &Homography,
+        pi: usize,
+        ev: &ImageEvidence<'_>,
+        claimed: Option<&[bool]>,
+        params: &RecognitionParams,
+        scratch: &mut Scratch,
+    ) -> (f64, usize) {
+        score_samples(
+            h,
+            &self.parts[pi],
+            &ev.omap,
+            claimed,
+            params.contradiction_weight,
+            params.accept_score,
+            scratch,
+        )
+    }
+
+    fn detection(&self, c: &Candidate) -> Detection {
+        let part = &self.model.parts[c.part];
+        detection_of(part, &c.h, c.credibility, c.score)
+    }
+}
+
+/// Builds the detection record of `part` under `h`.
+pub(crate) fn detection_of(
+    part: &PartModel,
+    h: &Homography,
+    credibility: f64,
+    score: f64,
+) -> Detection {
+    let center = h.apply_xy(part.center).unwrap_or(part.center);
+    let a = part.axis_deg.to_radians();
+    let tip = [
+        part.center[0] + 10.0 * a.cos(),
+        part.center[1] + 10.0 * a.sin(),
+    ];
+    let angle_deg = h
+        .apply_xy(tip)
+        .map(|t| (t[1] - center[1]).atan2(t[0] - center[0]).to_degrees())
+        .unwrap_or(0.0);
+    let m = h.matrix();
+    let s = if m[(2, 2)].abs() > 1e-12 {
+        m[(2, 2)]
+    } else {
+        1.0
+    };
+    let mut hm = [0.0; 9];
+    for r in 0..3 {
+        for k in 0..3 {
+            hm[3 * r + k] = m[(r, k)] / s;
+        }
+    }
+    let outline = part.outline.iter().filter_map(|&p| h.apply_xy(p)).collect();
+    Detection {
+        part: part.name.clone(),
+        credibility,
+        score,
+        center,
+        // the principal axis is a line, not a direction: its angle mod 180°
+        angle_deg: {
+            let a = (angle_deg + 90.0).rem_euclid(180.0) - 90.0;
+            if a <= -90.0 {
+                a + 180.0
+            } else {
+                a
+            }
+        },
+        homography: hm,
+        outline,
+    }
+}
+
+/// Two detections of one part whose outlines overlap by more than this
+/// (intersection over union) are one instance reported twice.
+const DUPLICATE_OVERLAP: f64 = 0.5;
+
+/// After this many rejected hypotheses of a part around one place, in any
+/// poses, further ones there are skipped.
+const MAX_REJECTED_AROUND: usize = 3;
+
+/// A hypothesis whose initial pose puts every outline vertex within this
+/// fraction of the part's size of an accepted candidate's is its duplicate.
+const DUPLICATE_POSE: f64 = 0.2;
+/// …or within this of a candidate seen whole's (it cannot be bettered, so
+/// anything roughly in its pose is a duplicate — but not a part crossing it
+/// at its middle).
+const DUPLICATE_POSE_WHOLE: f64 = 1.0;

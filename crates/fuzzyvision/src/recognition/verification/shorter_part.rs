@@ -1,0 +1,875 @@
+use super::super::acquisition::{learn_part_from_features, LearnParams, ViewFeatures};
+use super::super::configurations::tests::slat_prims;
+use super::contradictions::*;
+use super::evidence::*;
+use super::pose::*;
+use super::prepare::*;
+use super::synthetic::*;
+use super::*;
+use crate::recognition::configurations::{Primitives, Segment};
+use nalgebra::Vector3;
+
+fn slat7_recognizer() -> (Recognizer, Homography) {
+    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    let hs: Vec<Homography> = (0..4)
+        .map(|k| similarity(25.0 * k as f64, 1.0 + 0.05 * k as f64, 320.0, 240.0))
+        .collect();
+    let views: Vec<ViewFeatures> = hs
+        .iter()
+        .map(|h| {
+            let (edges, features) = view_of(&map_prims(&slat7, h), 640, 480);
+            ViewFeatures {
+                image: None,
+                edges,
+                features,
+            }
+        })
+        .collect();
+    let m7 = learn_part_from_features("slat7", &views, &LearnParams::default()).unwrap();
+    let reference = hs[m7.reference_view];
+    let mut mb = ModelBase::new();
+    mb.upsert(m7);
+    (Recognizer::new(mb), reference)
+}
+
+#[test]
+fn a_slat5_is_not_taken_for_a_slat7_running_on_into_nothing() {
+    // only the 7-hole slat is known; the scene holds a 5-hole slat: a
+    // slat7 laid over it from either end is supported by all of it, but
+    // the slat5's own end shows inside the slat7 and no edge there
+    // continues past the slat's sides, nor does anything lie beyond
+    let (rec, reference) = slat7_recognizer();
+    let params = RecognitionParams::default();
+    let slat5 = slat_prims(5, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    let h5 = similarity(10.0, 1.0, 300.0, 240.0);
+    let (edges, features) = view_of(&map_prims(&slat5, &h5), 640, 480);
+    // the slat7 aligned with the slat5's left end scores well on edge support alone
+    let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+    let shift = similarity(0.0, 1.0, 50.0, 0.0);
+    let h =
+        Homography::new(h5.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap())
+            .unwrap();
+    let (score, _) = rec.score(&h, 0, &ev, None, &params, &mut Scratch::default());
+    assert!(score >= params.accept_score, "{score}");
+    assert!(shorter_part(&h, &rec.parts[0], &ev.omap, None, &|_| false));
+    let r = rec.recognize_features(None, &edges, &features, &params);
+    assert!(r.hypotheses > 0);
+    assert!(r.detections.is_empty(), "{:?}", r.detections);
+}
+
+/// The slat5 scene of the tests above plus an edge beyond one of its
+/// sides at its right end (x = 125), continuing the end contour
+/// outward, and the slat7 laid over it from its left end.
+fn slat5_with_an_edge_beyond_one_side() -> (Recognizer, Homography, Scene5) {
+    let (rec, reference) = slat7_recognizer();
+    let mut scene = slat_prims(5, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    scene
+        .lines
+        .push(Segment::new([125.0, 21.0], [125.0, 90.0]).unwrap());
+    let h5 = similarity(10.0, 1.0, 300.0, 240.0);
+    let (edges, features) = view_of(&map_prims(&scene, &h5), 640, 480);
+    let shift = similarity(0.0, 1.0, 50.0, 0.0);
+    let h =
+        Homography::new(h5.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap())
+            .unwrap();
+    (
+        rec,
+        h,
+        Scene5 {
+            edges,
+            features,
+            h5,
+        },
+    )
+}
+
+/// The scene's evidence and the slat5's pose.
+struct Scene5 {
+    edges: Edges,
+    features: Features,
+    h5: Homography,
+}
+
+#[test]
+fn an_edge_beyond_one_side_only_is_no_occluder() {
+    // a part's boundary running under the slat5 near its end shows
+    // beyond one side only: with nothing found whole there the slat5's
+    // end still shows the slat7 shorter
+    let (rec, h, o) = slat5_with_an_edge_beyond_one_side();
+    let params = RecognitionParams::default();
+    let ev = ImageEvidence::new(None, &o.edges, &o.features, &params.grouping);
+    assert!(shorter_part(&h, &rec.parts[0], &ev.omap, None, &|_| false));
+}
+
+#[test]
+fn an_edge_beyond_one_side_of_a_part_found_whole_is_an_occluder() {
+    // the same edge, but a part found whole lies just past the shifted
+    // end (model x in 125…140, under a sixth of the face up to the
+    // predicted end): its corner over the slat explains the end
+    let (rec, h, o) = slat5_with_an_edge_beyond_one_side();
+    let params = RecognitionParams::default();
+    let ev = ImageEvidence::new(None, &o.edges, &o.features, &params.grouping);
+    let inv = Homography::new(o.h5.matrix().try_inverse().unwrap()).unwrap();
+    let whole = |q: [f64; 2]| {
+        inv.apply_xy(q)
+            .is_some_and(|p| (125.0..140.0).contains(&p[0]) && p[1].abs() < 30.0)
+    };
+    assert!(!shorter_part(&h, &rec.parts[0], &ev.omap, None, &whole));
+}
+
+#[test]
+fn a_long_side_stopping_at_a_shorter_parts_end_is_unexplained() {
+    // the slat7 laid over a slat5 from its left end: its sides run on
+    // unseen past the slat5's right end, where the slat5's end contour
+    // crosses them from inside and nothing crosses outside
+    let (rec, reference) = slat7_recognizer();
+    let params = RecognitionParams::default();
+    let slat5 = slat_prims(5, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    let h5 = similarity(10.0, 1.0, 300.0, 240.0);
+    let (edges, features) = view_of(&map_prims(&slat5, &h5), 640, 480);
+    let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+    let to_image = |dx: f64| shifted_pose(&h5, &reference, dx);
+    let prep = &rec.parts[0];
+    assert!(unexplained_side_end(
+        &to_image(50.0),
+        prep,
+        &ev.omap,
+        &|_| false
+    ));
+    // the same stretch under another detection is hidden, not unexplained
+    assert!(!unexplained_side_end(
+        &to_image(50.0),
+        prep,
+        &ev.omap,
+        &|q: [f64; 2]| h5.apply_xy([130.0, 0.0]).is_some_and(|c| q[0] > c[0] - 5.0)
+    ));
+}
+
+#[test]
+fn a_textured_face_is_not_a_part() {
+    let (rec, reference) = slat7_recognizer();
+    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    let h7 = similarity(10.0, 1.0, 320.0, 240.0);
+    let h = Homography::new(h7.matrix() * reference.matrix().try_inverse().unwrap()).unwrap();
+    let prep = &rec.parts[0];
+    let (edges, _) = view_of(&map_prims(&slat7, &h7), 640, 480);
+    let plain = OrientationMap::from_edges(&edges);
+    let f = face_evidence(&h, prep, &plain, &|_| false);
+    assert!(f.probes >= MIN_FACE_PROBES && !f.textured(), "{f:?}");
+    // an occluder's straight boundary across the face: still plain
+    let mut pts: Vec<(f32, f32, f32, f32)> = edges
+        .chains
+        .iter()
+        .flat_map(|c| c.points.iter().map(|p| (p.x, p.y, p.gx, p.gy)))
+        .collect();
+    let crossing = pts.clone();
+    let mut crossed = crossing.clone();
+    crossed.extend((0..480).map(|y| (330.0, y as f32, 1.0, 0.0)));
+    let f = face_evidence(
+        &h,
+        prep,
+        &OrientationMap::from_points(640, 480, crossed),
+        &|_| false,
+    );
+    assert!(!f.textured(), "{f:?}");
+    // wood grain: short edges everywhere
+    for y in (0..480).step_by(3) {
+        for x in (0..640).step_by(7) {
+            pts.push((x as f32 + (y % 5) as f32, y as f32, 0.3, 1.0));
+        }
+    }
+    let f = face_evidence(
+        &h,
+        prep,
+        &OrientationMap::from_points(640, 480, pts),
+        &|_| false,
+    );
+    assert!(f.textured(), "{f:?}");
+}
+
+#[test]
+fn refinement_of_a_slat_without_its_end_lines_is_not_sheared() {
+    // a slat7 seen in perspective with both end lines unseen: the hole
+    // centres lie on the axis and the sides run parallel to it, so the
+    // lines and centres alone leave a shear along the axis free; the
+    // poles of the sides with respect to the holes fix it
+    let (rec, reference) = slat7_recognizer();
+    let prep = &rec.parts[0];
+    let part = &rec.model.parts[0];
+    let persp =
+        Homography::new(Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 3e-4, 1e-4, 1.0)).unwrap();
+    let truth = persp
+        .compose(&similarity(15.0, 0.9, 300.0, 230.0))
+        .compose(&reference.inverse());
+    let mut seen = map_prims(&prep.prims, &truth);
+    let longest = seen.lines.iter().map(|l| l.length).fold(0.0, f64::max);
+    seen.lines.retain(|l| l.length > 0.5 * longest);
+    assert_eq!(seen.lines.len(), 2, "the two sides");
+    let (edges, features) = view_of(&seen, 640, 480);
+    let ev = ImageEvidence::new(None, &edges, &features, &Default::default());
+    // start a little off: shifted along the slat and turned by 1°
+    let (s, c) = 1f64.to_radians().sin_cos();
+    let m = part.center;
+    let off = Homography::new(Matrix3::new(
+        c,
+        -s,
+        m[0] - c * m[0] + s * m[1] + 2.0,
+        s,
+        c,
+        m[1] - s * m[0] - c * m[1] + 1.0,
+        0.0,
+        0.0,
+        1.0,
+    ))
+    .unwrap();
+    let h0 = truth.compose(&off);
+    let params = RecognitionParams::default();
+    let mut scratch = Scratch::default();
+    let h = refine(h0, prep, &ev, &mut scratch, |h| {
+        plausible(h, part, prep, &params).is_some()
+    });
+    let err = part
+        .outline
+        .iter()
+        .map(|&p| dist(h.apply_xy(p).unwrap(), truth.apply_xy(p).unwrap()))
+        .fold(0.0, f64::max);
+    assert!(err < 0.5, "outline off by {err:.2} px");
+}
+
+#[test]
+fn a_slat7_with_its_end_covered_is_still_found() {
+    // the same visible five holes, but the slat ends under an occluder
+    // whose edge crosses it and runs on beyond its sides
+    let (rec, _) = slat7_recognizer();
+    let params = RecognitionParams::default();
+    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    // keep what lies left of x = 80 (five holes at −150…50)
+    let cut = 80.0;
+    let mut visible = Primitives::default();
+    for l in &slat7.lines {
+        let (a, b) = (l.p0, l.p1);
+        if a[0] >= cut && b[0] >= cut {
+            continue;
+        }
+        let clip = |p: [f64; 2]| [p[0].min(cut), p[1]];
+        if let Some(s) = Segment::new(clip(a), clip(b)) {
+            visible.lines.push(s);
+        }
+    }
+    visible.conics.extend(
+        slat7
+            .conics
+            .iter()
+            .filter(|c| c.ellipse.center[0] < cut)
+            .cloned(),
+    );
+    // the occluder: a square whose left edge is at the cut
+    visible.lines.extend(occluder_square(cut));
+    let h = similarity(10.0, 1.0, 300.0, 240.0);
+    let (edges, features) = view_of(&map_prims(&visible, &h), 640, 480);
+    let r = rec.recognize_features(None, &edges, &features, &params);
+    assert_eq!(r.detections.len(), 1, "{:?}", r.detections);
+    let want = h.apply_xy([0.0, 0.0]).unwrap();
+    assert!(
+        dist(r.detections[0].center, want) < 3.0,
+        "{:?} vs {want:?}",
+        r.detections[0].center
+    );
+}
+
+#[test]
+fn a_slat_seen_whole_with_a_neighbour_end_to_end_is_still_found() {
+    // a slat7 with a slat3 laid on against its end, nearly in line (3°
+    // off): where the two ends touch neither end contour shows, and the
+    // slat3's first hole lies where the slat7's row of holes would put
+    // its next hole — but the slat7 is otherwise seen whole, so the
+    // hole is its neighbour's, not its own continuation
+    let (rec, reference) = slat7_recognizer();
+    let params = RecognitionParams::default();
+    let mut slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    slat7.lines.remove(1); // the end at x = 175
+    let mut slat3 = slat_prims(3, 7.5, 50.0, 40.0, [75.0, 0.0]);
+    slat3.lines.remove(3); // its end at x = 175 (before turning it)
+    let turn = similarity(3.0, 1.0, 0.0, 0.0);
+    let about_end = Homography::new(
+        similarity(0.0, 1.0, 175.0, 0.0).matrix()
+            * turn.matrix()
+            * similarity(0.0, 1.0, -175.0, 0.0).matrix()
+            * similarity(0.0, 1.0, 175.0, 0.0).matrix(),
+    )
+    .unwrap();
+    let slat3 = map_prims(&slat3, &about_end);
+    let mut scene = slat7.clone();
+    scene.lines.extend(slat3.lines);
+    scene.conics.extend(slat3.conics);
+    let h7 = similarity(10.0, 1.0, 320.0, 240.0);
+    let (edges, features) = view_of(&map_prims(&scene, &h7), 640, 480);
+    let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+    let prep = &rec.parts[0];
+    let h = Homography::new(h7.matrix() * reference.matrix().try_inverse().unwrap()).unwrap();
+    let (score, _) = rec.score(&h, 0, &ev, None, &params, &mut Scratch::default());
+    assert!(score >= WHOLE_SCORE, "{score}");
+    // the next hole does show beyond the unseen end
+    let hit = sample_support(&h, prep, &ev.omap);
+    assert!(hole_beyond_end(
+        &h,
+        prep,
+        &ev,
+        &hit,
+        &|_| false,
+        &mut Vec::new()
+    ));
+    let r = rec.recognize_features(None, &edges, &features, &params);
+    assert!(
+        r.detections
+            .iter()
+            .any(|d| dist(d.center, [320.0, 240.0]) < 3.0),
+        "{:?}",
+        r.detections
+    );
+}
+
+#[test]
+fn a_slat_one_hole_off_along_itself_sees_its_next_hole() {
+    // a slat7 laid one hole along the real one: its sides and six of its
+    // holes are supported, but at the end it stops short the end contour
+    // is unseen and the real slat's next hole shows where the model's
+    // row of holes would put it
+    let (rec, reference) = slat7_recognizer();
+    let params = RecognitionParams::default();
+    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    let h7 = similarity(10.0, 1.0, 320.0, 240.0);
+    let (edges, features) = view_of(&map_prims(&slat7, &h7), 640, 480);
+    let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+    let prep = &rec.parts[0];
+    let pose = |dx: f64| shifted_pose(&h7, &reference, dx);
+    let mut ids = Vec::new();
+    for dx in [-50.0, 50.0] {
+        let h = pose(dx);
+        let (score, _) = rec.score(&h, 0, &ev, None, &params, &mut Scratch::default());
+        assert!(score >= params.accept_score, "{dx}: {score}");
+        let hit = sample_support(&h, prep, &ev.omap);
+        assert!(
+            hole_beyond_end(&h, prep, &ev, &hit, &|_| false, &mut ids),
+            "{dx}"
+        );
+        // unless a detection lies over where that hole shows
+        assert!(
+            !hole_beyond_end(&h, prep, &ev, &hit, &|_| true, &mut ids),
+            "{dx}"
+        );
+    }
+    let h = pose(0.0);
+    let hit = sample_support(&h, prep, &ev.omap);
+    assert!(!hole_beyond_end(&h, prep, &ev, &hit, &|_| false, &mut ids));
+    // and recognition finds the slat in its own place
+    let r = rec.recognize_features(None, &edges, &features, &params);
+    assert_eq!(r.detections.len(), 1, "{:?}", r.detections);
+    assert!(
+        dist(r.detections[0].center, [320.0, 240.0]) < 3.0,
+        "{:?}",
+        r.detections[0].center
+    );
+}
+#[test]
+fn a_hole_of_a_part_beside_the_end_is_no_continuation() {
+    // the slat7 scene of `a_slat_one_hole_off_along_itself_sees_its_next_hole`:
+    // the model laid one hole off stops short of the real end, and the
+    // real slat's next hole shows beyond. The real slat (a well-seen
+    // candidate) shares most of the shifted one's face, so that hole still
+    // counts; a part beside the end — a slat3 over it, bolted through
+    // the hole — would own it.
+    let (rec, reference) = slat7_recognizer();
+    let params = RecognitionParams::default();
+    let part = &rec.model.parts[0];
+    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    let h7 = similarity(10.0, 1.0, 320.0, 240.0);
+    let (edges, features) = view_of(&map_prims(&slat7, &h7), 640, 480);
+    let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+    let prep = &rec.parts[0];
+    let pose = |dx: f64| shifted_pose(&h7, &reference, dx);
+    let outline_at = |dx: f64| detection_of(part, &pose(dx), 0.0, 0.0).outline;
+    let shifted = pose(-50.0);
+    let hit = sample_support(&shifted, prep, &ev.omap);
+    let mut ids = Vec::new();
+    // the real slat: it overlaps the shifted one mostly, so it is not beside it
+    let real = vec![(0usize, outline_at(0.0)), (1usize, outline_at(-50.0))];
+    let b = beside(&outline_at(-50.0), 1, &real);
+    assert!(b.is_empty(), "{}", b.len());
+    let under = |q: [f64; 2]| b.iter().any(|poly| inside_polygon(poly, q));
+    assert!(hole_beyond_end(&shifted, prep, &ev, &hit, &under, &mut ids));
+    // a slat3 over the real end, bolted through its last two holes (at
+    // x = 100 and 150 of the slat's frame): it overlaps the shifted slat
+    // by one hole's length
+    let slat3: Vec<[f64; 2]> = [[75.0, -20.0], [225.0, -20.0], [225.0, 20.0], [75.0, 20.0]]
+        .iter()
+        .map(|&p| h7.apply_xy(p).unwrap())
+        .collect();
+    let nb = vec![(1usize, outline_at(-50.0)), (2usize, slat3)];
+    let b = beside(&outline_at(-50.0), 1, &nb);
+    assert_eq!(b.len(), 1);
+    let under = |q: [f64; 2]| b.iter().any(|poly| inside_polygon(poly, q));
+    assert!(!hole_beyond_end(
+        &shifted, prep, &ev, &hit, &under, &mut ids
+    ));
+}
+
+#[test]
+fn a_better_seen_candidate_goes_before_one_with_no_evidence_beyond_it() {
+    // a slat7 in plain view; candidates in the model laid along it
+    let (rec, reference) = slat7_recognizer();
+    let params = RecognitionParams::default();
+    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    let h7 = similarity(10.0, 1.0, 320.0, 240.0);
+    let (edges, features) = view_of(&map_prims(&slat7, &h7), 640, 480);
+    let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+    let pose = |dx: f64| shifted_pose(&h7, &reference, dx);
+    let cand = |dx: f64, score: f64| Candidate {
+        part: 0,
+        h: pose(dx),
+        score,
+        credibility: 1.0,
+        pixels: 100,
+        center: pose(dx).apply_xy(rec.model.parts[0].center).unwrap(),
+    };
+    // laid one hole off, it runs on past the real end into nothing: all
+    // its support lies inside the real slat's outline, which, scoring
+    // far better, goes first
+    let mut cands = vec![cand(-50.0, 0.5), cand(0.0, 0.8)];
+    rec.promote_better_seen(&ev, &mut cands);
+    assert!(cands[0].score == 0.8 && cands[1].score == 0.5);
+    // the real slat, scored low, against one two holes off scored high:
+    // the real one's own end shows beyond the other's outline, so it
+    // keeps its place
+    let mut cands = vec![cand(0.0, 0.5), cand(100.0, 0.8)];
+    rec.promote_better_seen(&ev, &mut cands);
+    assert!(cands[0].score == 0.5 && cands[1].score == 0.8);
+    // nor does a small margin reorder them
+    let mut cands = vec![cand(-50.0, 0.7), cand(0.0, 0.8)];
+    rec.promote_better_seen(&ev, &mut cands);
+    assert!(cands[0].score == 0.7);
+}
+
+#[test]
+fn a_slat_one_hole_off_along_itself_shows_its_next_hole_in_colour() {
+    // a blue slat7 with holes showing the table through them: the model
+    // laid one hole along it stops short of the real end, where the
+    // real slat's next hole shows blue around and table inside
+    let (rec, reference) = slat7_recognizer();
+    let prep = &rec.parts[0];
+    let h7 = similarity(10.0, 1.0, 320.0, 240.0);
+    let inv = h7.matrix().try_inverse().unwrap();
+    let paint = |occluded_below: Option<f64>| {
+        RgbImage::from_fn(640, 480, |x, y| {
+            let v = inv * Vector3::new(x as f64, y as f64, 1.0);
+            let u = [v[0] / v[2], v[1] / v[2]];
+            let blue = image::Rgb([40, 60, 200]);
+            // a blue unknown part over the slat's end, without holes
+            if occluded_below.is_some_and(|x0| u[0] < x0 && u[1].abs() <= 30.0) {
+                return blue;
+            }
+            let on_slat = u[0].abs() <= 175.0 && u[1].abs() <= 20.0;
+            let in_hole = (0..7).any(|i| {
+                let cx = (i as f64 - 3.0) * 50.0;
+                (u[0] - cx).powi(2) + u[1].powi(2) <= 7.5 * 7.5
+            });
+            if on_slat && !in_hole {
+                blue
+            } else {
+                image::Rgb([200, 190, 170])
+            }
+        })
+    };
+    let pose = |dx: f64| shifted_pose(&h7, &reference, dx);
+    // no end contour seen: only the colours decide
+    let unseen = vec![false; prep.samples.len()];
+    let img = paint(None);
+    for dx in [-50.0, 50.0] {
+        assert!(
+            next_hole_seen(&pose(dx), prep, &img, &unseen, &|_| false),
+            "{dx}"
+        );
+        // unless a detection lies over where that hole shows
+        assert!(
+            !next_hole_seen(&pose(dx), prep, &img, &unseen, &|_| true),
+            "{dx}"
+        );
+    }
+    // in its own place the slat's next holes would lie on the table
+    assert!(!next_hole_seen(&pose(0.0), prep, &img, &unseen, &|_| false));
+    // a real end under an occluder of the same colour shows no hole: the
+    // model one hole along stops short where the occluder begins
+    let covered = paint(Some(-110.0));
+    assert!(!next_hole_seen(
+        &pose(50.0),
+        prep,
+        &covered,
+        &unseen,
+        &|_| false
+    ));
+}
+#[test]
+fn an_end_seen_only_on_a_detections_edge_is_unseen() {
+    // the slat7 model laid one hole along the real slat, its short end
+    // on another part's straight boundary crossing the slat there: that
+    // edge supports the end contour, so the next hole beyond is not
+    // looked for — unless a detection accepted already explains it
+    let (rec, reference) = slat7_recognizer();
+    let params = RecognitionParams::default();
+    let mut prims = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    prims
+        .lines
+        .push(Segment::new([-125.0, -15.0], [-125.0, 15.0]).unwrap());
+    let h7 = similarity(10.0, 1.0, 320.0, 240.0);
+    let (edges, features) = view_of(&map_prims(&prims, &h7), 640, 480);
+    let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+    let prep = &rec.parts[0];
+    let shift = similarity(0.0, 1.0, 50.0, 0.0);
+    let h =
+        Homography::new(h7.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap())
+            .unwrap();
+    let mut ids = Vec::new();
+    let hit = sample_support(&h, prep, &ev.omap);
+    assert!(!hole_beyond_end(&h, prep, &ev, &hit, &|_| false, &mut ids));
+    // the crossing boundary's pixels claimed by a detection
+    let (a, b) = (
+        h7.apply_xy([-125.0, -15.0]).unwrap(),
+        h7.apply_xy([-125.0, 15.0]).unwrap(),
+    );
+    let (w, hgt) = (ev.omap.width, ev.omap.height);
+    let mut claimed = vec![false; w * hgt];
+    for y in 0..hgt {
+        for x in 0..w {
+            let p = [x as f64, y as f64];
+            claimed[y * w + x] = segment_distance(a, b, p) <= 3.0;
+        }
+    }
+    let hit = sample_support_unclaimed(&h, prep, &ev.omap, Some(&claimed));
+    assert!(hole_beyond_end(&h, prep, &ev, &hit, &|_| false, &mut ids));
+}
+
+const BLUE: image::Rgb<u8> = image::Rgb([40, 60, 200]);
+const RED: image::Rgb<u8> = image::Rgb([200, 40, 40]);
+const GREY: image::Rgb<u8> = image::Rgb([110, 110, 110]);
+const TABLE: image::Rgb<u8> = image::Rgb([200, 190, 170]);
+
+/// A 640 × 480 image painted in the frame of `pose` (slat frame point →
+/// colour), through its inverse.
+fn paint_in(pose: &Homography, colour_at: impl Fn([f64; 2]) -> image::Rgb<u8>) -> RgbImage {
+    let inv = pose.matrix().try_inverse().unwrap();
+    RgbImage::from_fn(640, 480, |x, y| {
+        let v = inv * Vector3::new(x as f64, y as f64, 1.0);
+        colour_at([v[0] / v[2], v[1] / v[2]])
+    })
+}
+
+/// Whether slat frame point `u` lies in a hole of a slat of `n` holes
+/// (radius 7.5, every 50 px, centred on the origin).
+fn in_hole_of(n: usize, u: [f64; 2]) -> bool {
+    (0..n).any(|i| {
+        let cx = (i as f64 - (n as f64 - 1.0) / 2.0) * 50.0;
+        (u[0] - cx).powi(2) + u[1].powi(2) <= 7.5 * 7.5
+    })
+}
+
+#[test]
+fn a_face_running_on_past_an_unseen_end_is_found() {
+    // a slat7 candidate over x = −175…175 of a blue face painted on as
+    // far as `to`, then `beyond` (the table, or an occluder) up to 300
+    let (rec, reference) = slat7_recognizer();
+    let prep = &rec.parts[0];
+    let h7 = similarity(10.0, 1.0, 300.0, 240.0);
+    let h = Homography::new(h7.matrix() * reference.matrix().try_inverse().unwrap()).unwrap();
+    let paint = |to: f64, beyond: image::Rgb<u8>| {
+        paint_in(&h7, |u| {
+            if u[1].abs() > 20.0 || u[0] < -175.0 || u[0] > 300.0 {
+                TABLE
+            } else if u[0] > to {
+                beyond
+            } else if in_hole_of(7, u) {
+                TABLE
+            } else {
+                BLUE
+            }
+        })
+    };
+    let unseen = vec![false; prep.samples.len()];
+    let seen = vec![true; prep.samples.len()];
+    let nothing = |_: [f64; 2]| false;
+    // the face runs on past the unseen right end: found there
+    let runs_on = paint(300.0, BLUE);
+    let pts =
+        face_beyond_end(&h, prep, &runs_on, &unseen, &nothing).expect("the face beyond the end");
+    let x = |q: [f64; 2]| h7.inverse().apply_xy(q).unwrap()[0];
+    assert!(pts.iter().all(|&q| x(q) > 175.0), "{pts:?}");
+    // an end whose contour is seen is an end
+    assert!(face_beyond_end(&h, prep, &runs_on, &seen, &nothing).is_none());
+    // what lies beyond hidden under another detection proves nothing
+    let right = |q: [f64; 2]| x(q) > 175.0;
+    assert!(face_beyond_end(&h, prep, &runs_on, &unseen, &right).is_none());
+    // the table, or a grey occluder, beyond the end: no face there
+    for beyond in [TABLE, GREY] {
+        let ends = paint(178.0, beyond);
+        assert!(face_beyond_end(&h, prep, &ends, &unseen, &nothing).is_none());
+    }
+}
+
+#[test]
+fn holes_ringed_by_two_materials_span_two_parts() {
+    // a slat7 whose holes 0–2 (x = −150…−50) lie in a red face and 3–6
+    // in a blue one: two slats end to end under the candidate
+    let (rec, reference) = slat7_recognizer();
+    let prep = &rec.parts[0];
+    let h7 = similarity(10.0, 1.0, 320.0, 240.0);
+    let h = Homography::new(h7.matrix() * reference.matrix().try_inverse().unwrap()).unwrap();
+    let slat = |face: &dyn Fn([f64; 2]) -> image::Rgb<u8>| {
+        paint_in(&h7, |u| {
+            if u[0].abs() <= 175.0 && u[1].abs() <= 20.0 && !in_hole_of(7, u) {
+                face(u)
+            } else {
+                TABLE
+            }
+        })
+    };
+    // each ringed hole's place along the slat (slat frame x)
+    let inv7 = h7.inverse();
+    let hole_x: Vec<f64> = prep
+        .holes
+        .iter()
+        .map(|hr| {
+            let (a, b) = hr.range;
+            let x: f64 = prep.samples[a..b]
+                .iter()
+                .map(|s| inv7.apply_xy(h.apply_xy(s.p).unwrap()).unwrap()[0])
+                .sum();
+            x / (b - a) as f64
+        })
+        .collect();
+    assert_eq!(hole_x.len(), 7, "{hole_x:?}");
+    // the contour samples supported: a hole's fraction `seen(x)` of them
+    let hit_with = |seen: &dyn Fn(f64) -> f64| {
+        let mut hit = vec![true; prep.samples.len()];
+        for (hr, &x) in prep.holes.iter().zip(&hole_x) {
+            let (a, b) = hr.range;
+            let k = (seen(x) * (b - a) as f64).ceil() as usize;
+            for v in &mut hit[a + k..b] {
+                *v = false;
+            }
+        }
+        hit
+    };
+    let all = hit_with(&|_| 1.0);
+    let two = slat(&|u| if u[0] < -25.0 { RED } else { BLUE });
+    assert!(two_materials(&h, prep, &two, &all));
+    // one material: one part
+    let blue = slat(&|_| BLUE);
+    assert!(!two_materials(&h, prep, &blue, &all));
+    // one hole ringed red (a red part bolted over hole 0) is let be
+    let bolted = slat(&|u| {
+        if (u[0] + 150.0).powi(2) + u[1].powi(2) <= 19.0 * 19.0 {
+            RED
+        } else {
+            BLUE
+        }
+    });
+    assert!(!two_materials(&h, prep, &bolted, &all));
+    // holes not seen do not count: with holes 0 and 1 unseen one red
+    // hole is left…
+    let from = |x0: f64| move |x: f64| if x > x0 { 1.0 } else { 0.0 };
+    assert!(!two_materials(&h, prep, &two, &hit_with(&from(-75.0))));
+    // …with hole 0 unseen two are
+    assert!(two_materials(&h, prep, &two, &hit_with(&from(-125.0))));
+    // a hole counts as seen from HOLE_SEEN of its contour on
+    let hole1 = |f: f64| {
+        move |x: f64| {
+            if x > -75.0 {
+                1.0
+            } else if x > -125.0 {
+                f
+            } else {
+                0.0
+            }
+        }
+    };
+    assert!(two_materials(&h, prep, &two, &hit_with(&hole1(0.8))));
+    assert!(!two_materials(&h, prep, &two, &hit_with(&hole1(0.5))));
+}
+
+#[test]
+fn a_face_running_on_past_a_crossing_edge_is_no_shorter_part() {
+    // the scene of `an_edge_beyond_one_side_only_is_no_occluder` (the
+    // slat7 laid over a slat5 from its left end, an edge beyond one of
+    // its sides at the slat5's right end, x = 125), now in colour: when
+    // the blue face shows on past that edge the part runs on under
+    // something crossing it; when the table shows there it ends
+    let (rec, h, o) = slat5_with_an_edge_beyond_one_side();
+    let params = RecognitionParams::default();
+    let ev = ImageEvidence::new(None, &o.edges, &o.features, &params.grouping);
+    let prep = &rec.parts[0];
+    // the face blue for x in −125…`to`, `between` over x in 125…`x1`
+    let paint = |to: f64, between: Option<(image::Rgb<u8>, f64)>| {
+        paint_in(&o.h5, |u| {
+            if u[1].abs() > 20.0 || u[0] < -125.0 || u[0] > to {
+                return TABLE;
+            }
+            if let Some((c, x1)) = between {
+                if (125.0..x1).contains(&u[0]) {
+                    return c;
+                }
+            }
+            if in_hole_of(5, u) {
+                TABLE
+            } else {
+                BLUE
+            }
+        })
+    };
+    // the table beyond the slat5's end: a shorter part
+    let ends = paint(125.0, None);
+    assert!(shorter_part(&h, prep, &ev.omap, Some(&ends), &|_| false));
+    // the face on as far as the slat7's end
+    let on = paint(225.0, None);
+    assert!(!shorter_part(&h, prep, &ev.omap, Some(&on), &|_| false));
+    // on past a grey occluder crossing it over x = 125…175
+    let under = paint(225.0, Some((GREY, 175.0)));
+    assert!(!shorter_part(&h, prep, &ev.omap, Some(&under), &|_| false));
+    // a sliver of blue at the far end (under FACE_RUNS_ON of the face
+    // beyond) is no part running on
+    let sliver = paint(225.0, Some((TABLE, 210.0)));
+    assert!(shorter_part(&h, prep, &ev.omap, Some(&sliver), &|_| false));
+}
+
+/// `s`'s pieces outside the strip `|n·p| <= half` (`n` a unit normal).
+fn outside_strip(s: &Segment, n: [f64; 2], half: f64) -> Vec<Segment> {
+    let f = |p: [f64; 2]| n[0] * p[0] + n[1] * p[1];
+    let (f0, f1) = (f(s.p0), f(s.p1));
+    if (f1 - f0).abs() < 1e-9 {
+        return if f0.abs() > half { vec![*s] } else { vec![] };
+    }
+    let (ta, tb) = ((-half - f0) / (f1 - f0), (half - f0) / (f1 - f0));
+    let (lo, hi) = (ta.min(tb), ta.max(tb));
+    let at = |t: f64| {
+        [
+            s.p0[0] + t * (s.p1[0] - s.p0[0]),
+            s.p0[1] + t * (s.p1[1] - s.p0[1]),
+        ]
+    };
+    [(0.0, lo.min(1.0)), (hi.max(0.0), 1.0)]
+        .iter()
+        .filter(|(a, b)| b - a > 1e-3)
+        .filter_map(|&(a, b)| Segment::new(at(a), at(b)))
+        .collect()
+}
+
+/// Two slat7s crossing at their middles (image point (320, 240)), at
+/// 10° and at 70°, the latter on top: the one beneath shows its contour
+/// outside the top one only (its middle hole is the top one's). With
+/// `cover_top_end` the top one's end beyond x = 125 (its last hole)
+/// lies under an occluder whose edge crosses it there.
+/// The four sides of a 160 × 160 square occluder whose left side is at
+/// x = `cut`, centred on the x axis, reference frame.
+/// `image_from_model` of the part laid `dx` reference pixels along its
+/// axis from where `h` puts it (`h`: image from the part's own frame,
+/// `reference`: the learned model's frame from the part's own).
+fn shifted_pose(h: &Homography, reference: &Homography, dx: f64) -> Homography {
+    let shift = similarity(0.0, 1.0, dx, 0.0);
+    Homography::new(h.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap())
+        .unwrap()
+}
+
+fn occluder_square(cut: f64) -> Vec<Segment> {
+    let sq = [
+        [cut, -80.0],
+        [cut + 160.0, -80.0],
+        [cut + 160.0, 80.0],
+        [cut, 80.0],
+    ];
+    (0..4)
+        .map(|i| Segment::new(sq[i], sq[(i + 1) % 4]).unwrap())
+        .collect()
+}
+
+fn crossing_slats(cover_top_end: bool) -> Primitives {
+    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    let hb = similarity(70.0, 1.0, 320.0, 240.0);
+    let mut top = Primitives::default();
+    // the top slat's own frame: its end x > 125 under a square
+    let cut = if cover_top_end { 125.0 } else { f64::INFINITY };
+    for l in &slat7.lines {
+        let (a, b) = (l.p0, l.p1);
+        if a[0] >= cut && b[0] >= cut {
+            continue;
+        }
+        let clip = |p: [f64; 2]| [p[0].min(cut), p[1]];
+        top.lines.extend(Segment::new(clip(a), clip(b)));
+    }
+    top.conics.extend(
+        slat7
+            .conics
+            .iter()
+            .filter(|c| c.ellipse.center[0] < cut)
+            .cloned(),
+    );
+    if cover_top_end {
+        top.lines.extend(occluder_square(cut));
+    }
+    let mut scene = map_prims(&top, &hb);
+    // the top slat's axis normal, image frame
+    let (s, c) = 70f64.to_radians().sin_cos();
+    let n = [-s, c];
+    let off = |p: [f64; 2]| [p[0] - 320.0, p[1] - 240.0];
+    let back = |p: [f64; 2]| [p[0] + 320.0, p[1] + 240.0];
+    let beneath = map_prims(&slat7, &similarity(10.0, 1.0, 320.0, 240.0));
+    for l in &beneath.lines {
+        let local = Segment::new(off(l.p0), off(l.p1)).unwrap();
+        for piece in outside_strip(&local, n, 20.0) {
+            scene
+                .lines
+                .push(Segment::new(back(piece.p0), back(piece.p1)).unwrap());
+        }
+    }
+    scene.conics.extend(beneath.conics.iter().filter(|cn| {
+        let q = off(cn.ellipse.center);
+        (n[0] * q[0] + n[1] * q[1]).abs() > 20.0 + 7.5
+    }));
+    scene
+}
+
+/// Whether `r` holds a slat7 centred at (320, 240) with its axis at
+/// `want` degrees (mod 180).
+fn found_at(r: &Recognition, want: f64) -> bool {
+    r.detections.iter().any(|d| {
+        let da = (d.angle_deg - want).rem_euclid(180.0);
+        d.part == "slat7" && dist(d.center, [320.0, 240.0]) < 3.0 && da.min(180.0 - da) < 2.0
+    })
+}
+
+#[test]
+fn two_slats_crossing_at_their_middles_are_both_found() {
+    // neither seen whole (the top one's end covered, the one beneath
+    // crossed by it): they share the centre, but a pose of one is no
+    // duplicate of the other, and refined they must not merge
+    let (rec, _) = slat7_recognizer();
+    let params = RecognitionParams::default();
+    let scene = crossing_slats(true);
+    assert_eq!(scene.conics.len(), 6 + 6);
+    assert_eq!(scene.lines.len(), 3 + 4 + 6);
+    let (edges, features) = view_of(&scene, 640, 480);
+    let r = rec.recognize_features(None, &edges, &features, &params);
+    assert_eq!(r.detections.len(), 2, "{:?}", r.detections);
+    assert!(found_at(&r, 10.0), "{:?}", r.detections);
+    assert!(found_at(&r, 70.0), "{:?}", r.detections);
+}
+
+#[test]
+fn a_slat_crossing_one_seen_whole_at_its_middle_is_found() {
+    // the top slat seen whole: the one beneath, centred on the same
+    // point, is still another instance
+    let (rec, _) = slat7_recognizer();
+    let params = RecognitionParams::default();
+    let (edges, features) = view_of(&crossing_slats(false), 640, 480);
+    let r = rec.recognize_features(None, &edges, &features, &params);
+    assert_eq!(r.detections.len(), 2, "{:?}", r.detections);
+    assert!(found_at(&r, 10.0), "{:?}", r.detections);
+    assert!(found_at(&r, 70.0), "{:?}", r.detections);
+}

@@ -1,0 +1,111 @@
+//! Synthetic views: features and edges drawn exactly from primitives.
+use super::*;
+use crate::edges::{EdgeChain, EdgePoint};
+use crate::features::{EllipseFeature, LineFeature};
+use crate::geometry::Ellipse;
+use crate::recognition::configurations::{Conic, Primitives, Segment};
+use nalgebra::Vector3;
+
+/// Maps primitives by a homography.
+pub(crate) fn map_prims(p: &Primitives, h: &Homography) -> Primitives {
+    Primitives {
+        lines: p
+            .lines
+            .iter()
+            .filter_map(|l| Segment::new(h.apply_xy(l.p0)?, h.apply_xy(l.p1)?))
+            .collect(),
+        conics: p
+            .conics
+            .iter()
+            .filter_map(|c| {
+                Ellipse::from_conic(&h.apply_conic(&c.conic))
+                    .ok()
+                    .map(Conic::new)
+            })
+            .collect(),
+    }
+}
+
+/// Features and edges of primitives in a `w × h` image.
+pub(crate) fn view_of(p: &Primitives, w: u32, h: u32) -> (Edges, Features) {
+    let mut chains = Vec::new();
+    let mut features = Features::default();
+    for l in &p.lines {
+        let n = (l.length.ceil() as usize).max(2);
+        let pts = (0..=n)
+            .map(|i| {
+                let t = i as f64 / n as f64;
+                EdgePoint {
+                    x: (l.p0[0] + t * (l.p1[0] - l.p0[0])) as f32,
+                    y: (l.p0[1] + t * (l.p1[1] - l.p0[1])) as f32,
+                    gx: l.line[0] as f32,
+                    gy: l.line[1] as f32,
+                }
+            })
+            .collect();
+        chains.push(EdgeChain {
+            points: pts,
+            closed: false,
+        });
+        features.lines.push(LineFeature {
+            p0: l.p0,
+            p1: l.p1,
+            line: l.line,
+            residual_px: 0.1,
+            support: vec![],
+        });
+    }
+    for c in &p.conics {
+        let e = &c.ellipse;
+        let n = 200;
+        let pts = (0..n)
+            .map(|i| {
+                let t = i as f64 / n as f64 * std::f64::consts::TAU;
+                let q = e.point_at(t);
+                let g = c.conic * Vector3::new(q[0], q[1], 1.0);
+                EdgePoint {
+                    x: q[0] as f32,
+                    y: q[1] as f32,
+                    gx: g[0] as f32,
+                    gy: g[1] as f32,
+                }
+            })
+            .collect();
+        chains.push(EdgeChain {
+            points: pts,
+            closed: true,
+        });
+        features.ellipses.push(EllipseFeature {
+            center: e.center,
+            semi_axes: e.semi_axes,
+            angle_rad: e.angle_rad,
+            conic: c.conic,
+            residual_px: 0.1,
+            coverage_deg: 360.0,
+            support: vec![],
+        });
+    }
+    let edges = Edges {
+        width: w,
+        height: h,
+        chains,
+        ..Edges::default()
+    };
+    (edges, features)
+}
+
+pub(crate) fn similarity(angle_deg: f64, scale: f64, tx: f64, ty: f64) -> Homography {
+    let (s, c) = angle_deg.to_radians().sin_cos();
+    Homography::new(Matrix3::new(
+        scale * c,
+        -scale * s,
+        tx,
+        scale * s,
+        scale * c,
+        ty,
+        0.0,
+        0.0,
+        1.0,
+    ))
+    .unwrap()
+}

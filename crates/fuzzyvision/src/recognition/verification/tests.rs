@@ -1,0 +1,230 @@
+use super::super::configurations::tests::slat_prims;
+use super::contradictions::*;
+use super::evidence::*;
+use super::pose::*;
+use super::prepare::*;
+use super::*;
+use crate::geometry::Ellipse;
+use crate::recognition::configurations::{Conic, Segment};
+
+#[test]
+fn a_degenerate_homography_is_not_a_plausible_view() {
+    let part = super::super::model_base::tests::toy_part("toy");
+    let prep = prepare(&part);
+    let params = RecognitionParams::default();
+    let similar = synthetic::similarity(30.0, 1.5, 100.0, 50.0);
+    assert!(plausible(&similar, &part, &prep, &params).is_some());
+    // a strong but real perspective (a plane seen at ~60°) is plausible
+    let tilted =
+        Homography::new(Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 1.0)).unwrap();
+    assert!(plausible(&tilted, &part, &prep, &params).is_some());
+    // squeezing the part onto (nearly) a line is not
+    let squeezed =
+        Homography::new(Matrix3::new(2.0, 2.0, 0.0, 1.0, 1.02, 0.0, 0.0, 0.0, 1.0)).unwrap();
+    assert!(plausible(&squeezed, &part, &prep, &params).is_none());
+    // nor is mirroring it (the top face seen from below)
+    let mirrored =
+        Homography::new(Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0)).unwrap();
+    assert!(plausible(&mirrored, &part, &prep, &params).is_none());
+}
+
+#[test]
+fn contour_unseen_under_a_part_seen_whole_is_not_missing() {
+    let c = Candidate {
+        part: 0,
+        h: synthetic::similarity(0.0, 1.0, 0.0, 0.0),
+        score: 0.6,
+        credibility: 1.0,
+        pixels: 600,
+        center: [0.0; 2],
+    };
+    // 40 % of the contour unseen: half of it held against the candidate
+    let open = c.gain_with_occlusion(0.0);
+    assert!((open - 600.0 * (1.0 - MISSING_WEIGHT * (1.0 / 0.6 - 1.0))).abs() < 1e-9);
+    // all of the unseen 40 % (of the model, = 0.4 / 0.6 of the seen) under
+    // another part: nothing is missing
+    assert!((c.gain_with_occlusion(0.4) - 600.0).abs() < 1e-9);
+    // part of it: in between
+    let half = c.gain_with_occlusion(0.2);
+    assert!(open < half && half < 600.0, "{open} {half}");
+}
+
+#[test]
+fn a_steep_crossing_is_at_least_45_degrees() {
+    // edges at 30° and 60° to the x axis; the line tested runs along x
+    let at = |deg: f64| {
+        let (s, c) = deg.to_radians().sin_cos();
+        // gradient along the edge's normal
+        OrientationMap::from_points(8, 8, [(4.0, 4.0, -s as f32, c as f32)])
+    };
+    let along_x = orientation_bin(std::f64::consts::FRAC_PI_2);
+    assert!(at(30.0).crossing(4.0, 4.0, along_x));
+    assert!(!at(30.0).crossing_steep(4.0, 4.0, along_x));
+    assert!(at(60.0).crossing_steep(4.0, 4.0, along_x));
+    assert!(at(90.0).crossing_steep(4.0, 4.0, along_x));
+    assert!(!at(0.0).crossing_steep(4.0, 4.0, along_x));
+}
+
+#[test]
+fn outline_overlap_is_intersection_over_union() {
+    let sq = |x: f64, y: f64, s: f64| vec![[x, y], [x + s, y], [x + s, y + s], [x, y + s]];
+    let a = sq(0.0, 0.0, 10.0);
+    assert!((outline_overlap(&a, &a) - 1.0).abs() < 1e-9);
+    // shifted by half its width: 50 / 150
+    let half = outline_overlap(&a, &sq(5.0, 0.0, 10.0));
+    assert!((half - 1.0 / 3.0).abs() < 0.05, "{half}");
+    assert_eq!(outline_overlap(&a, &sq(20.0, 0.0, 10.0)), 0.0);
+    // two slats crossing at their middles overlap little
+    let long = vec![[-50.0, -5.0], [50.0, -5.0], [50.0, 5.0], [-50.0, 5.0]];
+    let across: Vec<[f64; 2]> = long.iter().map(|p| [p[1], p[0]]).collect();
+    assert!(outline_overlap(&long, &across) < DUPLICATE_OVERLAP);
+}
+
+#[test]
+fn orientation_bin_and_round_match_the_library_functions() {
+    use rand::{Rng, SeedableRng};
+    use std::f64::consts::PI;
+    let bin_ref = |a: f64| {
+        let a = a.rem_euclid(PI);
+        let b = (a / PI * BINS as f64).floor() as i32;
+        (b.clamp(0, BINS - 1) + 1) as u8
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let mut special = vec![
+        0.0,
+        -0.0,
+        PI,
+        -PI,
+        2.0 * PI,
+        -2.0 * PI,
+        0.5,
+        -0.5,
+        1.5,
+        -1.5,
+        2.5,
+        0.499_999_999_999_999_94,
+        -0.499_999_999_999_999_94,
+        4_503_599_627_370_495.5,
+        9.3e18,
+        -9.3e18,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NAN,
+        f64::MIN_POSITIVE,
+        -f64::MIN_POSITIVE,
+    ];
+    for k in (-64..=64).filter(|&k| k != 0) {
+        // a bin boundary and its neighbours one ulp either side
+        let b = k as f64 * PI / BINS as f64;
+        let (up, down) = (
+            f64::from_bits(b.to_bits() + 1),
+            f64::from_bits(b.to_bits() - 1),
+        );
+        special.extend([b, up, down]);
+    }
+    for x in special.into_iter().chain((0..220_000).map(|k| {
+        let r = if k < 200_000 { 7.0 } else { 1e6 };
+        rng.random_range(-r..r)
+    })) {
+        assert_eq!(orientation_bin(x), bin_ref(x), "{x}");
+        assert_eq!(round_i64(x), x.round() as i64, "{x}");
+    }
+}
+
+#[test]
+fn fast_atan2_is_within_its_bound() {
+    for k in 0..3600 {
+        let a = (k as f64 / 10.0 - 180.0).to_radians();
+        for r in [1e-3, 1.0, 250.0] {
+            let (y, x) = (r * a.sin(), r * a.cos());
+            let d = (fast_atan2(y, x) - y.atan2(x)).abs();
+            let d = d.min((d - std::f64::consts::TAU).abs());
+            assert!(d < 2e-5, "{a} {r}: {d}");
+        }
+    }
+    assert_eq!(fast_atan2(0.0, 0.0), 0.0);
+}
+
+#[test]
+fn the_axis_angle_is_reported_mod_180() {
+    let part = super::super::model_base::tests::toy_part("toy");
+    for (rot, want) in [
+        (0.0, 0.0),
+        (100.0, -80.0),
+        (-100.0, 80.0),
+        (180.0, 0.0),
+        (90.0, 90.0),
+    ] {
+        let h = synthetic::similarity(rot, 1.0, 0.0, 0.0);
+        let d = detection_of(&part, &h, 1.0, 1.0);
+        assert!((d.angle_deg - want).abs() < 1e-6, "{rot}: {}", d.angle_deg);
+    }
+}
+
+#[test]
+fn affine_from_a_conic_pair_recovers_a_similarity() {
+    let m = slat_prims(2, 7.5, 50.0, 40.0, [100.0, 100.0]);
+    let ang: f64 = 0.6;
+    let (s, c) = ang.sin_cos();
+    let k = 1.3;
+    let h = Homography::new(Matrix3::new(
+        k * c,
+        -k * s,
+        40.0,
+        k * s,
+        k * c,
+        -20.0,
+        0.0,
+        0.0,
+        1.0,
+    ))
+    .unwrap();
+    let map = |cn: &Conic| Conic::new(Ellipse::from_conic(&h.apply_conic(&cn.conic)).unwrap());
+    let i = (map(&m.conics[0]), map(&m.conics[1]));
+    let est = affine_from_conic_pair((&m.conics[0], &m.conics[1]), (&i.0, &i.1)).unwrap();
+    for p in [[100.0, 100.0], [130.0, 80.0], [60.0, 120.0]] {
+        let a = h.apply_xy(p).unwrap();
+        let b = est.apply_xy(p).unwrap();
+        assert!(dist(a, b) < 1e-6, "{a:?} vs {b:?}");
+    }
+}
+
+#[test]
+fn refinement_takes_the_top_face_line_not_the_longer_side_wall_foot() {
+    // A slat's top side (model line y = 180, centre at y = 200) seen as
+    // two pieces on the top-face edge, and a side wall's foot running
+    // whole 3 px outside it (y = 177): the foot is the longest
+    // candidate, the top-face piece the innermost.
+    let model = slat_prims(3, 7.5, 50.0, 40.0, [300.0, 200.0]);
+    let top = &model.lines[0];
+    let mut img = model.clone();
+    img.lines = vec![
+        Segment::new([top.p0[0], 180.2], [top.p0[0] + 60.0, 180.2]).unwrap(),
+        Segment::new([top.p1[0] - 50.0, 180.2], [top.p1[0], 180.2]).unwrap(),
+        Segment::new([top.p0[0] - 3.0, 177.0], [top.p1[0] + 3.0, 177.0]).unwrap(),
+    ];
+    let (edges, features) = synthetic::view_of(&img, 640, 480);
+    let ev = ImageEvidence::new(None, &edges, &features, &Default::default());
+    let foot = ev.prims.lines.iter().position(|l| l.p0[1] < 178.0).unwrap();
+    let id = Homography::new(Matrix3::identity()).unwrap();
+    let mut scratch = Scratch::default();
+    let (_, lm) = match_model_with(
+        &id,
+        &model,
+        Some([300.0, 200.0]),
+        &ev,
+        6.0,
+        10.0,
+        &mut scratch,
+    );
+    let m = lm[0].expect("top side matched");
+    assert!(
+        (ev.prims.lines[m].p0[1] - 180.2).abs() < 1e-6,
+        "{:?}",
+        ev.prims.lines[m]
+    );
+    assert_eq!(ev.prims.lines[m].length, 60.0);
+    // without knowing the inside, the longest (the foot) is taken
+    let (_, lm) = match_model_with(&id, &model, None, &ev, 6.0, 10.0, &mut scratch);
+    assert_eq!(lm[0], Some(foot));
+}
