@@ -25,7 +25,7 @@
 //!   [`Scene::random`], [`render_scene`] → [`Rendered`] { image, [`GroundTruth`] }.
 //! * [`render_hand_view`]: the eye-in-hand camera for any gripper pose over
 //!   any scene; [`HandShot`]: one target part at the origin seen from a grasp offset.
-//! * [`views`]: one part alone from varied viewpoints, light and backgrounds, for learning.
+//! * [`views`](fn@views): one part alone from varied viewpoints, light and backgrounds, for learning.
 //!
 //! ```
 //! # fn main() -> fuzzyvision_sim::Result<()> {

@@ -9,12 +9,12 @@
 //!       ─► B-spline fuzzy controllers x, y, L_a, L_b ─► Offset (dx, dy, dα)
 //! ```
 //!
-//! * [`plan`] — the training poses for a part's rotational symmetry;
+//! * [`plan`](mod@plan) — the training poses for a part's rotational symmetry;
 //! * [`angle`] — the continuous, symmetry-aware encoding `L_a`, `L_b`;
 //! * [`preprocess`] — image vectors: channels, clipping, normalisation, shift;
 //! * [`model`] — [`PositioningModel`]: params → fit → `predict(&image)`;
 //! * [`refine`] — the sub-step angle refinement of the final estimate;
-//! * [`servo`] — the closed loop until the correction is below tolerance.
+//! * [`servo`](mod@servo) — the closed loop until the correction is below tolerance.
 //!
 //! **Offset convention.** An [`Offset`] is the gripper pose relative to the
 //! optimal grasp pose, expressed in the target part's frame:

@@ -160,7 +160,7 @@ impl PointGrid {
 
 impl Primitives {
     /// Adds the concentric conics around each conic that the edge points
-    /// show but the features lack (see the [module docs](self)); conics are
+    /// show but the features lack (see the `concentric` module docs); conics are
     /// appended, existing indices are kept. `max_ratio` bounds the ratio of
     /// sizes searched (either way); ≤ 1.25 does nothing. Returns how many
     /// were added.

@@ -91,7 +91,7 @@ const MIN_SEMI_AXIS_PX: f64 = 2.5;
 impl Primitives {
     /// Replaces each conic that is the lit opening of a hole narrowed by its
     /// wall's shadow with the hole's top-face rim found around it in the
-    /// edge points (see the [module docs](self)); indices are kept. Returns
+    /// edge points (see the `holes` module docs); indices are kept. Returns
     /// how many were replaced.
     pub fn refine_holes(&mut self, edges: &Edges) -> usize {
         if self.conics.is_empty() {

@@ -182,7 +182,7 @@ pub(crate) struct Candidate {
 }
 
 /// Weight of a predicted but unsupported model contour sample against a
-/// supported one in [`Candidate::gain_with_occlusion`].
+/// supported one in a candidate's description gain (`Candidate::gain_with_occlusion`).
 pub const MISSING_WEIGHT: f64 = 0.5;
 
 impl Candidate {
