@@ -63,6 +63,14 @@ fn count_same_material(image: &RgbImage, face: &colour::ColourSample, pts: &[[f6
         .count()
 }
 
+/// Whether end `e` has an end contour (three samples at least) of which
+/// less than [`END_CONTOUR_UNSUPPORTED`] is supported (`sample_hit`): the
+/// end is not seen where the model puts it.
+fn end_unseen(e: &EndCheck, sample_hit: &[bool]) -> bool {
+    let seen = e.end.iter().filter(|&&k| sample_hit[k]).count();
+    e.end.len() >= 3 && (seen as f64) < END_CONTOUR_UNSUPPORTED * e.end.len() as f64
+}
+
 /// Hue difference within which two chromatic colours are one material, degrees.
 const SAME_HUE_DEG: f64 = 12.0;
 /// Intensity difference (0–255) within which two achromatic colours are one material.
@@ -95,11 +103,7 @@ pub(super) fn next_hole_seen(
         let Some((c, r)) = e.next_hole else {
             return false;
         };
-        if e.end.len() < 3 {
-            return false;
-        }
-        let seen = e.end.iter().filter(|&&k| sample_hit[k]).count();
-        if seen as f64 >= END_CONTOUR_UNSUPPORTED * e.end.len() as f64 {
+        if !end_unseen(e, sample_hit) {
             return false;
         }
         // the face's material, measured once (lazily: most ends are seen)
@@ -181,11 +185,7 @@ pub(super) fn face_beyond_end(
     let proj = projector(h.matrix());
     let mut fc: Option<Option<colour::ColourSample>> = None;
     prep.ends.iter().find_map(|e| {
-        if e.end.len() < 3 || e.beyond.is_empty() {
-            return None;
-        }
-        let seen = e.end.iter().filter(|&&k| sample_hit[k]).count();
-        if seen as f64 >= END_CONTOUR_UNSUPPORTED * e.end.len() as f64 {
+        if e.beyond.is_empty() || !end_unseen(e, sample_hit) {
             return None;
         }
         let pts: Vec<[f64; 2]> = e
@@ -345,11 +345,7 @@ pub(super) fn hole_beyond_end(
         let Some((c, r)) = e.next_hole else {
             return false;
         };
-        if e.end.len() < 3 {
-            return false;
-        }
-        let seen = e.end.iter().filter(|&&k| sample_hit[k]).count();
-        if seen as f64 >= END_CONTOUR_UNSUPPORTED * e.end.len() as f64 {
+        if !end_unseen(e, sample_hit) {
             return false;
         }
         let (Some(pc), Some(pa), Some(pb)) = (
