@@ -605,18 +605,18 @@ impl Recognizer {
         });
         let mut cands: Vec<Candidate> = keyed.into_iter().map(|(_, c)| c).collect();
         self.promote_better_seen(ev, &mut cands);
+        // every candidate's outline, in resolution order
+        let outlines: Vec<Vec<[f64; 2]>> = cands
+            .iter()
+            .map(|c| detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline)
+            .collect();
         // the candidates scoring at least `min`, with their outlines
         let outlined = |min: f64| -> Vec<(usize, Vec<[f64; 2]>)> {
             cands
                 .iter()
                 .enumerate()
                 .filter(|(_, c)| c.score >= min)
-                .map(|(i, c)| {
-                    (
-                        i,
-                        detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline,
-                    )
-                })
+                .map(|(i, _)| (i, outlines[i].clone()))
                 .collect()
         };
         // parts seen whole may lie over others and explain their missing rest
@@ -624,8 +624,9 @@ impl Recognizer {
         // parts well seen may lie end to end with another and show their
         // holes beyond its end
         let neighbours = outlined(NEIGHBOUR_SCORE);
-        // every candidate, for a longer one a candidate may lie inside
-        let all: Vec<(usize, f64, Vec<[f64; 2]>)> = outlined(0.0)
+        // every candidate with its score, for a longer one a candidate may
+        // lie inside
+        let all: Vec<(usize, f64, Vec<[f64; 2]>)> = outlined(f64::NEG_INFINITY)
             .into_iter()
             .map(|(i, o)| (i, cands[i].score, o))
             .collect();
@@ -637,14 +638,14 @@ impl Recognizer {
         for (ci, mut c) in cands.into_iter().enumerate() {
             let (mut score, _) = self.score(&c.h, c.part, ev, Some(&claimed), params, &mut scratch);
             let mut rejected_by = None;
+            let outline = &outlines[ci];
             if score >= params.accept_score {
                 // one instance reported twice: the outlines of two detections
                 // of one part cannot mostly overlap
-                let outline = detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline;
                 let duplicate = accepted_parts
                     .iter()
                     .zip(&accepted_outlines)
-                    .any(|(&p, o)| p == c.part && outline_overlap(&outline, o) > DUPLICATE_OVERLAP);
+                    .any(|(&p, o)| p == c.part && outline_overlap(outline, o) > DUPLICATE_OVERLAP);
                 if duplicate {
                     rejected_by = Some("duplicate");
                 }
@@ -653,6 +654,7 @@ impl Recognizer {
                 rejected_by = self.contradicted(
                     &c,
                     ci,
+                    outline,
                     ev,
                     &whole,
                     &neighbours,
@@ -682,8 +684,7 @@ impl Recognizer {
                     claimed[p as usize] = true;
                 }
                 c.score = score;
-                accepted_outlines
-                    .push(detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline);
+                accepted_outlines.push(outline.clone());
                 accepted_parts.push(c.part);
                 out.push(c);
             }
@@ -751,17 +752,21 @@ impl Recognizer {
             .collect();
     }
 
-    /// Whether candidate `c` (index `ci` in resolution order) is contradicted
-    /// by the image: a shorter part's end inside it, a textured face, a long
-    /// side ending in an unexplained unseen stretch, or its next hole seen
-    /// beyond an unseen end (as a conic, or in the image's colours) — with what lies under the detections accepted
-    /// so far (`accepted`) or under other candidates seen whole (`whole`)
-    /// left out. Returns the test that contradicts it (for the trace).
+    /// Whether candidate `c` (index `ci` in resolution order, image outline
+    /// `outline`) is contradicted by the image: a shorter part's end inside
+    /// it, two materials around its holes, a textured face, a long side
+    /// ending in an unexplained unseen stretch, its next hole seen beyond an
+    /// unseen end (as a conic, or in the image's colours), or its face
+    /// running on past an unseen end into a longer candidate (`all`) — with
+    /// what lies under the detections accepted so far (`accepted`) or under
+    /// other candidates seen whole (`whole`) left out. Returns the test that
+    /// contradicts it (for the trace).
     #[allow(clippy::too_many_arguments)]
     fn contradicted(
         &self,
         c: &Candidate,
         ci: usize,
+        outline: &[[f64; 2]],
         ev: &ImageEvidence<'_>,
         whole: &[(usize, Vec<[f64; 2]>)],
         neighbours: &[(usize, Vec<[f64; 2]>)],
@@ -829,8 +834,7 @@ impl Recognizer {
             .image
             .and_then(|img| face_beyond_end(&c.h, prep, img, &hit, &hidden))
         {
-            let outline = detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline;
-            let area = polygon_area(&outline).abs();
+            let area = polygon_area(outline).abs();
             let within = |poly: &[[f64; 2]], q: [f64; 2]| {
                 inside_polygon(poly, q)
                     || (0..poly.len()).any(|j| {
@@ -854,8 +858,7 @@ impl Recognizer {
         // the hole may be a neighbour's laid end to end with this part: a
         // part well seen whose outline does not overlap this one's (a longer
         // part this one lies inside, or one a hole off, overlaps it)
-        let outline = detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline;
-        let beside = beside(&outline, ci, neighbours);
+        let beside = beside(outline, ci, neighbours);
         if beside.is_empty() {
             return Some(reason);
         }
