@@ -7,7 +7,7 @@ use image::RgbImage;
 use super::evidence::{
     fast_atan2, orientation_bin, projector, ImageEvidence, OrientationMap, END_CONTOUR_UNSUPPORTED,
 };
-use super::prepare::{inside_polygon, EndCheck, Prepared, ELONGATED, HOLE_RING, SAMPLE_STEP};
+use super::prepare::{inside_polygon, EndCheck, Prepared, HOLE_RING, SAMPLE_STEP};
 use crate::geometry::Homography;
 use crate::recognition::colour;
 use crate::recognition::configurations::dist;
@@ -654,17 +654,10 @@ pub(super) fn shorter_end_inside(
         return false;
     }
     // the end contour's extent across the line (its two extreme samples)
-    let across = |p: [f64; 2]| (p[0] - e.at[0]) * e.out[1] - (p[1] - e.at[1]) * e.out[0];
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for &k in &e.end {
-        let a = across(prep.samples[k].p);
-        lo = lo.min(a);
-        hi = hi.max(a);
-    }
-    let width = hi - lo;
-    if width <= 0.0 || e.length < ELONGATED * width {
+    if !e.of_elongated_part() {
         return false;
     }
+    let ((lo, hi), width) = (e.across, e.width());
     // the crosswise direction (unit, from `lo` to `hi`)
     let cross = [e.out[1], -e.out[0]];
     let along_in = |p: [f64; 2]| -((p[0] - e.at[0]) * e.out[0] + (p[1] - e.at[1]) * e.out[1]);

@@ -64,11 +64,28 @@ pub(super) struct EndCheck {
     /// end (centre and size, reference frame): the hole nearest the end
     /// moved on by the spacing of the last two (see [`hole_beyond_end`](super::contradictions::hole_beyond_end)).
     pub(super) next_hole: Option<([f64; 2], f64)>,
-    /// Probes just beyond the end, across the middle half of its width
+    /// The end contour's extent across the line (its extreme samples'
+    /// offsets along `[out[1], −out[0]]` from `at`; empty when it has none).
+    pub(super) across: (f64, f64),
+    /// Probes just beyond the end, across the middle 60 % of its width
     /// (reference frame): where a part ending here shows what lies beyond
     /// it, and a part continuing shows its own face (see
     /// [`face_beyond_end`](super::contradictions::face_beyond_end)).
     pub(super) beyond: Vec<[f64; 2]>,
+}
+
+impl EndCheck {
+    /// The end contour's width across the line (≤ 0 when it has none).
+    pub(super) fn width(&self) -> f64 {
+        self.across.1 - self.across.0
+    }
+
+    /// Whether the line is at least [`ELONGATED`] times as long as the end
+    /// is wide: the end of a part that can be a longer version of a shorter one.
+    pub(super) fn of_elongated_part(&self) -> bool {
+        let w = self.width();
+        w > 0.0 && self.length >= ELONGATED * w
+    }
 }
 
 /// A long side of an elongated part: its samples `samples[range.0..range.1]`
@@ -191,16 +208,18 @@ pub(super) fn prepare(part: &PartModel) -> Prepared {
                         && across <= 0.5 * longest
                 })
                 .collect();
-            let beyond = beyond_end(&samples, &end, e, out, len);
-            EndCheck {
+            let mut check = EndCheck {
                 ext: (a, b),
+                across: end_extent(&samples, &end, e, out),
                 end,
                 at: e,
                 out,
                 length: len,
                 next_hole: next_hole(&prims, e, out),
-                beyond,
-            }
+                beyond: Vec::new(),
+            };
+            check.beyond = beyond_end(&samples, &check);
+            check
         })
         .collect();
     let mut holes = Vec::new();
@@ -266,39 +285,41 @@ pub(super) fn prepare(part: &PartModel) -> Prepared {
     }
 }
 
-/// The probes of [`EndCheck::beyond`] for the end contour samples `end` of
-/// the long line ending at `e` (outward `out`): a quarter and a half of the
-/// end's width beyond its outermost sample, at the middle of the end and a
-/// quarter of the width to either side.
-fn beyond_end(
-    samples: &[Sample],
-    end: &[usize],
-    e: [f64; 2],
-    out: [f64; 2],
-    length: f64,
-) -> Vec<[f64; 2]> {
-    if end.len() < 3 {
+/// The extent across the line ending at `e` (outward `out`) of the end
+/// contour samples `end`: the least and greatest offset along
+/// `[out[1], −out[0]]` (an empty range, `(∞, −∞)`, for none).
+fn end_extent(samples: &[Sample], end: &[usize], e: [f64; 2], out: [f64; 2]) -> (f64, f64) {
+    end.iter()
+        .map(|&k| (samples[k].p[0] - e[0]) * out[1] - (samples[k].p[1] - e[1]) * out[0])
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), a| {
+            (lo.min(a), hi.max(a))
+        })
+}
+
+/// The probes of [`EndCheck::beyond`] for end `e` of an elongated part
+/// (none otherwise, or with fewer than three end contour samples): a
+/// quarter and a half of the end's width beyond its outermost sample, at
+/// the middle of the end and 0.15 and 0.3 of the width to either side.
+fn beyond_end(samples: &[Sample], e: &EndCheck) -> Vec<[f64; 2]> {
+    if e.end.len() < 3 || !e.of_elongated_part() {
         return Vec::new();
     }
-    let n = [out[1], -out[0]];
-    let (mut tip, mut lo, mut hi) = (f64::MIN, f64::MAX, f64::MIN);
-    for &k in end {
-        let d = [samples[k].p[0] - e[0], samples[k].p[1] - e[1]];
-        tip = tip.max(d[0] * out[0] + d[1] * out[1]);
-        let across = d[0] * n[0] + d[1] * n[1];
-        lo = lo.min(across);
-        hi = hi.max(across);
-    }
-    let (w, mid) = (hi - lo, 0.5 * (hi + lo));
-    if w <= 0.0 || length < ELONGATED * w {
-        return Vec::new();
-    }
+    let (out, n) = (e.out, [e.out[1], -e.out[0]]);
+    let tip = e
+        .end
+        .iter()
+        .map(|&k| (samples[k].p[0] - e.at[0]) * out[0] + (samples[k].p[1] - e.at[1]) * out[1])
+        .fold(f64::MIN, f64::max);
+    let (w, mid) = (e.width(), 0.5 * (e.across.0 + e.across.1));
     let mut probes = Vec::new();
     for along in [0.25, 0.5] {
         for across in [-0.3, -0.15, 0.0, 0.15, 0.3] {
             let a = tip + along * w;
             let c = mid + across * w;
-            probes.push([e[0] + a * out[0] + c * n[0], e[1] + a * out[1] + c * n[1]]);
+            probes.push([
+                e.at[0] + a * out[0] + c * n[0],
+                e.at[1] + a * out[1] + c * n[1],
+            ]);
         }
     }
     probes

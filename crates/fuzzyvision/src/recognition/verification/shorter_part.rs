@@ -371,6 +371,7 @@ fn a_slat_one_hole_off_along_itself_sees_its_next_hole() {
         r.detections[0].center
     );
 }
+
 #[test]
 fn a_hole_of_a_part_beside_the_end_is_no_continuation() {
     // the slat7 scene of `a_slat_one_hole_off_along_itself_sees_its_next_hole`:
