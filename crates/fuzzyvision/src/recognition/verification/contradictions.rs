@@ -320,6 +320,92 @@ pub(super) fn face_evidence(
     f
 }
 
+/// Whether the face of `prep` under `h` near one of its ends — the
+/// interior probes within [`END_REGION`] of the line's length from it, in
+/// view and not near a `hidden` place, [`MIN_END_PROBES`] at least — is
+/// texture (more than [`MAX_TEXTURED`] of them with an edge within a pixel)
+/// and mostly not of the face's material (less than half of them, the face
+/// measured over all the interior probes), on a textured table (more than
+/// [`TABLE_TEXTURED`] of the probes [`OUTSIDE_PX`] outside the long sides
+/// with an edge within a pixel): the candidate runs on past the part's real
+/// end over the table, whose lines happen to fall on its sides. On a plain
+/// table such "texture" is an occluder's own structure (a spanner's ring,
+/// a nut's wall) lying over the part's end.
+pub(super) fn textured_end(
+    h: &Homography,
+    prep: &Prepared,
+    omap: &OrientationMap,
+    image: &RgbImage,
+    hidden: &dyn Fn([f64; 2]) -> bool,
+) -> bool {
+    let proj = projector(h.matrix());
+    // an occluder's walls and shadow lie next to it
+    let near_hidden = |q: [f64; 2]| {
+        let r = OCCLUDER_MARGIN_PX;
+        [[0.0, 0.0], [r, 0.0], [-r, 0.0], [0.0, r], [0.0, -r]]
+            .iter()
+            .any(|d| hidden([q[0] + d[0], q[1] + d[1]]))
+    };
+    let in_open = |p: [f64; 2]| proj(p).filter(|&q| in_image(image, q) && !near_hidden(q));
+    let textured = |pts: &[[f64; 2]], frac: f64| {
+        pts.len() >= MIN_END_PROBES
+            && pts.iter().filter(|q| omap.any_edge(q[0], q[1])).count() as f64
+                > frac * pts.len() as f64
+    };
+    let outside: Vec<[f64; 2]> = prep
+        .sides
+        .iter()
+        .flat_map(|sd| {
+            (0..sd.range.1 - sd.range.0).map(move |k| {
+                let a = k as f64 * sd.step;
+                [
+                    sd.p0[0] + a * sd.t[0] + OUTSIDE_PX * sd.out[0],
+                    sd.p0[1] + a * sd.t[1] + OUTSIDE_PX * sd.out[1],
+                ]
+            })
+        })
+        .filter_map(in_open)
+        .collect();
+    if !textured(&outside, TABLE_TEXTURED) {
+        return false;
+    }
+    let mut fc: Option<Option<colour::ColourSample>> = None;
+    prep.ends.iter().any(|e| {
+        if !e.of_elongated_part() {
+            return false;
+        }
+        let region: Vec<[f64; 2]> = prep
+            .interior
+            .iter()
+            .filter(|p| {
+                let a = -((p[0] - e.at[0]) * e.out[0] + (p[1] - e.at[1]) * e.out[1]);
+                (0.0..=END_REGION * e.length).contains(&a)
+            })
+            .filter_map(|&p| in_open(p))
+            .collect();
+        if !textured(&region, MAX_TEXTURED) {
+            return false;
+        }
+        let Some(face) = *fc.get_or_insert_with(|| face_material(h, prep, image, hidden)) else {
+            return false;
+        };
+        2 * count_same_material(image, &face, &region) < region.len()
+    })
+}
+
+/// Reach of [`textured_end`]'s end region, fraction of the line's length.
+const END_REGION: f64 = 0.3;
+/// Probes [`textured_end`] needs in an end region and outside the sides.
+const MIN_END_PROBES: usize = 8;
+/// [`textured_end`] looks at the table this far outside the part's sides
+/// (beyond its own wall and shadow), reference pixels…
+const OUTSIDE_PX: f64 = 14.0;
+/// …and takes it for textured when more than this fraction of the probes
+/// there has an edge within a pixel.
+const TABLE_TEXTURED: f64 = 0.3;
+/// [`textured_end`] leaves out probes within this of a hidden place, pixels.
+const OCCLUDER_MARGIN_PX: f64 = 5.0;
+
 impl FaceEvidence {
     /// Whether the face is texture rather than a part's plain top face.
     pub(super) fn textured(&self) -> bool {

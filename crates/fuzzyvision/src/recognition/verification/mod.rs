@@ -55,10 +55,15 @@
 //!    A candidate whose outline overlaps an accepted detection of the same
 //!    part by more than half (intersection over union) is that instance
 //!    reported twice (a tyre's foot seen at 45° taken for a second tyre).
-//!    Two more contradictions reject a passing candidate, with what lies
+//!    More contradictions reject a passing candidate, with what lies
 //!    under detections accepted already or seen whole left out: its top face
 //!    full of edges (more than 40 % of the interior probes: texture — wood,
-//!    clutter, a textured unknown object — not a plain part), and a long
+//!    clutter, a textured unknown object — not a plain part); the face near
+//!    one of its ends full of edges and mostly not of the face's colour, on
+//!    a table textured itself (edges on more than 30 % of the probes 14 px
+//!    outside the long sides): the candidate runs on past the part's real
+//!    end over cloth or wood whose lines fall on its sides (on a plain
+//!    table such edges are an occluder's own structure); and a long
 //!    side of an elongated part whose end stretch (≥ 15 % of it) is unseen
 //!    without an occluder: the side emerges from under another detection
 //!    into plain view, or it stops where an edge crosses it from inside
@@ -125,7 +130,7 @@ use crate::geometry::Homography;
 
 use contradictions::{
     beside, face_beyond_end, face_evidence, hole_beyond_end, next_hole_seen, outline_overlap,
-    pose_distance, shorter_part, two_materials, unexplained_side_end, unseen_samples,
+    pose_distance, shorter_part, textured_end, two_materials, unexplained_side_end, unseen_samples,
 };
 pub(crate) use evidence::ImageEvidence;
 pub use evidence::OrientationMap;
@@ -754,7 +759,8 @@ impl Recognizer {
 
     /// Whether candidate `c` (index `ci` in resolution order, image outline
     /// `outline`) is contradicted by the image: a shorter part's end inside
-    /// it, two materials around its holes, a textured face, a long side
+    /// it, two materials around its holes, a textured face, an end
+    /// running on over a textured table, a long side
     /// ending in an unexplained unseen stretch, its next hole seen beyond an
     /// unseen end (as a conic, or in the image's colours), or its face
     /// running on past an unseen end into a longer candidate (`all`) — with
@@ -802,6 +808,12 @@ impl Recognizer {
             |q: [f64; 2]| accepted.iter().any(|poly| inside_polygon(poly, q)) || occluded(q);
         if face_evidence(&c.h, prep, &ev.omap, &hidden).textured() {
             return Some("textured face");
+        }
+        if ev
+            .image
+            .is_some_and(|img| textured_end(&c.h, prep, &ev.omap, img, &hidden))
+        {
+            return Some("textured end");
         }
         if unexplained_side_end(&c.h, prep, &ev.omap, &hidden) {
             return Some("side end");

@@ -874,3 +874,59 @@ fn a_slat_crossing_one_seen_whole_at_its_middle_is_found() {
     assert!(found_at(&r, 10.0), "{:?}", r.detections);
     assert!(found_at(&r, 70.0), "{:?}", r.detections);
 }
+
+#[test]
+fn a_candidate_running_on_over_a_textured_table_has_a_textured_end() {
+    // a slat7 candidate over x = −175…175 where the blue face ends at
+    // `to`; around it the table is a grid of lines every 6 px (cloth) or
+    // plain, and over x > `to` lies the table or an occluder
+    let (rec, reference) = slat7_recognizer();
+    let prep = &rec.parts[0];
+    let h7 = similarity(0.0, 1.0, 320.0, 240.0);
+    let h = Homography::new(h7.matrix() * reference.matrix().try_inverse().unwrap()).unwrap();
+    let on_slat = |u: [f64; 2]| u[1].abs() <= 20.0 && u[0].abs() <= 175.0;
+    let paint = |to: f64, beyond: image::Rgb<u8>| {
+        paint_in(&h7, |u| {
+            if !on_slat(u) {
+                TABLE
+            } else if u[0] > to {
+                beyond
+            } else if in_hole_of(7, u) {
+                TABLE
+            } else {
+                BLUE
+            }
+        })
+    };
+    // edges every 6 px over the slat frame places where `lined(u)`
+    let lines = |lined: &dyn Fn([f64; 2]) -> bool| {
+        let mut pts = Vec::new();
+        for y in 0..480u32 {
+            for x in 0..640u32 {
+                let u = h7.inverse().apply_xy([x as f64, y as f64]).unwrap();
+                if lined(u) && (x % 6 == 0 || y % 6 == 0) {
+                    let g = if x % 6 == 0 { (1.0, 0.0) } else { (0.0, 1.0) };
+                    pts.push((x as f32, y as f32, g.0, g.1));
+                }
+            }
+        }
+        OrientationMap::from_points(640, 480, pts)
+    };
+    let nothing = |_: [f64; 2]| false;
+    // a slat5's worth of blue face, the candidate running on over cloth
+    let short = paint(75.0, TABLE);
+    let cloth = lines(&|u| !on_slat(u) || u[0] > 75.0);
+    assert!(textured_end(&h, prep, &cloth, &short, &nothing));
+    // the face all along: the cloth's lines stop at its sides
+    let whole = paint(175.0, BLUE);
+    let around = lines(&|u| !on_slat(u));
+    assert!(!textured_end(&h, prep, &around, &whole, &nothing));
+    // what lies there hidden under another detection proves nothing
+    let right = |q: [f64; 2]| h7.inverse().apply_xy(q).unwrap()[0] > 75.0;
+    assert!(!textured_end(&h, prep, &cloth, &short, &right));
+    // a plain table with a structured grey occluder over the end: its
+    // edges are the occluder's own, not the table's
+    let covered = paint(75.0, GREY);
+    let occluder = lines(&|u| on_slat(u) && u[0] > 75.0);
+    assert!(!textured_end(&h, prep, &occluder, &covered, &nothing));
+}
