@@ -278,10 +278,11 @@ const HOLE_SEEN: f64 = 0.7;
 /// The edges on the part's top face under a candidate's pose.
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct FaceEvidence {
-    /// Interior probes in the image and not under another detection…
+    /// Interior probes in the image and not under or next to another
+    /// detection…
     pub(super) probes: usize,
     /// …of which this many have an edge within one pixel.
-    textured: usize,
+    pub(super) textured: usize,
 }
 
 /// A part's top face is plain: when more than this fraction of its interior
@@ -293,9 +294,10 @@ const MAX_TEXTURED: f64 = 0.4;
 pub(super) const MIN_FACE_PROBES: usize = 20;
 
 /// The edges on the top face of `prep` under `h`: its interior probes
-/// ([`interior_probes`](super::prepare::interior_probes)) in the image, leaving out those for which
-/// `hidden(q)` (under another detection), and how many of them have an
-/// edge pixel within one pixel.
+/// ([`interior_probes`](super::prepare::interior_probes)) in the image, leaving out those
+/// [`near_hidden`] (under another detection, or along its boundary, walls
+/// and shadow: beside a small piece of face in view they would pass for
+/// texture), and how many of them have an edge pixel within one pixel.
 pub(super) fn face_evidence(
     h: &Homography,
     prep: &Prepared,
@@ -310,7 +312,7 @@ pub(super) fn face_evidence(
             || q[1] < 1.0
             || q[0] > omap.width as f64 - 2.0
             || q[1] > omap.height as f64 - 2.0
-            || hidden(q)
+            || near_hidden(hidden, q)
         {
             continue;
         }
@@ -339,14 +341,7 @@ pub(super) fn textured_end(
     hidden: &dyn Fn([f64; 2]) -> bool,
 ) -> bool {
     let proj = projector(h.matrix());
-    // an occluder's walls and shadow lie next to it
-    let near_hidden = |q: [f64; 2]| {
-        let r = OCCLUDER_MARGIN_PX;
-        [[0.0, 0.0], [r, 0.0], [-r, 0.0], [0.0, r], [0.0, -r]]
-            .iter()
-            .any(|d| hidden([q[0] + d[0], q[1] + d[1]]))
-    };
-    let in_open = |p: [f64; 2]| proj(p).filter(|&q| in_image(image, q) && !near_hidden(q));
+    let in_open = |p: [f64; 2]| proj(p).filter(|&q| in_image(image, q) && !near_hidden(hidden, q));
     let textured = |pts: &[[f64; 2]], frac: f64| {
         pts.len() >= MIN_END_PROBES
             && pts.iter().filter(|q| omap.any_edge(q[0], q[1])).count() as f64
@@ -403,7 +398,17 @@ const OUTSIDE_PX: f64 = 14.0;
 /// …and takes it for textured when more than this fraction of the probes
 /// there has an edge within a pixel.
 const TABLE_TEXTURED: f64 = 0.3;
-/// [`textured_end`] leaves out probes within this of a hidden place, pixels.
+/// Whether `q` is `hidden` or within [`OCCLUDER_MARGIN_PX`] of a hidden
+/// place: an occluder's boundary, walls and shadow lie next to it, so the
+/// face tests leave such probes out.
+fn near_hidden(hidden: &dyn Fn([f64; 2]) -> bool, q: [f64; 2]) -> bool {
+    let r = OCCLUDER_MARGIN_PX;
+    [[0.0, 0.0], [r, 0.0], [-r, 0.0], [0.0, r], [0.0, -r]]
+        .iter()
+        .any(|d| hidden([q[0] + d[0], q[1] + d[1]]))
+}
+
+/// Reach of [`near_hidden`], pixels.
 const OCCLUDER_MARGIN_PX: f64 = 5.0;
 
 impl FaceEvidence {

@@ -188,6 +188,37 @@ fn a_textured_face_is_not_a_part() {
 }
 
 #[test]
+fn an_occluders_boundary_beside_a_small_visible_face_is_no_texture() {
+    // a slat7 lying along x over 145…495 under an occluder covering all
+    // but its last 20 px (image x > 475): the occluder's boundary, walls
+    // and shadow — edges on every column over 475…478 — lie along the
+    // face in view; they are no texture of the face's
+    let (rec, reference) = slat7_recognizer();
+    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    let h7 = similarity(0.0, 1.0, 320.0, 240.0);
+    let h = Homography::new(h7.matrix() * reference.matrix().try_inverse().unwrap()).unwrap();
+    let prep = &rec.parts[0];
+    let (edges, _) = view_of(&map_prims(&slat7, &h7), 640, 480);
+    let band =
+        |x0: u32| (x0..x0 + 4).flat_map(|x| (0..480).map(move |y| (x as f32, y as f32, 1.0, 0.0)));
+    let own: Vec<(f32, f32, f32, f32)> = edges
+        .chains
+        .iter()
+        .flat_map(|c| c.points.iter().map(|p| (p.x, p.y, p.gx, p.gy)))
+        .filter(|p| p.0 > 475.0)
+        .collect();
+    let at_boundary = OrientationMap::from_points(640, 480, own.iter().copied().chain(band(475)));
+    let under = |q: [f64; 2]| q[0] < 475.0;
+    let f = face_evidence(&h, prep, &at_boundary, &under);
+    assert!(f.probes > 0 && f.textured == 0, "{f:?}");
+    // the same band crossing the face in view, away from the occluder,
+    // is looked at
+    let inside = OrientationMap::from_points(640, 480, own.iter().copied().chain(band(484)));
+    let f = face_evidence(&h, prep, &inside, &under);
+    assert!(f.textured > 0, "{f:?}");
+}
+
+#[test]
 fn refinement_of_a_slat_without_its_end_lines_is_not_sheared() {
     // a slat7 seen in perspective with both end lines unseen: the hole
     // centres lie on the axis and the sides run parallel to it, so the
