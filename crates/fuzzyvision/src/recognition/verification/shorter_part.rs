@@ -6,6 +6,7 @@ use super::pose::*;
 use super::prepare::*;
 use super::synthetic::*;
 use super::*;
+use crate::edges::Edges;
 use crate::recognition::configurations::{Primitives, Segment};
 use nalgebra::Vector3;
 
@@ -145,23 +146,41 @@ fn a_long_side_stopping_at_a_shorter_parts_end_is_unexplained() {
     ));
 }
 
-#[test]
-fn a_textured_face_is_not_a_part() {
+/// The slat7 recogniser, the pose (image from model) of a slat7 turned by
+/// `angle_deg` about the image centre and the edges of its view.
+fn slat7_in_view(angle_deg: f64) -> (Recognizer, Homography, Edges) {
     let (rec, reference) = slat7_recognizer();
     let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
-    let h7 = similarity(10.0, 1.0, 320.0, 240.0);
-    let h = Homography::new(h7.matrix() * reference.matrix().try_inverse().unwrap()).unwrap();
-    let prep = &rec.parts[0];
+    let h7 = similarity(angle_deg, 1.0, 320.0, 240.0);
+    let h = model_pose(&h7, &reference);
     let (edges, _) = view_of(&map_prims(&slat7, &h7), 640, 480);
+    (rec, h, edges)
+}
+
+/// The pose (image from model) of a part placed by `h7` (image from its
+/// own frame) when its model's reference view is `reference`.
+fn model_pose(h7: &Homography, reference: &Homography) -> Homography {
+    Homography::new(h7.matrix() * reference.matrix().try_inverse().unwrap()).unwrap()
+}
+
+/// The edge points of `edges` as [`OrientationMap::from_points`] takes them.
+fn edge_points(edges: &Edges) -> Vec<(f32, f32, f32, f32)> {
+    edges
+        .chains
+        .iter()
+        .flat_map(|c| c.points.iter().map(|p| (p.x, p.y, p.gx, p.gy)))
+        .collect()
+}
+
+#[test]
+fn a_textured_face_is_not_a_part() {
+    let (rec, h, edges) = slat7_in_view(10.0);
+    let prep = &rec.parts[0];
     let plain = OrientationMap::from_edges(&edges);
     let f = face_evidence(&h, prep, &plain, &|_| false);
     assert!(f.probes >= MIN_FACE_PROBES && !f.textured(), "{f:?}");
     // an occluder's straight boundary across the face: still plain
-    let mut pts: Vec<(f32, f32, f32, f32)> = edges
-        .chains
-        .iter()
-        .flat_map(|c| c.points.iter().map(|p| (p.x, p.y, p.gx, p.gy)))
-        .collect();
+    let mut pts = edge_points(&edges);
     let crossing = pts.clone();
     let mut crossed = crossing.clone();
     crossed.extend((0..480).map(|y| (330.0, y as f32, 1.0, 0.0)));
@@ -193,18 +212,12 @@ fn an_occluders_boundary_beside_a_small_visible_face_is_no_texture() {
     // but its last 20 px (image x > 475): the occluder's boundary, walls
     // and shadow — edges on every column over 475…478 — lie along the
     // face in view; they are no texture of the face's
-    let (rec, reference) = slat7_recognizer();
-    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
-    let h7 = similarity(0.0, 1.0, 320.0, 240.0);
-    let h = Homography::new(h7.matrix() * reference.matrix().try_inverse().unwrap()).unwrap();
+    let (rec, h, edges) = slat7_in_view(0.0);
     let prep = &rec.parts[0];
-    let (edges, _) = view_of(&map_prims(&slat7, &h7), 640, 480);
     let band =
         |x0: u32| (x0..x0 + 4).flat_map(|x| (0..480).map(move |y| (x as f32, y as f32, 1.0, 0.0)));
-    let own: Vec<(f32, f32, f32, f32)> = edges
-        .chains
-        .iter()
-        .flat_map(|c| c.points.iter().map(|p| (p.x, p.y, p.gx, p.gy)))
+    let own: Vec<(f32, f32, f32, f32)> = edge_points(&edges)
+        .into_iter()
         .filter(|p| p.0 > 475.0)
         .collect();
     let at_boundary = OrientationMap::from_points(640, 480, own.iter().copied().chain(band(475)));
@@ -337,7 +350,7 @@ fn a_slat_seen_whole_with_a_neighbour_end_to_end_is_still_found() {
     let (edges, features) = view_of(&map_prims(&scene, &h7), 640, 480);
     let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
     let prep = &rec.parts[0];
-    let h = Homography::new(h7.matrix() * reference.matrix().try_inverse().unwrap()).unwrap();
+    let h = model_pose(&h7, &reference);
     let (score, _) = rec.score(&h, 0, &ev, None, &params, &mut Scratch::default());
     assert!(score >= WHOLE_SCORE, "{score}");
     // the next hole does show beyond the unseen end
@@ -604,6 +617,22 @@ fn in_hole_of(n: usize, u: [f64; 2]) -> bool {
     })
 }
 
+/// A blue slat7's face with its holes, placed by `h7` over x = −175…`to` of
+/// its frame, then `beyond` up to x = `end`, on the table.
+fn blue_slat7(h7: &Homography, to: f64, beyond: image::Rgb<u8>, end: f64) -> RgbImage {
+    paint_in(h7, |u| {
+        if u[1].abs() > 20.0 || u[0] < -175.0 || u[0] > end {
+            TABLE
+        } else if u[0] > to {
+            beyond
+        } else if in_hole_of(7, u) {
+            TABLE
+        } else {
+            BLUE
+        }
+    })
+}
+
 #[test]
 fn a_face_running_on_past_an_unseen_end_is_found() {
     // a slat7 candidate over x = −175…175 of a blue face painted on as
@@ -611,20 +640,8 @@ fn a_face_running_on_past_an_unseen_end_is_found() {
     let (rec, reference) = slat7_recognizer();
     let prep = &rec.parts[0];
     let h7 = similarity(10.0, 1.0, 300.0, 240.0);
-    let h = Homography::new(h7.matrix() * reference.matrix().try_inverse().unwrap()).unwrap();
-    let paint = |to: f64, beyond: image::Rgb<u8>| {
-        paint_in(&h7, |u| {
-            if u[1].abs() > 20.0 || u[0] < -175.0 || u[0] > 300.0 {
-                TABLE
-            } else if u[0] > to {
-                beyond
-            } else if in_hole_of(7, u) {
-                TABLE
-            } else {
-                BLUE
-            }
-        })
-    };
+    let h = model_pose(&h7, &reference);
+    let paint = |to: f64, beyond: image::Rgb<u8>| blue_slat7(&h7, to, beyond, 300.0);
     let unseen = vec![false; prep.samples.len()];
     let seen = vec![true; prep.samples.len()];
     let nothing = |_: [f64; 2]| false;
@@ -653,7 +670,7 @@ fn holes_ringed_by_two_materials_span_two_parts() {
     let (rec, reference) = slat7_recognizer();
     let prep = &rec.parts[0];
     let h7 = similarity(10.0, 1.0, 320.0, 240.0);
-    let h = Homography::new(h7.matrix() * reference.matrix().try_inverse().unwrap()).unwrap();
+    let h = model_pose(&h7, &reference);
     let slat = |face: &dyn Fn([f64; 2]) -> image::Rgb<u8>| {
         paint_in(&h7, |u| {
             if u[0].abs() <= 175.0 && u[1].abs() <= 20.0 && !in_hole_of(7, u) {
@@ -914,21 +931,9 @@ fn a_candidate_running_on_over_a_textured_table_has_a_textured_end() {
     let (rec, reference) = slat7_recognizer();
     let prep = &rec.parts[0];
     let h7 = similarity(0.0, 1.0, 320.0, 240.0);
-    let h = Homography::new(h7.matrix() * reference.matrix().try_inverse().unwrap()).unwrap();
+    let h = model_pose(&h7, &reference);
     let on_slat = |u: [f64; 2]| u[1].abs() <= 20.0 && u[0].abs() <= 175.0;
-    let paint = |to: f64, beyond: image::Rgb<u8>| {
-        paint_in(&h7, |u| {
-            if !on_slat(u) {
-                TABLE
-            } else if u[0] > to {
-                beyond
-            } else if in_hole_of(7, u) {
-                TABLE
-            } else {
-                BLUE
-            }
-        })
-    };
+    let paint = |to: f64, beyond: image::Rgb<u8>| blue_slat7(&h7, to, beyond, 175.0);
     // edges every 6 px over the slat frame places where `lined(u)`
     let lines = |lined: &dyn Fn([f64; 2]) -> bool| {
         let mut pts = Vec::new();
