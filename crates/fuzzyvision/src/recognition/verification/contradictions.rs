@@ -347,23 +347,26 @@ pub(super) fn textured_end(
             && pts.iter().filter(|q| omap.any_edge(q[0], q[1])).count() as f64
                 > frac * pts.len() as f64
     };
-    let outside: Vec<[f64; 2]> = prep
-        .sides
-        .iter()
-        .flat_map(|sd| {
-            (0..sd.range.1 - sd.range.0).map(move |k| {
-                let a = k as f64 * sd.step;
-                [
-                    sd.p0[0] + a * sd.t[0] + OUTSIDE_PX * sd.out[0],
-                    sd.p0[1] + a * sd.t[1] + OUTSIDE_PX * sd.out[1],
-                ]
+    // the table's texture, looked at only once an end region is texture
+    // (most candidates have none)
+    let table_textured = || {
+        let outside: Vec<[f64; 2]> = prep
+            .sides
+            .iter()
+            .flat_map(|sd| {
+                (0..sd.range.1 - sd.range.0).map(move |k| {
+                    let a = k as f64 * sd.step;
+                    [
+                        sd.p0[0] + a * sd.t[0] + OUTSIDE_PX * sd.out[0],
+                        sd.p0[1] + a * sd.t[1] + OUTSIDE_PX * sd.out[1],
+                    ]
+                })
             })
-        })
-        .filter_map(in_open)
-        .collect();
-    if !textured(&outside, TABLE_TEXTURED) {
-        return false;
-    }
+            .filter_map(in_open)
+            .collect();
+        textured(&outside, TABLE_TEXTURED)
+    };
+    let mut table: Option<bool> = None;
     let mut fc: Option<Option<colour::ColourSample>> = None;
     prep.ends.iter().any(|e| {
         if !e.of_elongated_part() {
@@ -378,7 +381,7 @@ pub(super) fn textured_end(
             })
             .filter_map(|&p| in_open(p))
             .collect();
-        if !textured(&region, MAX_TEXTURED) {
+        if !textured(&region, MAX_TEXTURED) || !*table.get_or_insert_with(table_textured) {
             return false;
         }
         let Some(face) = *fc.get_or_insert_with(|| face_material(h, prep, image, hidden)) else {
