@@ -391,6 +391,99 @@ pub(super) fn textured_end(
     })
 }
 
+/// An opening through a part found whole, in the image: where what lies
+/// under that part shows through it (see [`Prepared::openings`]).
+pub(super) struct Opening {
+    /// The opening's polygon, image frame.
+    pub(super) polygon: Vec<[f64; 2]>,
+    /// The material of the part it goes through (its walls show inside it
+    /// from an oblique view), when measured.
+    pub(super) material: Option<colour::ColourSample>,
+}
+
+/// The openings of part `prep` under `h`, with the part's material (its
+/// interior probes in view, nothing left out).
+pub(super) fn openings_of(h: &Homography, prep: &Prepared, image: &RgbImage) -> Vec<Opening> {
+    if prep.openings.is_empty() {
+        return Vec::new();
+    }
+    let material = face_material(h, prep, image, &|_| false);
+    let proj = projector(h.matrix());
+    prep.openings
+        .iter()
+        .filter_map(|o| {
+            let polygon: Vec<[f64; 2]> = o.iter().filter_map(|&p| proj(p)).collect();
+            (polygon.len() == o.len()).then_some(Opening { polygon, material })
+        })
+        .collect()
+}
+
+/// Whether the face of `prep` under `h` — of a chromatic material, measured
+/// where it is in view and not `hidden` — fails to show through the
+/// openings of other parts found whole (`openings`) that it would lie
+/// under: of its interior probes inside them (at least
+/// [`MIN_THROUGH_PROBES`]), less than [`THROUGH_SAME`] show its material and
+/// more than [`THROUGH_OTHER`] neither its material nor the opening's part's
+/// own (its walls). The candidate runs on under that part where the part's
+/// bore shows the table instead — a longer slat taken for one whose end
+/// lies under a tyre.
+pub(super) fn missing_through_opening(
+    h: &Homography,
+    prep: &Prepared,
+    image: &RgbImage,
+    openings: &[&Opening],
+    hidden: &dyn Fn([f64; 2]) -> bool,
+) -> bool {
+    if openings.is_empty() {
+        return false;
+    }
+    let proj = projector(h.matrix());
+    let inside: Vec<([f64; 2], usize)> = prep
+        .interior
+        .iter()
+        .filter_map(|&p| proj(p))
+        .filter(|&q| in_image(image, q))
+        .filter_map(|q| {
+            openings
+                .iter()
+                .position(|o| inside_polygon(&o.polygon, q))
+                .map(|k| (q, k))
+        })
+        .collect();
+    if inside.len() < MIN_THROUGH_PROBES {
+        return false;
+    }
+    let Some(face) = face_material(h, prep, image, hidden) else {
+        return false;
+    };
+    // an achromatic face in the opening's shadow is not told from the table
+    if face.saturation < colour::SATURATED {
+        return false;
+    }
+    let (mut same, mut other) = (0usize, 0usize);
+    for &(q, k) in &inside {
+        let px = image.get_pixel(q[0].round() as u32, q[1].round() as u32).0;
+        let hsv = colour::rgb_to_hsv(px);
+        if same_material(&face, hsv, false) {
+            same += 1;
+        } else if !openings[k]
+            .material
+            .is_some_and(|m| same_material(&m, hsv, false))
+        {
+            other += 1;
+        }
+    }
+    let n = inside.len() as f64;
+    (same as f64) < THROUGH_SAME * n && other as f64 > THROUGH_OTHER * n
+}
+
+/// Interior probes inside openings [`missing_through_opening`] needs…
+const MIN_THROUGH_PROBES: usize = 8;
+/// …of which less than this fraction shows the face's material…
+const THROUGH_SAME: f64 = 0.2;
+/// …and more than this fraction another material than the opening's part's.
+const THROUGH_OTHER: f64 = 0.6;
+
 /// Reach of [`textured_end`]'s end region, fraction of the line's length.
 const END_REGION: f64 = 0.3;
 /// Probes [`textured_end`] needs in an end region and outside the sides.

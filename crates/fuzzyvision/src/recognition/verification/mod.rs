@@ -129,8 +129,9 @@ use crate::features::Features;
 use crate::geometry::Homography;
 
 use contradictions::{
-    beside, face_beyond_end, face_evidence, hole_beyond_end, next_hole_seen, outline_overlap,
-    pose_distance, shorter_part, textured_end, two_materials, unexplained_side_end, unseen_samples,
+    beside, face_beyond_end, face_evidence, hole_beyond_end, missing_through_opening,
+    next_hole_seen, openings_of, outline_overlap, pose_distance, shorter_part, textured_end,
+    two_materials, unexplained_side_end, unseen_samples, Opening,
 };
 pub(crate) use evidence::ImageEvidence;
 pub use evidence::OrientationMap;
@@ -626,6 +627,21 @@ impl Recognizer {
         };
         // parts seen whole may lie over others and explain their missing rest
         let whole = outlined(WHOLE_SCORE);
+        // what lies under the parts seen whole shows through their openings
+        let mut openings: Vec<(usize, Opening)> = ev
+            .image
+            .map(|img| {
+                whole
+                    .iter()
+                    .flat_map(|&(i, _)| {
+                        let c = &cands[i];
+                        openings_of(&c.h, &self.parts[c.part], img)
+                            .into_iter()
+                            .map(move |o| (i, o))
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
         // parts well seen may lie end to end with another and show their
         // holes beyond its end
         let neighbours = outlined(NEIGHBOUR_SCORE);
@@ -662,6 +678,7 @@ impl Recognizer {
                     outline,
                     ev,
                     &whole,
+                    &openings,
                     &neighbours,
                     &all,
                     &accepted_outlines,
@@ -687,6 +704,16 @@ impl Recognizer {
             if score >= params.accept_score {
                 for &p in &scratch.hits {
                     claimed[p as usize] = true;
+                }
+                // a part accepted but not seen whole has openings too
+                if c.score < WHOLE_SCORE {
+                    if let Some(img) = ev.image {
+                        openings.extend(
+                            openings_of(&c.h, &self.parts[c.part], img)
+                                .into_iter()
+                                .map(|o| (ci, o)),
+                        );
+                    }
                 }
                 c.score = score;
                 accepted_outlines.push(outline.clone());
@@ -761,7 +788,9 @@ impl Recognizer {
     /// `outline`) is contradicted by the image: a shorter part's end inside
     /// it, two materials around its holes, a textured face, an end
     /// running on over a textured table, a long side
-    /// ending in an unexplained unseen stretch, its next hole seen beyond an
+    /// ending in an unexplained unseen stretch, its face missing through the
+    /// opening of a part it would lie under (`openings`: a tyre's bore,
+    /// of parts seen whole or accepted), its next hole seen beyond an
     /// unseen end (as a conic, or in the image's colours), or its face
     /// running on past an unseen end into a longer candidate (`all`) — with
     /// what lies under the detections accepted so far (`accepted`) or under
@@ -775,6 +804,7 @@ impl Recognizer {
         outline: &[[f64; 2]],
         ev: &ImageEvidence<'_>,
         whole: &[(usize, Vec<[f64; 2]>)],
+        openings: &[(usize, Opening)],
         neighbours: &[(usize, Vec<[f64; 2]>)],
         all: &[(usize, f64, Vec<[f64; 2]>)],
         accepted: &[Vec<[f64; 2]>],
@@ -817,6 +847,16 @@ impl Recognizer {
         }
         if unexplained_side_end(&c.h, prep, &ev.omap, &hidden) {
             return Some("side end");
+        }
+        if let Some(img) = ev.image {
+            let others: Vec<&Opening> = openings
+                .iter()
+                .filter(|(i, _)| *i != ci)
+                .map(|(_, o)| o)
+                .collect();
+            if missing_through_opening(&c.h, prep, img, &others, &hidden) {
+                return Some("missing through opening");
+            }
         }
         // the part's next hole seen beyond an unseen end — unless the part
         // is seen whole: then its contour is explained almost entirely, and a

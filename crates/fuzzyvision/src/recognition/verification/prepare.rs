@@ -36,7 +36,20 @@ pub(super) struct Prepared {
     pub(super) outline_area: f64,
     /// The part's centre, reference frame (which side of a line is inside).
     pub(super) center: [f64; 2],
+    /// Openings through the part (a tyre's bore), through which what lies
+    /// under it shows: every model conic lying inside the outline and at
+    /// least [`OPENING_MIN_SIZE`] of the part's size, shrunk by
+    /// [`OPENING_SHRINK`] about its centre (from an oblique view the bore's
+    /// wall hides its rim), reference frame. A narrow hole (a rim's hub, a
+    /// nut's thread) is too deep for its width to show what lies under it.
+    pub(super) openings: Vec<Vec<[f64; 2]>>,
 }
+
+/// Openings' polygons keep this fraction of their conic's size.
+pub(super) const OPENING_SHRINK: f64 = 0.6;
+/// An opening's conic is at least this fraction of the part's size (the
+/// radius of a disc of its outline's area).
+pub(super) const OPENING_MIN_SIZE: f64 = 0.4;
 
 /// A hole through a part's face: its contour samples
 /// `samples[range.0..range.1]` and probes on the face around it
@@ -271,7 +284,31 @@ pub(super) fn prepare(part: &PartModel) -> Prepared {
         }
     }
     let interior = interior_probes(part, &prims);
+    let part_size = (polygon_area(&part.outline).abs() / std::f64::consts::PI).sqrt();
+    let openings = prims
+        .conics
+        .iter()
+        .filter(|c| c.size() >= OPENING_MIN_SIZE * part_size)
+        .filter_map(|c| {
+            let e = &c.ellipse;
+            let ring = |scale: f64| -> Vec<[f64; 2]> {
+                (0..24)
+                    .map(|k| {
+                        let p = e.point_at(k as f64 * std::f64::consts::TAU / 24.0);
+                        [
+                            e.center[0] + scale * (p[0] - e.center[0]),
+                            e.center[1] + scale * (p[1] - e.center[1]),
+                        ]
+                    })
+                    .collect()
+            };
+            // the conic bounding the part (a tyre's rim) is no opening
+            let inside = ring(1.1).iter().all(|&q| inside_polygon(&part.outline, q));
+            inside.then(|| ring(OPENING_SHRINK))
+        })
+        .collect();
     Prepared {
+        openings,
         sides,
         line_samples,
         holes,

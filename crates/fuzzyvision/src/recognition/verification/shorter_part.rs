@@ -966,3 +966,73 @@ fn a_candidate_running_on_over_a_textured_table_has_a_textured_end() {
     let occluder = lines(&|u| on_slat(u) && u[0] > 75.0);
     assert!(!textured_end(&h, prep, &occluder, &covered, &nothing));
 }
+
+#[test]
+fn a_part_under_a_tyre_shows_through_its_bore() {
+    // a blue slat7 candidate whose right end (x > 100 of its frame) lies
+    // under a grey tyre found whole, the tyre's bore over x = 120…170;
+    // where the slat would lie in the bore, `through` shows
+    let (rec, reference) = slat7_recognizer();
+    let prep = &rec.parts[0];
+    let h7 = similarity(10.0, 1.0, 300.0, 240.0);
+    let h = model_pose(&h7, &reference);
+    let in_bore = |u: [f64; 2]| (120.0..170.0).contains(&u[0]) && u[1].abs() < 30.0;
+    let paint = |through: image::Rgb<u8>| {
+        paint_in(&h7, |u| {
+            if in_bore(u) {
+                if u[1].abs() <= 20.0 {
+                    through
+                } else {
+                    TABLE
+                }
+            } else if u[0] > 100.0 && u[1].abs() < 40.0 {
+                GREY
+            } else if u[1].abs() > 20.0 || u[0] < -175.0 || in_hole_of(7, u) {
+                TABLE
+            } else {
+                BLUE
+            }
+        })
+    };
+    let bore = Opening {
+        polygon: [[120.0, -30.0], [170.0, -30.0], [170.0, 30.0], [120.0, 30.0]]
+            .iter()
+            .map(|&p| h7.apply_xy(p).unwrap())
+            .collect(),
+        material: Some(colour::ColourSample {
+            hue_deg: 0.0,
+            saturation: 0.0,
+            intensity: 110.0,
+        }),
+    };
+    let x = |q: [f64; 2]| h7.inverse().apply_xy(q).unwrap()[0];
+    let under_tyre = |q: [f64; 2]| x(q) > 100.0;
+    // the table shows in the bore where the slat would run on: no slat there
+    let through_table = paint(TABLE);
+    assert!(missing_through_opening(
+        &h,
+        prep,
+        &through_table,
+        &[&bore],
+        &under_tyre
+    ));
+    // with no opening, or the slat's face seen through it, or the tyre's
+    // own wall hiding it, nothing contradicts the candidate
+    assert!(!missing_through_opening(
+        &h,
+        prep,
+        &through_table,
+        &[],
+        &under_tyre
+    ));
+    for through in [BLUE, GREY] {
+        let img = paint(through);
+        assert!(!missing_through_opening(
+            &h,
+            prep,
+            &img,
+            &[&bore],
+            &under_tyre
+        ));
+    }
+}
