@@ -65,7 +65,8 @@
 //!    end over cloth or wood whose lines fall on its sides (on a plain
 //!    table such edges are an occluder's own structure); and a long
 //!    side of an elongated part whose end stretch (≥ 15 % of it) is unseen
-//!    without an occluder: the side emerges from under another detection
+//!    without an occluder (what another detection hides includes its wall,
+//!    see `footprint`): the side emerges from under another detection
 //!    into plain view, or it stops where an edge crosses it from inside
 //!    without running on outside (another part's end, not an occluder's
 //!    boundary). And an elongated part with a row of holes whose end
@@ -83,6 +84,9 @@
 //!    occluder shows the occluder's surface there, not a hole in the part.
 //!    For both, an end contour supported only by edges a detection accepted
 //!    already explains (its boundary, lying over the end) counts as unseen.
+//!    A candidate whose face does not show through the bore of a part it
+//!    would lie under (a tyre seen whole or accepted), where the bore shows
+//!    neither the face's material nor the tyre's, runs on where nothing is.
 //!    Last, a candidate whose face's material runs on just past an unseen
 //!    end, into another candidate of a longer part that holds it (80 % of
 //!    its outline) and scores at most 0.15 less, is that longer part seen
@@ -104,6 +108,7 @@ mod prepare;
 
 #[cfg(test)]
 mod end_to_end;
+mod footprint;
 #[cfg(test)]
 mod shorter_part;
 #[cfg(test)]
@@ -136,6 +141,7 @@ use contradictions::{
 pub(crate) use evidence::ImageEvidence;
 pub use evidence::OrientationMap;
 use evidence::{hole_support, sample_support_unclaimed, score_samples, Scratch};
+use footprint::Hider;
 pub use pose::MAX_ANISOTROPY;
 pub(crate) use pose::{initial_homography, match_model_exclusive};
 use pose::{plausible, refine};
@@ -627,6 +633,15 @@ impl Recognizer {
         };
         // parts seen whole may lie over others and explain their missing rest
         let whole = outlined(WHOLE_SCORE);
+        // …and hide what lies under their top face and wall
+        let whole_hiders: Vec<(usize, Hider)> = whole
+            .iter()
+            .map(|(i, o)| (*i, Hider::new(o.clone())))
+            .collect();
+        let wall_angle = footprint::wall_direction(
+            &whole.iter().map(|(_, o)| o.as_slice()).collect::<Vec<_>>(),
+            &ev.omap,
+        );
         // what lies under the parts seen whole shows through their openings
         let mut openings: Vec<(usize, Opening)> = ev
             .image
@@ -654,6 +669,7 @@ impl Recognizer {
         let mut claimed = vec![false; ev.omap.width * ev.omap.height];
         let mut out = Vec::new();
         let mut accepted_outlines: Vec<Vec<[f64; 2]>> = Vec::new();
+        let mut accepted_hiders: Vec<Hider> = Vec::new();
         let mut accepted_parts: Vec<usize> = Vec::new();
         let mut scratch = Scratch::default();
         for (ci, mut c) in cands.into_iter().enumerate() {
@@ -678,10 +694,13 @@ impl Recognizer {
                     outline,
                     ev,
                     &whole,
+                    &whole_hiders,
                     &openings,
                     &neighbours,
                     &all,
                     &accepted_outlines,
+                    &accepted_hiders,
+                    wall_angle,
                     &claimed,
                     params,
                     &mut scratch,
@@ -717,6 +736,7 @@ impl Recognizer {
                 }
                 c.score = score;
                 accepted_outlines.push(outline.clone());
+                accepted_hiders.push(Hider::new(outline.clone()));
                 accepted_parts.push(c.part);
                 out.push(c);
             }
@@ -804,10 +824,13 @@ impl Recognizer {
         outline: &[[f64; 2]],
         ev: &ImageEvidence<'_>,
         whole: &[(usize, Vec<[f64; 2]>)],
+        whole_hiders: &[(usize, Hider)],
         openings: &[(usize, Opening)],
         neighbours: &[(usize, Vec<[f64; 2]>)],
         all: &[(usize, f64, Vec<[f64; 2]>)],
         accepted: &[Vec<[f64; 2]>],
+        accepted_hiders: &[Hider],
+        wall_angle: Option<f64>,
         claimed: &[bool],
         params: &RecognitionParams,
         scratch: &mut Scratch,
@@ -845,7 +868,18 @@ impl Recognizer {
         {
             return Some("textured end");
         }
-        if unexplained_side_end(&c.h, prep, &ev.omap, &hidden) {
+        // a side running under a part lying over this one is hidden by
+        // its wall too (an unseen stretch of a side next to an occluder's
+        // outline)
+        let hidden_by_walls = |q: [f64; 2]| {
+            accepted_hiders
+                .iter()
+                .any(|o| o.hides(q, wall_angle, &ev.omap))
+                || whole_hiders
+                    .iter()
+                    .any(|(i, o)| *i != ci && o.hides(q, wall_angle, &ev.omap))
+        };
+        if unexplained_side_end(&c.h, prep, &ev.omap, &hidden_by_walls) {
             return Some("side end");
         }
         if let Some(img) = ev.image {

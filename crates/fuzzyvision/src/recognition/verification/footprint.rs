@@ -1,0 +1,332 @@
+//! What a detected part hides: its top face and, from an oblique view, the
+//! wall below it. The models are planar (the top face's features), so the
+//! wall is found in the image: the shift of the outline to the part's foot,
+//! where the silhouette's far contour shows.
+
+use std::cell::OnceCell;
+
+use super::evidence::{fast_atan2, orientation_bin, OrientationMap};
+use super::prepare::{inside_polygon, polygon_area};
+use crate::recognition::acquisition::convex_hull;
+
+/// Directions tried for the wall's shift.
+const WALL_DIRECTIONS: usize = 16;
+/// Shortest and longest wall shift tried, and the step, image pixels.
+const WALL_MIN_PX: f64 = 3.0;
+const WALL_MAX_PX: f64 = 30.0;
+const WALL_STEP_PX: f64 = 1.5;
+/// Outline samples every this many pixels.
+const OUTLINE_STEP_PX: f64 = 3.0;
+/// A shifted sample counts only this far outside the outline (nearer, the
+/// top face's own contour would support it).
+const OUTSIDE_PX: f64 = 2.5;
+/// Shifted samples outside the outline needed to judge a shift…
+const MIN_SHIFTED: usize = 10;
+/// …and the fraction of them an edge must support for the shift to be the
+/// wall's.
+const WALL_SUPPORTED: f64 = 0.6;
+/// Parts (the largest seen whole) the wall direction is looked for on.
+const DIRECTION_PARTS: usize = 2;
+
+/// A convex image outline sampled for the wall search: samples every
+/// [`OUTLINE_STEP_PX`] with their edge's normal bin, and the edges' lines
+/// (unit outward normal, offset) for the outside test.
+struct Sampled {
+    samples: Vec<([f64; 2], u8)>,
+    lines: Vec<([f64; 2], f64)>,
+}
+
+impl Sampled {
+    fn new(outline: &[[f64; 2]]) -> Sampled {
+        let n = outline.len();
+        let mut samples = Vec::new();
+        let mut lines = Vec::new();
+        // orientation of the polygon (outward normals point away from it)
+        let area2: f64 = (0..n)
+            .map(|i| {
+                let (a, b) = (outline[i], outline[(i + 1) % n]);
+                a[0] * b[1] - b[0] * a[1]
+            })
+            .sum();
+        let sign = if area2 >= 0.0 { 1.0 } else { -1.0 };
+        for i in 0..n {
+            let (a, b) = (outline[i], outline[(i + 1) % n]);
+            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+            let len = (dx * dx + dy * dy).sqrt();
+            if len < 1e-9 {
+                continue;
+            }
+            let normal = [sign * dy / len, -sign * dx / len];
+            lines.push((normal, normal[0] * a[0] + normal[1] * a[1]));
+            let bin = orientation_bin(fast_atan2(dy, dx) + std::f64::consts::FRAC_PI_2);
+            let k = (len / OUTLINE_STEP_PX).ceil() as usize;
+            samples.extend((0..k).map(|j| {
+                let t = j as f64 / k as f64;
+                ([a[0] + t * dx, a[1] + t * dy], bin)
+            }));
+        }
+        Sampled { samples, lines }
+    }
+
+    /// Fraction of the samples shifted by `v` falling [`OUTSIDE_PX`] outside
+    /// the outline (as far from one of its edges' lines) that an edge of the
+    /// sample's orientation supports; None when fewer than [`MIN_SHIFTED`],
+    /// or than a quarter of the samples, fall there (an elongated outline
+    /// shifted along itself hardly leaves itself).
+    fn support(&self, v: [f64; 2], omap: &OrientationMap) -> Option<f64> {
+        let (mut kept, mut hit) = (0usize, 0usize);
+        for &(p, bin) in &self.samples {
+            let q = [p[0] + v[0], p[1] + v[1]];
+            let outside = self
+                .lines
+                .iter()
+                .any(|&(nrm, c)| nrm[0] * q[0] + nrm[1] * q[1] - c >= OUTSIDE_PX);
+            if outside {
+                kept += 1;
+                hit += usize::from(omap.support(q[0], q[1], bin, None).is_some());
+            }
+        }
+        (kept >= MIN_SHIFTED.max(self.samples.len() / 4)).then(|| hit as f64 / kept as f64)
+    }
+
+    /// The best supported shift (at least [`WALL_SUPPORTED`]) among those in
+    /// direction `angles` at lengths from [`WALL_MIN_PX`] to [`WALL_MAX_PX`];
+    /// the longer of equally supported ones (the foot, not a line on the
+    /// wall). With its support.
+    fn best_shift(&self, angles: &[f64], omap: &OrientationMap) -> Option<(f64, [f64; 2])> {
+        let mut best: Option<(f64, [f64; 2])> = None;
+        for &a in angles {
+            let (s, c) = a.sin_cos();
+            let mut r = WALL_MIN_PX;
+            while r <= WALL_MAX_PX {
+                let v = [r * c, r * s];
+                if let Some(f) = self.support(v, omap) {
+                    let key = f + 0.002 * r;
+                    if f >= WALL_SUPPORTED && best.is_none_or(|(bk, _)| key > bk) {
+                        best = Some((key, v));
+                    }
+                }
+                r += WALL_STEP_PX;
+            }
+        }
+        best
+    }
+}
+
+/// The image direction (angle) from parts' top faces to their feet: the
+/// direction of the best supported wall shift ([`Sampled::best_shift`], all
+/// [`WALL_DIRECTIONS`]) of up to [`DIRECTION_PARTS`] of `outlines` (parts
+/// seen whole), the most compact first — an elongated part's outline
+/// shifted along its length hardly leaves itself, and round parts are the
+/// tall ones here. One camera sees all walls in about one direction. The
+/// longest wall found decides (the tallest part shows it best); None when
+/// none is found.
+pub(super) fn wall_direction(outlines: &[&[[f64; 2]]], omap: &OrientationMap) -> Option<f64> {
+    let compactness = |o: &[[f64; 2]]| {
+        let n = o.len();
+        let perimeter: f64 = (0..n)
+            .map(|i| {
+                let (a, b) = (o[i], o[(i + 1) % n]);
+                (b[0] - a[0]).hypot(b[1] - a[1])
+            })
+            .sum();
+        4.0 * std::f64::consts::PI * polygon_area(o).abs() / (perimeter * perimeter).max(1e-9)
+    };
+    // (compactness, centroid, outline)
+    type Part<'a> = (f64, [f64; 2], &'a [[f64; 2]]);
+    let mut parts: Vec<Part> = outlines
+        .iter()
+        .filter(|o| o.len() >= 3)
+        .map(|&o| {
+            let n = o.len() as f64;
+            let c = o
+                .iter()
+                .fold([0.0, 0.0], |s, p| [s[0] + p[0] / n, s[1] + p[1] / n]);
+            (compactness(o), c, o)
+        })
+        .collect();
+    parts.sort_by(|a, b| b.0.total_cmp(&a.0));
+    // one part found twice is one part
+    let mut distinct: Vec<Part> = Vec::new();
+    for p in parts {
+        if distinct.len() < DIRECTION_PARTS
+            && distinct
+                .iter()
+                .all(|d| (d.1[0] - p.1[0]).hypot(d.1[1] - p.1[1]) > DISTINCT_PX)
+        {
+            distinct.push(p);
+        }
+    }
+    let angles: Vec<f64> = (0..WALL_DIRECTIONS)
+        .map(|d| d as f64 * std::f64::consts::TAU / WALL_DIRECTIONS as f64)
+        .collect();
+    distinct
+        .iter()
+        .filter_map(|(_, _, o)| Sampled::new(o).best_shift(&angles, omap))
+        .max_by(|a, b| {
+            let len = |v: [f64; 2]| v[0].hypot(v[1]);
+            len(a.1).total_cmp(&len(b.1))
+        })
+        .map(|(_, v)| v[1].atan2(v[0]))
+}
+
+/// Two parts whose outlines' centroids lie nearer than this (image pixels)
+/// are one, for [`wall_direction`].
+const DISTINCT_PX: f64 = 5.0;
+
+/// The image shift from the top face of a part with image outline `outline`
+/// (convex) to its foot, along the image's wall direction `angle`: the
+/// shift whose outline samples falling outside the outline are best
+/// supported by edges of the outline's orientation (the silhouette's far
+/// contour), at least [`WALL_SUPPORTED`] of them. None when no shift is (a
+/// flat part, or a wall not in view).
+pub(super) fn wall_shift(
+    outline: &[[f64; 2]],
+    angle: f64,
+    omap: &OrientationMap,
+) -> Option<[f64; 2]> {
+    if outline.len() < 3 {
+        return None;
+    }
+    Sampled::new(outline)
+        .best_shift(&[angle], omap)
+        .map(|(_, v)| v)
+}
+
+/// The image region a part with image outline `outline` hides: the convex
+/// hull of its top face and its foot (`wall`, see [`wall_shift`]).
+pub(super) fn footprint(outline: &[[f64; 2]], wall: Option<[f64; 2]>) -> Vec<[f64; 2]> {
+    match wall {
+        None => outline.to_vec(),
+        Some(v) => {
+            let mut pts = outline.to_vec();
+            pts.extend(outline.iter().map(|p| [p[0] + v[0], p[1] + v[1]]));
+            convex_hull(&pts)
+        }
+    }
+}
+
+/// A part lying over others, with what it hides found only when asked
+/// about a place near it (most parts never are).
+pub(super) struct Hider {
+    outline: Vec<[f64; 2]>,
+    /// The outline's bounding box grown by [`WALL_MAX_PX`]: x0, y0, x1, y1.
+    reach: [f64; 4],
+    footprint: OnceCell<Vec<[f64; 2]>>,
+}
+
+impl Hider {
+    /// A part with image outline `outline` (convex).
+    pub(super) fn new(outline: Vec<[f64; 2]>) -> Hider {
+        let mut reach = [f64::MAX, f64::MAX, f64::MIN, f64::MIN];
+        for p in &outline {
+            reach = [
+                reach[0].min(p[0] - WALL_MAX_PX),
+                reach[1].min(p[1] - WALL_MAX_PX),
+                reach[2].max(p[0] + WALL_MAX_PX),
+                reach[3].max(p[1] + WALL_MAX_PX),
+            ];
+        }
+        Hider {
+            outline,
+            reach,
+            footprint: OnceCell::new(),
+        }
+    }
+
+    /// Whether image point `q` lies in what the part hides: its top face or
+    /// its wall ([`footprint`]; `wall_angle`: the image's wall direction,
+    /// see [`wall_direction`]).
+    pub(super) fn hides(
+        &self,
+        q: [f64; 2],
+        wall_angle: Option<f64>,
+        omap: &OrientationMap,
+    ) -> bool {
+        let [x0, y0, x1, y1] = self.reach;
+        if q[0] < x0 || q[0] > x1 || q[1] < y0 || q[1] > y1 {
+            return false;
+        }
+        let f = self.footprint.get_or_init(|| {
+            let wall = wall_angle.and_then(|a| wall_shift(&self.outline, a, omap));
+            footprint(&self.outline, wall)
+        });
+        inside_polygon(f, q)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 24-gon of radius `r` about `c`.
+    fn disc(c: [f64; 2], r: f64) -> Vec<[f64; 2]> {
+        (0..24)
+            .map(|k| {
+                let a = k as f64 * std::f64::consts::TAU / 24.0;
+                [c[0] + r * a.cos(), c[1] + r * a.sin()]
+            })
+            .collect()
+    }
+
+    /// Edge points along a circle of radius `r` about `c`, on the arcs
+    /// where `keep(angle)` holds (gradient along the radius).
+    fn circle_edges(c: [f64; 2], r: f64, keep: impl Fn(f64) -> bool) -> Vec<(f32, f32, f32, f32)> {
+        (0..720)
+            .map(|k| k as f64 * std::f64::consts::TAU / 720.0)
+            .filter(|&a| keep(a))
+            .map(|a| {
+                let (s, co) = a.sin_cos();
+                (
+                    (c[0] + r * co) as f32,
+                    (c[1] + r * s) as f32,
+                    co as f32,
+                    s as f32,
+                )
+            })
+            .collect()
+    }
+
+    /// A round part of radius 40 at (200, 150) whose wall shows 15 px below
+    /// its top face: the top face's contour and the lower half of the
+    /// foot's.
+    fn tall_disc() -> (Vec<[f64; 2]>, OrientationMap) {
+        let (c, foot) = ([200.0, 150.0], [200.0, 165.0]);
+        let mut pts = circle_edges(c, 40.0, |_| true);
+        pts.extend(circle_edges(foot, 40.0, |a| a.sin() > 0.0));
+        (disc(c, 40.0), OrientationMap::from_points(400, 300, pts))
+    }
+
+    #[test]
+    fn a_tall_parts_wall_is_found_below_it() {
+        let (outline, omap) = tall_disc();
+        let down = std::f64::consts::FRAC_PI_2;
+        assert_eq!(wall_direction(&[&outline], &omap), Some(down));
+        let v = wall_shift(&outline, down, &omap).expect("a wall");
+        assert!(
+            v[0].abs() < 1e-6 && (v[1] - 15.0).abs() <= WALL_STEP_PX,
+            "{v:?}"
+        );
+        // a flat part: its top face's contour alone
+        let flat =
+            OrientationMap::from_points(400, 300, circle_edges([200.0, 150.0], 40.0, |_| true));
+        assert_eq!(wall_direction(&[&outline], &flat), None);
+        assert_eq!(wall_shift(&outline, down, &flat), None);
+    }
+
+    #[test]
+    fn a_part_hides_its_wall_not_what_lies_beyond() {
+        let (outline, omap) = tall_disc();
+        let down = Some(std::f64::consts::FRAC_PI_2);
+        let hider = Hider::new(outline);
+        // on the top face, on the wall below it, beyond the foot, beside it
+        assert!(hider.hides([200.0, 150.0], down, &omap));
+        assert!(hider.hides([200.0, 200.0], down, &omap));
+        assert!(!hider.hides([200.0, 210.0], down, &omap));
+        assert!(!hider.hides([200.0, 100.0], down, &omap));
+        assert!(!hider.hides([150.0, 120.0], down, &omap));
+        // with no wall direction known, the top face alone
+        let hider = Hider::new(disc([200.0, 150.0], 40.0));
+        assert!(!hider.hides([200.0, 200.0], None, &omap));
+    }
+}
