@@ -859,15 +859,6 @@ impl Recognizer {
         // sides, with what lies over the part left out
         let hidden =
             |q: [f64; 2]| accepted.iter().any(|poly| inside_polygon(poly, q)) || occluded(q);
-        if face_evidence(&c.h, prep, &ev.omap, &hidden).textured() {
-            return Some("textured face");
-        }
-        if ev
-            .image
-            .is_some_and(|img| textured_end(&c.h, prep, &ev.omap, img, &hidden))
-        {
-            return Some("textured end");
-        }
         // a side running under a part lying over this one is hidden by
         // its wall too (an unseen stretch of a side next to an occluder's
         // outline)
@@ -879,6 +870,15 @@ impl Recognizer {
                     .iter()
                     .any(|(i, o)| *i != ci && o.hides(q, wall_angle, &ev.omap))
         };
+        if face_evidence(&c.h, prep, &ev.omap, &hidden_by_walls).textured() {
+            return Some("textured face");
+        }
+        if ev
+            .image
+            .is_some_and(|img| textured_end(&c.h, prep, &ev.omap, img, &hidden_by_walls))
+        {
+            return Some("textured end");
+        }
         if unexplained_side_end(&c.h, prep, &ev.omap, &hidden_by_walls) {
             return Some("side end");
         }
