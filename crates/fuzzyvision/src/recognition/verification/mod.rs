@@ -462,7 +462,7 @@ impl Recognizer {
             }
         };
         let mut cands: Vec<Candidate> = Vec::new();
-        let mut rejected: Vec<(usize, [f64; 2], f64)> = Vec::new();
+        let mut rejected: Vec<(usize, [f64; 2], f64, Homography)> = Vec::new();
         let mut verified = 0usize;
         let mut verified_poses: Vec<(usize, [f64; 2], Homography)> = Vec::new();
         let mut scratch = Scratch::default();
@@ -505,7 +505,11 @@ impl Recognizer {
             });
             let any_pose = rejected
                 .iter()
-                .filter(|r| r.0 == hy.part && dist(r.1, c0) < 0.1 * r.2.max(size0))
+                .filter(|r| {
+                    r.0 == hy.part
+                        && dist(r.1, c0) < 0.1 * r.2.max(size0)
+                        && pose_distance(&r.3, &h0, &part.outline) < REJECTED_POSE * size0
+                })
                 .count();
             // a hypothesis in the pose of one verified already refines the same
             let seen_pose = verified_poses.iter().any(|(p, c, h)| {
@@ -564,7 +568,7 @@ impl Recognizer {
                     center,
                 });
             } else {
-                rejected.push((hy.part, c0, size0));
+                rejected.push((hy.part, c0, size0, h0));
             }
         }
         (cands, verified)
@@ -1034,9 +1038,13 @@ pub(crate) fn detection_of(
 /// (intersection over union) are one instance reported twice.
 const DUPLICATE_OVERLAP: f64 = 0.5;
 
-/// After this many rejected hypotheses of a part around one place, in any
-/// poses, further ones there are skipped.
+/// After this many rejected hypotheses of a part around one place, in
+/// roughly one pose (outline within [`REJECTED_POSE`] of the part's size),
+/// further ones there are skipped.
 const MAX_REJECTED_AROUND: usize = 3;
+/// See [`MAX_REJECTED_AROUND`]: a hypothesis turned or mirrored about the
+/// same centre as rejected ones may be the right one.
+const REJECTED_POSE: f64 = 0.5;
 
 /// A hypothesis whose initial pose puts every outline vertex within this
 /// fraction of the part's size of an accepted candidate's is its duplicate.
