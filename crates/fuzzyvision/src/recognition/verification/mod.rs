@@ -462,7 +462,7 @@ impl Recognizer {
             }
         };
         let mut cands: Vec<Candidate> = Vec::new();
-        let mut rejected: Vec<(usize, [f64; 2], f64, Homography)> = Vec::new();
+        let mut rejected: Vec<Rejected> = Vec::new();
         let mut verified = 0usize;
         let mut verified_poses: Vec<(usize, [f64; 2], Homography)> = Vec::new();
         let mut scratch = Scratch::default();
@@ -503,21 +503,15 @@ impl Recognizer {
                             DUPLICATE_POSE
                         } * size0
             });
-            let any_pose = rejected
-                .iter()
-                .filter(|r| {
-                    r.0 == hy.part
-                        && dist(r.1, c0) < 0.1 * r.2.max(size0)
-                        && pose_distance(&r.3, &h0, &part.outline) < REJECTED_POSE * size0
-                })
-                .count();
+            let after_rejections =
+                rejected_around(&rejected, hy.part, &h0, c0, size0, &part.outline);
             // a hypothesis in the pose of one verified already refines the same
             let seen_pose = verified_poses.iter().any(|(p, c, h)| {
                 *p == hy.part
                     && dist(*c, c0) < 0.2 * size0
                     && pose_distance(h, &h0, &part.outline) < DUPLICATE_POSE * size0
             });
-            if near_accepted || seen_pose || any_pose >= MAX_REJECTED_AROUND {
+            if near_accepted || seen_pose || after_rejections {
                 note(hy, Some(c0), f64::NAN, HypothesisOutcome::Duplicate, None);
                 continue;
             }
@@ -568,7 +562,12 @@ impl Recognizer {
                     center,
                 });
             } else {
-                rejected.push((hy.part, c0, size0, h0));
+                rejected.push(Rejected {
+                    part: hy.part,
+                    center: c0,
+                    size: size0,
+                    h: h0,
+                });
             }
         }
         (cands, verified)
@@ -1037,6 +1036,39 @@ pub(crate) fn detection_of(
 /// Two detections of one part whose outlines overlap by more than this
 /// (intersection over union) are one instance reported twice.
 const DUPLICATE_OVERLAP: f64 = 0.5;
+
+/// A rejected hypothesis: its part, and its initial pose's centre, size and
+/// homography.
+struct Rejected {
+    part: usize,
+    center: [f64; 2],
+    size: f64,
+    h: Homography,
+}
+
+/// Whether a hypothesis of `part` in initial pose `h0` (centre `c0`, size
+/// `size0`, the part's outline `outline`) comes after
+/// [`MAX_REJECTED_AROUND`] rejected ones of the part around its place
+/// (centres within 0.1 of the size) in roughly its pose (outline within
+/// [`REJECTED_POSE`] of the size), and is skipped.
+fn rejected_around(
+    rejected: &[Rejected],
+    part: usize,
+    h0: &Homography,
+    c0: [f64; 2],
+    size0: f64,
+    outline: &[[f64; 2]],
+) -> bool {
+    rejected
+        .iter()
+        .filter(|r| {
+            r.part == part
+                && dist(r.center, c0) < 0.1 * r.size.max(size0)
+                && pose_distance(&r.h, h0, outline) < REJECTED_POSE * size0
+        })
+        .count()
+        >= MAX_REJECTED_AROUND
+}
 
 /// After this many rejected hypotheses of a part around one place, in
 /// roughly one pose (outline within [`REJECTED_POSE`] of the part's size),

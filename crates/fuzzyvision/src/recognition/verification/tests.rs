@@ -228,3 +228,77 @@ fn refinement_takes_the_top_face_line_not_the_longer_side_wall_foot() {
     let (_, lm) = match_model_with(&id, &model, None, &ev, 6.0, 10.0, &mut scratch);
     assert_eq!(lm[0], Some(foot));
 }
+
+#[test]
+fn rejections_around_a_place_in_other_poses_do_not_shadow_a_hypothesis() {
+    // a 100 × 20 part centred on (200, 100); three hypotheses rejected
+    // there, turned by 90°
+    let outline = [[-50.0, -10.0], [50.0, -10.0], [50.0, 10.0], [-50.0, 10.0]];
+    let along = synthetic::similarity(0.0, 1.0, 200.0, 100.0);
+    let across = synthetic::similarity(90.0, 1.0, 200.0, 100.0);
+    let size = 45.0;
+    let rejected_as = |h: &Homography| -> Vec<Rejected> {
+        (0..MAX_REJECTED_AROUND)
+            .map(|_| Rejected {
+                part: 0,
+                center: [200.0, 100.0],
+                size,
+                h: *h,
+            })
+            .collect()
+    };
+    let turned = rejected_as(&across);
+    // a hypothesis along the part is still verified…
+    assert!(!rejected_around(
+        &turned,
+        0,
+        &along,
+        [200.0, 100.0],
+        size,
+        &outline
+    ));
+    // …one in the rejected pose is skipped, of that part only
+    assert!(rejected_around(
+        &turned,
+        0,
+        &across,
+        [201.0, 100.0],
+        size,
+        &outline
+    ));
+    assert!(!rejected_around(
+        &turned,
+        1,
+        &across,
+        [201.0, 100.0],
+        size,
+        &outline
+    ));
+    // and so is one along the part after as many rejected along it
+    let same = rejected_as(&along);
+    assert!(rejected_around(
+        &same,
+        0,
+        &along,
+        [200.0, 100.0],
+        size,
+        &outline
+    ));
+    // fewer rejections, or farther away, do not count
+    assert!(!rejected_around(
+        &same[1..],
+        0,
+        &along,
+        [200.0, 100.0],
+        size,
+        &outline
+    ));
+    assert!(!rejected_around(
+        &same,
+        0,
+        &along,
+        [220.0, 100.0],
+        size,
+        &outline
+    ));
+}
