@@ -97,9 +97,10 @@
 //! its initial pose puts the part's outline within a fifth of the part's
 //! size of a hypothesis verified already or of a candidate's refined pose,
 //! when it lies near a candidate seen whole (score ≥ 0.9), or after three
-//! rejections around the same place — a nearby hypothesis in another pose
-//! (shifted by one hole, or mirrored by a bad conic-pair correspondence) is
-//! still verified, so a poor first pose cannot shadow the correct one.
+//! rejections around the same place in roughly its pose — a nearby
+//! hypothesis in another pose (shifted by one hole, or turned or mirrored by
+//! a bad conic-pair correspondence) is still verified, so a poor first pose
+//! cannot shadow the correct one.
 
 mod contradictions;
 mod evidence;
