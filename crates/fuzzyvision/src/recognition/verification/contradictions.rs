@@ -7,7 +7,9 @@ use image::RgbImage;
 use super::evidence::{
     fast_atan2, orientation_bin, projector, ImageEvidence, OrientationMap, END_CONTOUR_UNSUPPORTED,
 };
-use super::prepare::{inside_polygon, EndCheck, Prepared, HOLE_RING, SAMPLE_STEP};
+use super::prepare::{
+    inside_polygon, segment_distance, EndCheck, Prepared, HOLE_RING, SAMPLE_STEP,
+};
 use crate::geometry::Homography;
 use crate::recognition::colour;
 use crate::recognition::configurations::dist;
@@ -734,6 +736,31 @@ pub(super) fn pose_distance(a: &Homography, b: &Homography, outline: &[[f64; 2]]
             _ => f64::INFINITY,
         })
         .fold(0.0, f64::max)
+}
+
+/// How far apart the outline `outline` lies under `a` and under `b`, as
+/// regions: the largest distance of a mapped vertex of either from the
+/// other's mapped boundary, pixels (infinite when a vertex cannot be
+/// mapped). A symmetric part turned onto itself (a nut by 60°, a slat by
+/// 180°) lies where it lay.
+pub(super) fn outline_distance(a: &Homography, b: &Homography, outline: &[[f64; 2]]) -> f64 {
+    let map = |h: &Homography| -> Option<Vec<[f64; 2]>> {
+        outline.iter().map(|&p| h.apply_xy(p)).collect()
+    };
+    let (Some(pa), Some(pb)) = (map(a), map(b)) else {
+        return f64::INFINITY;
+    };
+    let from = |pts: &[[f64; 2]], poly: &[[f64; 2]]| {
+        let n = poly.len();
+        pts.iter()
+            .map(|&q| {
+                (0..n)
+                    .map(|j| segment_distance(poly[j], poly[(j + 1) % n], q))
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .fold(0.0, f64::max)
+    };
+    from(&pa, &pb).max(from(&pb, &pa))
 }
 
 /// Image positions of the model contour samples of `prep` under `h` that no

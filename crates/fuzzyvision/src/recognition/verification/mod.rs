@@ -136,8 +136,8 @@ use crate::geometry::Homography;
 
 use contradictions::{
     beside, face_beyond_end, face_evidence, hole_beyond_end, missing_through_opening,
-    next_hole_seen, openings_of, outline_overlap, pose_distance, shorter_part, textured_end,
-    two_materials, unexplained_side_end, unseen_samples, Opening,
+    next_hole_seen, openings_of, outline_distance, outline_overlap, pose_distance, shorter_part,
+    textured_end, two_materials, unexplained_side_end, unseen_samples, Opening,
 };
 pub(crate) use evidence::ImageEvidence;
 pub use evidence::OrientationMap;
@@ -1050,8 +1050,9 @@ struct Rejected {
 /// Whether a hypothesis of `part` in initial pose `h0` (centre `c0`, size
 /// `size0`, the part's outline `outline`) comes after
 /// [`MAX_REJECTED_AROUND`] rejected ones of the part around its place
-/// (centres within 0.1 of the size) in roughly its pose (outline within
-/// [`REJECTED_POSE`] of the size), and is skipped.
+/// (centres within 0.1 of the size) in roughly its pose (the outline lying
+/// within [`REJECTED_POSE`] of the size of where it lies,
+/// [`outline_distance`]), and is skipped.
 fn rejected_around(
     rejected: &[Rejected],
     part: usize,
@@ -1065,19 +1066,20 @@ fn rejected_around(
         .filter(|r| {
             r.part == part
                 && dist(r.center, c0) < 0.1 * r.size.max(size0)
-                && pose_distance(&r.h, h0, outline) < REJECTED_POSE * size0
+                && outline_distance(&r.h, h0, outline) < REJECTED_POSE * size0
         })
         .count()
         >= MAX_REJECTED_AROUND
 }
 
 /// After this many rejected hypotheses of a part around one place, in
-/// roughly one pose (outline within [`REJECTED_POSE`] of the part's size),
-/// further ones there are skipped.
+/// roughly one pose (outline within [`REJECTED_POSE`] of the part's size
+/// of where it lies), further ones there are skipped.
 const MAX_REJECTED_AROUND: usize = 3;
 /// See [`MAX_REJECTED_AROUND`]: a hypothesis turned or mirrored about the
-/// same centre as rejected ones may be the right one.
-const REJECTED_POSE: f64 = 0.5;
+/// same centre as rejected ones may be the right one, unless the part's
+/// outline lies where it lay (a symmetric part turned onto itself).
+const REJECTED_POSE: f64 = 0.2;
 
 /// A hypothesis whose initial pose puts every outline vertex within this
 /// fraction of the part's size of an accepted candidate's is its duplicate.

@@ -284,6 +284,16 @@ fn rejections_around_a_place_in_other_poses_do_not_shadow_a_hypothesis() {
         size,
         &outline
     ));
+    // a symmetric part turned onto itself lies where it lay
+    let flipped = synthetic::similarity(180.0, 1.0, 200.0, 100.0);
+    assert!(rejected_around(
+        &same,
+        0,
+        &flipped,
+        [200.0, 100.0],
+        size,
+        &outline
+    ));
     // fewer rejections, or farther away, do not count
     assert!(!rejected_around(
         &same[1..],
