@@ -25,7 +25,7 @@ const MIN_SHIFTED: usize = 10;
 /// …and the fraction of them an edge must support for the shift to be the
 /// wall's.
 const WALL_SUPPORTED: f64 = 0.6;
-/// Parts (the largest seen whole) the wall direction is looked for on.
+/// Parts seen whole (the most compact) the wall direction is looked for on.
 const DIRECTION_PARTS: usize = 2;
 
 /// A convex image outline sampled for the wall search: samples every
