@@ -194,6 +194,21 @@ pub(crate) struct Candidate {
     pub(crate) center: [f64; 2],
 }
 
+/// What may lie over a candidate in conflict resolution: the candidates
+/// seen whole (index, outline) and the detections accepted so far
+/// (outlines), with what each hides (its wall too, see [`footprint`]; the
+/// image's wall direction `wall_angle`), and the openings of those parts
+/// through which what lies under them shows (owner's index, opening).
+#[derive(Clone, Copy)]
+struct Overlying<'a> {
+    whole: &'a [(usize, Vec<[f64; 2]>)],
+    whole_hiders: &'a [(usize, Hider)],
+    openings: &'a [(usize, Opening)],
+    accepted: &'a [Vec<[f64; 2]>],
+    accepted_hiders: &'a [Hider],
+    wall_angle: Option<f64>,
+}
+
 /// Weight of a predicted but unsupported model contour sample against a
 /// supported one in a candidate's description gain (`Candidate::gain_with_occlusion`).
 pub const MISSING_WEIGHT: f64 = 0.5;
@@ -692,19 +707,22 @@ impl Recognizer {
                 }
             }
             if score >= params.accept_score && rejected_by.is_none() {
+                let over = Overlying {
+                    whole: &whole,
+                    whole_hiders: &whole_hiders,
+                    openings: &openings,
+                    accepted: &accepted_outlines,
+                    accepted_hiders: &accepted_hiders,
+                    wall_angle,
+                };
                 rejected_by = self.contradicted(
                     &c,
                     ci,
                     outline,
                     ev,
-                    &whole,
-                    &whole_hiders,
-                    &openings,
+                    &over,
                     &neighbours,
                     &all,
-                    &accepted_outlines,
-                    &accepted_hiders,
-                    wall_angle,
                     &claimed,
                     params,
                     &mut scratch,
@@ -813,12 +831,12 @@ impl Recognizer {
     /// it, two materials around its holes, a textured face, an end
     /// running on over a textured table, a long side
     /// ending in an unexplained unseen stretch, its face missing through the
-    /// opening of a part it would lie under (`openings`: a tyre's bore,
-    /// of parts seen whole or accepted), its next hole seen beyond an
+    /// opening of a part it would lie under (a tyre's bore, among the
+    /// openings in `over`), its next hole seen beyond an
     /// unseen end (as a conic, or in the image's colours), or its face
     /// running on past an unseen end into a longer candidate (`all`) — with
-    /// what lies under the detections accepted so far (`accepted`) or under
-    /// other candidates seen whole (`whole`) left out. Returns the test that
+    /// what lies under the detections accepted so far or under other
+    /// candidates seen whole (`over`) left out. Returns the test that
     /// contradicts it (for the trace).
     #[allow(clippy::too_many_arguments)]
     fn contradicted(
@@ -827,14 +845,9 @@ impl Recognizer {
         ci: usize,
         outline: &[[f64; 2]],
         ev: &ImageEvidence<'_>,
-        whole: &[(usize, Vec<[f64; 2]>)],
-        whole_hiders: &[(usize, Hider)],
-        openings: &[(usize, Opening)],
+        over: &Overlying<'_>,
         neighbours: &[(usize, Vec<[f64; 2]>)],
         all: &[(usize, f64, Vec<[f64; 2]>)],
-        accepted: &[Vec<[f64; 2]>],
-        accepted_hiders: &[Hider],
-        wall_angle: Option<f64>,
         claimed: &[bool],
         params: &RecognitionParams,
         scratch: &mut Scratch,
@@ -843,6 +856,14 @@ impl Recognizer {
             return None;
         }
         let prep = &self.parts[c.part];
+        let Overlying {
+            whole,
+            whole_hiders,
+            openings,
+            accepted,
+            accepted_hiders,
+            wall_angle,
+        } = *over;
         let occluded = |q: [f64; 2]| {
             whole
                 .iter()
