@@ -393,8 +393,8 @@ pub(super) fn textured_end(
     })
 }
 
-/// An opening through a part found whole, in the image: where what lies
-/// under that part shows through it (see [`Prepared::openings`]).
+/// An opening through a part seen whole or accepted, in the image: where
+/// what lies under that part shows through it (see [`Prepared::openings`]).
 pub(super) struct Opening {
     /// The opening's polygon, image frame.
     pub(super) polygon: Vec<[f64; 2]>,
@@ -422,8 +422,8 @@ pub(super) fn openings_of(h: &Homography, prep: &Prepared, image: &RgbImage) -> 
 
 /// Whether the face of `prep` under `h` — of a chromatic material, measured
 /// where it is in view and not `hidden` — fails to show through the
-/// openings of other parts found whole (`openings`) that it would lie
-/// under: of its interior probes inside them (at least
+/// openings of other parts seen whole or accepted (`openings`) that it
+/// would lie under: of its interior probes inside them (at least
 /// [`MIN_THROUGH_PROBES`]), less than [`THROUGH_SAME`] show its material and
 /// more than [`THROUGH_OTHER`] neither its material nor the opening's part's
 /// own (its walls). The candidate runs on under that part where the part's

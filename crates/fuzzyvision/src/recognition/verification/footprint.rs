@@ -210,14 +210,17 @@ pub(super) fn footprint(outline: &[[f64; 2]], wall: Option<[f64; 2]>) -> Vec<[f6
 /// about a place near it (most parts never are).
 pub(super) struct Hider {
     outline: Vec<[f64; 2]>,
+    /// The image's wall direction (see [`wall_direction`]).
+    wall_angle: Option<f64>,
     /// The outline's bounding box grown by [`WALL_MAX_PX`]: x0, y0, x1, y1.
     reach: [f64; 4],
     footprint: OnceCell<Vec<[f64; 2]>>,
 }
 
 impl Hider {
-    /// A part with image outline `outline` (convex).
-    pub(super) fn new(outline: Vec<[f64; 2]>) -> Hider {
+    /// A part with image outline `outline` (convex) in an image whose walls
+    /// run in direction `wall_angle` (see [`wall_direction`]).
+    pub(super) fn new(outline: Vec<[f64; 2]>, wall_angle: Option<f64>) -> Hider {
         let mut reach = [f64::MAX, f64::MAX, f64::MIN, f64::MIN];
         for p in &outline {
             reach = [
@@ -229,26 +232,23 @@ impl Hider {
         }
         Hider {
             outline,
+            wall_angle,
             reach,
             footprint: OnceCell::new(),
         }
     }
 
     /// Whether image point `q` lies in what the part hides: its top face or
-    /// its wall ([`footprint`]; `wall_angle`: the image's wall direction,
-    /// see [`wall_direction`]).
-    pub(super) fn hides(
-        &self,
-        q: [f64; 2],
-        wall_angle: Option<f64>,
-        omap: &OrientationMap,
-    ) -> bool {
+    /// its wall ([`footprint`], the wall found in `omap`).
+    pub(super) fn hides(&self, q: [f64; 2], omap: &OrientationMap) -> bool {
         let [x0, y0, x1, y1] = self.reach;
         if q[0] < x0 || q[0] > x1 || q[1] < y0 || q[1] > y1 {
             return false;
         }
         let f = self.footprint.get_or_init(|| {
-            let wall = wall_angle.and_then(|a| wall_shift(&self.outline, a, omap));
+            let wall = self
+                .wall_angle
+                .and_then(|a| wall_shift(&self.outline, a, omap));
             footprint(&self.outline, wall)
         });
         inside_polygon(f, q)
@@ -318,15 +318,15 @@ mod tests {
     fn a_part_hides_its_wall_not_what_lies_beyond() {
         let (outline, omap) = tall_disc();
         let down = Some(std::f64::consts::FRAC_PI_2);
-        let hider = Hider::new(outline);
+        let hider = Hider::new(outline, down);
         // on the top face, on the wall below it, beyond the foot, beside it
-        assert!(hider.hides([200.0, 150.0], down, &omap));
-        assert!(hider.hides([200.0, 200.0], down, &omap));
-        assert!(!hider.hides([200.0, 210.0], down, &omap));
-        assert!(!hider.hides([200.0, 100.0], down, &omap));
-        assert!(!hider.hides([150.0, 120.0], down, &omap));
+        assert!(hider.hides([200.0, 150.0], &omap));
+        assert!(hider.hides([200.0, 200.0], &omap));
+        assert!(!hider.hides([200.0, 210.0], &omap));
+        assert!(!hider.hides([200.0, 100.0], &omap));
+        assert!(!hider.hides([150.0, 120.0], &omap));
         // with no wall direction known, the top face alone
-        let hider = Hider::new(disc([200.0, 150.0], 40.0));
-        assert!(!hider.hides([200.0, 200.0], None, &omap));
+        let hider = Hider::new(disc([200.0, 150.0], 40.0), None);
+        assert!(!hider.hides([200.0, 200.0], &omap));
     }
 }

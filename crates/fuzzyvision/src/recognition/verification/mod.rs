@@ -196,9 +196,9 @@ pub(crate) struct Candidate {
 
 /// What may lie over a candidate in conflict resolution: the candidates
 /// seen whole (index, outline) and the detections accepted so far
-/// (outlines), with what each hides (its wall too, see [`footprint`]; the
-/// image's wall direction `wall_angle`), and the openings of those parts
-/// through which what lies under them shows (owner's index, opening).
+/// (outlines), with what each hides (its wall too, see [`footprint`]), and
+/// the openings of those parts through which what lies under them shows
+/// (owner's index, opening).
 #[derive(Clone, Copy)]
 struct Overlying<'a> {
     whole: &'a [(usize, Vec<[f64; 2]>)],
@@ -206,7 +206,6 @@ struct Overlying<'a> {
     openings: &'a [(usize, Opening)],
     accepted: &'a [Vec<[f64; 2]>],
     accepted_hiders: &'a [Hider],
-    wall_angle: Option<f64>,
 }
 
 /// Weight of a predicted but unsupported model contour sample against a
@@ -653,14 +652,14 @@ impl Recognizer {
         // parts seen whole may lie over others and explain their missing rest
         let whole = outlined(WHOLE_SCORE);
         // …and hide what lies under their top face and wall
-        let whole_hiders: Vec<(usize, Hider)> = whole
-            .iter()
-            .map(|(i, o)| (*i, Hider::new(o.clone())))
-            .collect();
         let wall_angle = footprint::wall_direction(
             &whole.iter().map(|(_, o)| o.as_slice()).collect::<Vec<_>>(),
             &ev.omap,
         );
+        let whole_hiders: Vec<(usize, Hider)> = whole
+            .iter()
+            .map(|(i, o)| (*i, Hider::new(o.clone(), wall_angle)))
+            .collect();
         // what lies under the parts seen whole shows through their openings
         let mut openings: Vec<(usize, Opening)> = ev
             .image
@@ -713,7 +712,6 @@ impl Recognizer {
                     openings: &openings,
                     accepted: &accepted_outlines,
                     accepted_hiders: &accepted_hiders,
-                    wall_angle,
                 };
                 rejected_by = self.contradicted(
                     &c,
@@ -758,7 +756,7 @@ impl Recognizer {
                 }
                 c.score = score;
                 accepted_outlines.push(outline.clone());
-                accepted_hiders.push(Hider::new(outline.clone()));
+                accepted_hiders.push(Hider::new(outline.clone(), wall_angle));
                 accepted_parts.push(c.part);
                 out.push(c);
             }
@@ -862,7 +860,6 @@ impl Recognizer {
             openings,
             accepted,
             accepted_hiders,
-            wall_angle,
         } = *over;
         let occluded = |q: [f64; 2]| {
             whole
@@ -888,12 +885,10 @@ impl Recognizer {
         // its wall too (an unseen stretch of a side next to an occluder's
         // outline)
         let hidden_by_walls = |q: [f64; 2]| {
-            accepted_hiders
-                .iter()
-                .any(|o| o.hides(q, wall_angle, &ev.omap))
+            accepted_hiders.iter().any(|o| o.hides(q, &ev.omap))
                 || whole_hiders
                     .iter()
-                    .any(|(i, o)| *i != ci && o.hides(q, wall_angle, &ev.omap))
+                    .any(|(i, o)| *i != ci && o.hides(q, &ev.omap))
         };
         if face_evidence(&c.h, prep, &ev.omap, &hidden_by_walls).textured() {
             return Some("textured face");

@@ -46,10 +46,10 @@ pub(super) struct Prepared {
 }
 
 /// Openings' polygons keep this fraction of their conic's size.
-pub(super) const OPENING_SHRINK: f64 = 0.6;
+const OPENING_SHRINK: f64 = 0.6;
 /// An opening's conic is at least this fraction of the part's size (the
 /// radius of a disc of its outline's area).
-pub(super) const OPENING_MIN_SIZE: f64 = 0.4;
+const OPENING_MIN_SIZE: f64 = 0.4;
 
 /// A hole through a part's face: its contour samples
 /// `samples[range.0..range.1]` and probes on the face around it
