@@ -191,6 +191,17 @@ impl OrientationMap {
         })
     }
 
+    /// Whether the pixel at `(xi, yi)` is an edge pixel whose orientation is
+    /// within one bin of `bin` (image border excluded).
+    pub(super) fn compatible_at(&self, xi: i64, yi: i64, bin: u8) -> bool {
+        if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
+            return false;
+        }
+        let e = self.bins[yi as usize * self.width + xi as usize] as i32;
+        let d = (e - bin as i32).rem_euclid(BINS);
+        e != 0 && (d <= 1 || d >= BINS - 1)
+    }
+
     /// Number of edge pixels.
     pub fn count(&self) -> usize {
         self.bins.iter().filter(|&&b| b != 0).count()

@@ -20,7 +20,13 @@
 //!    every matched line is nearly parallel (a slat without its end lines)
 //!    the poles of the lines with respect to the matched conics are added
 //!    as points: centres on the axis and sides parallel to it leave a
-//!    shear along the axis free.
+//!    shear along the axis free. A pose that scores at least the acceptance
+//!    threshold is then *polished* on the edges themselves: every contour
+//!    sample is matched to the nearest compatible edge pixel along its
+//!    normal (within 2 px) and the homography re-estimated point-to-line,
+//!    three rounds; the better-scoring pose is kept. A long part's far end,
+//!    extrapolated from the features seen at the other, lands a few pixels
+//!    off otherwise and finds no support within a pixel.
 //! 3. **Score**: the model's contours are sampled every 2 reference pixels
 //!    and projected; a sample is supported when an edge pixel within one
 //!    pixel has a gradient direction within ±22.5° of the projected normal.
@@ -145,7 +151,7 @@ use evidence::{hole_support, sample_support_unclaimed, score_samples, Scratch};
 use footprint::Hider;
 pub use pose::MAX_ANISOTROPY;
 pub(crate) use pose::{initial_homography, match_model_exclusive};
-use pose::{plausible, refine};
+use pose::{plausible, polish, refine};
 use prepare::{inside_polygon, polygon_area, prepare, segment_distance, Prepared};
 
 /// A candidate scoring at least this is seen whole: it may occlude others.
@@ -535,7 +541,32 @@ impl Recognizer {
             let h = refine(h0, prep, ev, &mut scratch, |h| {
                 plausible(h, part, prep, params).is_some()
             });
-            let (score, pixels) = self.score(&h, hy.part, ev, None, params, &mut scratch);
+            let (mut score, mut pixels) = self.score(&h, hy.part, ev, None, params, &mut scratch);
+            // a candidate's pose is polished on the edges themselves; the
+            // better-supported pose is kept (not when a candidate in this
+            // pose, polished already, scores as well)
+            let mut h = h;
+            let same_pose = |c: &Candidate, h: &Homography, center: [f64; 2]| {
+                c.part == hy.part
+                    && dist(c.center, center) < 0.2 * size0
+                    && pose_distance(&c.h, h, &part.outline) < DUPLICATE_POSE * size0
+            };
+            let known = |h: &Homography, score: f64| {
+                let center = h.apply_xy(part.center).unwrap_or(c0);
+                cands
+                    .iter()
+                    .any(|c| same_pose(c, h, center) && c.score >= score)
+            };
+            if score >= params.accept_score && !prep.sides.is_empty() && !known(&h, score) {
+                if let Some(hp) = polish(&h, prep, &ev.omap)
+                    .filter(|hp| plausible(hp, part, prep, params).is_some())
+                {
+                    let (sp, pp) = self.score(&hp, hy.part, ev, None, params, &mut scratch);
+                    if sp > score {
+                        (h, score, pixels) = (hp, sp, pp);
+                    }
+                }
+            }
             let center = h.apply_xy(part.center).unwrap_or(c0);
             note(
                 hy,
@@ -554,11 +585,7 @@ impl Recognizer {
                 // another hypothesis may land on an instance already found after refinement
                 // (same centre is not enough: two slats crossing at their
                 // middles share it)
-                if let Some(c) = cands.iter_mut().find(|c| {
-                    c.part == hy.part
-                        && dist(c.center, center) < 0.2 * size0
-                        && pose_distance(&c.h, &h, &part.outline) < DUPLICATE_POSE * size0
-                }) {
+                if let Some(c) = cands.iter_mut().find(|c| same_pose(c, &h, center)) {
                     if score > c.score {
                         c.h = h;
                         c.score = score;

@@ -3,7 +3,9 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::evidence::{ImageEvidence, Scratch};
+use super::evidence::{
+    fast_atan2, orientation_bin, round_i64, ImageEvidence, OrientationMap, Scratch,
+};
 use super::prepare::{polygon_area, Prepared};
 use crate::geometry::Homography;
 use crate::recognition::configurations::{dist, Configuration, Conic, Primitives, Segment};
@@ -582,4 +584,154 @@ pub(super) fn match_model_with(
         lm[li] = best.map(|b| b.1);
     }
     (cm, lm)
+}
+
+/// Search ranges along each projected sample's normal, pixels, one per
+/// round of [`polish`].
+const POLISH_REACH: [f64; 3] = [2.0, 2.0, 1.5];
+/// Least matched samples for a round of [`polish`].
+const POLISH_MIN: usize = 12;
+/// [`polish`] matches every this many contour samples (spaced
+/// [`SAMPLE_STEP`](super::prepare::SAMPLE_STEP) apart): plenty for eight
+/// unknowns.
+const POLISH_STRIDE: usize = 2;
+
+/// Moves `h` onto the image's edges: each model contour sample is matched
+/// to the nearest compatible edge pixel along its projected normal (within
+/// [`POLISH_REACH`]) and `h` re-estimated so that every sample falls on the
+/// line through its match along the contour (point-to-line: a sample only
+/// says where the contour lies across itself). Refinement on fitted
+/// features can leave a long part's far end a few pixels off (its pose
+/// extrapolated from holes and sides seen at the other end); its end
+/// contour then finds no support within a pixel. `None` when too few
+/// samples find an edge, or when the pose does not move.
+pub(super) fn polish(
+    h0: &Homography,
+    prep: &Prepared,
+    omap: &OrientationMap,
+) -> Option<Homography> {
+    let mut h = *h0;
+    for reach in POLISH_REACH {
+        let m = *h.matrix();
+        let proj = |p: [f64; 2]| {
+            let w = m[(2, 0)] * p[0] + m[(2, 1)] * p[1] + m[(2, 2)];
+            (w.abs() > 1e-12).then(|| {
+                [
+                    (m[(0, 0)] * p[0] + m[(0, 1)] * p[1] + m[(0, 2)]) / w,
+                    (m[(1, 0)] * p[0] + m[(1, 1)] * p[1] + m[(1, 2)]) / w,
+                ]
+            })
+        };
+        // (model point, image line through its match)
+        let mut pairs: Vec<([f64; 2], [f64; 3])> = Vec::new();
+        for s in prep.samples.iter().step_by(POLISH_STRIDE) {
+            let (Some(a), Some(b)) = (proj(s.p), proj([s.p[0] + s.t[0], s.p[1] + s.t[1]])) else {
+                continue;
+            };
+            let (tx, ty) = (b[0] - a[0], b[1] - a[1]);
+            let len = (tx * tx + ty * ty).sqrt();
+            if len < 1e-9 {
+                continue;
+            }
+            let n = [-ty / len, tx / len];
+            let bin = orientation_bin(fast_atan2(n[1], n[0]));
+            let steps = (2.0 * reach) as i32;
+            let found = (0..=2 * steps).find_map(|k| {
+                // 0, +½, −½, +1, −1, …
+                let d = if k % 2 == 1 {
+                    0.5 * f64::from(k / 2 + 1)
+                } else {
+                    -0.5 * f64::from(k / 2)
+                };
+                let q = [a[0] + d * n[0], a[1] + d * n[1]];
+                omap.compatible_at(round_i64(q[0]), round_i64(q[1]), bin)
+                    .then_some(q)
+            });
+            if let Some(q) = found {
+                pairs.push((s.p, [n[0], n[1], -(n[0] * q[0] + n[1] * q[1])]));
+            }
+        }
+        if pairs.len() < POLISH_MIN {
+            return None;
+        }
+        let next = point_line_dlt(&pairs)?;
+        let moved = moved_px(&h, &next, prep);
+        h = next;
+        if moved < POLISH_SETTLED_PX {
+            break;
+        }
+    }
+    (moved_px(h0, &h, prep) >= POLISH_SETTLED_PX).then_some(h)
+}
+
+/// A round of [`polish`] moving no contour sample farther than this has
+/// settled, pixels; a polished pose no farther than this from where it
+/// started is no change.
+const POLISH_SETTLED_PX: f64 = 0.25;
+
+/// How far the corners of the box around `prep`'s contour samples move from
+/// `a` to `b`, pixels (the largest of the four; infinite when one cannot be
+/// mapped).
+fn moved_px(a: &Homography, b: &Homography, prep: &Prepared) -> f64 {
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for s in &prep.samples {
+        for k in 0..2 {
+            lo[k] = lo[k].min(s.p[k]);
+            hi[k] = hi[k].max(s.p[k]);
+        }
+    }
+    [
+        [lo[0], lo[1]],
+        [hi[0], lo[1]],
+        [hi[0], hi[1]],
+        [lo[0], hi[1]],
+    ]
+    .iter()
+    .map(|&p| match (a.apply_xy(p), b.apply_xy(p)) {
+        (Some(u), Some(v)) => (u[0] - v[0]).hypot(u[1] - v[1]),
+        _ => f64::INFINITY,
+    })
+    .fold(0.0, f64::max)
+}
+
+/// The homography `H` minimising Σ (lᵀ H p)² over (model point p, image
+/// line l) pairs, each line a unit normal and offset — so each term is the
+/// image distance of the projected point from its line, to first order —
+/// after Hartley conditioning of the points and the lines' feet.
+fn point_line_dlt(pairs: &[([f64; 2], [f64; 3])]) -> Option<Homography> {
+    let cond = |pts: &mut dyn Iterator<Item = [f64; 2]>| -> Matrix3<f64> {
+        let v: Vec<[f64; 2]> = pts.collect();
+        let n = v.len() as f64;
+        let (cx, cy) = (
+            v.iter().map(|p| p[0]).sum::<f64>() / n,
+            v.iter().map(|p| p[1]).sum::<f64>() / n,
+        );
+        let md = v.iter().map(|p| (p[0] - cx).hypot(p[1] - cy)).sum::<f64>() / n;
+        let k = if md > 1e-12 {
+            std::f64::consts::SQRT_2 / md
+        } else {
+            1.0
+        };
+        Matrix3::new(k, 0.0, -k * cx, 0.0, k, -k * cy, 0.0, 0.0, 1.0)
+    };
+    let tm = cond(&mut pairs.iter().map(|(p, _)| *p));
+    // the feet of the lines (nearest points to the origin)
+    let ti = cond(&mut pairs.iter().map(|(_, l)| [-l[2] * l[0], -l[2] * l[1]]));
+    let ti_inv_t = ti.try_inverse()?.transpose();
+    let mut ata = nalgebra::SMatrix::<f64, 9, 9>::zeros();
+    for (p, l) in pairs {
+        let pt = tm * Vector3::new(p[0], p[1], 1.0);
+        let lt = ti_inv_t * Vector3::new(l[0], l[1], l[2]);
+        let row = nalgebra::SVector::<f64, 9>::from_fn(|k, _| lt[k / 3] * pt[k % 3]);
+        ata += row * row.transpose();
+    }
+    let eig = nalgebra::SymmetricEigen::new(ata);
+    let (kmin, _) = eig
+        .eigenvalues
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(b.1))?;
+    let v = eig.eigenvectors.column(kmin);
+    let hn = Matrix3::from_fn(|r, c| v[3 * r + c]);
+    Homography::new(ti.try_inverse()? * hn * tm).ok()
 }

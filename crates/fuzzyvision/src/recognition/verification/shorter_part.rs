@@ -1,4 +1,3 @@
-use super::super::acquisition::{learn_part_from_features, LearnParams, ViewFeatures};
 use super::super::configurations::tests::slat_prims;
 use super::contradictions::*;
 use super::evidence::*;
@@ -9,29 +8,6 @@ use super::*;
 use crate::edges::Edges;
 use crate::recognition::configurations::{Primitives, Segment};
 use nalgebra::Vector3;
-
-fn slat7_recognizer() -> (Recognizer, Homography) {
-    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
-    let hs: Vec<Homography> = (0..4)
-        .map(|k| similarity(25.0 * k as f64, 1.0 + 0.05 * k as f64, 320.0, 240.0))
-        .collect();
-    let views: Vec<ViewFeatures> = hs
-        .iter()
-        .map(|h| {
-            let (edges, features) = view_of(&map_prims(&slat7, h), 640, 480);
-            ViewFeatures {
-                image: None,
-                edges,
-                features,
-            }
-        })
-        .collect();
-    let m7 = learn_part_from_features("slat7", &views, &LearnParams::default()).unwrap();
-    let reference = hs[m7.reference_view];
-    let mut mb = ModelBase::new();
-    mb.upsert(m7);
-    (Recognizer::new(mb), reference)
-}
 
 #[test]
 fn a_slat5_is_not_taken_for_a_slat7_running_on_into_nothing() {

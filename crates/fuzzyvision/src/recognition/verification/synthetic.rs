@@ -3,6 +3,8 @@ use super::*;
 use crate::edges::{EdgeChain, EdgePoint};
 use crate::features::{EllipseFeature, LineFeature};
 use crate::geometry::Ellipse;
+use crate::recognition::acquisition::{learn_part_from_features, LearnParams, ViewFeatures};
+use crate::recognition::configurations::tests::slat_prims;
 use crate::recognition::configurations::{Conic, Primitives, Segment};
 use nalgebra::Vector3;
 
@@ -108,4 +110,29 @@ pub(crate) fn similarity(angle_deg: f64, scale: f64, tx: f64, ty: f64) -> Homogr
         1.0,
     ))
     .unwrap()
+}
+
+/// A recogniser knowing only a 7-hole slat (learned from four exact views),
+/// and the reference view's pose.
+pub(crate) fn slat7_recognizer() -> (Recognizer, Homography) {
+    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    let hs: Vec<Homography> = (0..4)
+        .map(|k| similarity(25.0 * k as f64, 1.0 + 0.05 * k as f64, 320.0, 240.0))
+        .collect();
+    let views: Vec<ViewFeatures> = hs
+        .iter()
+        .map(|h| {
+            let (edges, features) = view_of(&map_prims(&slat7, h), 640, 480);
+            ViewFeatures {
+                image: None,
+                edges,
+                features,
+            }
+        })
+        .collect();
+    let m7 = learn_part_from_features("slat7", &views, &LearnParams::default()).unwrap();
+    let reference = hs[m7.reference_view];
+    let mut mb = ModelBase::new();
+    mb.upsert(m7);
+    (Recognizer::new(mb), reference)
 }

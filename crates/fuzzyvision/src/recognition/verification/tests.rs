@@ -312,3 +312,38 @@ fn rejections_around_a_place_in_other_poses_do_not_shadow_a_hypothesis() {
         &outline
     ));
 }
+
+#[test]
+fn polishing_moves_a_pose_a_little_off_onto_the_edges() {
+    // a slat7 drawn exactly, and its pose turned by 1°, scaled by 1 % and
+    // shifted 2.5 px along the slat: the far end's contour falls off its
+    // edges; polishing on the edges brings the pose back onto the slat
+    let (rec, reference) = synthetic::slat7_recognizer();
+    let params = RecognitionParams::default();
+    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    let h7 = synthetic::similarity(10.0, 1.0, 320.0, 240.0);
+    let (edges, features) = synthetic::view_of(&synthetic::map_prims(&slat7, &h7), 640, 480);
+    let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+    let from_reference = reference.matrix().try_inverse().unwrap();
+    let truth = Homography::new(h7.matrix() * from_reference).unwrap();
+    let nudge = synthetic::similarity(1.0, 1.01, 2.5, 0.0);
+    let off = Homography::new(h7.matrix() * nudge.matrix() * from_reference).unwrap();
+    let outline = &rec.model.parts[0].outline;
+    let score = |h: &Homography| {
+        rec.score(h, 0, &ev, None, &params, &mut Scratch::default())
+            .0
+    };
+    let polished = polish(&off, &rec.parts[0], &ev.omap).expect("enough matches");
+    assert!(pose_distance(&off, &truth, outline) > 4.0);
+    assert!(
+        pose_distance(&polished, &truth, outline) < 0.75,
+        "{}",
+        pose_distance(&polished, &truth, outline)
+    );
+    assert!(
+        score(&polished) > score(&off) + 0.2,
+        "{} {}",
+        score(&off),
+        score(&polished)
+    );
+}
