@@ -156,6 +156,9 @@ use prepare::{inside_polygon, polygon_area, prepare, segment_distance, Prepared}
 
 /// A candidate scoring at least this is seen whole: it may occlude others.
 const WHOLE_SCORE: f64 = 0.9;
+/// A candidate scoring at least this is not polished (see [`pose::polish`]):
+/// its pose lies on its edges already.
+const POLISHED_SCORE: f64 = 0.95;
 /// See [`Recognizer::promote_better_seen`]: score margin…
 const PAIR_MARGIN: f64 = 0.2;
 /// …outline overlap (intersection over union)…
@@ -557,7 +560,10 @@ impl Recognizer {
                     .iter()
                     .any(|c| same_pose(c, h, center) && c.score >= score)
             };
-            if score >= params.accept_score && !prep.sides.is_empty() && !known(&h, score) {
+            if (params.accept_score..POLISHED_SCORE).contains(&score)
+                && !prep.sides.is_empty()
+                && !known(&h, score)
+            {
                 if let Some(hp) = polish(&h, prep, &ev.omap)
                     .filter(|hp| plausible(hp, part, prep, params).is_some())
                 {
