@@ -4,7 +4,7 @@
 use nalgebra::{Matrix3, Vector3};
 
 use super::evidence::{
-    fast_atan2, orientation_bin, round_i64, ImageEvidence, OrientationMap, Scratch,
+    fast_atan2, orientation_bin, projector, round_i64, ImageEvidence, OrientationMap, Scratch,
 };
 use super::prepare::{polygon_area, Prepared};
 use crate::geometry::Homography;
@@ -613,15 +613,7 @@ pub(super) fn polish(
     let mut h = *h0;
     for reach in POLISH_REACH {
         let m = *h.matrix();
-        let proj = |p: [f64; 2]| {
-            let w = m[(2, 0)] * p[0] + m[(2, 1)] * p[1] + m[(2, 2)];
-            (w.abs() > 1e-12).then(|| {
-                [
-                    (m[(0, 0)] * p[0] + m[(0, 1)] * p[1] + m[(0, 2)]) / w,
-                    (m[(1, 0)] * p[0] + m[(1, 1)] * p[1] + m[(1, 2)]) / w,
-                ]
-            })
-        };
+        let proj = projector(&m);
         // (model point, image line through its match)
         let mut pairs: Vec<([f64; 2], [f64; 3])> = Vec::new();
         for s in prep.samples.iter().step_by(POLISH_STRIDE) {
