@@ -20,8 +20,10 @@
 //!    every matched line is nearly parallel (a slat without its end lines)
 //!    the poles of the lines with respect to the matched conics are added
 //!    as points: centres on the axis and sides parallel to it leave a
-//!    shear along the axis free. A pose that scores at least the acceptance
-//!    threshold is then *polished* on the edges themselves: every contour
+//!    shear along the axis free. The pose of an elongated part that scores
+//!    at least the acceptance threshold but under 0.95 (and better than any
+//!    candidate in that pose so far) is then *polished* on the edges
+//!    themselves: every contour
 //!    sample is matched to the nearest compatible edge pixel along its
 //!    normal (within 2 px) and the homography re-estimated point-to-line,
 //!    three rounds; the better-scoring pose is kept. A long part's far end,
