@@ -611,6 +611,7 @@ pub(super) fn polish(
     omap: &OrientationMap,
 ) -> Option<Homography> {
     let mut h = *h0;
+    let corners = sample_box(prep);
     for reach in POLISH_REACH {
         let m = *h.matrix();
         let proj = projector(&m);
@@ -647,13 +648,13 @@ pub(super) fn polish(
             return None;
         }
         let next = point_line_dlt(&pairs)?;
-        let moved = moved_px(&h, &next, prep);
+        let moved = moved_px(&h, &next, &corners);
         h = next;
         if moved < POLISH_SETTLED_PX {
             break;
         }
     }
-    (moved_px(h0, &h, prep) >= POLISH_SETTLED_PX).then_some(h)
+    (moved_px(h0, &h, &corners) >= POLISH_SETTLED_PX).then_some(h)
 }
 
 /// A round of [`polish`] moving no contour sample farther than this has
@@ -661,10 +662,8 @@ pub(super) fn polish(
 /// started is no change.
 const POLISH_SETTLED_PX: f64 = 0.25;
 
-/// How far the corners of the box around `prep`'s contour samples move from
-/// `a` to `b`, pixels (the largest of the four; infinite when one cannot be
-/// mapped).
-fn moved_px(a: &Homography, b: &Homography, prep: &Prepared) -> f64 {
+/// The corners of the box around `prep`'s contour samples, reference frame.
+fn sample_box(prep: &Prepared) -> [[f64; 2]; 4] {
     let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
     for s in &prep.samples {
         for k in 0..2 {
@@ -678,12 +677,18 @@ fn moved_px(a: &Homography, b: &Homography, prep: &Prepared) -> f64 {
         [hi[0], hi[1]],
         [lo[0], hi[1]],
     ]
-    .iter()
-    .map(|&p| match (a.apply_xy(p), b.apply_xy(p)) {
-        (Some(u), Some(v)) => (u[0] - v[0]).hypot(u[1] - v[1]),
-        _ => f64::INFINITY,
-    })
-    .fold(0.0, f64::max)
+}
+
+/// How far the `corners` (see [`sample_box`]) move from `a` to `b`, pixels
+/// (the largest of the four; infinite when one cannot be mapped).
+fn moved_px(a: &Homography, b: &Homography, corners: &[[f64; 2]; 4]) -> f64 {
+    corners
+        .iter()
+        .map(|&p| match (a.apply_xy(p), b.apply_xy(p)) {
+            (Some(u), Some(v)) => (u[0] - v[0]).hypot(u[1] - v[1]),
+            _ => f64::INFINITY,
+        })
+        .fold(0.0, f64::max)
 }
 
 /// The homography `H` minimising Σ (lᵀ H p)² over (model point p, image
