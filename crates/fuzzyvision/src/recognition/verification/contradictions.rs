@@ -209,6 +209,122 @@ pub(super) fn face_beyond_end(
 /// Probes beyond an end in view needed for [`face_beyond_end`].
 const BEYOND_SEEN: usize = 4;
 
+/// Whether the face of `prep` under `h` is another part's inside `poly`
+/// (that part's outline) and not outside it: its interior probes inside
+/// `poly` and those outside (at least [`MIN_SPLIT_PROBES`] of each, in view)
+/// — at most [`SPLIT_SAME`] of those outside show the material inside. A
+/// candidate whose face is a part seen whole where it covers it, and of
+/// other stuff elsewhere, lies under that part if anywhere: its contour
+/// there is the other part's.
+pub(super) fn face_is_other_part_inside(
+    h: &Homography,
+    prep: &Prepared,
+    image: &RgbImage,
+    poly: &[[f64; 2]],
+) -> bool {
+    let proj = projector(h.matrix());
+    let (mut inside, mut outside) = (Vec::new(), Vec::new());
+    for q in prep
+        .interior
+        .iter()
+        .filter_map(|&p| proj(p))
+        .filter(|&q| in_image(image, q))
+    {
+        if inside_polygon(poly, q) {
+            inside.push(q);
+        } else {
+            outside.push(q);
+        }
+    }
+    if inside.len() < MIN_SPLIT_PROBES || outside.len() < MIN_SPLIT_PROBES {
+        return false;
+    }
+    let Some(other) = colour::measure(image, &inside) else {
+        return false;
+    };
+    count_same_material(image, &other, &inside) as f64 >= HOLE_RING_SAME * inside.len() as f64
+        && count_same_material(image, &other, &outside) as f64 <= SPLIT_SAME * outside.len() as f64
+}
+
+/// Probes outside a side's extension, in end widths from it
+/// ([`other_face_beyond_ends`]).
+const OUTSIDE_SIDE: f64 = 0.2;
+
+/// Probes needed on either side for [`face_is_other_part_inside`]…
+const MIN_SPLIT_PROBES: usize = 10;
+/// …and the most of those outside that may show the material inside.
+const SPLIT_SAME: f64 = 0.25;
+
+/// Whether each of `ends` (indices into `prep.ends`; an end whose contour
+/// is unseen while the long sides run on past it) has another part's face
+/// beyond it: the probes just beyond the end ([`EndCheck::beyond`]) and
+/// along the middle of the sides' extension (at least [`BEYOND_SEEN`] in
+/// view) show one material ([`HOLE_RING_SAME`] of them) that is not the
+/// face's own. The sides running on are that part's,
+/// lying end to end with this one over its end (a slat whose end is hidden
+/// under another slat along it), not this part's continuation — a shorter
+/// part taken inside a longer one finds its own material running on.
+pub(super) fn other_face_beyond_ends(
+    h: &Homography,
+    prep: &Prepared,
+    image: &RgbImage,
+    ends: &[usize],
+) -> bool {
+    let proj = projector(h.matrix());
+    let Some(face) = face_material(h, prep, image, &|_| false) else {
+        return false;
+    };
+    !ends.is_empty()
+        && ends.iter().all(|&i| {
+            let e = &prep.ends[i];
+            // just beyond the end, and along the middle of the extension
+            let (n, mid) = ([e.out[1], -e.out[0]], 0.5 * (e.across.0 + e.across.1));
+            let along = prep.extensions[e.ext.0..e.ext.1]
+                .iter()
+                .map(|s| [s.p[0] + mid * n[0], s.p[1] + mid * n[1]]);
+            let pts: Vec<[f64; 2]> = e
+                .beyond
+                .iter()
+                .copied()
+                .chain(along)
+                .filter_map(&proj)
+                .filter(|&q| in_image(image, q))
+                .collect();
+            if pts.len() < BEYOND_SEEN {
+                return false;
+            }
+            let Some(other) = colour::measure(image, &pts) else {
+                return false;
+            };
+            // …and that part as wide as this one: just outside the sides'
+            // extension it is not, nor this part's face running on beside
+            // it, just outside or inside them
+            let off_side = |f: f64| -> Vec<[f64; 2]> {
+                let off = -mid.signum() * f * e.width();
+                prep.extensions[e.ext.0..e.ext.1]
+                    .iter()
+                    .filter_map(|s| proj([s.p[0] + off * n[0], s.p[1] + off * n[1]]))
+                    .filter(|&q| in_image(image, q))
+                    .collect()
+            };
+            let (outside, inside) = (off_side(OUTSIDE_SIDE), off_side(-OUTSIDE_SIDE));
+            let hsv = (other.hue_deg, other.saturation, other.intensity / 255.0);
+            count_same_material(image, &other, &outside) as f64 <= SPLIT_SAME * outside.len() as f64
+                && count_same_material(image, &face, &outside) as f64
+                    <= SPLIT_SAME * outside.len() as f64
+                && count_same_material(image, &face, &inside) as f64
+                    <= SPLIT_SAME * inside.len() as f64
+                && !same_material(&face, hsv, false)
+                && !same_material(
+                    &other,
+                    (face.hue_deg, face.saturation, face.intensity / 255.0),
+                    false,
+                )
+                && count_same_material(image, &other, &pts) as f64
+                    >= HOLE_RING_SAME * pts.len() as f64
+        })
+}
+
 /// Probes of a predicted hole's middle, in hole sizes from its centre.
 const HOLE_MIDDLE: f64 = 0.35;
 /// Fraction of the ring showing the face's material, and of the middle not

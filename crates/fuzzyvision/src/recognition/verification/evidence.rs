@@ -455,6 +455,10 @@ pub(super) struct Scratch {
     pub(super) ids: Vec<u32>,
     sample_hit: Vec<bool>,
     ext_hit: Vec<bool>,
+    /// The ends (indices into `Prepared::ends`) that contradicted the last
+    /// scored pose, and its score without that contradiction.
+    pub(super) contradicted_ends: Vec<usize>,
+    pub(super) uncontradicted: f64,
 }
 
 impl Scratch {
@@ -502,6 +506,7 @@ pub(super) fn score_samples(
         omap.support(a[0], a[1], bin, claimed)
     };
     scratch.hits.clear();
+    scratch.contradicted_ends.clear();
     scratch.seen.resize(omap.bins.len(), false);
     let mut supported = 0usize;
     scratch.sample_hit.clear();
@@ -540,9 +545,9 @@ pub(super) fn score_samples(
         // an end whose contour is missing while the long sides run on past
         // it: the part continues there (a short slat inside a longer one).
         // An occluded end shows neither and is not held against the part.
-        end_contradicted = prep.ends.iter().any(|e| {
+        for (i, e) in prep.ends.iter().enumerate() {
             if e.end.is_empty() || e.ext.1 <= e.ext.0 {
-                return false;
+                continue;
             }
             let ext = scratch.ext_hit[e.ext.0..e.ext.1]
                 .iter()
@@ -551,11 +556,15 @@ pub(super) fn score_samples(
                 / (e.ext.1 - e.ext.0) as f64;
             let end = e.end.iter().filter(|&&k| scratch.sample_hit[k]).count() as f64
                 / e.end.len() as f64;
-            ext >= END_EXTENSION_SUPPORTED && end < END_CONTOUR_UNSUPPORTED
-        });
+            if ext >= END_EXTENSION_SUPPORTED && end < END_CONTOUR_UNSUPPORTED {
+                scratch.contradicted_ends.push(i);
+            }
+        }
+        end_contradicted = !scratch.contradicted_ends.is_empty();
     }
     scratch.unmark_hits();
     let mut score = (supported as f64 - contradiction_weight * contradicted as f64) / n;
+    scratch.uncontradicted = score;
     if end_contradicted {
         score = score.min(0.0);
     }

@@ -143,9 +143,10 @@ use crate::features::Features;
 use crate::geometry::Homography;
 
 use contradictions::{
-    beside, face_beyond_end, face_evidence, hole_beyond_end, missing_through_opening,
-    next_hole_seen, openings_of, outline_distance, outline_overlap, pose_distance, shorter_part,
-    textured_end, two_materials, unexplained_side_end, unseen_samples, Opening,
+    beside, face_beyond_end, face_evidence, face_is_other_part_inside, hole_beyond_end,
+    missing_through_opening, next_hole_seen, openings_of, other_face_beyond_ends, outline_distance,
+    outline_overlap, pose_distance, shorter_part, textured_end, two_materials,
+    unexplained_side_end, unseen_samples, Opening,
 };
 pub(crate) use evidence::ImageEvidence;
 pub use evidence::OrientationMap;
@@ -808,7 +809,11 @@ impl Recognizer {
     /// samples outside its outline): a longer part laid over a shorter one,
     /// its extra length only "explained" by what it would lie under, loses
     /// to the shorter one; a longer part whose rest shows beyond the
-    /// occluder keeps its place.
+    /// occluder keeps its place. A candidate seen whole goes before an
+    /// earlier one too when it lies inside that one's outline (to within
+    /// [`LONGER_INSIDE`] of its vertices) and the earlier one's face is its
+    /// material there and another elsewhere: the earlier one lies under it
+    /// if anywhere, and the edges there are its.
     fn promote_better_seen(&self, ev: &ImageEvidence<'_>, cands: &mut Vec<Candidate>) {
         let outl: Vec<Vec<[f64; 2]>> = cands
             .iter()
@@ -832,6 +837,17 @@ impl Recognizer {
             }
             out as f64 >= PAIR_OWN * n.max(1) as f64
         };
+        // a part seen whole that the earlier one covers, whose face is that
+        // part's there and not elsewhere: the earlier one lies under it
+        let lies_over = |a: usize, b: usize| {
+            cands[b].score >= WHOLE_SCORE
+                && outl[b].iter().filter(|&&q| within(&outl[a], q)).count() as f64
+                    >= LONGER_INSIDE * outl[b].len() as f64
+                && ev.image.is_some_and(|img| {
+                    let c = &cands[a];
+                    face_is_other_part_inside(&c.h, &self.parts[c.part], img, &outl[b])
+                })
+        };
         let mut order: Vec<usize> = (0..cands.len()).collect();
         let mut i = 0;
         while i < order.len() {
@@ -840,8 +856,8 @@ impl Recognizer {
                 let b = order[k];
                 cands[a].score < WHOLE_SCORE
                     && cands[b].score >= cands[a].score + PAIR_MARGIN
-                    && outline_overlap(&outl[a], &outl[b]) >= PAIR_OVERLAP
-                    && !own_beyond(a, b)
+                    && ((outline_overlap(&outl[a], &outl[b]) >= PAIR_OVERLAP && !own_beyond(a, b))
+                        || lies_over(a, b))
             });
             match better {
                 Some(k) => {
@@ -976,13 +992,6 @@ impl Recognizer {
             .and_then(|img| face_beyond_end(&c.h, prep, img, &hit, &hidden))
         {
             let area = polygon_area(outline).abs();
-            let within = |poly: &[[f64; 2]], q: [f64; 2]| {
-                inside_polygon(poly, q)
-                    || (0..poly.len()).any(|j| {
-                        segment_distance(poly[j], poly[(j + 1) % poly.len()], q)
-                            <= 2.0 * PAIR_EDGE_PX
-                    })
-            };
             let longer = all.iter().any(|(j, score, poly)| {
                 *j != ci
                     && *score >= c.score - LONGER_MARGIN
@@ -1009,7 +1018,11 @@ impl Recognizer {
     }
 
     /// Verification score of part `pi` under `h`; also the number of
-    /// distinct supporting edge pixels (left in `scratch.hits`).
+    /// distinct supporting edge pixels (left in `scratch.hits`). An end
+    /// contradicted by the sides running on past it is not held against
+    /// the part when another part's face lies along them there
+    /// ([`other_face_beyond_ends`]): a part of another colour lies over
+    /// this one's end, end to end with it.
     fn score(
         &self,
         h: &Homography,
@@ -1019,21 +1032,38 @@ impl Recognizer {
         params: &RecognitionParams,
         scratch: &mut Scratch,
     ) -> (f64, usize) {
-        score_samples(
+        let prep = &self.parts[pi];
+        let (score, pixels) = score_samples(
             h,
-            &self.parts[pi],
+            prep,
             &ev.omap,
             claimed,
             params.contradiction_weight,
             params.accept_score,
             scratch,
-        )
+        );
+        // sides running on past an unseen end are another part's when
+        // another face lies beyond it
+        if let Some(img) = ev.image.filter(|_| !scratch.contradicted_ends.is_empty()) {
+            if other_face_beyond_ends(h, prep, img, &scratch.contradicted_ends) {
+                return (scratch.uncontradicted, pixels);
+            }
+        }
+        (score, pixels)
     }
 
     fn detection(&self, c: &Candidate) -> Detection {
         let part = &self.model.parts[c.part];
         detection_of(part, &c.h, c.credibility, c.score)
     }
+}
+
+/// Whether image point `q` lies inside outline `poly` or within twice
+/// [`PAIR_EDGE_PX`] of it (an outline vertex of a part lying inside another).
+fn within(poly: &[[f64; 2]], q: [f64; 2]) -> bool {
+    inside_polygon(poly, q)
+        || (0..poly.len())
+            .any(|j| segment_distance(poly[j], poly[(j + 1) % poly.len()], q) <= 2.0 * PAIR_EDGE_PX)
 }
 
 /// Builds the detection record of `part` under `h`.

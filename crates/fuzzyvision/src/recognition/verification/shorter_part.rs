@@ -1012,3 +1012,95 @@ fn a_part_under_a_tyre_shows_through_its_bore() {
         ));
     }
 }
+
+#[test]
+fn a_slat_of_another_colour_along_an_end_is_another_part() {
+    // a blue slat7 over x = −175…175 whose right end lies under a part
+    // painted over x = 175…300: its sides run on there, but whose?
+    let (rec, reference) = slat7_recognizer();
+    let prep = &rec.parts[0];
+    let h7 = similarity(10.0, 1.0, 300.0, 240.0);
+    let h = model_pose(&h7, &reference);
+    let inv7 = h7.inverse();
+    let right: Vec<usize> = (0..prep.ends.len())
+        .filter(|&i| inv7.apply_xy(h.apply_xy(prep.ends[i].at).unwrap()).unwrap()[0] > 0.0)
+        .collect();
+    assert_eq!(right.len(), 2, "both long sides end on the right");
+    // beyond the end, `beyond(u)` where not `None`; the blue face or the
+    // table elsewhere
+    let paint = |beyond: &dyn Fn([f64; 2]) -> Option<image::Rgb<u8>>| {
+        paint_in(&h7, |u| {
+            if u[0] > 175.0 && u[0] <= 300.0 {
+                if let Some(c) = beyond(u) {
+                    return c;
+                }
+            }
+            if u[1].abs() > 20.0 || u[0].abs() > 175.0 {
+                TABLE
+            } else if in_hole_of(7, u) {
+                TABLE
+            } else {
+                BLUE
+            }
+        })
+    };
+    let other = |img: &RgbImage| other_face_beyond_ends(&h, prep, img, &right);
+    // a red slat as wide, end to end with it over its end: another part
+    let red_slat = paint(&|u| (u[1].abs() <= 20.0).then_some(RED));
+    assert!(other(&red_slat));
+    // the blue face running on: the part's own continuation
+    let runs_on = paint(&|u| (u[1].abs() <= 20.0).then_some(BLUE));
+    assert!(!other(&runs_on));
+    // a wider red part over it: its sides are not that part's
+    let wide = paint(&|u| (u[1].abs() <= 45.0).then_some(RED));
+    assert!(!other(&wide));
+    // the blue face showing on beside a narrower red part
+    let beside = paint(&|u| (u[1].abs() <= 20.0).then_some(if u[1] > 12.0 { BLUE } else { RED }));
+    assert!(!other(&beside));
+    // no end contradicted, nothing to explain
+    assert!(!other_face_beyond_ends(&h, prep, &red_slat, &[]));
+}
+
+#[test]
+fn a_face_of_a_part_seen_whole_inside_and_another_outside_lies_under_it() {
+    // a slat7 candidate over x = −175…175 whose left three holes' stretch
+    // (x < −25) is a red slat3's face and the rest blue
+    let (rec, reference) = slat7_recognizer();
+    let prep = &rec.parts[0];
+    let h7 = similarity(10.0, 1.0, 320.0, 240.0);
+    let h = model_pose(&h7, &reference);
+    let slat = |face: &dyn Fn([f64; 2]) -> image::Rgb<u8>| {
+        paint_in(&h7, |u| {
+            if u[0].abs() <= 175.0 && u[1].abs() <= 20.0 && !in_hole_of(7, u) {
+                face(u)
+            } else {
+                TABLE
+            }
+        })
+    };
+    let slat3: Vec<[f64; 2]> = [
+        [-175.0, -20.0],
+        [-25.0, -20.0],
+        [-25.0, 20.0],
+        [-175.0, 20.0],
+    ]
+    .iter()
+    .map(|&p| h7.apply_xy(p).unwrap())
+    .collect();
+    let two = slat(&|u| if u[0] < -25.0 { RED } else { BLUE });
+    assert!(face_is_other_part_inside(&h, prep, &two, &slat3));
+    // one material throughout: the slat3 may lie inside it, not over it
+    let blue = slat(&|_| BLUE);
+    assert!(!face_is_other_part_inside(&h, prep, &blue, &slat3));
+    // a part seen whole outside the candidate's face proves nothing
+    let away: Vec<[f64; 2]> = [
+        [-175.0, 60.0],
+        [-25.0, 60.0],
+        [-25.0, 100.0],
+        [-175.0, 100.0],
+    ]
+    .iter()
+    .map(|&p| h7.apply_xy(p).unwrap())
+    .collect();
+    assert!(!face_is_other_part_inside(&h, prep, &two, &away));
+}
