@@ -170,6 +170,31 @@ fn face_material(
         .flatten()
 }
 
+/// [`face_material`] (nothing hidden) from at most [`SPARSE_FACE_PROBES`]
+/// of the interior probes, spread over the face: the hue's robust estimate
+/// costs the square of the probes, and one part's face is of one material.
+fn sparse_face_material(
+    h: &Homography,
+    prep: &Prepared,
+    image: &RgbImage,
+) -> Option<colour::ColourSample> {
+    let proj = projector(h.matrix());
+    let step = prep.interior.len().div_ceil(SPARSE_FACE_PROBES).max(1);
+    let pts: Vec<[f64; 2]> = prep
+        .interior
+        .iter()
+        .step_by(step)
+        .filter_map(|&p| proj(p))
+        .filter(|&q| in_image(image, q))
+        .collect();
+    (pts.len() >= MIN_SPLIT_PROBES)
+        .then(|| colour::measure(image, &pts))
+        .flatten()
+}
+
+/// See [`sparse_face_material`].
+const SPARSE_FACE_PROBES: usize = 48;
+
 /// Where the face's own material runs on just beyond one of the part's
 /// ends whose contour is unseen: the probes there in view and not `hidden`
 /// ([`EndCheck::beyond`], image frame), when there are at least
@@ -271,9 +296,9 @@ pub(super) fn other_face_beyond_ends(
     ends: &[usize],
 ) -> bool {
     let proj = projector(h.matrix());
-    let Some(face) = face_material(h, prep, image, &|_| false) else {
-        return false;
-    };
+    // the face's material, measured once and only when the probes beyond
+    // show another part (it takes the most probes)
+    let mut fc: Option<Option<colour::ColourSample>> = None;
     !ends.is_empty()
         && ends.iter().all(|&i| {
             let e = &prep.ends[i];
@@ -307,21 +332,23 @@ pub(super) fn other_face_beyond_ends(
                     .filter(|&q| in_image(image, q))
                     .collect()
             };
-            let (outside, inside) = (off_side(OUTSIDE_SIDE), off_side(-OUTSIDE_SIDE));
-            let hsv = (other.hue_deg, other.saturation, other.intensity / 255.0);
-            count_same_material(image, &other, &outside) as f64 <= SPLIT_SAME * outside.len() as f64
-                && count_same_material(image, &face, &outside) as f64
-                    <= SPLIT_SAME * outside.len() as f64
-                && count_same_material(image, &face, &inside) as f64
-                    <= SPLIT_SAME * inside.len() as f64
-                && !same_material(&face, hsv, false)
-                && !same_material(
-                    &other,
-                    (face.hue_deg, face.saturation, face.intensity / 255.0),
-                    false,
-                )
-                && count_same_material(image, &other, &pts) as f64
-                    >= HOLE_RING_SAME * pts.len() as f64
+            let outside = off_side(OUTSIDE_SIDE);
+            let few = |c: &colour::ColourSample, q: &[[f64; 2]]| {
+                count_same_material(image, c, q) as f64 <= SPLIT_SAME * q.len() as f64
+            };
+            if (count_same_material(image, &other, &pts) as f64) < HOLE_RING_SAME * pts.len() as f64
+                || !few(&other, &outside)
+            {
+                return false;
+            }
+            let Some(face) = *fc.get_or_insert_with(|| sparse_face_material(h, prep, image)) else {
+                return false;
+            };
+            let hsv = |c: &colour::ColourSample| (c.hue_deg, c.saturation, c.intensity / 255.0);
+            !same_material(&face, hsv(&other), false)
+                && !same_material(&other, hsv(&face), false)
+                && few(&face, &outside)
+                && few(&face, &off_side(-OUTSIDE_SIDE))
         })
 }
 

@@ -1043,8 +1043,10 @@ impl Recognizer {
             scratch,
         );
         // sides running on past an unseen end are another part's when
-        // another face lies beyond it
-        if let Some(img) = ev.image.filter(|_| !scratch.contradicted_ends.is_empty()) {
+        // another face lies beyond it (looked at only when it matters)
+        if let Some(img) = ev.image.filter(|_| {
+            !scratch.contradicted_ends.is_empty() && scratch.uncontradicted >= params.accept_score
+        }) {
             if other_face_beyond_ends(h, prep, img, &scratch.contradicted_ends) {
                 return (scratch.uncontradicted, pixels);
             }
