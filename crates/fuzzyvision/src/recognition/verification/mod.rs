@@ -42,13 +42,21 @@
 //!    there (the short end of a slat) is, the part visibly continues past
 //!    that end and the hypothesis is rejected (score 0) — a 3-hole slat laid
 //!    inside a 7-hole one. An occluded end shows neither and is not held
-//!    against the part.
+//!    against the part — nor is an end under a part of another colour
+//!    laid end to end with it: when the face beyond the end and along the
+//!    middle of the sides' extension is one material not the part's own,
+//!    and neither that material nor the part's shows just outside or
+//!    inside the extension's lines (a part as wide lying along it), the
+//!    sides running on are that part's.
 //! 4. **Conflict resolution**: candidates above threshold are taken in order
 //!    of their description gain — edge pixels explained minus half the
 //!    model contour predicted but not seen (contour unseen under another
 //!    candidate seen whole, score ≥ 0.9, is occluded, not missing) — so that a part whose middle is
 //!    covered (explaining both visible ends) wins over a shorter part laid
-//!    over one end, and a longer part laid over a shorter one loses to it; each is re-scored without
+//!    over one end, and a longer part laid over a shorter one loses to it
+//!    (a candidate seen whole goes before a longer one holding it whose
+//!    face is its material inside it and not outside: the longer one
+//!    would lie under it, its contour there the other's); each is re-scored without
 //!    the pixels already claimed by accepted detections and accepted if it
 //!    still passes. Duplicates of one instance and sub-shapes of a larger
 //!    accepted part thus fall away. A candidate that passes is also checked
