@@ -593,6 +593,18 @@ fn in_hole_of(n: usize, u: [f64; 2]) -> bool {
     })
 }
 
+/// A slat7 placed by `h7` on the table, its face coloured `face(u)` (slat
+/// frame point) and its holes showing the table.
+fn painted_slat7(h7: &Homography, face: &dyn Fn([f64; 2]) -> image::Rgb<u8>) -> RgbImage {
+    paint_in(h7, |u| {
+        if u[0].abs() <= 175.0 && u[1].abs() <= 20.0 && !in_hole_of(7, u) {
+            face(u)
+        } else {
+            TABLE
+        }
+    })
+}
+
 /// A blue slat7's face with its holes, placed by `h7` over x = −175…`to` of
 /// its frame, then `beyond` up to x = `end`, on the table.
 fn blue_slat7(h7: &Homography, to: f64, beyond: image::Rgb<u8>, end: f64) -> RgbImage {
@@ -647,15 +659,7 @@ fn holes_ringed_by_two_materials_span_two_parts() {
     let prep = &rec.parts[0];
     let h7 = similarity(10.0, 1.0, 320.0, 240.0);
     let h = model_pose(&h7, &reference);
-    let slat = |face: &dyn Fn([f64; 2]) -> image::Rgb<u8>| {
-        paint_in(&h7, |u| {
-            if u[0].abs() <= 175.0 && u[1].abs() <= 20.0 && !in_hole_of(7, u) {
-                face(u)
-            } else {
-                TABLE
-            }
-        })
-    };
+    let slat = |face: &dyn Fn([f64; 2]) -> image::Rgb<u8>| painted_slat7(&h7, face);
     // each ringed hole's place along the slat (slat frame x)
     let inv7 = h7.inverse();
     let hole_x: Vec<f64> = prep
@@ -1035,9 +1039,7 @@ fn a_slat_of_another_colour_along_an_end_is_another_part() {
                     return c;
                 }
             }
-            if u[1].abs() > 20.0 || u[0].abs() > 175.0 {
-                TABLE
-            } else if in_hole_of(7, u) {
+            if u[1].abs() > 20.0 || u[0].abs() > 175.0 || in_hole_of(7, u) {
                 TABLE
             } else {
                 BLUE
@@ -1069,15 +1071,7 @@ fn a_face_of_a_part_seen_whole_inside_and_another_outside_lies_under_it() {
     let prep = &rec.parts[0];
     let h7 = similarity(10.0, 1.0, 320.0, 240.0);
     let h = model_pose(&h7, &reference);
-    let slat = |face: &dyn Fn([f64; 2]) -> image::Rgb<u8>| {
-        paint_in(&h7, |u| {
-            if u[0].abs() <= 175.0 && u[1].abs() <= 20.0 && !in_hole_of(7, u) {
-                face(u)
-            } else {
-                TABLE
-            }
-        })
-    };
+    let slat = |face: &dyn Fn([f64; 2]) -> image::Rgb<u8>| painted_slat7(&h7, face);
     let slat3: Vec<[f64; 2]> = [
         [-175.0, -20.0],
         [-25.0, -20.0],
