@@ -275,7 +275,8 @@ pub(super) fn face_is_other_part_inside(
 /// ([`other_face_beyond_ends`]).
 const OUTSIDE_SIDE: f64 = 0.2;
 
-/// Probes needed on either side for [`face_is_other_part_inside`]…
+/// Probes needed on either side for [`face_is_other_part_inside`] (and on
+/// the face for [`sparse_face_material`])…
 const MIN_SPLIT_PROBES: usize = 10;
 /// …and the most of those outside that may show the material inside.
 const SPLIT_SAME: f64 = 0.25;
