@@ -237,10 +237,10 @@ const BEYOND_SEEN: usize = 4;
 /// Whether the face of `prep` under `h` is another part's inside `poly`
 /// (that part's outline) and not outside it: its interior probes inside
 /// `poly` and those outside (at least [`MIN_SPLIT_PROBES`] of each, in view)
-/// — at most [`SPLIT_SAME`] of those outside show the material inside. A
-/// candidate whose face is a part seen whole where it covers it, and of
-/// other stuff elsewhere, lies under that part if anywhere: its contour
-/// there is the other part's.
+/// — at most [`SPLIT_SAME`] of those outside show the material inside
+/// (measured on a sparse sample of those inside). A candidate whose face
+/// is a part seen whole where it covers it, and of other stuff elsewhere,
+/// lies under that part if anywhere: its contour there is the other part's.
 pub(super) fn face_is_other_part_inside(
     h: &Homography,
     prep: &Prepared,
@@ -264,7 +264,9 @@ pub(super) fn face_is_other_part_inside(
     if inside.len() < MIN_SPLIT_PROBES || outside.len() < MIN_SPLIT_PROBES {
         return false;
     }
-    let Some(other) = colour::measure(image, &inside) else {
+    let step = inside.len().div_ceil(SPARSE_FACE_PROBES).max(1);
+    let sample: Vec<[f64; 2]> = inside.iter().step_by(step).copied().collect();
+    let Some(other) = colour::measure(image, &sample) else {
         return false;
     };
     count_same_material(image, &other, &inside) as f64 >= HOLE_RING_SAME * inside.len() as f64

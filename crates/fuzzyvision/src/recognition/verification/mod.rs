@@ -54,9 +54,9 @@
 //!    candidate seen whole, score ≥ 0.9, is occluded, not missing) — so that a part whose middle is
 //!    covered (explaining both visible ends) wins over a shorter part laid
 //!    over one end, and a longer part laid over a shorter one loses to it
-//!    (a candidate seen whole goes before a longer one holding it whose
-//!    face is its material inside it and not outside: the longer one
-//!    would lie under it, its contour there the other's); each is re-scored without
+//!    (a candidate seen whole goes before one whose face is its material
+//!    where they overlap and another elsewhere: that one would lie under
+//!    it, its contour there the other's); each is re-scored without
 //!    the pixels already claimed by accepted detections and accepted if it
 //!    still passes. Duplicates of one instance and sub-shapes of a larger
 //!    accepted part thus fall away. A candidate that passes is also checked
@@ -818,10 +818,11 @@ impl Recognizer {
     /// its extra length only "explained" by what it would lie under, loses
     /// to the shorter one; a longer part whose rest shows beyond the
     /// occluder keeps its place. A candidate seen whole goes before an
-    /// earlier one too when it lies inside that one's outline (to within
-    /// [`LONGER_INSIDE`] of its vertices) and the earlier one's face is its
-    /// material there and another elsewhere: the earlier one lies under it
-    /// if anywhere, and the edges there are its.
+    /// earlier one too (scoring that margin more) when the earlier one's
+    /// face is its material where their outlines overlap and another
+    /// elsewhere: the earlier one lies under it if anywhere, and the edges
+    /// there are its (a slat7 taken over a slat5 and a slat3 of other
+    /// colours laid end to end).
     fn promote_better_seen(&self, ev: &ImageEvidence<'_>, cands: &mut Vec<Candidate>) {
         let outl: Vec<Vec<[f64; 2]>> = cands
             .iter()
@@ -845,12 +846,11 @@ impl Recognizer {
             }
             out as f64 >= PAIR_OWN * n.max(1) as f64
         };
-        // a part seen whole that the earlier one covers, whose face is that
-        // part's there and not elsewhere: the earlier one lies under it
+        // a part seen whole where the earlier one's face is that part's
+        // and not elsewhere: the earlier one lies under it
         let lies_over = |a: usize, b: usize| {
             cands[b].score >= WHOLE_SCORE
-                && outl[b].iter().filter(|&&q| within(&outl[a], q)).count() as f64
-                    >= LONGER_INSIDE * outl[b].len() as f64
+                && boxes_meet(&outl[a], &outl[b])
                 && ev.image.is_some_and(|img| {
                     let c = &cands[a];
                     face_is_other_part_inside(&c.h, &self.parts[c.part], img, &outl[b])
@@ -1066,6 +1066,23 @@ impl Recognizer {
         let part = &self.model.parts[c.part];
         detection_of(part, &c.h, c.credibility, c.score)
     }
+}
+
+/// Whether the bounding boxes of outlines `a` and `b` meet.
+fn boxes_meet(a: &[[f64; 2]], b: &[[f64; 2]]) -> bool {
+    let bbox = |p: &[[f64; 2]]| {
+        p.iter()
+            .fold([f64::MAX, f64::MAX, f64::MIN, f64::MIN], |m, q| {
+                [
+                    m[0].min(q[0]),
+                    m[1].min(q[1]),
+                    m[2].max(q[0]),
+                    m[3].max(q[1]),
+                ]
+            })
+    };
+    let (p, q) = (bbox(a), bbox(b));
+    p[0] <= q[2] && q[0] <= p[2] && p[1] <= q[3] && q[1] <= p[3]
 }
 
 /// Whether image point `q` lies inside outline `poly` or within twice
