@@ -20,6 +20,11 @@
 //! verified already or had no plausible pose), the median time per image —
 //! wall clock, and the thread's CPU time, which a loaded machine does not
 //! inflate — and the mean wall time per stage.
+//!
+//! `VERBOSE=1` in the environment lists every miss (with its cause) and
+//! every false detection (score, credibility, what it lay on) per scene on
+//! stderr; `VERBOSE_TP=1` also lists each correct detection's score and
+//! credibility, to see whether the two overlap there.
 
 use std::time::Instant;
 
@@ -140,6 +145,12 @@ fn diagnose(c: &mut Causes, truth: &GroundTruth, r: &Recognition, known: &[Strin
         }) {
             used[i] = true;
             matched[k] = true;
+            if std::env::var_os("VERBOSE_TP").is_some() {
+                eprintln!(
+                    "  TP {} score {:.2} cred {:.2}",
+                    d.part, d.score, d.credibility
+                );
+            }
         }
     }
     for (i, inst) in truth.instances.iter().enumerate() {
