@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use assert_cmd::Command;
-use fuzzyvision_sim::{render_scene, Camera, Instance, Scene, TablePose};
+use fuzzyvision_sim::{render_scene, Camera, Colour, Instance, Scene, TablePose};
 use predicates::prelude::*;
 use tempfile::TempDir;
 
@@ -46,10 +46,15 @@ fn learn(model: &Path, name: &str, views: &[PathBuf]) {
 }
 
 fn recognize(model: &Path, image: &Path) -> serde_json::Value {
+    recognize_with(model, image, &[])
+}
+
+fn recognize_with(model: &Path, image: &Path, flags: &[&str]) -> serde_json::Value {
     let out = bin()
         .arg("recognize")
         .arg("--model")
         .arg(model)
+        .args(flags)
         .arg(image)
         .assert()
         .success()
@@ -79,6 +84,40 @@ fn two_part_model(dir: &Path) -> PathBuf {
     learn(&model, "nut", &views(dir, "nut", 6, 20.0));
     learn(&model, "cube", &views(dir, "cube", 6, 20.0));
     model
+}
+
+#[test]
+fn a_rim_with_its_hub_covered_is_found_by_its_colour() {
+    // a blue slat lies across the rim's middle: the hub is hidden, the
+    // rim's outer contour a lone conic, without an invariant to index —
+    // its colour finds it, and without colour nothing does
+    let dir = TempDir::new().unwrap();
+    let model = dir.path().join("m.json");
+    learn(&model, "rim", &views(dir.path(), "rim", 8, 20.0));
+    let mut scene = Scene::empty(7);
+    scene
+        .instances
+        .push(Instance::new("rim", TablePose::new(0.0, 0.0, 0.0)).unwrap());
+    scene.instances.push(
+        Instance::new("slat3", TablePose::new(-2.9, 5.0, 30.0))
+            .unwrap()
+            .with_colour(Colour::Blue),
+    );
+    scene.stack();
+    let r = render_scene(&scene).unwrap();
+    let rim = &r.truth.instances[0];
+    assert!(
+        rim.visible_fraction > 0.5 && rim.visible_fraction < 0.85,
+        "the rim must be partly covered: {}",
+        rim.visible_fraction
+    );
+    let img = dir.path().join("hub_covered.png");
+    r.image.save(&img).unwrap();
+    let res = recognize(&model, &img);
+    assert!(found(&res, "rim", rim.centre_px, 10.0), "{res}");
+    assert_eq!(res["detections"].as_array().unwrap().len(), 1, "{res}");
+    let res = recognize_with(&model, &img, &["--no-colour"]);
+    assert!(!found(&res, "rim", rim.centre_px, 10.0), "{res}");
 }
 
 #[test]

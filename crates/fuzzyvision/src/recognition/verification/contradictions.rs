@@ -56,7 +56,11 @@ fn in_image(image: &RgbImage, q: [f64; 2]) -> bool {
 
 /// How many of the image points `pts` (in view) show `face`'s material, in
 /// any light ([`same_material`] with `lit` false).
-fn count_same_material(image: &RgbImage, face: &colour::ColourSample, pts: &[[f64; 2]]) -> usize {
+pub(super) fn count_same_material(
+    image: &RgbImage,
+    face: &colour::ColourSample,
+    pts: &[[f64; 2]],
+) -> usize {
     pts.iter()
         .filter(|q| {
             let px = image.get_pixel(q[0].round() as u32, q[1].round() as u32).0;

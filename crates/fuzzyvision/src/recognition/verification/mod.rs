@@ -70,7 +70,9 @@
 //!    background, texture or off the image) and the candidate is rejected.
 //!    A candidate whose outline overlaps an accepted detection of the same
 //!    part by more than half (intersection over union) is that instance
-//!    reported twice (a tyre's foot seen at 45° taken for a second tyre).
+//!    reported twice (a tyre's foot seen at 45° taken for a second tyre) —
+//!    for a round part (a rim) by more than a fifth: two rims lying flat do
+//!    not overlap, and a rim's foot seen at a slant lies half a radius off.
 //!    More contradictions reject a passing candidate, with what lies
 //!    under detections accepted already or seen whole left out: its top face
 //!    full of edges (more than 40 % of the interior probes: texture — wood,
@@ -117,9 +119,15 @@
 //! hypothesis in another pose (shifted by one hole, or turned or mirrored by
 //! a bad conic-pair correspondence) is still verified, so a poor first pose
 //! cannot shadow the correct one.
+//!
+//! A rim whose hub is covered leaves one conic, which has no invariant;
+//! after all indexed hypotheses, [`lone_conic`] makes hypotheses of such
+//! conics from the round part's colour antecedent alone, when the inside
+//! shows the part's face with something else lying over its middle.
 
 mod contradictions;
 mod evidence;
+mod lone_conic;
 mod pose;
 mod prepare;
 
@@ -160,6 +168,7 @@ pub(crate) use evidence::ImageEvidence;
 pub use evidence::OrientationMap;
 use evidence::{hole_support, sample_support_unclaimed, score_samples, Scratch};
 use footprint::Hider;
+use lone_conic::{lone_conic_homography, round_parts, RoundPart};
 pub use pose::MAX_ANISOTROPY;
 pub(crate) use pose::{initial_homography, match_model_exclusive};
 use pose::{plausible, polish, refine};
@@ -201,6 +210,9 @@ pub(crate) struct Hypothesis {
     pub(crate) measured: usize,
     pub(crate) order: usize,
     pub(crate) credibility: f64,
+    /// For a lone-conic hypothesis (see [`lone_conic`]), the image conic;
+    /// `measured` and `order` are then unused.
+    pub(crate) lone: Option<usize>,
 }
 
 /// A verified candidate.
@@ -254,17 +266,21 @@ pub struct Recognizer {
     model: ModelBase,
     index: RuleIndex,
     parts: Vec<Prepared>,
+    /// The round parts, for hypotheses from a lone conic.
+    round: Vec<RoundPart>,
 }
 
 impl Recognizer {
     /// Prepares a model base (validated on load) for recognition.
     pub fn new(model: ModelBase) -> Recognizer {
         let index = RuleIndex::new(&model);
-        let parts = model.parts.iter().map(prepare).collect();
+        let parts: Vec<Prepared> = model.parts.iter().map(prepare).collect();
+        let round = round_parts(&model, &parts);
         Recognizer {
             model,
             index,
             parts,
+            round,
         }
     }
 
@@ -396,6 +412,9 @@ impl Recognizer {
         more.sort_by(|a, b| b.credibility.total_cmp(&a.credibility));
         hyps.extend(more);
         evals += e;
+        let (lone, e) = self.lone_conic_hypotheses(ev, params, &hyps);
+        hyps.extend(lone);
+        evals += e;
         (hyps, evals)
     }
 
@@ -453,6 +472,7 @@ impl Recognizer {
                             measured: mi,
                             order: o,
                             credibility: mu,
+                            lone: None,
                         });
                     }
                 }
@@ -505,12 +525,19 @@ impl Recognizer {
             let part = &self.model.parts[hy.part];
             let prep = &self.parts[hy.part];
             let mc = &part.configurations[hy.config];
-            let measured = ev
-                .measured_at(hy.measured)
-                .configuration
-                .reordered(hy.order);
-            let Some(h0) = initial_homography(&prep.prims, &mc.configuration, &ev.prims, &measured)
-            else {
+            let h0 = match hy.lone {
+                Some(ic) => self
+                    .round_of(hy)
+                    .and_then(|r| lone_conic_homography(prep, r, &ev.prims.conics[ic])),
+                None => {
+                    let measured = ev
+                        .measured_at(hy.measured)
+                        .configuration
+                        .reordered(hy.order);
+                    initial_homography(&prep.prims, &mc.configuration, &ev.prims, &measured)
+                }
+            };
+            let Some(h0) = h0 else {
                 note(hy, None, f64::NAN, HypothesisOutcome::NoHomography, None);
                 continue;
             };
@@ -744,7 +771,15 @@ impl Recognizer {
                 let duplicate = accepted_parts
                     .iter()
                     .zip(&accepted_outlines)
-                    .any(|(&p, o)| p == c.part && outline_overlap(outline, o) > DUPLICATE_OVERLAP);
+                    .any(|(&p, o)| {
+                        p == c.part
+                            && outline_overlap(outline, o)
+                                > if self.round.iter().any(|r| r.part == p) {
+                                    ROUND_DUPLICATE_OVERLAP
+                                } else {
+                                    DUPLICATE_OVERLAP
+                                }
+                    });
                 if duplicate {
                     rejected_by = Some("duplicate");
                 }
@@ -1145,6 +1180,10 @@ pub(crate) fn detection_of(
 /// Two detections of one part whose outlines overlap by more than this
 /// (intersection over union) are one instance reported twice.
 const DUPLICATE_OVERLAP: f64 = 0.5;
+/// The same for a round part (see [`lone_conic`]): two rims lying flat
+/// cannot overlap at all, and the foot of one seen at a slant (its wall's
+/// bottom contour, a lone conic) lies about half a radius off it.
+const ROUND_DUPLICATE_OVERLAP: f64 = 0.2;
 
 /// A rejected hypothesis: its part, and its initial pose's centre, size and
 /// homography.
