@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use assert_cmd::Command;
-use fuzzyvision_sim::{render_scene, Camera, Colour, Instance, Scene, TablePose};
+use fuzzyvision_sim::{render_scene, Camera, Instance, Scene, TablePose};
 use predicates::prelude::*;
 use tempfile::TempDir;
 
@@ -88,9 +88,9 @@ fn two_part_model(dir: &Path) -> PathBuf {
 
 #[test]
 fn a_rim_with_its_hub_covered_is_found_by_its_colour() {
-    // a blue slat lies across the rim's middle: the hub is hidden, the
-    // rim's outer contour a lone conic, without an invariant to index —
-    // its colour finds it, and without colour nothing does
+    // a screw head lies on the rim's hub: the hub is hidden, the rim's
+    // outer contour a lone conic, without an invariant to index — its
+    // colour finds it, and without colour nothing does
     let dir = TempDir::new().unwrap();
     let model = dir.path().join("m.json");
     learn(&model, "rim", &views(dir.path(), "rim", 8, 20.0));
@@ -98,16 +98,14 @@ fn a_rim_with_its_hub_covered_is_found_by_its_colour() {
     scene
         .instances
         .push(Instance::new("rim", TablePose::new(0.0, 0.0, 0.0)).unwrap());
-    scene.instances.push(
-        Instance::new("slat3", TablePose::new(-2.9, 5.0, 30.0))
-            .unwrap()
-            .with_colour(Colour::Blue),
-    );
+    scene
+        .instances
+        .push(Instance::new("screw_head", TablePose::new(1.5, -1.0, 10.0)).unwrap());
     scene.stack();
     let r = render_scene(&scene).unwrap();
     let rim = &r.truth.instances[0];
     assert!(
-        rim.visible_fraction > 0.5 && rim.visible_fraction < 0.85,
+        rim.visible_fraction > 0.5 && rim.visible_fraction < 0.9,
         "the rim must be partly covered: {}",
         rim.visible_fraction
     );

@@ -97,9 +97,9 @@ const RAYS: usize = 12;
 const RIM_FRACTION: f64 = 0.85;
 /// …and must show on at least [`FACE_SHOWN`] of the probes at these
 /// fractions of the way out (a round part's face is a disc, not a printed
-/// circle's line; a part lying across the middle may cover half of it)…
+/// circle's line)…
 const FACE_FRACTIONS: [f64; 2] = [0.5, 0.65];
-const FACE_SHOWN: f64 = 0.25;
+const FACE_SHOWN: f64 = 0.5;
 /// …while its middle (the centre, and probes this far out) shows another
 /// material on more than half of the probes: what lies over the hub, which
 /// would otherwise have been seen. A printed disc shows its own colour
@@ -260,7 +260,7 @@ mod tests {
     /// The round part's contour: radius 40 about (100, 100).
     const R: f64 = 40.0;
     /// Half the width of the band lying across the middle.
-    const BAND: f64 = 15.0;
+    const BAND: f64 = 12.5;
 
     fn circle(r: f64) -> Conic {
         Conic::new(Ellipse::new([100.0, 100.0], r, r, 0.0).unwrap())
