@@ -1,19 +1,23 @@
-//! Hypotheses from a lone conic: a round part (a rim, a tyre) whose inner
-//! conic is hidden — a rim's hub under the part lying over it, a tyre's
-//! bore filled — leaves only its outer contour, one conic, and a lone conic
+//! Hypotheses from a lone conic: a round part (a rim) whose hub lies under
+//! another part leaves only its outer contour, one conic, and a lone conic
 //! has no projective invariant to index.
 //!
 //! What it still has is the part's colour (paper Eq. 10). For every round
 //! part of the model base (no lines; a pair of nested conics) the subrule
 //! of the pair holding its largest conic gives the colour antecedent; an
-//! image conic that no hypothesis of that part used already, whose inside
-//! just within its contour shows that colour, becomes a hypothesis with the
-//! antecedent's membership as its credibility. Its pose is the affine map
+//! image conic whose inside just within its contour shows that colour, with
+//! something else lying over its middle (see [`covered_round_face`]),
+//! becomes a hypothesis with the antecedent's membership as its
+//! credibility — any conic, even one a pair made a hypothesis of already:
+//! that pair may be the rim's outer contour with a hole of the part lying
+//! over it, a wrong pose. Its pose is the affine map
 //! taking the model's outer conic onto the image conic (the part is round:
 //! the turn about its centre does not matter). These hypotheses come after
 //! all others, so that an instance indexed by its pair is verified first
 //! and the lone conic's hypothesis falls away as its duplicate. Without
-//! colour (`use_colour` off, or no image) none are made.
+//! colour (`use_colour` off, or no image) none are made. A ring-shaped part
+//! (a tyre: its bore more than [`MAX_HUB`] of its size) is left out, its
+//! face too thin to tell from a printed circle's line.
 
 use super::contradictions::count_same_material;
 use super::evidence::ImageEvidence;
@@ -152,14 +156,12 @@ fn covered_round_face(
 }
 
 impl Recognizer {
-    /// The lone-conic hypotheses of the image (see the module docs), given
-    /// the hypotheses made already; with the number of colour antecedents
-    /// evaluated.
+    /// The lone-conic hypotheses of the image (see the module docs), with
+    /// the number of colour antecedents evaluated.
     pub(super) fn lone_conic_hypotheses(
         &self,
         ev: &ImageEvidence<'_>,
         params: &RecognitionParams,
-        made: &[Hypothesis],
     ) -> (Vec<Hypothesis>, usize) {
         let (Some(img), true) = (ev.image, params.use_colour) else {
             return (Vec::new(), 0);
@@ -167,35 +169,14 @@ impl Recognizer {
         if self.round.is_empty() {
             return (Vec::new(), 0);
         }
-        // image conics each round part has a hypothesis of already
-        let n = ev.prims.conics.len();
-        let mut used = vec![false; n * self.round.len()];
-        for h in made {
-            let Some(r) = self.round.iter().position(|r| r.part == h.part) else {
-                continue;
-            };
-            let conics: &[usize] = match h.lone {
-                Some(ref c) => std::slice::from_ref(c),
-                None => ev.measured_at(h.measured).configuration.conics(),
-            };
-            for &c in conics {
-                used[r * n + c] = true;
-            }
-        }
         let mut hyps = Vec::new();
         let mut evals = 0usize;
         for (ci, c) in ev.prims.conics.iter().enumerate() {
-            if (0..self.round.len()).all(|r| used[r * n + ci]) {
-                continue;
-            }
             let Some(sample) = colour::measure(img, &ring_points(c, RIM_FRACTION)) else {
                 continue;
             };
             let mut face_ok: Option<bool> = None;
-            for (r, round) in self.round.iter().enumerate() {
-                if used[r * n + ci] {
-                    continue;
-                }
+            for round in &self.round {
                 evals += 1;
                 let mc = &self.model.parts[round.part].configurations[round.config];
                 let a = &mc.rule.antecedents[mc.configuration.kind().invariant_count()];

@@ -412,7 +412,7 @@ impl Recognizer {
         more.sort_by(|a, b| b.credibility.total_cmp(&a.credibility));
         hyps.extend(more);
         evals += e;
-        let (lone, e) = self.lone_conic_hypotheses(ev, params, &hyps);
+        let (lone, e) = self.lone_conic_hypotheses(ev, params);
         hyps.extend(lone);
         evals += e;
         (hyps, evals)
