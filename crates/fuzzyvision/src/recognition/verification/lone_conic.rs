@@ -310,7 +310,7 @@ mod tests {
         };
         let painted = |x: f64, y: f64| {
             let r = x.hypot(y);
-            if r > R || r < 0.8 * R {
+            if !(0.8 * R..=R).contains(&r) {
                 TABLE
             } else {
                 RED
