@@ -121,7 +121,7 @@
 //! cannot shadow the correct one.
 //!
 //! A rim whose hub is covered leaves one conic, which has no invariant;
-//! after all indexed hypotheses, [`lone_conic`] makes hypotheses of such
+//! after all indexed hypotheses, `lone_conic` makes hypotheses of such
 //! conics from the round part's colour antecedent alone, when the inside
 //! shows the part's face with something else lying over its middle.
 
