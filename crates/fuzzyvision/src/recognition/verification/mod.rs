@@ -386,7 +386,8 @@ impl Recognizer {
     /// query order (Eqs. 8–9 through the index). Returns the hypotheses
     /// (best first; those of the fallback kind, conic between two lines,
     /// after all others and only for conics no other configuration made a
-    /// hypothesis of) and the number of subrule evaluations.
+    /// hypothesis of; last those of lone conics, see [`lone_conic`]) and the
+    /// number of subrule and colour antecedent evaluations.
     pub(crate) fn hypotheses(
         &self,
         ev: &ImageEvidence<'_>,
