@@ -47,7 +47,7 @@ fn same_material(face: &colour::ColourSample, hsv: (f64, f64, f64), lit: bool) -
 
 /// Whether image point `q` lies inside `image` by a pixel's margin (where
 /// its colour can be read with the pixel's neighbours).
-fn in_image(image: &RgbImage, q: [f64; 2]) -> bool {
+pub(super) fn in_image(image: &RgbImage, q: [f64; 2]) -> bool {
     q[0] >= 1.0
         && q[1] >= 1.0
         && q[0] <= image.width() as f64 - 2.0

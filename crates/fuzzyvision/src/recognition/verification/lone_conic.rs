@@ -19,7 +19,7 @@
 //! (a tyre: its bore more than [`MAX_HUB`] of its size) is left out, its
 //! face too thin to tell from a printed circle's line.
 
-use super::contradictions::count_same_material;
+use super::contradictions::{count_same_material, in_image};
 use super::evidence::ImageEvidence;
 use super::pose::affine_from_conic_pair;
 use super::prepare::Prepared;
@@ -124,12 +124,7 @@ fn covered_round_face(
     ev: &ImageEvidence<'_>,
     img: &image::RgbImage,
 ) -> bool {
-    let in_view = |q: &[f64; 2]| {
-        q[0] >= 1.0
-            && q[1] >= 1.0
-            && q[0] <= img.width() as f64 - 2.0
-            && q[1] <= img.height() as f64 - 2.0
-    };
+    let in_view = |q: &[f64; 2]| in_image(img, *q);
     let outer: Vec<[f64; 2]> = FACE_FRACTIONS
         .iter()
         .flat_map(|&f| ring_points(c, f))
