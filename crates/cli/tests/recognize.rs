@@ -119,6 +119,48 @@ fn a_rim_with_its_hub_covered_is_found_by_its_colour() {
 }
 
 #[test]
+fn a_part_learned_twice_under_two_names_is_reported_as_ambiguous() {
+    // the same views learned as "nut" and as "twin": the image cannot tell
+    // the two apart, so neither is a detection; both stand in "ambiguous"
+    let dir = TempDir::new().unwrap();
+    let model = dir.path().join("m.json");
+    let nut_views = views(dir.path(), "nut", 6, 20.0);
+    learn(&model, "nut", &nut_views);
+    learn(&model, "twin", &nut_views);
+    let mut scene = Scene::empty(8);
+    scene
+        .instances
+        .push(Instance::new("nut", TablePose::new(5.0, -5.0, 15.0)).unwrap());
+    let r = render_scene(&scene).unwrap();
+    let img = dir.path().join("nut.png");
+    r.image.save(&img).unwrap();
+    let res = recognize(&model, &img);
+    assert_eq!(res["detections"].as_array().unwrap().len(), 0, "{res}");
+    let ambiguous = res["ambiguous"].as_array().expect("ambiguous");
+    assert_eq!(ambiguous.len(), 1, "{res}");
+    let mut parts = [
+        ambiguous[0]["detection"]["part"].as_str().unwrap(),
+        ambiguous[0]["rival"]["part"].as_str().unwrap(),
+    ];
+    parts.sort_unstable();
+    assert_eq!(parts, ["nut", "twin"], "{res}");
+    // with no margin the better of the two is reported
+    let res = recognize_with(&model, &img, &["--ambiguity-margin", "0"]);
+    assert_eq!(res["detections"].as_array().unwrap().len(), 1, "{res}");
+    assert_eq!(res["ambiguous"].as_array().unwrap().len(), 0, "{res}");
+    // a margin outside [0, 1) is refused
+    bin()
+        .arg("recognize")
+        .arg("--model")
+        .arg(&model)
+        .args(["--ambiguity-margin", "1.5"])
+        .arg(&img)
+        .assert()
+        .failure()
+        .stderr(predicates::str::contains("[0, 1)"));
+}
+
+#[test]
 fn learns_two_parts_and_recognises_them_under_occlusion_and_at_45_degrees() {
     let dir = TempDir::new().unwrap();
     let model = two_part_model(dir.path());

@@ -24,7 +24,10 @@
 //! `VERBOSE=1` in the environment lists every miss (with its cause) and
 //! every false detection (score, credibility, what it lay on) per scene on
 //! stderr; `VERBOSE_TP=1` also lists each correct detection's score and
-//! credibility, to see whether the two overlap there.
+//! credibility, to see whether the two overlap there. Detections declined
+//! as ambiguous (`RecognitionParams::ambiguity_margin`) are counted apart,
+//! with how many of them would have been correct; `AMBIGUITY=F` sets the
+//! margin (0: none declined).
 
 use std::time::Instant;
 
@@ -59,6 +62,18 @@ struct Tally {
     verification: f64,
     per_part: std::collections::BTreeMap<String, (usize, usize)>,
     false_by_part: std::collections::BTreeMap<String, usize>,
+    /// Detections declined as ambiguous: in all, and those that would have
+    /// been correct.
+    declined: usize,
+    declined_correct: usize,
+}
+
+/// `AMBIGUITY` from the environment, or the default margin.
+fn ambiguity_margin() -> f64 {
+    std::env::var("AMBIGUITY")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(fuzzyvision::recognition::DEFAULT_AMBIGUITY_MARGIN)
 }
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -110,6 +125,14 @@ fn score(
                 t.slat7_as_slat5 += 1;
             }
         }
+    }
+    for a in &r.ambiguous {
+        let d = &a.detection;
+        t.declined += 1;
+        let m = truth.instances.iter().enumerate().find(|(i, inst)| {
+            !used[*i] && inst.part == d.part && dist(inst.centre_px, d.center) <= CENTRE_TOL_PX
+        });
+        t.declined_correct += usize::from(m.is_some());
     }
     for (i, inst) in truth.instances.iter().enumerate() {
         if inst.known && known.contains(&inst.part) && inst.visible_fraction >= MIN_VISIBLE {
@@ -288,6 +311,7 @@ fn main() {
             let params = RecognitionParams {
                 inference,
                 use_colour: colour,
+                ambiguity_margin: ambiguity_margin(),
                 ..RecognitionParams::default()
             };
             let mut t = Tally::default();
@@ -301,7 +325,7 @@ fn main() {
             }
             let n = t.images as f64;
             println!(
-                "{kind:7} {label:13} recall {:.3} ({}/{})  precision {:.3} ({}/{})  unknown-as-known {}  slat5→slat7 {}  slat7→slat5 {}  hypotheses/img {:.0} (verified {:.0})  ms/img median {:.1} (thread CPU {:.1}) [edges {:.1} features {:.1} indexing {:.1} verification {:.1}]",
+                "{kind:7} {label:13} recall {:.3} ({}/{})  precision {:.3} ({}/{})  unknown-as-known {}  slat5→slat7 {}  slat7→slat5 {}  declined as ambiguous {} ({} would be correct)  hypotheses/img {:.0} (verified {:.0})  ms/img median {:.1} (thread CPU {:.1}) [edges {:.1} features {:.1} indexing {:.1} verification {:.1}]",
                 t.found as f64 / t.relevant.max(1) as f64,
                 t.found,
                 t.relevant,
@@ -311,6 +335,8 @@ fn main() {
                 t.unknown_as_known,
                 t.slat5_as_slat7,
                 t.slat7_as_slat5,
+                t.declined,
+                t.declined_correct,
                 t.hypotheses as f64 / n,
                 t.verified as f64 / n,
                 median(&t.ms),
@@ -340,6 +366,7 @@ fn main() {
         let mut causes = Causes::default();
         let params = RecognitionParams {
             trace: true,
+            ambiguity_margin: ambiguity_margin(),
             ..RecognitionParams::default()
         };
         for (r, (n, seed)) in rendered.iter().zip(&names) {

@@ -241,6 +241,46 @@ pub fn draw_detections(img: &mut RgbImage, detections: &[crate::recognition::Det
     }
 }
 
+/// Colour of detections declined as ambiguous.
+pub const AMBIGUOUS_COLOUR: Rgb<u8> = Rgb([200, 200, 200]);
+
+/// Draws detections declined as ambiguous: the preferred interpretation's
+/// outline dashed in [`AMBIGUOUS_COLOUR`], labelled with both parts (`slat5
+/// or slat7?`, or `slat5?` when the rival is the same part placed elsewhere).
+pub fn draw_ambiguous(img: &mut RgbImage, ambiguous: &[crate::recognition::Ambiguity]) {
+    let h = (img.height() as f32 / 36.0).clamp(10.0, 20.0);
+    for a in ambiguous {
+        let d = &a.detection;
+        let n = d.outline.len();
+        for k in 0..n {
+            let (p, q) = (d.outline[k], d.outline[(k + 1) % n]);
+            // dashes of 6 px with gaps of 4 px
+            let len = (q[0] - p[0]).hypot(q[1] - p[1]);
+            let mut t = 0.0;
+            while t < len {
+                let t1 = (t + 6.0).min(len);
+                let at = |s: f64| {
+                    [
+                        p[0] + (q[0] - p[0]) * s / len,
+                        p[1] + (q[1] - p[1]) * s / len,
+                    ]
+                };
+                draw_thick_segment(img, at(t), at(t1), 2, AMBIGUOUS_COLOUR);
+                t += 10.0;
+            }
+        }
+        let text = if a.rival.part == d.part {
+            format!("{}?", d.part)
+        } else {
+            format!("{} or {}?", d.part, a.rival.part)
+        };
+        let (w, th) = label_size(&text, h);
+        let x = (d.center[0] - f64::from(w) / 2.0).round() as i32;
+        let y = (d.center[1] - f64::from(th) / 2.0).round() as i32;
+        draw_label(img, &text, x, y, h, AMBIGUOUS_COLOUR);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -7,8 +7,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use anyhow::{bail, Context};
 use clap::Args;
 use fuzzyvision::recognition::{
-    learn_part, Detection, LearnParams, ModelBase, RecognitionError, RecognitionParams, Recognizer,
-    StageTimings,
+    learn_part, Ambiguity, Detection, LearnParams, ModelBase, RecognitionError, RecognitionParams,
+    Recognizer, StageTimings,
 };
 use fuzzyvision_sim::{
     render_scene, Background, Camera, Colour, Instance, Light, Scene, TablePose,
@@ -76,8 +76,23 @@ pub struct RecognizeArgs {
     /// Write the figure panels (edges, features, result) per image here.
     #[arg(long)]
     pub overlay: Option<PathBuf>,
+    /// Decline a detection as ambiguous (listed under "ambiguous", not
+    /// "detections") when a rival interpretation of the same evidence
+    /// explains within this fraction as much; 0 always reports the better one.
+    #[arg(long, default_value_t = fuzzyvision::recognition::DEFAULT_AMBIGUITY_MARGIN, value_parser = parse_margin)]
+    pub ambiguity_margin: f64,
     /// Images to recognise.
     pub images: Vec<PathBuf>,
+}
+
+/// A margin in [0, 1).
+fn parse_margin(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("not a number: {s}"))?;
+    if (0.0..1.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("must lie in [0, 1), got {v}"))
+    }
 }
 
 fn read_rgb(path: &Path) -> anyhow::Result<RgbImage> {
@@ -238,6 +253,8 @@ pub fn rules(args: RulesArgs) -> anyhow::Result<()> {
 struct ImageReport<'a> {
     image: String,
     detections: &'a [Detection],
+    /// Detections declined as ambiguous, each with its rival.
+    ambiguous: &'a [Ambiguity],
     hypotheses: usize,
     timings_ms: StageTimings,
 }
@@ -272,6 +289,7 @@ pub fn recognize(args: RecognizeArgs) -> anyhow::Result<()> {
         },
         use_colour: !args.no_colour,
         keep_intermediate: args.overlay.is_some(),
+        ambiguity_margin: args.ambiguity_margin,
         ..RecognitionParams::default()
     };
     let bar = if std::io::stderr().is_terminal() && images.len() > 1 {
@@ -296,6 +314,7 @@ pub fn recognize(args: RecognizeArgs) -> anyhow::Result<()> {
             let line = serde_json::to_string(&ImageReport {
                 image: path.display().to_string(),
                 detections: &r.detections,
+                ambiguous: &r.ambiguous,
                 hypotheses: r.hypotheses,
                 timings_ms: r.timings,
             })?;
@@ -339,6 +358,7 @@ fn write_overlays(
         save("features", &overlay::features_panel(img, f))?;
     }
     let mut res = img.clone();
+    overlay::draw_ambiguous(&mut res, &r.ambiguous);
     overlay::draw_detections(&mut res, &r.detections);
     save("result", &res)
 }

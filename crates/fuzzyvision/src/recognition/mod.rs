@@ -122,6 +122,17 @@ pub struct Detection {
     pub outline: Vec<[f64; 2]>,
 }
 
+/// A detection declined as ambiguous: the image supports another
+/// interpretation of the same evidence about as well (see
+/// [`RecognitionParams::ambiguity_margin`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Ambiguity {
+    /// The interpretation conflict resolution preferred.
+    pub detection: Detection,
+    /// The one it preferred it to, with its score before conflict resolution.
+    pub rival: Detection,
+}
+
 /// Time spent per stage, milliseconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct StageTimings {
@@ -144,6 +155,9 @@ pub struct StageTimings {
 pub struct Recognition {
     /// Accepted detections, best first.
     pub detections: Vec<Detection>,
+    /// Detections declined as ambiguous, in resolution order (not among
+    /// `detections`).
+    pub ambiguous: Vec<Ambiguity>,
     /// Hypotheses generated: (configuration, order, subrule) triples whose
     /// credibility is at or above the threshold.
     pub hypotheses: usize,
@@ -256,12 +270,26 @@ pub struct RecognitionParams {
     pub scale_range: (f64, f64),
     /// Record what became of every hypothesis and candidate ([`Recognition::trace`]).
     pub trace: bool,
+    /// A detection is declined as ambiguous when a candidate that lost to
+    /// it in conflict resolution — of another part, or of the same part
+    /// elsewhere (not a duplicate: outlines overlapping by at least 30 % but
+    /// at most half, intersection over union), and passing every
+    /// contradiction test — has a description gain within this fraction of
+    /// the detection's: the image supports both about equally (a 5-hole
+    /// slat at the seen end of a 7-hole one whose rest is hidden, a slat
+    /// placed one hole off). Declined detections go to
+    /// [`Recognition::ambiguous`] with their rival. 0 reports the better
+    /// one always.
+    pub ambiguity_margin: f64,
 }
 
 /// Default credibility threshold (`μ ≥ 0.1`: within ±2.15β on every antecedent).
 pub const DEFAULT_CREDIBILITY_THRESHOLD: f64 = 0.1;
 /// Default acceptance threshold of the verification score.
 pub const DEFAULT_ACCEPT_SCORE: f64 = 0.45;
+
+/// Default [`RecognitionParams::ambiguity_margin`]: 3 % of the gain.
+pub const DEFAULT_AMBIGUITY_MARGIN: f64 = 0.03;
 
 /// Default [`RecognitionParams::scale_range`]: a quarter to four times the reference view's size.
 pub const DEFAULT_SCALE_RANGE: (f64, f64) = (0.25, 4.0);
@@ -279,6 +307,7 @@ impl Default for RecognitionParams {
             features: FeatureParams::default(),
             scale_range: DEFAULT_SCALE_RANGE,
             trace: false,
+            ambiguity_margin: DEFAULT_AMBIGUITY_MARGIN,
         }
     }
 }

@@ -151,7 +151,7 @@ use super::configurations::{dist, reorder_invariants};
 use super::index::RuleIndex;
 use super::model_base::{ModelBase, PartModel};
 use super::{
-    check_image, ms_since, Detection, HypothesisOutcome, Recognition, RecognitionError,
+    check_image, ms_since, Ambiguity, Detection, HypothesisOutcome, Recognition, RecognitionError,
     RecognitionParams, Result, Trace, TracedCandidate, TracedHypothesis,
 };
 use crate::edges::Edges;
@@ -224,6 +224,8 @@ pub(crate) struct Candidate {
     pub(crate) credibility: f64,
     pub(crate) pixels: usize,
     pub(crate) center: [f64; 2],
+    /// Description gain ([`Candidate::gain_with_occlusion`]), set in conflict resolution.
+    pub(crate) gain: f64,
 }
 
 /// What may lie over a candidate in conflict resolution: the candidates
@@ -327,11 +329,19 @@ impl Recognizer {
         let t1 = Instant::now();
         let mut trace = params.trace.then(Trace::default);
         let (cands, verified) = self.verify_traced(&ev, &hyps, params, trace.as_mut());
-        let accepted = self.resolve_traced(&ev, cands, params, trace.as_mut());
+        let (accepted, declined) = self.resolve_traced(&ev, cands, params, trace.as_mut());
         let detections = accepted.iter().map(|c| self.detection(c)).collect();
+        let ambiguous = declined
+            .iter()
+            .map(|(c, rival)| Ambiguity {
+                detection: self.detection(c),
+                rival: self.detection(rival),
+            })
+            .collect();
         let verification_ms = ms_since(t1);
         Recognition {
             detections,
+            ambiguous,
             hypotheses: hyps.len(),
             rule_evaluations: evals,
             configurations: ev.measured.len(),
@@ -647,6 +657,7 @@ impl Recognizer {
                     credibility: hy.credibility,
                     pixels,
                     center,
+                    gain: 0.0,
                 });
             } else {
                 rejected.push(Rejected {
@@ -660,14 +671,16 @@ impl Recognizer {
         (cands, verified)
     }
 
-    /// Greedy conflict resolution over shared edge evidence.
+    /// Greedy conflict resolution over shared edge evidence: the accepted
+    /// candidates, and those declined as ambiguous with their rivals (see
+    /// [`RecognitionParams::ambiguity_margin`]).
     fn resolve_traced(
         &self,
         ev: &ImageEvidence<'_>,
         cands: Vec<Candidate>,
         params: &RecognitionParams,
         mut trace: Option<&mut Trace>,
-    ) -> Vec<Candidate> {
+    ) -> (Vec<Candidate>, Vec<(Candidate, Candidate)>) {
         // the candidate with the largest description gain first (see
         // `Candidate::gain_with_occlusion`): a part whose middle is covered explains both
         // its visible ends and wins over a shorter part laid over one of
@@ -697,7 +710,8 @@ impl Recognizer {
                     })
                     .count();
                 let occ = occluded as f64 / prep.samples.len().max(1) as f64;
-                (c.gain_with_occlusion(occ), c)
+                let g = c.gain_with_occlusion(occ);
+                (g, Candidate { gain: g, ..c })
             })
             .collect();
         keyed.sort_by(|(ga, a), (gb, b)| {
@@ -757,11 +771,13 @@ impl Recognizer {
             .map(|(i, o)| (i, cands[i].score, o))
             .collect();
         let mut claimed = vec![false; ev.omap.width * ev.omap.height];
-        let mut out = Vec::new();
+        let mut out: Vec<Candidate> = Vec::new();
         let mut accepted_outlines: Vec<Vec<[f64; 2]>> = Vec::new();
         let mut accepted_hiders: Vec<Hider> = Vec::new();
         let mut accepted_parts: Vec<usize> = Vec::new();
         let mut scratch = Scratch::default();
+        // per accepted candidate: the rival that makes it ambiguous
+        let mut rivals: Vec<Option<Candidate>> = Vec::new();
         for (ci, mut c) in cands.into_iter().enumerate() {
             let (mut score, _) = self.score(&c.h, c.part, ev, Some(&claimed), params, &mut scratch);
             let mut rejected_by = None;
@@ -783,6 +799,51 @@ impl Recognizer {
                     });
                 if duplicate {
                     rejected_by = Some("duplicate");
+                }
+            }
+            // a candidate that passed on its own but lost its evidence to an
+            // accepted one: a rival interpretation when it explains nearly as
+            // much and nothing in the image speaks against it
+            let lost = c.score >= params.accept_score && score < params.accept_score;
+            if lost && params.ambiguity_margin > 0.0 {
+                let mut passes: Option<bool> = None;
+                for k in 0..out.len() {
+                    let (d, o) = (&out[k], &accepted_outlines[k]);
+                    if rivals[k].is_some()
+                        || c.gain < (1.0 - params.ambiguity_margin) * d.gain
+                        || !boxes_meet(outline, o)
+                    {
+                        continue;
+                    }
+                    let overlap = outline_overlap(outline, o);
+                    if overlap < PAIR_OVERLAP || (d.part == c.part && overlap > DUPLICATE_OVERLAP) {
+                        continue;
+                    }
+                    let uncontradicted = *passes.get_or_insert_with(|| {
+                        let over = Overlying {
+                            whole: &whole,
+                            whole_hiders: &whole_hiders,
+                            openings: &openings,
+                            accepted: &accepted_outlines,
+                            accepted_hiders: &accepted_hiders,
+                        };
+                        self.contradicted(
+                            &c,
+                            ci,
+                            outline,
+                            ev,
+                            &over,
+                            &neighbours,
+                            &all,
+                            &claimed,
+                            params,
+                            &mut scratch,
+                        )
+                        .is_none()
+                    });
+                    if uncontradicted {
+                        rivals[k] = Some(c.clone());
+                    }
                 }
             }
             if score >= params.accept_score && rejected_by.is_none() {
@@ -839,10 +900,18 @@ impl Recognizer {
                 accepted_hiders.push(Hider::new(outline.clone(), wall_angle));
                 accepted_parts.push(c.part);
                 out.push(c);
+                rivals.push(None);
             }
         }
-        out.sort_by(|a, b| b.score.total_cmp(&a.score));
-        out
+        let (mut kept, mut declined) = (Vec::new(), Vec::new());
+        for (c, rival) in out.into_iter().zip(rivals) {
+            match rival {
+                Some(r) => declined.push((c, r)),
+                None => kept.push(c),
+            }
+        }
+        kept.sort_by(|a, b| b.score.total_cmp(&a.score));
+        (kept, declined)
     }
 
     /// Reorders candidates in resolution order: a candidate goes before an

@@ -452,6 +452,7 @@ fn a_better_seen_candidate_goes_before_one_with_no_evidence_beyond_it() {
         credibility: 1.0,
         pixels: 100,
         center: pose(dx).apply_xy(rec.model.parts[0].center).unwrap(),
+        gain: 0.0,
     };
     // laid one hole off, it runs on past the real end into nothing: all
     // its support lies inside the real slat's outline, which, scoring

@@ -115,6 +115,15 @@ pub(crate) fn similarity(angle_deg: f64, scale: f64, tx: f64, ty: f64) -> Homogr
 /// A recogniser knowing only a 7-hole slat (learned from four exact views),
 /// and the reference view's pose.
 pub(crate) fn slat7_recognizer() -> (Recognizer, Homography) {
+    let (m7, reference) = slat7_model("slat7");
+    let mut mb = ModelBase::new();
+    mb.upsert(m7);
+    (Recognizer::new(mb), reference)
+}
+
+/// A 7-hole slat learned from four exact views under the name `name`, and
+/// the reference view's pose.
+pub(crate) fn slat7_model(name: &str) -> (PartModel, Homography) {
     let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
     let hs: Vec<Homography> = (0..4)
         .map(|k| similarity(25.0 * k as f64, 1.0 + 0.05 * k as f64, 320.0, 240.0))
@@ -130,9 +139,7 @@ pub(crate) fn slat7_recognizer() -> (Recognizer, Homography) {
             }
         })
         .collect();
-    let m7 = learn_part_from_features("slat7", &views, &LearnParams::default()).unwrap();
+    let m7 = learn_part_from_features(name, &views, &LearnParams::default()).unwrap();
     let reference = hs[m7.reference_view];
-    let mut mb = ModelBase::new();
-    mb.upsert(m7);
-    (Recognizer::new(mb), reference)
+    (m7, reference)
 }

@@ -5,6 +5,7 @@ use super::pose::*;
 use super::prepare::*;
 use super::*;
 use crate::geometry::Ellipse;
+use crate::recognition::acquisition::{learn_part_from_features, LearnParams, ViewFeatures};
 use crate::recognition::configurations::{Conic, Segment};
 
 #[test]
@@ -37,6 +38,7 @@ fn contour_unseen_under_a_part_seen_whole_is_not_missing() {
         credibility: 1.0,
         pixels: 600,
         center: [0.0; 2],
+        gain: 0.0,
     };
     // 40 % of the contour unseen: half of it held against the candidate
     let open = c.gain_with_occlusion(0.0);
@@ -346,4 +348,69 @@ fn polishing_moves_a_pose_a_little_off_onto_the_edges() {
         score(&off),
         score(&polished)
     );
+}
+
+#[test]
+fn two_parts_the_image_cannot_tell_apart_are_declined_as_ambiguous() {
+    // "twin" is the slat7 learned again under another name: a view of the
+    // one supports the other exactly as well
+    let (m7, _) = synthetic::slat7_model("slat7");
+    let (twin, _) = synthetic::slat7_model("twin");
+    let mut mb = ModelBase::new();
+    mb.upsert(m7);
+    mb.upsert(twin);
+    let rec = Recognizer::new(mb);
+    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    let h = synthetic::similarity(-20.0, 1.1, 330.0, 250.0);
+    let (edges, features) = synthetic::view_of(&synthetic::map_prims(&slat7, &h), 640, 480);
+    let r = rec.recognize_features(None, &edges, &features, &RecognitionParams::default());
+    assert!(r.detections.is_empty(), "{:?}", r.detections);
+    assert_eq!(r.ambiguous.len(), 1, "{:?}", r.ambiguous);
+    let a = &r.ambiguous[0];
+    let mut parts = [a.detection.part.as_str(), a.rival.part.as_str()];
+    parts.sort_unstable();
+    assert_eq!(parts, ["slat7", "twin"]);
+    assert!(dist(a.detection.center, a.rival.center) < 1.0);
+    // with no margin the better (here: the first) of the two is reported
+    let always = RecognitionParams {
+        ambiguity_margin: 0.0,
+        ..RecognitionParams::default()
+    };
+    let r = rec.recognize_features(None, &edges, &features, &always);
+    assert_eq!(r.detections.len(), 1, "{:?}", r.detections);
+    assert!(r.ambiguous.is_empty());
+}
+
+#[test]
+fn a_part_the_image_singles_out_is_not_declined() {
+    // a 5-hole slat inside the 7-hole one is contradicted by the slat7's
+    // sides running on past its ends: no rival
+    let (m7, _) = synthetic::slat7_model("slat7");
+    let slat5 = slat_prims(5, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    let hs: Vec<Homography> = (0..4)
+        .map(|k| synthetic::similarity(25.0 * k as f64, 1.0 + 0.05 * k as f64, 320.0, 240.0))
+        .collect();
+    let views: Vec<ViewFeatures> = hs
+        .iter()
+        .map(|h| {
+            let (edges, features) = synthetic::view_of(&synthetic::map_prims(&slat5, h), 640, 480);
+            ViewFeatures {
+                image: None,
+                edges,
+                features,
+            }
+        })
+        .collect();
+    let m5 = learn_part_from_features("slat5", &views, &LearnParams::default()).unwrap();
+    let mut mb = ModelBase::new();
+    mb.upsert(m7);
+    mb.upsert(m5);
+    let rec = Recognizer::new(mb);
+    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    let h = synthetic::similarity(-20.0, 1.1, 330.0, 250.0);
+    let (edges, features) = synthetic::view_of(&synthetic::map_prims(&slat7, &h), 640, 480);
+    let r = rec.recognize_features(None, &edges, &features, &RecognitionParams::default());
+    assert!(r.ambiguous.is_empty(), "{:?}", r.ambiguous);
+    assert_eq!(r.detections.len(), 1, "{:?}", r.detections);
+    assert_eq!(r.detections[0].part, "slat7");
 }
