@@ -22,8 +22,9 @@
 //! inflate — and the mean wall time per stage.
 //!
 //! `VERBOSE=1` in the environment lists every miss (with its cause) and
-//! every false detection (score, credibility, what it lay on) per scene on
-//! stderr; `VERBOSE_TP=1` also lists each correct detection's score and
+//! every false detection (score, credibility, what it lay on) and every
+//! detection declined as ambiguous (with its rival, each right or wrong)
+//! per scene on stderr; `VERBOSE_TP=1` also lists each correct detection's score and
 //! credibility, to see whether the two overlap there. Detections declined
 //! as ambiguous (`RecognitionParams::ambiguity_margin`) are counted apart,
 //! with how many of them would have been correct; `AMBIGUITY=F` sets the
@@ -160,6 +161,30 @@ struct Causes {
 fn diagnose(c: &mut Causes, truth: &GroundTruth, r: &Recognition, known: &[String]) {
     let trace = r.trace.as_ref().expect("traced");
     let near = |a: [f64; 2], b: [f64; 2], tol: f64| dist(a, b) <= tol;
+    if std::env::var_os("VERBOSE").is_some() {
+        for a in &r.ambiguous {
+            let (d, rv) = (&a.detection, &a.rival);
+            let right = |p: &str, at: [f64; 2]| {
+                truth
+                    .instances
+                    .iter()
+                    .any(|inst| inst.part == p && near(inst.centre_px, at, CENTRE_TOL_PX))
+            };
+            eprintln!(
+                "  DECLINED {} at [{:.0}, {:.0}] score {:.2} ({}) rival {} at [{:.0}, {:.0}] score {:.2} ({})",
+                d.part,
+                d.center[0],
+                d.center[1],
+                d.score,
+                if right(&d.part, d.center) { "right" } else { "wrong" },
+                rv.part,
+                rv.center[0],
+                rv.center[1],
+                rv.score,
+                if right(&rv.part, rv.center) { "right" } else { "wrong" },
+            );
+        }
+    }
     let mut used = vec![false; truth.instances.len()];
     let mut matched = vec![false; r.detections.len()];
     for (k, d) in r.detections.iter().enumerate() {

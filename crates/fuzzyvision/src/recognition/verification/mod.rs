@@ -110,6 +110,22 @@
 //!    its outline) and scores at most 0.15 less, is that longer part seen
 //!    with its rest hidden (a 5-hole slat at the seen end of a 7-hole one
 //!    whose far end lies under an occluder) and gives way to it.
+//! 5. **Ambiguity**: a detection is declined — reported apart, in
+//!    [`Recognition::ambiguous`], with its rival — when a candidate that
+//!    lost its evidence to it (outlines overlapping by IoU ≥ 0.3, and not a
+//!    duplicate of it: another part, or the same part overlapping by at
+//!    most half) passes every contradiction test and has a description
+//!    gain within [`RecognitionParams::ambiguity_margin`] (3 %) of the
+//!    detection's. The image then holds about as much for both: a 5-hole
+//!    slat at the seen end of a 7-hole one whose rest lies under a part
+//!    (the shorter part ending exactly at the occluder, or the longer one
+//!    running on under it), a slat placed one hole off along another whose
+//!    ends are hidden. Measured over eleven seed sets of the benchmark, the
+//!    better-gain choice among such near-ties is right three times in four;
+//!    declining them all takes the false detections from 2 / 24 / 33 to 1 /
+//!    21 / 23 on the scene1 / scene2 / scene3 kinds for 9 / 20 / 30 correct
+//!    detections declined — a robot that grasps what it is told is better
+//!    told "one of these two" than the wrong one. 0 switches it off.
 //!
 //! Hypotheses are verified best first; one is skipped as a duplicate when
 //! its initial pose puts the part's outline within a fifth of the part's
