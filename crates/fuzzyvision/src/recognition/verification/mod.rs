@@ -817,6 +817,29 @@ impl Recognizer {
                     rejected_by = Some("duplicate");
                 }
             }
+            // what in the image speaks against the candidate, with what lies
+            // under the detections accepted so far left out
+            let contradiction = |scratch: &mut Scratch| {
+                let over = Overlying {
+                    whole: &whole,
+                    whole_hiders: &whole_hiders,
+                    openings: &openings,
+                    accepted: &accepted_outlines,
+                    accepted_hiders: &accepted_hiders,
+                };
+                self.contradicted(
+                    &c,
+                    ci,
+                    outline,
+                    ev,
+                    &over,
+                    &neighbours,
+                    &all,
+                    &claimed,
+                    params,
+                    scratch,
+                )
+            };
             // a candidate that passed on its own but lost its evidence to an
             // accepted one: a rival interpretation when it explains nearly as
             // much and nothing in the image speaks against it
@@ -835,53 +858,15 @@ impl Recognizer {
                     if overlap < PAIR_OVERLAP || (d.part == c.part && overlap > DUPLICATE_OVERLAP) {
                         continue;
                     }
-                    let uncontradicted = *passes.get_or_insert_with(|| {
-                        let over = Overlying {
-                            whole: &whole,
-                            whole_hiders: &whole_hiders,
-                            openings: &openings,
-                            accepted: &accepted_outlines,
-                            accepted_hiders: &accepted_hiders,
-                        };
-                        self.contradicted(
-                            &c,
-                            ci,
-                            outline,
-                            ev,
-                            &over,
-                            &neighbours,
-                            &all,
-                            &claimed,
-                            params,
-                            &mut scratch,
-                        )
-                        .is_none()
-                    });
+                    let uncontradicted =
+                        *passes.get_or_insert_with(|| contradiction(&mut scratch).is_none());
                     if uncontradicted {
                         rivals[k] = Some(c.clone());
                     }
                 }
             }
             if score >= params.accept_score && rejected_by.is_none() {
-                let over = Overlying {
-                    whole: &whole,
-                    whole_hiders: &whole_hiders,
-                    openings: &openings,
-                    accepted: &accepted_outlines,
-                    accepted_hiders: &accepted_hiders,
-                };
-                rejected_by = self.contradicted(
-                    &c,
-                    ci,
-                    outline,
-                    ev,
-                    &over,
-                    &neighbours,
-                    &all,
-                    &claimed,
-                    params,
-                    &mut scratch,
-                );
+                rejected_by = contradiction(&mut scratch);
             }
             if rejected_by.is_some() {
                 score = 0.0;
