@@ -11,7 +11,7 @@ use fuzzyvision::positioning::{
     plan, Offset, PlanParams, PositioningModel, PositioningParams, Preprocess, TrainingSample,
 };
 use fuzzyvision::recognition::{
-    learn_part, Detection, LearnParams, ModelBase, RecognitionParams, Recognizer,
+    learn_part, Ambiguity, Detection, LearnParams, ModelBase, RecognitionParams, Recognizer,
 };
 use fuzzyvision::robot::{HandEye, SeenPart};
 use fuzzyvision_sim::camera::{HAND_VIEW_MM, HAND_WIDTH};
@@ -24,8 +24,14 @@ use rayon::prelude::*;
 pub struct SceneView {
     /// Accepted detections, as the recogniser reports them.
     pub detections: Vec<Detection>,
-    /// The same, as the robot side needs them.
+    /// Detections declined as ambiguous, with their rivals.
+    pub ambiguous: Vec<Ambiguity>,
+    /// The detections, then the declined ones, as the robot side needs
+    /// them: `parts[..targets]` may be chosen as targets, and all of them
+    /// are obstacles (a part is there, whichever of two it is).
     pub parts: Vec<SeenPart>,
+    /// How many of `parts` are detections.
+    pub targets: usize,
     /// Edges (kept for the report panels and the stacking evidence).
     pub edges: Option<Edges>,
     /// Fitted features (for the report panels).
@@ -87,16 +93,18 @@ impl SceneRecogniser {
     /// Recognises the known parts in a scene image.
     pub fn recognise(&self, image: &RgbImage) -> anyhow::Result<SceneView> {
         let r = self.recognizer.recognize(image, &self.params)?;
+        let seen = |d: &Detection| SeenPart {
+            part: d.part.clone(),
+            center_px: d.center,
+            angle_deg: d.angle_deg,
+            outline_px: d.outline.clone(),
+            score: d.score,
+        };
         let parts = r
             .detections
             .iter()
-            .map(|d| SeenPart {
-                part: d.part.clone(),
-                center_px: d.center,
-                angle_deg: d.angle_deg,
-                outline_px: d.outline.clone(),
-                score: d.score,
-            })
+            .chain(r.ambiguous.iter().map(|a| &a.detection))
+            .map(seen)
             .collect();
         let t = r.timings;
         Ok(SceneView {
@@ -108,7 +116,9 @@ impl SceneRecogniser {
                 ("indexing", t.indexing_ms),
                 ("verification", t.verification_ms),
             ],
+            targets: r.detections.len(),
             detections: r.detections,
+            ambiguous: r.ambiguous,
             edges: r.edges,
             features: r.features,
         })

@@ -49,15 +49,18 @@ fn write_png(path: &Path, image: &RgbImage) -> anyhow::Result<()> {
 }
 
 /// The result panel: recognised outlines (green: graspable, orange: something
-/// lies on it), the target in red, and the touched reference points.
+/// lies on it), the target in red, the detections declined as ambiguous
+/// dashed grey, and the touched reference points.
 fn result_panel(image: &RgbImage, o: &Outcome) -> RgbImage {
-    parts_panel(
+    let mut img = parts_panel(
         image,
-        &o.view.parts,
+        &o.view.parts[..o.view.targets],
         Some(&o.graspable),
         Some(o.target),
         &o.touches,
-    )
+    );
+    fuzzyvision::overlay::draw_ambiguous(&mut img, &o.view.ambiguous);
+    img
 }
 
 /// Recognised outlines (green: graspable or not known, orange: something
@@ -279,7 +282,7 @@ pub fn write(
     write_png(&dir.join("result.png"), &result_panel(scene, o))?;
     figures.push((
         "result.png".into(),
-        "(d) recognised parts: green = graspable, orange = another part lies on it, red = the target; blue crosses: touched reference points".into(),
+        "(d) recognised parts: green = graspable, orange = another part lies on it, red = the target, dashed grey = declined as ambiguous (an obstacle, never a target); blue crosses: touched reference points".into(),
     ));
     let mut hand_files = Vec::new();
     for (k, img) in hand_strip(o).into_iter().enumerate() {
@@ -432,7 +435,7 @@ Command: <code>fuzzyvision demo --scene {} --seed {}{}</code></p>
         "recognition",
         esc(&format!(
             "{} parts recognised from {} hypotheses; recall {}/{} (known parts ≥ 50% visible), precision {}/{}",
-            o.view.parts.len(),
+            o.view.targets,
             o.view.hypotheses,
             o.recall.0,
             o.recall.1,
@@ -528,6 +531,7 @@ Command: <code>fuzzyvision demo --scene {} --seed {}{}</code></p>
         "mapping_error_mm": o.check_error,
         "table_plane_error_mm": o.table_plane_error,
         "detections": o.view.detections,
+        "ambiguous": o.view.ambiguous,
         "stacking": o.relations.iter().map(|r| json!({"upper": r.upper, "lower": r.lower, "upper_support": r.upper_support, "lower_support": r.lower_support})).collect::<Vec<_>>(),
         "covering": o.covering.iter().map(|r| json!({"upper": r.upper, "lower": r.lower, "upper_support": r.upper_support, "lower_support": r.lower_support})).collect::<Vec<_>>(),
         "recall": [o.recall.0, o.recall.1],

@@ -455,17 +455,23 @@ fn run_scene_inner(
     let view = stages.run("recognition", || {
         let v = learned.recogniser.recognise(&rendered.image)?;
         let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
-        for p in &v.parts {
+        for p in &v.parts[..v.targets] {
             *counts.entry(p.part.as_str()).or_default() += 1;
         }
         let list: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
+        let declined = v.parts.len() - v.targets;
         let msg = format!(
-            "{} parts recognised ({}) from {} hypotheses",
-            v.parts.len(),
+            "{} parts recognised ({}){} from {} hypotheses",
+            v.targets,
             if list.is_empty() {
                 "none".into()
             } else {
                 list.join(", ")
+            },
+            if declined > 0 {
+                format!(", {declined} more declined as ambiguous (obstacles, not targets)")
+            } else {
+                String::new()
             },
             v.hypotheses
         );
@@ -486,15 +492,14 @@ fn run_scene_inner(
     let found = relevant
         .iter()
         .filter(|t| {
-            view.parts.iter().any(|p| {
+            view.parts[..view.targets].iter().any(|p| {
                 p.part == t.part
                     && (p.center_px[0] - t.centre_px[0]).hypot(p.center_px[1] - t.centre_px[1])
                         <= MATCH_PX
             })
         })
         .count();
-    let correct = view
-        .parts
+    let correct = view.parts[..view.targets]
         .iter()
         .filter(|p| world::match_truth(truth, &p.part, p.center_px, MATCH_PX).is_some())
         .count();
@@ -519,9 +524,11 @@ fn run_scene_inner(
         let mut blocking = relations.clone();
         blocking.extend(covering.iter().copied());
         let free = graspable(view.parts.len(), &blocking);
-        let seen: Vec<&str> = view.parts.iter().map(|p| p.part.as_str()).collect();
+        // the declined ones are obstacles above, never targets
+        let targets = &view.parts[..view.targets];
+        let seen: Vec<&str> = targets.iter().map(|p| p.part.as_str()).collect();
         let index = match &s.target {
-            TargetSpec::Part(name) => match choose_target(&view.parts, &free, name) {
+            TargetSpec::Part(name) => match choose_target(targets, &free[..view.targets], name) {
                 TargetChoice::Chosen { index } => index,
                 TargetChoice::NotSeen => {
                     return Err(NoTarget(format!(
@@ -538,7 +545,7 @@ fn run_scene_inner(
                 }
             },
             TargetSpec::Random(parts) => {
-                let cands: Vec<usize> = (0..view.parts.len())
+                let cands: Vec<usize> = (0..view.targets)
                     .filter(|&i| free[i] && parts.contains(&view.parts[i].part))
                     .collect();
                 if cands.is_empty() {
@@ -904,7 +911,7 @@ fn run_scene_inner(
         Ok(((Some(e), lying, failure.is_none(), failure), msg))
     })?;
 
-    let n_detections = view.parts.len();
+    let n_detections = view.targets;
     Ok(Outcome {
         scene_image: s.keep_images.then(|| rendered.image.clone()),
         view,
