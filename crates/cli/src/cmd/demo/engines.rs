@@ -275,3 +275,30 @@ pub fn train_positioner(
     bar.inc(1);
     Ok(FinePositioner::new(model, hand_eye))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fuzzyvision_sim::{render_scene, Instance, Scene};
+
+    #[test]
+    fn a_detection_declined_as_ambiguous_is_listed_after_the_targets() {
+        // the nut learned twice, as "nut" and "twin": the one nut in the
+        // scene is ambiguous, an obstacle for the robot but no target
+        let views = crate::cmd::recognize::learning_views("nut", 6, 3).unwrap();
+        let mut mb = ModelBase::new();
+        for name in ["nut", "twin"] {
+            mb.upsert(learn_part(name, &views, &LearnParams::default()).unwrap());
+        }
+        let mut scene = Scene::empty(9);
+        scene
+            .instances
+            .push(Instance::new("nut", TablePose::new(5.0, -5.0, 15.0)).unwrap());
+        let image = render_scene(&scene).unwrap().image;
+        let view = SceneRecogniser::new(mb).recognise(&image).unwrap();
+        assert_eq!(view.targets, 0);
+        assert_eq!(view.ambiguous.len(), 1);
+        assert_eq!(view.parts.len(), 1);
+        assert_eq!(view.parts[0].part, view.ambiguous[0].detection.part);
+    }
+}
