@@ -228,6 +228,8 @@ fn diagnose(c: &mut Causes, truth: &GroundTruth, r: &Recognition, known: &[Strin
         {
             if cand.accepted {
                 "accepted but off-centre"
+            } else if cand.rejected_by.as_deref() == Some("ambiguous") {
+                "declined as ambiguous"
             } else {
                 "lost in conflict resolution"
             }

@@ -121,7 +121,7 @@
 //!    (the shorter part ending exactly at the occluder, or the longer one
 //!    running on under it), a slat placed one hole off along another whose
 //!    ends are hidden. Measured over eleven seed sets of the benchmark, the
-//!    better-gain choice among such near-ties is right three times in four;
+//!    better-gain choice among such near-ties is right four times in five;
 //!    declining them all takes the false detections from 2 / 24 / 33 to 1 /
 //!    21 / 23 on the scene1 / scene2 / scene3 kinds for 9 / 20 / 30 correct
 //!    detections declined — a robot that grasps what it is told is better
@@ -792,8 +792,10 @@ impl Recognizer {
         let mut accepted_hiders: Vec<Hider> = Vec::new();
         let mut accepted_parts: Vec<usize> = Vec::new();
         let mut scratch = Scratch::default();
-        // per accepted candidate: the rival that makes it ambiguous
+        // per accepted candidate: the rival that makes it ambiguous, and
+        // where the trace holds it
         let mut rivals: Vec<Option<Candidate>> = Vec::new();
+        let mut traced_at: Vec<usize> = Vec::new();
         for (ci, mut c) in cands.into_iter().enumerate() {
             let (mut score, _) = self.score(&c.h, c.part, ev, Some(&claimed), params, &mut scratch);
             let mut rejected_by = None;
@@ -902,12 +904,19 @@ impl Recognizer {
                 accepted_parts.push(c.part);
                 out.push(c);
                 rivals.push(None);
+                traced_at.push(trace.as_deref().map_or(0, |t| t.candidates.len() - 1));
             }
         }
         let (mut kept, mut declined) = (Vec::new(), Vec::new());
-        for (c, rival) in out.into_iter().zip(rivals) {
+        for ((c, rival), at) in out.into_iter().zip(rivals).zip(traced_at) {
             match rival {
-                Some(r) => declined.push((c, r)),
+                Some(r) => {
+                    if let Some(tc) = trace.as_deref_mut().and_then(|t| t.candidates.get_mut(at)) {
+                        tc.accepted = false;
+                        tc.rejected_by = Some("ambiguous".to_string());
+                    }
+                    declined.push((c, r))
+                }
                 None => kept.push(c),
             }
         }

@@ -371,6 +371,25 @@ fn two_parts_the_image_cannot_tell_apart_are_declined_as_ambiguous() {
     parts.sort_unstable();
     assert_eq!(parts, ["slat7", "twin"]);
     assert!(dist(a.detection.center, a.rival.center) < 1.0);
+    // the trace says so too
+    let traced = RecognitionParams {
+        trace: true,
+        ..RecognitionParams::default()
+    };
+    let r = rec.recognize_features(None, &edges, &features, &traced);
+    let t = r.trace.expect("traced");
+    assert!(
+        t.candidates.iter().all(|c| !c.accepted),
+        "{:?}",
+        t.candidates
+    );
+    assert!(
+        t.candidates
+            .iter()
+            .any(|c| c.rejected_by.as_deref() == Some("ambiguous")),
+        "{:?}",
+        t.candidates
+    );
     // with no margin the better (here: the first) of the two is reported
     let always = RecognitionParams {
         ambiguity_margin: 0.0,
