@@ -86,7 +86,7 @@ pub struct RecognizeArgs {
 }
 
 /// A margin in [0, 1).
-fn parse_margin(s: &str) -> Result<f64, String> {
+pub(crate) fn parse_margin(s: &str) -> Result<f64, String> {
     let v: f64 = s.parse().map_err(|_| format!("not a number: {s}"))?;
     if (0.0..1.0).contains(&v) {
         Ok(v)

@@ -61,6 +61,13 @@ impl SceneRecogniser {
         }
     }
 
+    /// The same with detections declined as ambiguous at `margin` (see
+    /// `RecognitionParams::ambiguity_margin`).
+    pub fn with_ambiguity_margin(mut self, margin: f64) -> SceneRecogniser {
+        self.params.ambiguity_margin = margin;
+        self
+    }
+
     /// The names of the parts it knows.
     pub fn parts(&self) -> Vec<String> {
         self.recognizer
@@ -295,10 +302,18 @@ mod tests {
             .instances
             .push(Instance::new("nut", TablePose::new(5.0, -5.0, 15.0)).unwrap());
         let image = render_scene(&scene).unwrap().image;
-        let view = SceneRecogniser::new(mb).recognise(&image).unwrap();
+        let recogniser = SceneRecogniser::new(mb);
+        let view = recogniser.recognise(&image).unwrap();
         assert_eq!(view.targets, 0);
         assert_eq!(view.ambiguous.len(), 1);
         assert_eq!(view.parts.len(), 1);
         assert_eq!(view.parts[0].part, view.ambiguous[0].detection.part);
+        // with no margin (`demo --ambiguity-margin 0`) it is a target
+        let view = recogniser
+            .with_ambiguity_margin(0.0)
+            .recognise(&image)
+            .unwrap();
+        assert_eq!(view.targets, 1);
+        assert!(view.ambiguous.is_empty());
     }
 }

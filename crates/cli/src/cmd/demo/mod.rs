@@ -91,6 +91,11 @@ pub struct DemoArgs {
     /// correction for the parts' heights).
     #[arg(long)]
     pub no_height_correction: bool,
+    /// Decline a detection as ambiguous (an obstacle, never a target) when
+    /// a rival reading of the same evidence explains within this fraction
+    /// as much; 0 always takes the better one (see `recognize`).
+    #[arg(long, default_value_t = fuzzyvision::recognition::DEFAULT_AMBIGUITY_MARGIN, value_parser = crate::cmd::recognize::parse_margin)]
+    pub ambiguity_margin: f64,
     /// Clipping of the hand-camera images with the recogniser's outlines:
     /// isolate (the target's outline, and in it only the target's connected
     /// region of its own colour), target (keep only the target's
@@ -267,7 +272,7 @@ fn learn(args: &DemoArgs, cache: &Cache, verbose: bool) -> anyhow::Result<SceneR
             mb
         }
     };
-    Ok(SceneRecogniser::new(mb))
+    Ok(SceneRecogniser::new(mb).with_ambiguity_margin(args.ambiguity_margin))
 }
 
 /// Runs `demo`.
