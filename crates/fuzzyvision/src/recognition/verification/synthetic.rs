@@ -124,14 +124,20 @@ pub(crate) fn slat7_recognizer() -> (Recognizer, Homography) {
 /// A 7-hole slat learned from four exact views under the name `name`, and
 /// the reference view's pose.
 pub(crate) fn slat7_model(name: &str) -> (PartModel, Homography) {
-    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    slat_model(name, 7)
+}
+
+/// A slat with `holes` holes learned from four exact views under the name
+/// `name`, and the reference view's pose.
+pub(crate) fn slat_model(name: &str, holes: usize) -> (PartModel, Homography) {
+    let slat = slat_prims(holes, 7.5, 50.0, 40.0, [0.0, 0.0]);
     let hs: Vec<Homography> = (0..4)
         .map(|k| similarity(25.0 * k as f64, 1.0 + 0.05 * k as f64, 320.0, 240.0))
         .collect();
     let views: Vec<ViewFeatures> = hs
         .iter()
         .map(|h| {
-            let (edges, features) = view_of(&map_prims(&slat7, h), 640, 480);
+            let (edges, features) = view_of(&map_prims(&slat, h), 640, 480);
             ViewFeatures {
                 image: None,
                 edges,

@@ -5,7 +5,6 @@ use super::pose::*;
 use super::prepare::*;
 use super::*;
 use crate::geometry::Ellipse;
-use crate::recognition::acquisition::{learn_part_from_features, LearnParams, ViewFeatures};
 use crate::recognition::configurations::{Conic, Segment};
 
 #[test]
@@ -350,6 +349,13 @@ fn polishing_moves_a_pose_a_little_off_onto_the_edges() {
     );
 }
 
+/// A 7-hole slat seen alone, turned and a little enlarged.
+fn a_slat7_view() -> (Edges, Features) {
+    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    let h = synthetic::similarity(-20.0, 1.1, 330.0, 250.0);
+    synthetic::view_of(&synthetic::map_prims(&slat7, &h), 640, 480)
+}
+
 #[test]
 fn two_parts_the_image_cannot_tell_apart_are_declined_as_ambiguous() {
     // "twin" is the slat7 learned again under another name: a view of the
@@ -360,9 +366,7 @@ fn two_parts_the_image_cannot_tell_apart_are_declined_as_ambiguous() {
     mb.upsert(m7);
     mb.upsert(twin);
     let rec = Recognizer::new(mb);
-    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
-    let h = synthetic::similarity(-20.0, 1.1, 330.0, 250.0);
-    let (edges, features) = synthetic::view_of(&synthetic::map_prims(&slat7, &h), 640, 480);
+    let (edges, features) = a_slat7_view();
     let r = rec.recognize_features(None, &edges, &features, &RecognitionParams::default());
     assert!(r.detections.is_empty(), "{:?}", r.detections);
     assert_eq!(r.ambiguous.len(), 1, "{:?}", r.ambiguous);
@@ -405,29 +409,12 @@ fn a_part_the_image_singles_out_is_not_declined() {
     // a 5-hole slat inside the 7-hole one is contradicted by the slat7's
     // sides running on past its ends: no rival
     let (m7, _) = synthetic::slat7_model("slat7");
-    let slat5 = slat_prims(5, 7.5, 50.0, 40.0, [0.0, 0.0]);
-    let hs: Vec<Homography> = (0..4)
-        .map(|k| synthetic::similarity(25.0 * k as f64, 1.0 + 0.05 * k as f64, 320.0, 240.0))
-        .collect();
-    let views: Vec<ViewFeatures> = hs
-        .iter()
-        .map(|h| {
-            let (edges, features) = synthetic::view_of(&synthetic::map_prims(&slat5, h), 640, 480);
-            ViewFeatures {
-                image: None,
-                edges,
-                features,
-            }
-        })
-        .collect();
-    let m5 = learn_part_from_features("slat5", &views, &LearnParams::default()).unwrap();
+    let (m5, _) = synthetic::slat_model("slat5", 5);
     let mut mb = ModelBase::new();
     mb.upsert(m7);
     mb.upsert(m5);
     let rec = Recognizer::new(mb);
-    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
-    let h = synthetic::similarity(-20.0, 1.1, 330.0, 250.0);
-    let (edges, features) = synthetic::view_of(&synthetic::map_prims(&slat7, &h), 640, 480);
+    let (edges, features) = a_slat7_view();
     let r = rec.recognize_features(None, &edges, &features, &RecognitionParams::default());
     assert!(r.ambiguous.is_empty(), "{:?}", r.ambiguous);
     assert_eq!(r.detections.len(), 1, "{:?}", r.detections);
