@@ -27,11 +27,9 @@ pub struct SceneView {
     /// Detections declined as ambiguous, with their rivals.
     pub ambiguous: Vec<Ambiguity>,
     /// The detections, then the declined ones, as the robot side needs
-    /// them: `parts[..targets]` may be chosen as targets, and all of them
-    /// are obstacles (a part is there, whichever of two it is).
+    /// them: the first [`SceneView::targets`] may be chosen as targets, and
+    /// all of them are obstacles (a part is there, whichever of two it is).
     pub parts: Vec<SeenPart>,
-    /// How many of `parts` are detections.
-    pub targets: usize,
     /// Edges (kept for the report panels and the stacking evidence).
     pub edges: Option<Edges>,
     /// Fitted features (for the report panels).
@@ -40,6 +38,14 @@ pub struct SceneView {
     pub hypotheses: usize,
     /// Time per recognition stage, ms.
     pub timings_ms: [(&'static str, f64); 4],
+}
+
+impl SceneView {
+    /// The parts that may be chosen as targets: the detections, not the
+    /// declined ones.
+    pub fn targets(&self) -> &[SeenPart] {
+        &self.parts[..self.detections.len()]
+    }
 }
 
 /// Plug-in point 1: the Fuzzy Invariant Indexing recogniser over a model base.
@@ -123,7 +129,6 @@ impl SceneRecogniser {
                 ("indexing", t.indexing_ms),
                 ("verification", t.verification_ms),
             ],
-            targets: r.detections.len(),
             detections: r.detections,
             ambiguous: r.ambiguous,
             edges: r.edges,
@@ -304,7 +309,7 @@ mod tests {
         let image = render_scene(&scene).unwrap().image;
         let recogniser = SceneRecogniser::new(mb);
         let view = recogniser.recognise(&image).unwrap();
-        assert_eq!(view.targets, 0);
+        assert!(view.targets().is_empty());
         assert_eq!(view.ambiguous.len(), 1);
         assert_eq!(view.parts.len(), 1);
         assert_eq!(view.parts[0].part, view.ambiguous[0].detection.part);
@@ -313,7 +318,7 @@ mod tests {
             .with_ambiguity_margin(0.0)
             .recognise(&image)
             .unwrap();
-        assert_eq!(view.targets, 1);
+        assert_eq!(view.targets().len(), 1);
         assert!(view.ambiguous.is_empty());
     }
 }

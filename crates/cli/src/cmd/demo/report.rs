@@ -54,7 +54,7 @@ fn write_png(path: &Path, image: &RgbImage) -> anyhow::Result<()> {
 fn result_panel(image: &RgbImage, o: &Outcome) -> RgbImage {
     let mut img = parts_panel(
         image,
-        &o.view.parts[..o.view.targets],
+        o.view.targets(),
         Some(&o.graspable),
         Some(o.target),
         &o.touches,
@@ -435,7 +435,7 @@ Command: <code>fuzzyvision demo --scene {} --seed {}{}</code></p>
         "recognition",
         esc(&format!(
             "{} parts recognised from {} hypotheses; recall {}/{} (known parts ≥ 50% visible), precision {}/{}",
-            o.view.targets,
+            o.view.targets().len(),
             o.view.hypotheses,
             o.recall.0,
             o.recall.1,

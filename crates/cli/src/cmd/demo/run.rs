@@ -455,14 +455,14 @@ fn run_scene_inner(
     let view = stages.run("recognition", || {
         let v = learned.recogniser.recognise(&rendered.image)?;
         let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
-        for p in &v.parts[..v.targets] {
+        for p in v.targets() {
             *counts.entry(p.part.as_str()).or_default() += 1;
         }
         let list: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
-        let declined = v.parts.len() - v.targets;
+        let declined = v.parts.len() - v.targets().len();
         let msg = format!(
             "{} parts recognised ({}){} from {} hypotheses",
-            v.targets,
+            v.targets().len(),
             if list.is_empty() {
                 "none".into()
             } else {
@@ -492,14 +492,15 @@ fn run_scene_inner(
     let found = relevant
         .iter()
         .filter(|t| {
-            view.parts[..view.targets].iter().any(|p| {
+            view.targets().iter().any(|p| {
                 p.part == t.part
                     && (p.center_px[0] - t.centre_px[0]).hypot(p.center_px[1] - t.centre_px[1])
                         <= MATCH_PX
             })
         })
         .count();
-    let correct = view.parts[..view.targets]
+    let correct = view
+        .targets()
         .iter()
         .filter(|p| world::match_truth(truth, &p.part, p.center_px, MATCH_PX).is_some())
         .count();
@@ -525,10 +526,10 @@ fn run_scene_inner(
         blocking.extend(covering.iter().copied());
         let free = graspable(view.parts.len(), &blocking);
         // the declined ones are obstacles above, never targets
-        let targets = &view.parts[..view.targets];
+        let targets = view.targets();
         let seen: Vec<&str> = targets.iter().map(|p| p.part.as_str()).collect();
         let index = match &s.target {
-            TargetSpec::Part(name) => match choose_target(targets, &free[..view.targets], name) {
+            TargetSpec::Part(name) => match choose_target(targets, &free[..targets.len()], name) {
                 TargetChoice::Chosen { index } => index,
                 TargetChoice::NotSeen => {
                     return Err(NoTarget(format!(
@@ -545,7 +546,7 @@ fn run_scene_inner(
                 }
             },
             TargetSpec::Random(parts) => {
-                let cands: Vec<usize> = (0..view.targets)
+                let cands: Vec<usize> = (0..targets.len())
                     .filter(|&i| free[i] && parts.contains(&view.parts[i].part))
                     .collect();
                 if cands.is_empty() {
@@ -911,7 +912,7 @@ fn run_scene_inner(
         Ok(((Some(e), lying, failure.is_none(), failure), msg))
     })?;
 
-    let n_detections = view.targets;
+    let n_detections = view.targets().len();
     Ok(Outcome {
         scene_image: s.keep_images.then(|| rendered.image.clone()),
         view,
