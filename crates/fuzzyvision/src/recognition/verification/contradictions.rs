@@ -758,7 +758,7 @@ pub(super) fn unexplained_side_end(
                     Seen::Hidden
                 }
                 Some((q, _)) if hidden(q) => Seen::Hidden,
-                Some((q, bin)) if omap.support(q[0], q[1], bin, None).is_some() => Seen::Supported,
+                Some((q, bin)) if omap.support(q[0], q[1], bin, None) => Seen::Supported,
                 Some(_) => Seen::Unseen,
             });
         }
@@ -929,10 +929,7 @@ pub(super) fn unseen_samples(
             continue;
         };
         let normal = fast_atan2(b[1] - a[1], b[0] - a[0]) + std::f64::consts::FRAC_PI_2;
-        if omap
-            .support(a[0], a[1], orientation_bin(normal), None)
-            .is_none()
-        {
+        if !omap.support(a[0], a[1], orientation_bin(normal), None) {
             out.push(a);
         }
     }
@@ -957,7 +954,7 @@ pub(super) fn shorter_part(
         Some((a, orientation_bin(normal)))
     };
     let supported_at = |p: [f64; 2], t: [f64; 2]| {
-        at(p, t).is_some_and(|(a, bin)| omap.support(a[0], a[1], bin, None).is_some())
+        at(p, t).is_some_and(|(a, bin)| omap.support(a[0], a[1], bin, None))
     };
     // the shifted end contour crosses the part nearly square, so an
     // occluder's boundary supporting it crosses the sides steeply too

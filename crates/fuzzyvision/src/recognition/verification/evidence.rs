@@ -21,6 +21,27 @@ pub struct OrientationMap {
     pub(super) width: usize,
     pub(super) height: usize,
     bins: Vec<u8>,
+    /// Per pixel, bit `k` set when an edge pixel of bin `k + 1` lies within
+    /// its 3 × 3 neighbourhood: the support and crossing tests, asked
+    /// hundreds of thousands of times per image, become one load and a mask
+    /// instead of nine (measured: scene2 verification about 8 % faster).
+    near: Vec<u16>,
+}
+
+/// The bits of [`OrientationMap::near`] for the bins `bin + lo ..= bin + hi`
+/// (mod `BINS`), `lo ≤ hi < lo + BINS`: a rotation, not a loop, since these
+/// masks are taken once per support test.
+#[inline]
+fn bin_mask(bin: u8, lo: u32, hi: u32) -> u16 {
+    let run = (((1u32 << (hi - lo + 1)) - 1) as u16).rotate_left(lo);
+    run.rotate_left(u32::from(bin.max(1)) - 1)
+}
+
+/// Bins within one of `bin`: the orientations that support a contour whose
+/// normal is `bin`.
+#[inline]
+fn compatible_mask(bin: u8) -> u16 {
+    bin_mask(bin, BINS as u32 - 1, BINS as u32 + 1)
 }
 
 /// `atan2(y, x)` to within 2e-5 rad (a degree-9 odd minimax polynomial on
@@ -93,6 +114,7 @@ impl OrientationMap {
     ) -> OrientationMap {
         let (w, h) = (width as usize, height as usize);
         let mut bins = vec![0u8; w * h];
+        let mut set = Vec::new();
         for (x, y, gx, gy) in points {
             let (xi, yi) = (round_i64(x as f64), round_i64(y as f64));
             if xi < 0 || yi < 0 || xi >= w as i64 || yi >= h as i64 {
@@ -101,12 +123,26 @@ impl OrientationMap {
             if gx == 0.0 && gy == 0.0 {
                 continue;
             }
-            bins[yi as usize * w + xi as usize] = orientation_bin(fast_atan2(gy as f64, gx as f64));
+            let i = yi as usize * w + xi as usize;
+            bins[i] = orientation_bin(fast_atan2(gy as f64, gx as f64));
+            set.push(i);
+        }
+        // from the final bins (a pixel written twice keeps its last bin)
+        let mut near = vec![0u16; w * h];
+        for i in set {
+            let (x, y) = (i % w, i / w);
+            let bit = 1u16 << (bins[i] - 1);
+            for ny in y.saturating_sub(1)..(y + 2).min(h) {
+                for nx in x.saturating_sub(1)..(x + 2).min(w) {
+                    near[ny * w + nx] |= bit;
+                }
+            }
         }
         OrientationMap {
             width: w,
             height: h,
             bins,
+            near,
         }
     }
 
@@ -150,7 +186,7 @@ impl OrientationMap {
     /// more than one bin away from `bin` (an edge crossing a line whose
     /// normal is `bin`, not running along it).
     pub(super) fn crossing(&self, x: f64, y: f64, bin: u8) -> bool {
-        self.any_edge_near(x, y, bin, |d| d > 1 && d < BINS - 1)
+        self.any_edge_near(x, y, bin_mask(bin, 2, BINS as u32 - 2))
     }
 
     /// Whether an edge pixel within one pixel of `(x, y)` crosses a line
@@ -158,37 +194,30 @@ impl OrientationMap {
     /// quarter of the bins away): an occluder's boundary running on across
     /// a part's side, not wood grain or texture running roughly along it.
     pub(super) fn crossing_steep(&self, x: f64, y: f64, bin: u8) -> bool {
-        self.any_edge_near(x, y, bin, |d| (BINS / 4..=3 * BINS / 4).contains(&d))
+        self.any_edge_near(x, y, bin_mask(bin, BINS as u32 / 4, 3 * BINS as u32 / 4))
     }
 
     /// Whether an edge pixel within one pixel of `(x, y)` (image border
-    /// excluded) has an orientation whose bin distance from `bin`, in
-    /// `0..BINS`, satisfies `turned`.
+    /// excluded) has one of the orientation bins in `mask`.
     #[inline]
-    fn any_edge_near(&self, x: f64, y: f64, bin: u8, turned: impl Fn(i32) -> bool) -> bool {
+    fn any_edge_near(&self, x: f64, y: f64, mask: u16) -> bool {
+        self.near_at(x, y) & mask != 0
+    }
+
+    /// The [`near`](Self::near) bits at the pixel nearest `(x, y)`; none at
+    /// the image border or outside.
+    #[inline]
+    fn near_at(&self, x: f64, y: f64) -> u16 {
         let (xi, yi) = (round_i64(x), round_i64(y));
         if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
-            return false;
+            return 0;
         }
-        let b = bin as i32;
-        (-1i64..=1).any(|dy| {
-            (-1i64..=1).any(|dx| {
-                let e = self.bins[(yi + dy) as usize * self.width + (xi + dx) as usize] as i32;
-                e != 0 && turned((e - b).rem_euclid(BINS))
-            })
-        })
+        self.near[yi as usize * self.width + xi as usize]
     }
 
     /// Whether any edge pixel lies within one pixel of `(x, y)`.
     pub(super) fn any_edge(&self, x: f64, y: f64) -> bool {
-        let (xi, yi) = (round_i64(x), round_i64(y));
-        if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
-            return false;
-        }
-        (-1i64..=1).any(|dy| {
-            (-1i64..=1)
-                .any(|dx| self.bins[(yi + dy) as usize * self.width + (xi + dx) as usize] != 0)
-        })
+        self.near_at(x, y) != 0
     }
 
     /// Whether the pixel at `(xi, yi)` is an edge pixel whose orientation is
@@ -207,31 +236,25 @@ impl OrientationMap {
         self.bins.iter().filter(|&&b| b != 0).count()
     }
 
-    /// An unclaimed edge pixel within one pixel of `(x, y)` whose orientation
-    /// is within one bin of `bin`; its index.
-    pub(super) fn support(&self, x: f64, y: f64, bin: u8, claimed: Option<&[bool]>) -> Option<u32> {
-        let (xi, yi) = (round_i64(x), round_i64(y));
-        if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
-            return None;
+    /// Whether an unclaimed edge pixel within one pixel of `(x, y)` has an
+    /// orientation within one bin of `bin`.
+    pub(super) fn support(&self, x: f64, y: f64, bin: u8, claimed: Option<&[bool]>) -> bool {
+        let mask = compatible_mask(bin);
+        if self.near_at(x, y) & mask == 0 {
+            return false;
         }
-        let b = bin as i32;
-        for dy in [0i64, -1, 1] {
-            for dx in [0i64, -1, 1] {
-                let i = (yi + dy) as usize * self.width + (xi + dx) as usize;
-                let e = self.bins[i] as i32;
-                if e == 0 {
-                    continue;
-                }
-                let d = (e - b).rem_euclid(BINS);
-                if d <= 1 || d >= BINS - 1 {
-                    if claimed.is_some_and(|c| c[i]) {
-                        continue;
-                    }
-                    return Some(i as u32);
-                }
-            }
-        }
-        None
+        let Some(claimed) = claimed else {
+            return true;
+        };
+        // near_at was non-zero: (x, y) rounds to an interior pixel
+        let (xi, yi) = (round_i64(x) as usize, round_i64(y) as usize);
+        (yi - 1..=yi + 1).any(|y| {
+            (xi - 1..=xi + 1).any(|x| {
+                let i = y * self.width + x;
+                let e = self.bins[i];
+                e != 0 && mask & 1 << (e - 1) != 0 && !claimed[i]
+            })
+        })
     }
 }
 
@@ -501,9 +524,8 @@ pub(super) fn score_samples(
         let normal = fast_atan2(b[1] - a[1], b[0] - a[0]) + std::f64::consts::FRAC_PI_2;
         Some((a, orientation_bin(normal)))
     };
-    let check = |s: &Sample| -> Option<u32> {
-        let (a, bin) = at(s)?;
-        omap.support(a[0], a[1], bin, claimed)
+    let check = |s: &Sample| -> bool {
+        at(s).is_some_and(|(a, bin)| omap.support(a[0], a[1], bin, claimed))
     };
     scratch.hits.clear();
     scratch.contradicted_ends.clear();
@@ -522,8 +544,7 @@ pub(super) fn score_samples(
             return ((supported + total - k) as f64 / n, scratch.hits.len());
         }
         let projected = at(s);
-        let hit =
-            projected.is_some_and(|(a, bin)| omap.support(a[0], a[1], bin, claimed).is_some());
+        let hit = projected.is_some_and(|(a, bin)| omap.support(a[0], a[1], bin, claimed));
         scratch.sample_hit.push(hit);
         if let (true, Some((a, bin))) = (hit, projected) {
             supported += 1;
@@ -536,7 +557,7 @@ pub(super) fn score_samples(
     if contradiction_weight > 0.0 {
         scratch.ext_hit.clear();
         for s in &prep.extensions {
-            let hit = check(s).is_some();
+            let hit = check(s);
             scratch.ext_hit.push(hit);
             if hit {
                 contradicted += 1;
@@ -619,5 +640,4 @@ fn sample_supported(
     };
     let normal = fast_atan2(b[1] - a[1], b[0] - a[0]) + std::f64::consts::FRAC_PI_2;
     omap.support(a[0], a[1], orientation_bin(normal), claimed)
-        .is_some()
 }

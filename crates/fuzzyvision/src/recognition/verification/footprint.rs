@@ -83,7 +83,7 @@ impl Sampled {
                 .any(|&(nrm, c)| nrm[0] * q[0] + nrm[1] * q[1] - c >= OUTSIDE_PX);
             if outside {
                 kept += 1;
-                hit += usize::from(omap.support(q[0], q[1], bin, None).is_some());
+                hit += usize::from(omap.support(q[0], q[1], bin, None));
             }
         }
         (kept >= MIN_SHIFTED.max(self.samples.len() / 4)).then(|| hit as f64 / kept as f64)
