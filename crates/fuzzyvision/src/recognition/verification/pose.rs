@@ -279,17 +279,31 @@ pub(super) fn refine(
     plausible: impl Fn(&Homography) -> bool,
 ) -> Homography {
     let mut h = h0;
+    // the matches `h` was estimated from: a round matching the same
+    // features would estimate `h` again (the estimate depends on the
+    // matches alone), so it is not solved twice
+    let mut last: Option<Matches> = None;
     for (tol_px, tol_deg) in [(6.0, 10.0), (4.0, 6.0), (3.0, 4.0)] {
-        let Some(next) = refine_once(&h, prep, ev, tol_px, tol_deg, scratch) else {
+        let inside = h.apply_xy(prep.center);
+        let matches = match_model_with(&h, &prep.prims, inside, ev, tol_px, tol_deg, scratch);
+        if last.as_ref() == Some(&matches) {
+            continue;
+        }
+        let Some(next) = estimate_from_matches(prep, ev, &matches) else {
             break;
         };
         if !plausible(&next) {
             break;
         }
         h = next;
+        last = Some(matches);
     }
     h
 }
+
+/// Model conics and lines matched to image features (indices into the
+/// image's), as [`match_model_with`] gives them.
+type Matches = (Vec<Option<usize>>, Vec<Option<usize>>);
 
 /// A matched line gives a pole of a matched conic for refinement when its
 /// distance from the conic's centre is between these many semi-major axes
@@ -298,11 +312,11 @@ pub(super) fn refine(
 const POLE_NEAR: f64 = 1.2;
 const POLE_FAR: f64 = 4.0;
 /// Matched lines all within this angle of each other leave the pose
-/// degenerate (see [`refine_once`]).
+/// degenerate (see [`estimate_from_matches`]).
 const PARALLEL_DEG: f64 = 20.0;
 
-/// One round of refinement: the model matched under `h`, and `h`
-/// re-estimated from the matches (conic centres and lines) by the mixed
+/// One round of refinement: `h` estimated from the model's features
+/// matched under the previous pose (conic centres and lines) by the mixed
 /// point/line DLT. When every matched line is nearly parallel — a slat
 /// seen without its end lines — the hole centres, collinear on the axis,
 /// and the sides, parallel to it, leave a shear along the axis free (an
@@ -310,16 +324,11 @@ const PARALLEL_DEG: f64 = 20.0;
 /// often implausible, and refinement stopped at the initial pose); the
 /// poles of the matched lines with respect to the matched conics
 /// (covariant, as in the initial pose) lie off the axis and fix it.
-fn refine_once(
-    h: &Homography,
+fn estimate_from_matches(
     prep: &Prepared,
     ev: &ImageEvidence<'_>,
-    tol_px: f64,
-    tol_deg: f64,
-    scratch: &mut Scratch,
+    (cm, lm): &Matches,
 ) -> Option<Homography> {
-    let inside = h.apply_xy(prep.center);
-    let (cm, lm) = match_model_with(h, &prep.prims, inside, ev, tol_px, tol_deg, scratch);
     let mut points: Vec<(Vector3<f64>, Vector3<f64>)> = Vec::new();
     let mut lines: Vec<(Vector3<f64>, Vector3<f64>)> = Vec::new();
     for (k, m) in cm.iter().enumerate() {
