@@ -116,18 +116,7 @@ pub(super) fn angle_diff_deg(a: f64, b: f64) -> f64 {
 /// circular mean of the samples within [`HUE_INLIER_DEG`] of it; 0 when no
 /// sample has any saturation.
 fn robust_hue_deg(hues: &[f64], sats: &[f64]) -> f64 {
-    let cost = |h: f64| -> f64 {
-        hues.iter()
-            .zip(sats)
-            .map(|(&x, &s)| s * angle_diff_deg(x, h))
-            .sum()
-    };
-    let Some(med) = (0..hues.len())
-        .filter(|&i| sats[i] > 0.0)
-        .map(|i| (cost(hues[i]), hues[i]))
-        .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)))
-        .map(|(_, h)| h)
-    else {
+    let Some(med) = weighted_circular_median_deg(hues, sats) else {
         return 0.0;
     };
     let (mut ih, mut iw) = (Vec::new(), Vec::new());
@@ -138,6 +127,68 @@ fn robust_hue_deg(hues: &[f64], sats: &[f64]) -> f64 {
         }
     }
     circular_mean_std_deg(&ih, Some(&iw)).map_or(med, |(m, _)| m)
+}
+
+/// The sample hue (degrees in [0, 360)) with the least weighted sum of
+/// angular distances to all, the smaller hue on a tie; `None` when no
+/// weight is positive.
+///
+/// Every sample's sum comes from prefix sums over the hues sorted round
+/// the circle (O(n log n); the direct sums are O(n²), and a configuration
+/// has a few hundred samples, measured thousands of times per scene). The
+/// samples whose prefix-sum cost lies within rounding of the least are
+/// then summed directly, in the original order, so the choice is exactly
+/// the direct one's.
+fn weighted_circular_median_deg(hues: &[f64], weights: &[f64]) -> Option<f64> {
+    let direct = |h: f64| -> f64 {
+        hues.iter()
+            .zip(weights)
+            .map(|(&x, &s)| s * angle_diff_deg(x, h))
+            .sum()
+    };
+    let n = hues.len();
+    let mut order: Vec<usize> = (0..n).filter(|&i| weights[i] > 0.0).collect();
+    if order.is_empty() {
+        return None;
+    }
+    order.sort_by(|&a, &b| hues[a].total_cmp(&hues[b]));
+    // the positive-weight samples sorted, then again a turn later
+    let m = order.len();
+    let at = |k: usize| -> (f64, f64) {
+        let i = order[k % m];
+        (hues[i] + if k >= m { 360.0 } else { 0.0 }, weights[i])
+    };
+    let (mut pw, mut pwx) = (vec![0.0; 2 * m + 1], vec![0.0; 2 * m + 1]);
+    for k in 0..2 * m {
+        let (x, w) = at(k);
+        pw[k + 1] = pw[k] + w;
+        pwx[k + 1] = pwx[k] + w * x;
+    }
+    // cost of the k-th sorted hue: samples up to half a turn ahead are at
+    // x − h, the rest (up to a turn ahead) at h + 360 − x
+    let mut costs = vec![0.0; m];
+    let mut j = 0;
+    for (k, cost) in costs.iter_mut().enumerate() {
+        let h = at(k).0;
+        j = j.max(k);
+        while j < k + m && at(j).0 - h <= 180.0 {
+            j += 1;
+        }
+        *cost = (pwx[j] - pwx[k]) - h * (pw[j] - pw[k]) + (h + 360.0) * (pw[k + m] - pw[j])
+            - (pwx[k + m] - pwx[j]);
+    }
+    let least = costs.iter().copied().fold(f64::INFINITY, f64::min);
+    // rounding of the prefix sums (magnitudes up to 720 × the total weight)
+    let slack = 1e-9 * pw[m] * 720.0;
+    let mut near: Vec<usize> = (0..m)
+        .filter(|&k| costs[k] <= least + slack)
+        .map(|k| order[k])
+        .collect();
+    near.sort_unstable();
+    near.into_iter()
+        .map(|i| (direct(hues[i]), hues[i]))
+        .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)))
+        .map(|(_, h)| h)
 }
 
 /// Whether a measured colour is of the kind the antecedent on `variable`
@@ -369,5 +420,63 @@ mod tests {
         let grey = RgbImage::from_pixel(3, 1, image::Rgb([90, 90, 90]));
         let g = measure(&grey, &[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]).unwrap();
         assert_eq!((g.hue_deg, g.saturation), (0.0, 0.0));
+    }
+
+    #[test]
+    fn the_weighted_circular_median_is_the_direct_minimiser() {
+        // the O(n²) definition, kept here as the reference
+        let direct = |hues: &[f64], w: &[f64]| -> Option<f64> {
+            let cost = |h: f64| -> f64 {
+                hues.iter()
+                    .zip(w)
+                    .map(|(&x, &s)| s * angle_diff_deg(x, h))
+                    .sum()
+            };
+            (0..hues.len())
+                .filter(|&i| w[i] > 0.0)
+                .map(|i| (cost(hues[i]), hues[i]))
+                .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)))
+                .map(|(_, h)| h)
+        };
+        // a small deterministic generator: clusters across 0°, ties, zero weights
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for trial in 0..400 {
+            let n = 1 + trial % 60;
+            let centre = 360.0 * next();
+            let hues: Vec<f64> = (0..n)
+                .map(|_| {
+                    let h = if next() < 0.7 {
+                        centre + 40.0 * (next() - 0.5)
+                    } else {
+                        360.0 * next()
+                    };
+                    // coarse hues repeat, as pixels of one material do
+                    (h.rem_euclid(360.0) * 4.0).round().rem_euclid(1440.0) / 4.0
+                })
+                .collect();
+            let w: Vec<f64> = (0..n)
+                .map(|_| if next() < 0.1 { 0.0 } else { next() })
+                .collect();
+            assert_eq!(
+                weighted_circular_median_deg(&hues, &w),
+                direct(&hues, &w),
+                "{hues:?} {w:?}"
+            );
+        }
+        assert_eq!(
+            weighted_circular_median_deg(&[10.0, 20.0], &[0.0, 0.0]),
+            None
+        );
+        // two opposite hues of equal weight tie: the smaller is chosen
+        assert_eq!(
+            weighted_circular_median_deg(&[270.0, 90.0], &[1.0, 1.0]),
+            Some(90.0)
+        );
     }
 }
