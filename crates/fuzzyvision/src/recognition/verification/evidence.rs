@@ -538,12 +538,32 @@ pub(super) fn score_samples(
     // the hypothesis is rejected either way (the value returned is then an
     // upper bound below the threshold)
     let total = prep.samples.len();
+    // a model line's samples project onto one image line: its normal's bin
+    // is taken once, at its first sample (the others differ only by
+    // rounding), which saves a projection and an atan2 per line sample
+    let mut runs = prep.line_runs.iter().peekable();
+    let mut run_bin: Option<u8> = None;
     for (k, s) in prep.samples.iter().enumerate() {
         if ((supported + total - k) as f64) < accept_score * n {
             scratch.unmark_hits();
             return ((supported + total - k) as f64 / n, scratch.hits.len());
         }
-        let projected = at(s);
+        let projected = if k < prep.line_samples {
+            if runs.peek().is_some_and(|r| r.0 == k) {
+                runs.next();
+                run_bin = None;
+            }
+            match run_bin {
+                Some(bin) => proj(s.p).map(|a| (a, bin)),
+                None => {
+                    let first = at(s);
+                    run_bin = first.map(|(_, bin)| bin);
+                    first
+                }
+            }
+        } else {
+            at(s)
+        };
         let hit = projected.is_some_and(|(a, bin)| omap.support(a[0], a[1], bin, claimed));
         scratch.sample_hit.push(hit);
         if let (true, Some((a, bin))) = (hit, projected) {

@@ -30,6 +30,10 @@ pub(super) struct Prepared {
     pub(super) sides: Vec<SideCheck>,
     /// `samples[..line_samples]` are the lines', the rest the conics'.
     pub(super) line_samples: usize,
+    /// Per model line, its samples `samples[a..b]` (together
+    /// `samples[..line_samples]`, in order): points of one line with one
+    /// tangent, whose projections share one normal.
+    pub(super) line_runs: Vec<(usize, usize)>,
     /// The holes through the part's face, with a ring of probes on the face
     /// around each (see [`two_materials`](super::contradictions::two_materials)).
     pub(super) holes: Vec<HoleRing>,
@@ -157,6 +161,7 @@ pub(super) fn prepare(part: &PartModel) -> Prepared {
             hi > lo && l.length >= ELONGATED * (hi - lo)
         });
     let mut sides = Vec::new();
+    let mut line_runs = Vec::new();
     for l in &prims.lines {
         let n = (l.length / SAMPLE_STEP).ceil().max(1.0) as usize;
         let t = [
@@ -177,6 +182,7 @@ pub(super) fn prepare(part: &PartModel) -> Prepared {
                 out,
             });
         }
+        let first = samples.len();
         for i in 0..n {
             let s = (i as f64 + 0.5) / n as f64 * l.length;
             samples.push(Sample {
@@ -184,6 +190,7 @@ pub(super) fn prepare(part: &PartModel) -> Prepared {
                 t,
             });
         }
+        line_runs.push((first, samples.len()));
         if l.length >= 0.4 * longest {
             let gap = (0.06 * l.length).max(3.0);
             let len = 0.3 * l.length;
@@ -311,6 +318,7 @@ pub(super) fn prepare(part: &PartModel) -> Prepared {
         openings,
         sides,
         line_samples,
+        line_runs,
         holes,
         prims,
         samples,
