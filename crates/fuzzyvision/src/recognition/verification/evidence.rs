@@ -576,11 +576,19 @@ pub(super) fn score_samples(
     let mut end_contradicted = false;
     if contradiction_weight > 0.0 {
         scratch.ext_hit.clear();
-        for s in &prep.extensions {
-            let hit = check(s);
-            scratch.ext_hit.push(hit);
-            if hit {
-                contradicted += 1;
+        // each end's extension samples lie on one line too
+        for e in &prep.ends {
+            let run = &prep.extensions[e.ext.0..e.ext.1];
+            let bin = run.first().and_then(|s| at(s)).map(|(_, bin)| bin);
+            for s in run {
+                let hit = match bin {
+                    Some(bin) => proj(s.p).is_some_and(|a| omap.support(a[0], a[1], bin, claimed)),
+                    None => check(s),
+                };
+                scratch.ext_hit.push(hit);
+                if hit {
+                    contradicted += 1;
+                }
             }
         }
         // an end whose contour is missing while the long sides run on past

@@ -420,3 +420,33 @@ fn a_part_the_image_singles_out_is_not_declined() {
     assert_eq!(r.detections.len(), 1, "{:?}", r.detections);
     assert_eq!(r.detections[0].part, "slat7");
 }
+
+#[test]
+fn line_runs_and_end_extensions_each_lie_on_one_line() {
+    // scoring takes one normal per run: each run must be one line's samples,
+    // the runs together the line samples, and likewise the ends' extensions
+    let (part, _) = synthetic::slat_model("slat5", 5);
+    let prep = prepare(&part);
+    let collinear = |run: &[Sample]| {
+        run.iter().all(|s| {
+            let d = [s.p[0] - run[0].p[0], s.p[1] - run[0].p[1]];
+            s.t == run[0].t && (d[0] * s.t[1] - d[1] * s.t[0]).abs() < 1e-9
+        })
+    };
+    assert!(prep.line_runs.len() >= 4, "{:?}", prep.line_runs);
+    let mut next = 0;
+    for &(a, b) in &prep.line_runs {
+        assert!(a == next && b > a);
+        assert!(collinear(&prep.samples[a..b]));
+        next = b;
+    }
+    assert_eq!(next, prep.line_samples);
+    let mut next = 0;
+    for e in &prep.ends {
+        assert_eq!(e.ext.0, next);
+        assert!(collinear(&prep.extensions[e.ext.0..e.ext.1]));
+        next = e.ext.1;
+    }
+    assert_eq!(next, prep.extensions.len());
+    assert!(!prep.ends.is_empty());
+}
