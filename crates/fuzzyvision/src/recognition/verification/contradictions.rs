@@ -8,7 +8,7 @@ use super::evidence::{
     fast_atan2, orientation_bin, projector, ImageEvidence, OrientationMap, END_CONTOUR_UNSUPPORTED,
 };
 use super::prepare::{
-    inside_polygon, segment_distance, EndCheck, Prepared, HOLE_RING, SAMPLE_STEP,
+    inside_polygon, segment_distance, EndCheck, Prepared, HOLE_RING, HOLE_WINDOW, SAMPLE_STEP,
 };
 use crate::geometry::Homography;
 use crate::recognition::colour;
@@ -635,6 +635,175 @@ const MIN_THROUGH_PROBES: usize = 8;
 const THROUGH_SAME: f64 = 0.2;
 /// …and more than this fraction another material than the opening's part's.
 const THROUGH_OTHER: f64 = 0.6;
+
+/// A hole through a part accepted or seen whole, with its contour seen:
+/// what lies under the part there shows through it, as through a tyre's
+/// bore (see [`missing_through_hole`]).
+pub(super) struct HoleWindow {
+    /// Probes inside the hole, image frame (the first at its centre).
+    pub(super) probes: Vec<[f64; 2]>,
+    /// The hole's radius in the image, pixels (about).
+    pub(super) radius_px: f64,
+    /// The material of the part it goes through (its wall shows inside it
+    /// from an oblique view), when measured.
+    pub(super) material: Option<colour::ColourSample>,
+}
+
+/// A hole's contour is seen when at least this fraction of its samples has
+/// edge support.
+const HOLE_WINDOW_SEEN: f64 = 0.6;
+
+/// The holes of part `prep` under `h` whose contour the image shows, as
+/// windows onto what lies under it.
+pub(super) fn hole_windows_of(
+    h: &Homography,
+    prep: &Prepared,
+    omap: &OrientationMap,
+    image: &RgbImage,
+) -> Vec<HoleWindow> {
+    if prep.holes.is_empty() {
+        return Vec::new();
+    }
+    let seen = super::evidence::hole_support(h, prep, omap);
+    let proj = projector(h.matrix());
+    let mut material = None;
+    let mut out = Vec::new();
+    for hole in &prep.holes {
+        let (a, b) = hole.range;
+        let hits = seen[a..b].iter().filter(|&&x| x).count();
+        if b <= a || (hits as f64) < HOLE_WINDOW_SEEN * (b - a) as f64 {
+            continue;
+        }
+        let probes: Vec<[f64; 2]> = hole.window.iter().filter_map(|&p| proj(p)).collect();
+        if probes.len() != hole.window.len() || !probes.iter().all(|&q| in_image(image, q)) {
+            continue;
+        }
+        let radius_px = probes[1..]
+            .iter()
+            .map(|&q| dist(q, probes[0]))
+            .fold(0.0, f64::max)
+            / HOLE_WINDOW;
+        if material.is_none() {
+            material = Some(face_material(h, prep, image, &|_| false));
+        }
+        out.push(HoleWindow {
+            probes,
+            radius_px,
+            material: material.flatten(),
+        });
+    }
+    out
+}
+
+/// Whether the face of `prep` under `h` (image outline `outline`) — of a
+/// chromatic material, measured where it is in view and not `hidden` —
+/// fails to show through a hole of a part over it (`windows`): a hole lying
+/// deep inside the outline (its centre at least [`WINDOW_DEPTH`] hole radii
+/// in) whose probes show neither the face's material (fewer than
+/// [`THROUGH_SAME`]) nor that part's own (more than [`THROUGH_OTHER`]).
+/// The part seen through the hole lies over this one there, or this one is
+/// not there: a longer slat running on under a slat whose hole shows the
+/// table.
+pub(super) fn missing_through_hole(
+    h: &Homography,
+    prep: &Prepared,
+    image: &RgbImage,
+    outline: &[[f64; 2]],
+    windows: &[&HoleWindow],
+    hidden: &dyn Fn([f64; 2]) -> bool,
+) -> bool {
+    let depth = |q: [f64; 2]| {
+        (0..outline.len())
+            .map(|i| segment_distance(outline[i], outline[(i + 1) % outline.len()], q))
+            .fold(f64::INFINITY, f64::min)
+    };
+    // the part's own holes, centre and radius in the image: where one lies
+    // under the window, the window shows what lies under both
+    let proj = projector(h.matrix());
+    let own: Vec<([f64; 2], f64)> = prep
+        .holes
+        .iter()
+        .filter_map(|hole| {
+            let c = proj(hole.window[0])?;
+            let r = hole.window[1..]
+                .iter()
+                .filter_map(|&p| proj(p))
+                .map(|q| dist(q, c))
+                .fold(0.0, f64::max)
+                / HOLE_WINDOW;
+            Some((c, r))
+        })
+        .collect();
+    let inside: Vec<&HoleWindow> = windows
+        .iter()
+        .copied()
+        .filter(|w| {
+            let c = w.probes[0];
+            inside_polygon(outline, c)
+                && depth(c) >= WINDOW_DEPTH * w.radius_px
+                && own.iter().all(|&(o, r)| dist(o, c) > r + w.radius_px)
+        })
+        .collect();
+    if inside.is_empty() {
+        return false;
+    }
+    let Some(face) = face_material(h, prep, image, hidden) else {
+        return false;
+    };
+    if face.saturation < colour::SATURATED {
+        return false;
+    }
+    inside.iter().any(|w| {
+        let (mut same, mut other) = (0usize, 0usize);
+        for q in &w.probes {
+            let px = image.get_pixel(q[0].round() as u32, q[1].round() as u32).0;
+            let hsv = colour::rgb_to_hsv(px);
+            if same_material(&face, hsv, false) {
+                same += 1;
+            } else if !w.material.is_some_and(|m| same_material(&m, hsv, false)) {
+                other += 1;
+            }
+        }
+        let n = w.probes.len() as f64;
+        (same as f64) < THROUGH_SAME * n && other as f64 > THROUGH_OTHER * n
+    })
+}
+
+/// A hole [`missing_through_hole`] looks through lies at least this many
+/// of its radii inside the candidate's outline.
+const WINDOW_DEPTH: f64 = 1.5;
+
+/// Of the model contour samples of `prep` under `h` with edge support, the
+/// fraction lying within [`BORROWED_PX`] of one of the `outlines` (parts
+/// seen whole): edges those parts' boundaries explain.
+pub(super) fn borrowed_support(
+    h: &Homography,
+    prep: &Prepared,
+    omap: &OrientationMap,
+    outlines: &[&Vec<[f64; 2]>],
+) -> f64 {
+    let hit = super::evidence::sample_support_unclaimed(h, prep, omap, None);
+    let proj = projector(h.matrix());
+    let on_boundary = |q: [f64; 2]| {
+        outlines.iter().any(|o| {
+            (0..o.len()).any(|i| segment_distance(o[i], o[(i + 1) % o.len()], q) <= BORROWED_PX)
+        })
+    };
+    let (mut supported, mut borrowed) = (0usize, 0usize);
+    for (s, &hit) in prep.samples.iter().zip(&hit) {
+        if !hit {
+            continue;
+        }
+        supported += 1;
+        if proj(s.p).is_some_and(on_boundary) {
+            borrowed += 1;
+        }
+    }
+    borrowed as f64 / supported.max(1) as f64
+}
+
+/// See [`borrowed_support`], pixels.
+const BORROWED_PX: f64 = 1.5;
 
 /// Reach of [`textured_end`]'s end region, fraction of the line's length.
 const END_REGION: f64 = 0.3;

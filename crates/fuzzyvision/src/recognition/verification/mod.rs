@@ -175,10 +175,11 @@ use crate::features::Features;
 use crate::geometry::Homography;
 
 use contradictions::{
-    beside, face_beyond_end, face_evidence, face_is_other_part_inside, hole_beyond_end,
-    missing_through_opening, next_hole_seen, openings_of, other_face_beyond_ends, outline_distance,
-    outline_overlap, pose_distance, shorter_part, textured_end, two_materials,
-    unexplained_side_end, unseen_samples, Opening,
+    beside, borrowed_support, face_beyond_end, face_evidence, face_is_other_part_inside,
+    hole_beyond_end, hole_windows_of, missing_through_hole, missing_through_opening,
+    next_hole_seen, openings_of, other_face_beyond_ends, outline_distance, outline_overlap,
+    pose_distance, shorter_part, textured_end, two_materials, unexplained_side_end, unseen_samples,
+    HoleWindow, Opening,
 };
 pub(crate) use evidence::ImageEvidence;
 pub use evidence::OrientationMap;
@@ -254,6 +255,7 @@ struct Overlying<'a> {
     whole: &'a [(usize, Vec<[f64; 2]>)],
     whole_hiders: &'a [(usize, Hider)],
     openings: &'a [(usize, Opening)],
+    hole_windows: &'a [(usize, HoleWindow)],
     accepted: &'a [Vec<[f64; 2]>],
     accepted_hiders: &'a [Hider],
 }
@@ -711,6 +713,10 @@ impl Recognizer {
                     .then(|| detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline)
             })
             .collect();
+        let own_outlines: Vec<Vec<[f64; 2]>> = cands
+            .iter()
+            .map(|c| detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline)
+            .collect();
         let mut keyed: Vec<(f64, Candidate)> = cands
             .into_iter()
             .enumerate()
@@ -726,7 +732,26 @@ impl Recognizer {
                     })
                     .count();
                 let occ = occluded as f64 / prep.samples.len().max(1) as f64;
-                let g = c.gain_with_occlusion(occ);
+                // support found on the outline of another part seen whole
+                // (one not competing for this one's place) is that part's
+                // boundary: a shorter part ending exactly where an occluder
+                // begins borrows its edge for an end
+                let others: Vec<&Vec<[f64; 2]>> = outlines
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(j, o)| o.as_ref().filter(|_| j != i).map(|o| (j, o)))
+                    .filter(|(_, o)| {
+                        boxes_meet(&own_outlines[i], o)
+                            && outline_overlap(&own_outlines[i], o) < PAIR_OVERLAP
+                    })
+                    .map(|(_, o)| o)
+                    .collect();
+                let borrowed = if others.is_empty() {
+                    0.0
+                } else {
+                    borrowed_support(&c.h, prep, &ev.omap, &others)
+                };
+                let g = c.gain_with_occlusion(occ) * (1.0 - borrowed);
                 (g, Candidate { gain: g, ..c })
             })
             .collect();
@@ -773,6 +798,21 @@ impl Recognizer {
                         openings_of(&c.h, &self.parts[c.part], img)
                             .into_iter()
                             .map(move |o| (i, o))
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        // …and through their holes whose contour is seen
+        let mut hole_windows: Vec<(usize, HoleWindow)> = ev
+            .image
+            .map(|img| {
+                whole
+                    .iter()
+                    .flat_map(|&(i, _)| {
+                        let c = &cands[i];
+                        hole_windows_of(&c.h, &self.parts[c.part], &ev.omap, img)
+                            .into_iter()
+                            .map(move |w| (i, w))
                     })
                     .collect()
             })
@@ -826,6 +866,7 @@ impl Recognizer {
                     whole: &whole,
                     whole_hiders: &whole_hiders,
                     openings: &openings,
+                    hole_windows: &hole_windows,
                     accepted: &accepted_outlines,
                     accepted_hiders: &accepted_hiders,
                 };
@@ -895,6 +936,11 @@ impl Recognizer {
                             openings_of(&c.h, &self.parts[c.part], img)
                                 .into_iter()
                                 .map(|o| (ci, o)),
+                        );
+                        hole_windows.extend(
+                            hole_windows_of(&c.h, &self.parts[c.part], &ev.omap, img)
+                                .into_iter()
+                                .map(|w| (ci, w)),
                         );
                     }
                 }
@@ -1032,6 +1078,7 @@ impl Recognizer {
             whole,
             whole_hiders,
             openings,
+            hole_windows,
             accepted,
             accepted_hiders,
         } = *over;
@@ -1084,6 +1131,14 @@ impl Recognizer {
                 .collect();
             if missing_through_opening(&c.h, prep, img, &others, &hidden) {
                 return Some("missing through opening");
+            }
+            let windows: Vec<&HoleWindow> = hole_windows
+                .iter()
+                .filter(|(i, _)| *i != ci)
+                .map(|(_, w)| w)
+                .collect();
+            if missing_through_hole(&c.h, prep, img, outline, &windows, &hidden) {
+                return Some("missing through hole");
             }
         }
         // the part's next hole seen beyond an unseen end — unless the part

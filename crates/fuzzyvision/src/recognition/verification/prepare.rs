@@ -62,7 +62,14 @@ const OPENING_MIN_SIZE: f64 = 0.4;
 pub(super) struct HoleRing {
     pub(super) range: (usize, usize),
     pub(super) ring: Vec<[f64; 2]>,
+    /// Probes inside the hole (its centre and a ring at
+    /// [`HOLE_WINDOW`] of its size), where what lies under the part shows.
+    pub(super) window: Vec<[f64; 2]>,
 }
+
+/// Radius of the probe ring inside a hole, fraction of the hole's size:
+/// well clear of its rim and of the wall an oblique view shows.
+pub(super) const HOLE_WINDOW: f64 = 0.35;
 
 /// An end of a long model line: the extension samples beyond it
 /// (`extensions[ext.0..ext.1]`) and the indices into `samples` of the
@@ -284,9 +291,20 @@ pub(super) fn prepare(part: &PartModel) -> Prepared {
             });
         }
         if on_face {
+            let r = HOLE_WINDOW * c.size();
+            let window = std::iter::once(c.ellipse.center)
+                .chain((0..6).map(|k| {
+                    let a = k as f64 * std::f64::consts::TAU / 6.0;
+                    [
+                        c.ellipse.center[0] + r * a.cos(),
+                        c.ellipse.center[1] + r * a.sin(),
+                    ]
+                }))
+                .collect();
             holes.push(HoleRing {
                 range: (start, samples.len()),
                 ring,
+                window,
             });
         }
     }
