@@ -175,8 +175,8 @@ fn face_material(
 }
 
 /// [`face_material`] (nothing hidden) from at most [`SPARSE_FACE_PROBES`]
-/// of the interior probes, spread over the face: the hue's robust estimate
-/// costs the square of the probes, and one part's face is of one material.
+/// of the interior probes, spread over the face: one part's face is of one
+/// material, and fewer probes cost less.
 fn sparse_face_material(
     h: &Homography,
     prep: &Prepared,

@@ -579,7 +579,7 @@ pub(super) fn score_samples(
         // each end's extension samples lie on one line too
         for e in &prep.ends {
             let run = &prep.extensions[e.ext.0..e.ext.1];
-            let bin = run.first().and_then(|s| at(s)).map(|(_, bin)| bin);
+            let bin = run.first().and_then(&at).map(|(_, bin)| bin);
             for s in run {
                 let hit = match bin {
                     Some(bin) => proj(s.p).is_some_and(|a| omap.support(a[0], a[1], bin, claimed)),

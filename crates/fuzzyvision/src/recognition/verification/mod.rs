@@ -105,6 +105,11 @@
 //!    A candidate whose face does not show through the bore of a part it
 //!    would lie under (a tyre seen whole or accepted), where the bore shows
 //!    neither the face's material nor the tyre's, runs on where nothing is.
+//!    So does one under a smaller hole of a part over it (a slat's hole,
+//!    its contour seen, lying 1.5 hole radii or more inside the
+//!    candidate's outline and over none of its own holes) whose middle
+//!    shows neither material: a 7-hole slat running on under a slat whose
+//!    hole shows the table or a third part's colour (`missing_through_hole`).
 //!    Last, a candidate whose face's material runs on just past an unseen
 //!    end, into another candidate of a longer part that holds it (80 % of
 //!    its outline) and scores at most 0.15 less, is that longer part seen

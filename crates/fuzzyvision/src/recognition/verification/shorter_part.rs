@@ -1099,3 +1099,76 @@ fn a_face_of_a_part_seen_whole_inside_and_another_outside_lies_under_it() {
     .collect();
     assert!(!face_is_other_part_inside(&h, prep, &two, &away));
 }
+
+/// A window like `hole_windows_of` gives, of a hole of radius 7.5 about
+/// slat frame point `u` under `h7`, through a part of material `material`.
+fn window_at(h7: &Homography, u: [f64; 2], material: image::Rgb<u8>) -> HoleWindow {
+    let r = HOLE_WINDOW * 7.5;
+    let probes = std::iter::once(u)
+        .chain((0..6).map(|k| {
+            let a = k as f64 * std::f64::consts::TAU / 6.0;
+            [u[0] + r * a.cos(), u[1] + r * a.sin()]
+        }))
+        .map(|p| h7.apply_xy(p).unwrap())
+        .collect();
+    HoleWindow {
+        probes,
+        radius_px: 7.5,
+        material: Some(crate::recognition::colour::measure(
+            &RgbImage::from_pixel(3, 3, material),
+            &[[1.0, 1.0]],
+        ))
+        .flatten(),
+    }
+}
+
+#[test]
+fn a_hole_over_the_face_showing_another_material_contradicts_it() {
+    // a blue slat7 under a red part whose hole lies over its face midway
+    // between two of its holes: the hole shows what lies under the red part
+    let (rec, reference) = slat7_recognizer();
+    let prep = &rec.parts[0];
+    let h7 = similarity(15.0, 1.0, 320.0, 240.0);
+    let h = model_pose(&h7, &reference);
+    let outline = detection_of(&rec.model.parts[0], &h, 0.0, 0.0).outline;
+    let through = |u: [f64; 2], shows: image::Rgb<u8>| {
+        let img = painted_slat7(&h7, &|p| {
+            if (p[0] - u[0]).powi(2) + (p[1] - u[1]).powi(2) <= 7.5 * 7.5 {
+                shows
+            } else {
+                BLUE
+            }
+        });
+        let w = window_at(&h7, u, RED);
+        missing_through_hole(&h, prep, &img, &outline, &[&w], &|_| false)
+    };
+    // the table through it: the slat does not run on under the red part
+    assert!(through([25.0, 0.0], TABLE));
+    // its own face through it: it does
+    assert!(!through([25.0, 0.0], BLUE));
+    // the red part's wall in it says nothing
+    assert!(!through([25.0, 0.0], RED));
+    // over one of the slat's own holes the table shows through both
+    assert!(!through([50.0, 0.0], TABLE));
+    // nor is a hole near the slat's side looked through (its rim, shadow
+    // and wall mix there)
+    assert!(!through([25.0, 14.0], TABLE));
+}
+
+#[test]
+fn support_on_the_outline_of_a_part_seen_whole_is_borrowed() {
+    let (rec, h, edges) = slat7_in_view(0.0);
+    let prep = &rec.parts[0];
+    let omap = OrientationMap::from_edges(&edges);
+    let h7 = similarity(0.0, 1.0, 320.0, 240.0);
+    let frame = |pts: [[f64; 2]; 4]| -> Vec<[f64; 2]> {
+        pts.iter().map(|&p| h7.apply_xy(p).unwrap()).collect()
+    };
+    // a part lying along the slat's upper side (its outline on that side)
+    let along = frame([[-100.0, 20.0], [100.0, 20.0], [100.0, 80.0], [-100.0, 80.0]]);
+    let b = borrowed_support(&h, prep, &omap, &[&along]);
+    assert!(b > 0.1 && b < 0.4, "{b}");
+    // one apart from it borrows nothing
+    let apart = frame([[-100.0, 40.0], [100.0, 40.0], [100.0, 80.0], [-100.0, 80.0]]);
+    assert_eq!(borrowed_support(&h, prep, &omap, &[&apart]), 0.0);
+}
