@@ -793,35 +793,12 @@ impl Recognizer {
             .map(|(i, o)| (*i, Hider::new(o.clone(), wall_angle)))
             .collect();
         // what lies under the parts seen whole shows through their openings
-        let mut openings: Vec<(usize, Opening)> = ev
-            .image
-            .map(|img| {
-                whole
-                    .iter()
-                    .flat_map(|&(i, _)| {
-                        let c = &cands[i];
-                        openings_of(&c.h, &self.parts[c.part], img)
-                            .into_iter()
-                            .map(move |o| (i, o))
-                    })
-                    .collect()
-            })
-            .unwrap_or_default();
-        // …and through their holes whose contour is seen
-        let mut hole_windows: Vec<(usize, HoleWindow)> = ev
-            .image
-            .map(|img| {
-                whole
-                    .iter()
-                    .flat_map(|&(i, _)| {
-                        let c = &cands[i];
-                        hole_windows_of(&c.h, &self.parts[c.part], &ev.omap, img)
-                            .into_iter()
-                            .map(move |w| (i, w))
-                    })
-                    .collect()
-            })
-            .unwrap_or_default();
+        // and through their holes whose contour is seen
+        let mut openings: Vec<(usize, Opening)> = Vec::new();
+        let mut hole_windows: Vec<(usize, HoleWindow)> = Vec::new();
+        for &(i, _) in &whole {
+            self.look_through(&cands[i], i, ev, &mut openings, &mut hole_windows);
+        }
         // parts well seen may lie end to end with another and show their
         // holes beyond its end
         let neighbours = outlined(NEIGHBOUR_SCORE);
@@ -936,18 +913,7 @@ impl Recognizer {
                 }
                 // a part accepted but not seen whole has openings too
                 if c.score < WHOLE_SCORE {
-                    if let Some(img) = ev.image {
-                        openings.extend(
-                            openings_of(&c.h, &self.parts[c.part], img)
-                                .into_iter()
-                                .map(|o| (ci, o)),
-                        );
-                        hole_windows.extend(
-                            hole_windows_of(&c.h, &self.parts[c.part], &ev.omap, img)
-                                .into_iter()
-                                .map(|w| (ci, w)),
-                        );
-                    }
+                    self.look_through(&c, ci, ev, &mut openings, &mut hole_windows);
                 }
                 c.score = score;
                 accepted_outlines.push(outline.clone());
@@ -1047,6 +1013,29 @@ impl Recognizer {
             .iter()
             .map(|&k| taken[k].take().expect("each candidate once"))
             .collect();
+    }
+
+    /// Appends the openings of candidate `c` (index `ci` in resolution
+    /// order) and the windows of its seen holes, through which what lies
+    /// under it shows (nothing without the image).
+    fn look_through(
+        &self,
+        c: &Candidate,
+        ci: usize,
+        ev: &ImageEvidence<'_>,
+        openings: &mut Vec<(usize, Opening)>,
+        hole_windows: &mut Vec<(usize, HoleWindow)>,
+    ) {
+        let Some(img) = ev.image else {
+            return;
+        };
+        let prep = &self.parts[c.part];
+        openings.extend(openings_of(&c.h, prep, img).into_iter().map(|o| (ci, o)));
+        hole_windows.extend(
+            hole_windows_of(&c.h, prep, &ev.omap, img)
+                .into_iter()
+                .map(|w| (ci, w)),
+        );
     }
 
     /// Whether candidate `c` (index `ci` in resolution order, image outline
