@@ -81,7 +81,12 @@
 //!    a table textured itself (edges on more than 30 % of the probes 14 px
 //!    outside the long sides): the candidate runs on past the part's real
 //!    end over cloth or wood whose lines fall on its sides (on a plain
-//!    table such edges are an occluder's own structure); and a long
+//!    table such edges are an occluder's own structure); the face near one
+//!    of its ends (the last 12 % of the long side) showing the table — a
+//!    plain table, measured 14 px outside the long sides and of another
+//!    material than the face — on half its probes and the face on fewer
+//!    than 35 % (`table_at_end`: nothing lies over the part there, so it
+//!    does not reach there; a slat placed a hole off along another); and a long
 //!    side of an elongated part whose end stretch (≥ 15 % of it) is unseen
 //!    without an occluder (what another detection hides includes its wall,
 //!    see `footprint`): the side emerges from under another detection
@@ -183,8 +188,8 @@ use contradictions::{
     beside, borrowed_support, face_beyond_end, face_evidence, face_is_other_part_inside,
     hole_beyond_end, hole_windows_of, missing_through_hole, missing_through_opening,
     next_hole_seen, openings_of, other_face_beyond_ends, outline_distance, outline_overlap,
-    pose_distance, shorter_part, textured_end, two_materials, unexplained_side_end, unseen_samples,
-    HoleWindow, Opening,
+    pose_distance, shorter_part, table_at_end, textured_end, two_materials, unexplained_side_end,
+    unseen_samples, HoleWindow, Opening,
 };
 pub(crate) use evidence::ImageEvidence;
 pub use evidence::OrientationMap;
@@ -1113,6 +1118,12 @@ impl Recognizer {
             .is_some_and(|img| textured_end(&c.h, prep, &ev.omap, img, &hidden_by_walls))
         {
             return Some("textured end");
+        }
+        if ev
+            .image
+            .is_some_and(|img| table_at_end(&c.h, prep, img, &hidden_by_walls))
+        {
+            return Some("table at end");
         }
         if unexplained_side_end(&c.h, prep, &ev.omap, &hidden_by_walls) {
             return Some("side end");

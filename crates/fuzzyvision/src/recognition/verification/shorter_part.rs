@@ -1172,3 +1172,24 @@ fn support_on_the_outline_of_a_part_seen_whole_is_borrowed() {
     let apart = frame([[-100.0, 40.0], [100.0, 40.0], [100.0, 80.0], [-100.0, 80.0]]);
     assert_eq!(borrowed_support(&h, prep, &omap, &[&apart]), 0.0);
 }
+
+#[test]
+fn an_end_over_bare_table_is_no_part_of_it() {
+    // a blue slat7 candidate whose last hole spacing shows the plain table:
+    // the slat ends a hole before its model does
+    let (rec, reference) = slat7_recognizer();
+    let prep = &rec.parts[0];
+    let h7 = similarity(-30.0, 1.0, 320.0, 240.0);
+    let h = model_pose(&h7, &reference);
+    let at_end = |img: &RgbImage| table_at_end(&h, prep, img, &|_| false);
+    assert!(at_end(&blue_slat7(&h7, 125.0, TABLE, 175.0)));
+    // the face all the way: it reaches there
+    assert!(!at_end(&blue_slat7(&h7, 175.0, BLUE, 175.0)));
+    // a red part over the end: what lies under it is not seen
+    assert!(!at_end(&blue_slat7(&h7, 125.0, RED, 175.0)));
+    // and where that end is hidden, nothing is looked at
+    let bare = blue_slat7(&h7, 125.0, TABLE, 175.0);
+    let inv = h7.inverse();
+    let hidden = |q: [f64; 2]| inv.apply_xy(q).is_some_and(|u| u[0] > 100.0);
+    assert!(!table_at_end(&h, prep, &bare, &hidden));
+}
