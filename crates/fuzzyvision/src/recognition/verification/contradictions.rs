@@ -862,19 +862,39 @@ const WINDOW_DEPTH: f64 = 1.5;
 
 /// Of the model contour samples of `prep` under `h` with edge support, the
 /// fraction lying within [`BORROWED_PX`] of one of the `outlines` (parts
-/// seen whole): edges those parts' boundaries explain.
+/// seen whole) that `counts` (asked once per outline at most, and only for
+/// one some support lies on): edges those parts' boundaries explain.
 pub(super) fn borrowed_support(
     h: &Homography,
     prep: &Prepared,
     omap: &OrientationMap,
-    outlines: &[&Vec<[f64; 2]>],
+    outlines: &[&[[f64; 2]]],
+    mut counts: impl FnMut(usize) -> bool,
 ) -> f64 {
     let hit = super::evidence::sample_support_unclaimed(h, prep, omap, None);
     let proj = projector(h.matrix());
-    let on_boundary = |q: [f64; 2]| {
-        outlines.iter().any(|o| {
-            (0..o.len()).any(|i| segment_distance(o[i], o[(i + 1) % o.len()], q) <= BORROWED_PX)
+    // each outline's box grown by the reach, for a quick test first
+    let boxes: Vec<[f64; 4]> = outlines
+        .iter()
+        .map(|o| {
+            o.iter().fold(
+                [f64::MAX, f64::MAX, f64::MIN, f64::MIN],
+                |[x0, y0, x1, y1], p| [x0.min(p[0]), y0.min(p[1]), x1.max(p[0]), y1.max(p[1])],
+            )
         })
+        .map(|[x0, y0, x1, y1]| {
+            let r = BORROWED_PX;
+            [x0 - r, y0 - r, x1 + r, y1 + r]
+        })
+        .collect();
+    let on = |k: usize, q: [f64; 2]| {
+        let [x0, y0, x1, y1] = boxes[k];
+        let o = outlines[k];
+        q[0] >= x0
+            && q[0] <= x1
+            && q[1] >= y0
+            && q[1] <= y1
+            && (0..o.len()).any(|i| segment_distance(o[i], o[(i + 1) % o.len()], q) <= BORROWED_PX)
     };
     let (mut supported, mut borrowed) = (0usize, 0usize);
     for (s, &hit) in prep.samples.iter().zip(&hit) {
@@ -882,8 +902,10 @@ pub(super) fn borrowed_support(
             continue;
         }
         supported += 1;
-        if proj(s.p).is_some_and(on_boundary) {
-            borrowed += 1;
+        if let Some(q) = proj(s.p) {
+            if (0..outlines.len()).any(|k| on(k, q) && counts(k)) {
+                borrowed += 1;
+            }
         }
     }
     borrowed as f64 / supported.max(1) as f64

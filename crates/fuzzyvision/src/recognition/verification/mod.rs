@@ -746,20 +746,23 @@ impl Recognizer {
                 // (one not competing for this one's place) is that part's
                 // boundary: a shorter part ending exactly where an occluder
                 // begins borrows its edge for an end
-                let others: Vec<&Vec<[f64; 2]>> = outlines
+                // (whether another competes, an IoU, is found only for those
+                // whose outline some support lies on)
+                let others: Vec<&[[f64; 2]]> = outlines
                     .iter()
                     .enumerate()
-                    .filter_map(|(j, o)| o.as_ref().filter(|_| j != i).map(|o| (j, o)))
-                    .filter(|(_, o)| {
-                        boxes_meet(&own_outlines[i], o)
-                            && outline_overlap(&own_outlines[i], o) < PAIR_OVERLAP
-                    })
-                    .map(|(_, o)| o)
+                    .filter_map(|(j, o)| o.as_deref().filter(|_| j != i))
+                    .filter(|o| boxes_meet(&own_outlines[i], o))
                     .collect();
                 let borrowed = if others.is_empty() {
                     0.0
                 } else {
-                    borrowed_support(&c.h, prep, &ev.omap, &others)
+                    let mut apart: Vec<Option<bool>> = vec![None; others.len()];
+                    borrowed_support(&c.h, prep, &ev.omap, &others, |k| {
+                        *apart[k].get_or_insert_with(|| {
+                            outline_overlap(&own_outlines[i], others[k]) < PAIR_OVERLAP
+                        })
+                    })
                 };
                 let g = c.gain_with_occlusion(occ) * (1.0 - borrowed);
                 (g, Candidate { gain: g, ..c })

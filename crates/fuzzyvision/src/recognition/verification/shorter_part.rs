@@ -1166,11 +1166,13 @@ fn support_on_the_outline_of_a_part_seen_whole_is_borrowed() {
     };
     // a part lying along the slat's upper side (its outline on that side)
     let along = frame([[-100.0, 20.0], [100.0, 20.0], [100.0, 80.0], [-100.0, 80.0]]);
-    let b = borrowed_support(&h, prep, &omap, &[&along]);
+    let b = borrowed_support(&h, prep, &omap, &[&along], |_| true);
     assert!(b > 0.1 && b < 0.4, "{b}");
     // one apart from it borrows nothing
     let apart = frame([[-100.0, 40.0], [100.0, 40.0], [100.0, 80.0], [-100.0, 80.0]]);
-    assert_eq!(borrowed_support(&h, prep, &omap, &[&apart]), 0.0);
+    assert_eq!(borrowed_support(&h, prep, &omap, &[&apart], |_| true), 0.0);
+    // nor one that competes for its place
+    assert_eq!(borrowed_support(&h, prep, &omap, &[&along], |_| false), 0.0);
 }
 
 #[test]
