@@ -105,6 +105,11 @@ impl PointGrid {
     /// `r` around `c` (a superset of the points within `r`, in the order of
     /// [`PointGrid::for_box`] less the cells that cannot hold one).
     pub(super) fn for_disk(&self, c: [f64; 2], r: f64, mut f: impl FnMut(&[f32; 4])) {
+        self.for_disk_runs(c, r, |run| run.iter().for_each(&mut f));
+    }
+
+    /// [`PointGrid::for_disk`], a row of cells (a contiguous run of points) at a time.
+    pub(super) fn for_disk_runs(&self, c: [f64; 2], r: f64, mut f: impl FnMut(&[[f32; 4]])) {
         let lo = |v: f64| ((v - r) / CELL).floor().max(0.0) as usize;
         let y0 = lo(c[1]);
         let y1 = (((c[1] + r) / CELL).floor() as isize).min(self.ny as isize - 1);
@@ -133,9 +138,7 @@ impl PointGrid {
             }
             let row = cy * self.nx;
             let (a, b) = (self.start[row + x0], self.start[row + x1 as usize + 1]);
-            for p in &self.pts[a as usize..b as usize] {
-                f(p);
-            }
+            f(&self.pts[a as usize..b as usize]);
         }
     }
 
@@ -270,7 +273,6 @@ fn self_sectors(grid: &PointGrid, seed: &Ellipse) -> usize {
 /// The concentric conics of the same shape as `seed` in the edge points.
 fn around(grid: &PointGrid, seed: &Ellipse, max_ratio: f64) -> Vec<Ellipse> {
     let (a, b) = (seed.semi_axes[0], seed.semi_axes[1]);
-    let (s, c) = seed.angle_rad.sin_cos();
     let reach = (a * max_ratio).min(MAX_SEMI_AXIS_PX);
     let ln_max = (reach / a).ln().min(max_ratio.ln());
     let ln_min = -(max_ratio.ln()).min((b / MIN_SEMI_AXIS_PX).ln().max(0.0));
@@ -284,31 +286,25 @@ fn around(grid: &PointGrid, seed: &Ellipse, max_ratio: f64) -> Vec<Ellipse> {
     let mut members: Vec<(usize, [f64; 2])> = Vec::new();
     let (rho2_min, rho2_max) = ((2.0 * ln_min).exp(), (2.0 * ln_max).exp());
     let (inner2, outer2) = (MIN_RATIO.powi(-2), MIN_RATIO.powi(2));
+    let ranges = ((rho2_min, rho2_max), (inner2, outer2));
+    let pre = Pretest::new(seed, ranges.0, ranges.1);
+    let mut keep = Vec::new();
     // a point farther than `reach` from the centre has a normalised radius
     // above ρ_max (as b ≤ a): the disk holds every point kept
-    grid.for_disk(seed.center, reach + 1.0, |p| {
-        let (dx, dy) = (p[0] as f64 - seed.center[0], p[1] as f64 - seed.center[1]);
-        let u = (c * dx + s * dy) / a;
-        let v = (-s * dx + c * dy) / b;
-        let r2 = u * u + v * v;
-        if !(r2 >= rho2_min && r2 <= rho2_max) || (r2 > inner2 && r2 < outer2) {
-            return;
+    grid.for_disk_runs(seed.center, reach + 1.0, |run| {
+        pre.mark(run, &mut keep);
+        for (p, _) in run.iter().zip(&keep).filter(|(_, &k)| k) {
+            let Some((r2, u, v)) = concentric_point(seed, ranges, p) else {
+                continue;
+            };
+            let k = ((0.5 * r2.ln() - ln_min) / BIN) as usize;
+            if k >= nbins {
+                continue;
+            }
+            counts[k] += 1;
+            masks[k] |= 1 << sector(u, v);
+            members.push((k, [p[0] as f64, p[1] as f64]));
         }
-        // normal of the scaled seed through the point, in image coordinates
-        let (nu, nv) = (u / a, v / b);
-        let (nx, ny) = (c * nu - s * nv, s * nu + c * nv);
-        let (gx, gy) = (p[2] as f64, p[3] as f64);
-        let dot = nx * gx + ny * gy;
-        if dot * dot < MIN_COS * MIN_COS * (nx * nx + ny * ny) * (gx * gx + gy * gy) {
-            return;
-        }
-        let k = ((0.5 * r2.ln() - ln_min) / BIN) as usize;
-        if k >= nbins {
-            return;
-        }
-        counts[k] += 1;
-        masks[k] |= 1 << sector(u, v);
-        members.push((k, [p[0] as f64, p[1] as f64]));
     });
     // Windows of ±(3 % + 0.8 px) of the radius (edge noise, and the seed's
     // shape measured a little off), best first; non-maximum suppression
@@ -362,6 +358,129 @@ fn around(grid: &PointGrid, seed: &Ellipse, max_ratio: f64) -> Vec<Ellipse> {
         }
     }
     out
+}
+
+/// The tests [`around`] puts an edge point `p` (x, y, gx, gy) to: its
+/// normalised radius squared `r²` in the kept range `[lo, hi]` outside the
+/// gap `(gap_lo, gap_hi)` (the seed's own contour), its gradient along the
+/// normal of the scaled seed through it. Returns `(r², u, v)`, `(u, v)` the
+/// normalised coordinates, when it passes.
+fn concentric_point(
+    seed: &Ellipse,
+    ((lo, hi), (gap_lo, gap_hi)): ((f64, f64), (f64, f64)),
+    p: &[f32; 4],
+) -> Option<(f64, f64, f64)> {
+    let (a, b) = (seed.semi_axes[0], seed.semi_axes[1]);
+    let (s, c) = seed.angle_rad.sin_cos();
+    let (dx, dy) = (p[0] as f64 - seed.center[0], p[1] as f64 - seed.center[1]);
+    let u = (c * dx + s * dy) / a;
+    let v = (-s * dx + c * dy) / b;
+    let r2 = u * u + v * v;
+    if !(r2 >= lo && r2 <= hi) || (r2 > gap_lo && r2 < gap_hi) {
+        return None;
+    }
+    // normal of the scaled seed through the point, in image coordinates
+    let (nu, nv) = (u / a, v / b);
+    let (nx, ny) = (c * nu - s * nv, s * nu + c * nv);
+    let (gx, gy) = (p[2] as f64, p[3] as f64);
+    let dot = nx * gx + ny * gy;
+    (dot * dot >= MIN_COS * MIN_COS * (nx * nx + ny * ny) * (gx * gx + gy * gy))
+        .then_some((r2, u, v))
+}
+
+/// A conservative single-precision version of [`concentric_point`]: it passes every point the exact (double-precision)
+/// tests pass, and few others, and runs branch-free over a run of points so
+/// the compiler vectorises it. Measured: without it, mispredicted branches
+/// on cluttered backgrounds made `around` ~6 % of recognition time.
+struct Pretest {
+    centre: [f32; 2],
+    /// u = ux·dx + uy·dy, v = vx·dx + vy·dy (normalised coordinates).
+    ux: f32,
+    uy: f32,
+    vx: f32,
+    vy: f32,
+    /// 1/a, 1/b: the normal's coordinates are (u/a, v/b) rotated back.
+    inv_a: f32,
+    inv_b: f32,
+    cos: f32,
+    sin: f32,
+    /// Kept ranges of r² = u² + v², widened: [lo, hi] less (gap_lo, gap_hi).
+    lo: f32,
+    hi: f32,
+    gap_lo: f32,
+    gap_hi: f32,
+    /// MIN_COS², lowered.
+    cos2: f32,
+}
+
+impl Pretest {
+    /// Relative slack on each bound: f32 rounding of the centre (≤ 1e-4 px
+    /// against axes ≥ 3 px) and of the products is orders of magnitude less.
+    const SLACK: f64 = 1e-3;
+
+    fn new(seed: &Ellipse, (lo, hi): (f64, f64), (gap_lo, gap_hi): (f64, f64)) -> Pretest {
+        let (a, b) = (seed.semi_axes[0], seed.semi_axes[1]);
+        let (s, c) = seed.angle_rad.sin_cos();
+        let widen = |x: f64, up: bool| {
+            let d = Self::SLACK * (x.abs() + 1e-2);
+            (if up { x + d } else { x - d }) as f32
+        };
+        Pretest {
+            centre: [seed.center[0] as f32, seed.center[1] as f32],
+            ux: (c / a) as f32,
+            uy: (s / a) as f32,
+            vx: (-s / b) as f32,
+            vy: (c / b) as f32,
+            inv_a: (1.0 / a) as f32,
+            inv_b: (1.0 / b) as f32,
+            cos: c as f32,
+            sin: s as f32,
+            lo: widen(lo, false),
+            hi: widen(hi, true),
+            gap_lo: widen(gap_lo, true),
+            gap_hi: widen(gap_hi, false),
+            cos2: (MIN_COS * MIN_COS * (1.0 - Self::SLACK)) as f32,
+        }
+    }
+
+    /// `keep[i]`: point `run[i]` may pass the exact tests.
+    fn mark(&self, run: &[[f32; 4]], keep: &mut Vec<bool>) {
+        keep.clear();
+        keep.resize(run.len(), false);
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2, checked just above.
+                return unsafe { self.mark_avx2(run, keep) };
+            }
+        }
+        self.mark_impl(run, keep)
+    }
+
+    /// [`Pretest::mark_impl`] compiled for AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn mark_avx2(&self, run: &[[f32; 4]], keep: &mut [bool]) {
+        self.mark_impl(run, keep)
+    }
+
+    #[inline(always)]
+    fn mark_impl(&self, run: &[[f32; 4]], keep: &mut [bool]) {
+        for (p, k) in run.iter().zip(keep.iter_mut()) {
+            let (dx, dy) = (p[0] - self.centre[0], p[1] - self.centre[1]);
+            let u = self.ux * dx + self.uy * dy;
+            let v = self.vx * dx + self.vy * dy;
+            let r2 = u * u + v * v;
+            let (nu, nv) = (u * self.inv_a, v * self.inv_b);
+            let nx = self.cos * nu - self.sin * nv;
+            let ny = self.sin * nu + self.cos * nv;
+            let dot = nx * p[2] + ny * p[3];
+            let n2g2 = (nx * nx + ny * ny) * (p[2] * p[2] + p[3] * p[3]);
+            let in_range =
+                (r2 >= self.lo) & (r2 <= self.hi) & !((r2 > self.gap_lo) & (r2 < self.gap_hi));
+            *k = in_range & (dot * dot >= self.cos2 * n2g2);
+        }
+    }
 }
 
 /// About the same conic: centres within 10 % + 2 px, both axes within 3 % + 0.4 px
@@ -562,5 +681,55 @@ mod tests {
         };
         assert_eq!(prims.complete_concentric(&rim_edges(c), 6.5), 0);
         assert_eq!(prims.conics.len(), 2);
+    }
+
+    #[test]
+    fn the_pretest_passes_every_point_the_exact_test_passes() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let (mut exact, mut pre) = (0usize, 0usize);
+        for _ in 0..200 {
+            let a = rng.random_range(3.0..60.0);
+            let seed = Ellipse::new(
+                [rng.random_range(0.0..768.0), rng.random_range(0.0..576.0)],
+                a,
+                a * rng.random_range(0.2..1.0f64).max(3.0 / a),
+                rng.random_range(-1.6..1.6),
+            )
+            .unwrap();
+            let ratio: f64 = rng.random_range(1.3..7.0);
+            let ranges = (
+                (ratio.powi(-2), ratio.powi(2)),
+                (MIN_RATIO.powi(-2), MIN_RATIO.powi(2)),
+            );
+            let test = Pretest::new(&seed, ranges.0, ranges.1);
+            let run: Vec<[f32; 4]> = (0..500)
+                .map(|_| {
+                    let (t, r) = (
+                        rng.random_range(0.0..std::f64::consts::TAU),
+                        rng.random_range(0.0..ratio * a * 1.1),
+                    );
+                    // gradients mostly near the radial direction, some along the borders of the cone
+                    let g = t + rng.random_range(-0.6..0.6);
+                    let m = rng.random_range(1.0..2000.0);
+                    [
+                        (seed.center[0] + r * t.cos()) as f32,
+                        (seed.center[1] + r * t.sin()) as f32,
+                        (m * g.cos()) as f32,
+                        (m * g.sin()) as f32,
+                    ]
+                })
+                .collect();
+            let mut keep = Vec::new();
+            test.mark(&run, &mut keep);
+            for (p, &k) in run.iter().zip(&keep) {
+                let passes = concentric_point(&seed, ranges, p).is_some();
+                assert!(k || !passes, "{p:?} around {seed:?}");
+                exact += passes as usize;
+                pre += k as usize;
+            }
+        }
+        // and it lets few others through
+        assert!(exact > 10_000 && pre < exact + exact / 50, "{exact} {pre}");
     }
 }
