@@ -1136,13 +1136,22 @@ pub(super) fn outline_overlap(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
     let (x1, y1) = (ba[2].max(bb[2]), ba[3].max(bb[3]));
     const N: usize = 24;
     let (mut both, mut either) = (0usize, 0usize);
-    for i in 0..N {
-        for j in 0..N {
-            let q = [
-                x0 + (i as f64 + 0.5) / N as f64 * (x1 - x0),
-                y0 + (j as f64 + 0.5) / N as f64 * (y1 - y0),
-            ];
-            let (ia, ib) = (inside_polygon(a, q), inside_polygon(b, q));
+    // Row by row: where each polygon's edges cross the row (the very
+    // crossings `inside_polygon` computes), then a grid point is inside when
+    // an odd number of them lie to its right. Measured: point by point this
+    // took ~3 % of recognition time.
+    let (mut ca, mut cb) = (Vec::new(), Vec::new());
+    for j in 0..N {
+        let y = y0 + (j as f64 + 0.5) / N as f64 * (y1 - y0);
+        row_crossings(a, y, &mut ca);
+        row_crossings(b, y, &mut cb);
+        if ca.is_empty() && cb.is_empty() {
+            continue;
+        }
+        for i in 0..N {
+            let x = x0 + (i as f64 + 0.5) / N as f64 * (x1 - x0);
+            let odd = |c: &[f64]| c.iter().filter(|&&cx| x < cx).count() % 2 == 1;
+            let (ia, ib) = (odd(&ca), odd(&cb));
             both += usize::from(ia && ib);
             either += usize::from(ia || ib);
         }
@@ -1151,6 +1160,19 @@ pub(super) fn outline_overlap(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
         0.0
     } else {
         both as f64 / either as f64
+    }
+}
+
+/// The x of every crossing of the edges of `poly` with the row at `y`, as
+/// [`inside_polygon`] finds them.
+fn row_crossings(poly: &[[f64; 2]], y: f64, out: &mut Vec<f64>) {
+    out.clear();
+    let n = poly.len();
+    for k in 0..n {
+        let (a, b) = (poly[k], poly[(k + 1) % n]);
+        if (a[1] > y) != (b[1] > y) {
+            out.push(a[0] + (y - a[1]) / (b[1] - a[1]) * (b[0] - a[0]));
+        }
     }
 }
 

@@ -82,6 +82,61 @@ fn outline_overlap_is_intersection_over_union() {
 }
 
 #[test]
+fn outline_overlap_counts_the_grid_points_inside_polygon_finds() {
+    use rand::{Rng, SeedableRng};
+    // the point-by-point definition
+    let reference = |a: &[[f64; 2]], b: &[[f64; 2]]| {
+        let lo = |p: &[[f64; 2]], k: usize| p.iter().map(|q| q[k]).fold(f64::INFINITY, f64::min);
+        let hi =
+            |p: &[[f64; 2]], k: usize| p.iter().map(|q| q[k]).fold(f64::NEG_INFINITY, f64::max);
+        let (x0, y0) = (lo(a, 0).min(lo(b, 0)), lo(a, 1).min(lo(b, 1)));
+        let (x1, y1) = (hi(a, 0).max(hi(b, 0)), hi(a, 1).max(hi(b, 1)));
+        let (mut both, mut either) = (0, 0);
+        for i in 0..24 {
+            for j in 0..24 {
+                let q = [
+                    x0 + (i as f64 + 0.5) / 24.0 * (x1 - x0),
+                    y0 + (j as f64 + 0.5) / 24.0 * (y1 - y0),
+                ];
+                let (ia, ib) = (inside_polygon(a, q), inside_polygon(b, q));
+                both += usize::from(ia && ib);
+                either += usize::from(ia || ib);
+            }
+        }
+        (both, either)
+    };
+    let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+    let mut polygon = |cx: f64| -> Vec<[f64; 2]> {
+        // star-shaped, possibly concave, vertices on grid rows now and then
+        let n = rng.random_range(3..40);
+        (0..n)
+            .map(|k| {
+                let t = k as f64 / n as f64 * std::f64::consts::TAU;
+                let r = rng.random_range(5.0..30.0);
+                let y = (r * t.sin()).round_ties_even();
+                [cx + r * t.cos(), if k % 5 == 0 { y } else { r * t.sin() }]
+            })
+            .collect()
+    };
+    let mut overlapping = 0;
+    for _ in 0..300 {
+        let a = polygon(0.0);
+        let b = polygon(20.0);
+        let (both, either) = reference(&a, &b);
+        let meet = outline_overlap(&a, &b);
+        overlapping += usize::from(both > 0);
+        let want = if either == 0 {
+            0.0
+        } else {
+            both as f64 / either as f64
+        };
+        // 0 also when the boxes do not meet, where `reference` may count a few
+        assert!(meet == want || (meet == 0.0 && both == 0), "{meet} {want}");
+    }
+    assert!(overlapping > 100, "{overlapping}");
+}
+
+#[test]
 fn orientation_bin_and_round_match_the_library_functions() {
     use rand::{Rng, SeedableRng};
     use std::f64::consts::PI;
