@@ -287,6 +287,7 @@ fn around(grid: &PointGrid, seed: &Ellipse, max_ratio: f64) -> Vec<Ellipse> {
     let (rho2_min, rho2_max) = ((2.0 * ln_min).exp(), (2.0 * ln_max).exp());
     let (inner2, outer2) = (MIN_RATIO.powi(-2), MIN_RATIO.powi(2));
     let ranges = ((rho2_min, rho2_max), (inner2, outer2));
+    let sin_cos = seed.angle_rad.sin_cos();
     let pre = Pretest::new(seed, ranges.0, ranges.1);
     let mut keep = Vec::new();
     // a point farther than `reach` from the centre has a normalised radius
@@ -294,7 +295,7 @@ fn around(grid: &PointGrid, seed: &Ellipse, max_ratio: f64) -> Vec<Ellipse> {
     grid.for_disk_runs(seed.center, reach + 1.0, |run| {
         pre.mark(run, &mut keep);
         for (p, _) in run.iter().zip(&keep).filter(|(_, &k)| k) {
-            let Some((r2, u, v)) = concentric_point(seed, ranges, p) else {
+            let Some((r2, u, v)) = concentric_point(seed, sin_cos, ranges, p) else {
                 continue;
             };
             let k = ((0.5 * r2.ln() - ln_min) / BIN) as usize;
@@ -363,15 +364,16 @@ fn around(grid: &PointGrid, seed: &Ellipse, max_ratio: f64) -> Vec<Ellipse> {
 /// The tests [`around`] puts an edge point `p` (x, y, gx, gy) to: its
 /// normalised radius squared `r²` in the kept range `[lo, hi]` outside the
 /// gap `(gap_lo, gap_hi)` (the seed's own contour), its gradient along the
-/// normal of the scaled seed through it. Returns `(r², u, v)`, `(u, v)` the
+/// normal of the scaled seed through it (`(s, c)`: the sine and cosine of
+/// the seed's angle). Returns `(r², u, v)`, `(u, v)` the
 /// normalised coordinates, when it passes.
 fn concentric_point(
     seed: &Ellipse,
+    (s, c): (f64, f64),
     ((lo, hi), (gap_lo, gap_hi)): ((f64, f64), (f64, f64)),
     p: &[f32; 4],
 ) -> Option<(f64, f64, f64)> {
     let (a, b) = (seed.semi_axes[0], seed.semi_axes[1]);
-    let (s, c) = seed.angle_rad.sin_cos();
     let (dx, dy) = (p[0] as f64 - seed.center[0], p[1] as f64 - seed.center[1]);
     let u = (c * dx + s * dy) / a;
     let v = (-s * dx + c * dy) / b;
@@ -723,7 +725,7 @@ mod tests {
             let mut keep = Vec::new();
             test.mark(&run, &mut keep);
             for (p, &k) in run.iter().zip(&keep) {
-                let passes = concentric_point(&seed, ranges, p).is_some();
+                let passes = concentric_point(&seed, seed.angle_rad.sin_cos(), ranges, p).is_some();
                 assert!(k || !passes, "{p:?} around {seed:?}");
                 exact += passes as usize;
                 pre += k as usize;
