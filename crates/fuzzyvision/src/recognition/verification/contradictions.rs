@@ -8,7 +8,8 @@ use super::evidence::{
     fast_atan2, orientation_bin, projector, ImageEvidence, OrientationMap, END_CONTOUR_UNSUPPORTED,
 };
 use super::prepare::{
-    inside_polygon, segment_distance, EndCheck, Prepared, HOLE_RING, HOLE_WINDOW, SAMPLE_STEP,
+    in_box, inside_polygon, outline_box, segment_distance, EndCheck, Prepared, HOLE_RING,
+    HOLE_WINDOW, SAMPLE_STEP,
 };
 use crate::geometry::Homography;
 use crate::recognition::colour;
@@ -877,23 +878,14 @@ pub(super) fn borrowed_support(
     let boxes: Vec<[f64; 4]> = outlines
         .iter()
         .map(|o| {
-            o.iter().fold(
-                [f64::MAX, f64::MAX, f64::MIN, f64::MIN],
-                |[x0, y0, x1, y1], p| [x0.min(p[0]), y0.min(p[1]), x1.max(p[0]), y1.max(p[1])],
-            )
-        })
-        .map(|[x0, y0, x1, y1]| {
+            let [x0, y0, x1, y1] = outline_box(o);
             let r = BORROWED_PX;
             [x0 - r, y0 - r, x1 + r, y1 + r]
         })
         .collect();
     let on = |k: usize, q: [f64; 2]| {
-        let [x0, y0, x1, y1] = boxes[k];
         let o = outlines[k];
-        q[0] >= x0
-            && q[0] <= x1
-            && q[1] >= y0
-            && q[1] <= y1
+        in_box(&boxes[k], q)
             && (0..o.len()).any(|i| segment_distance(o[i], o[(i + 1) % o.len()], q) <= BORROWED_PX)
     };
     let (mut supported, mut borrowed) = (0usize, 0usize);
@@ -1110,25 +1102,7 @@ pub(super) fn outline_overlap(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
     if a.len() < 3 || b.len() < 3 {
         return 0.0;
     }
-    let bbox = |p: &[[f64; 2]]| {
-        p.iter().fold(
-            [
-                f64::INFINITY,
-                f64::INFINITY,
-                f64::NEG_INFINITY,
-                f64::NEG_INFINITY,
-            ],
-            |m, q| {
-                [
-                    m[0].min(q[0]),
-                    m[1].min(q[1]),
-                    m[2].max(q[0]),
-                    m[3].max(q[1]),
-                ]
-            },
-        )
-    };
-    let (ba, bb) = (bbox(a), bbox(b));
+    let (ba, bb) = (outline_box(a), outline_box(b));
     if ba[2] < bb[0] || bb[2] < ba[0] || ba[3] < bb[1] || bb[3] < ba[1] {
         return 0.0;
     }

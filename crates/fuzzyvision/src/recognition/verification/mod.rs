@@ -199,7 +199,9 @@ use lone_conic::{lone_conic_homography, round_parts, RoundPart};
 pub use pose::MAX_ANISOTROPY;
 pub(crate) use pose::{initial_homography, match_model_exclusive};
 use pose::{plausible, polish, refine};
-use prepare::{inside_polygon, polygon_area, prepare, segment_distance, Prepared};
+use prepare::{
+    in_box, inside_polygon, outline_box, polygon_area, prepare, segment_distance, Prepared,
+};
 
 /// A candidate scoring at least this is seen whole: it may occlude others.
 const WHOLE_SCORE: f64 = 0.9;
@@ -727,6 +729,10 @@ impl Recognizer {
             .iter()
             .map(|c| detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).outline)
             .collect();
+        let boxes: Vec<Option<[f64; 4]>> = outlines
+            .iter()
+            .map(|o| o.as_deref().map(outline_box))
+            .collect();
         let mut keyed: Vec<(f64, Candidate)> = cands
             .into_iter()
             .enumerate()
@@ -736,8 +742,10 @@ impl Recognizer {
                 let occluded = unseen
                     .iter()
                     .filter(|&&q| {
-                        outlines.iter().enumerate().any(|(j, o)| {
-                            j != i && o.as_ref().is_some_and(|poly| inside_polygon(poly, q))
+                        outlines.iter().zip(&boxes).enumerate().any(|(j, (o, b))| {
+                            j != i
+                                && b.is_some_and(|b| in_box(&b, q))
+                                && o.as_ref().is_some_and(|poly| inside_polygon(poly, q))
                         })
                     })
                     .count();
@@ -1248,18 +1256,7 @@ impl Recognizer {
 
 /// Whether the bounding boxes of outlines `a` and `b` meet.
 fn boxes_meet(a: &[[f64; 2]], b: &[[f64; 2]]) -> bool {
-    let bbox = |p: &[[f64; 2]]| {
-        p.iter()
-            .fold([f64::MAX, f64::MAX, f64::MIN, f64::MIN], |m, q| {
-                [
-                    m[0].min(q[0]),
-                    m[1].min(q[1]),
-                    m[2].max(q[0]),
-                    m[3].max(q[1]),
-                ]
-            })
-    };
-    let (p, q) = (bbox(a), bbox(b));
+    let (p, q) = (outline_box(a), outline_box(b));
     p[0] <= q[2] && q[0] <= p[2] && p[1] <= q[3] && q[1] <= p[3]
 }
 

@@ -421,6 +421,32 @@ const INTERIOR_MARGIN: f64 = 4.0;
 /// Spacing of the interior probes, reference pixels.
 const INTERIOR_STEP: f64 = 3.0;
 
+/// The bounding box `[x0, y0, x1, y1]` of `poly` (empty, x0 > x1, for no points).
+pub(super) fn outline_box(poly: &[[f64; 2]]) -> [f64; 4] {
+    poly.iter().fold(
+        [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ],
+        |m, q| {
+            [
+                m[0].min(q[0]),
+                m[1].min(q[1]),
+                m[2].max(q[0]),
+                m[3].max(q[1]),
+            ]
+        },
+    )
+}
+
+/// `p` lies in the box `b` (see [`outline_box`]): a point outside an
+/// outline's box is never [`inside_polygon`] it, so the box is a quick test first.
+pub(super) fn in_box(b: &[f64; 4], p: [f64; 2]) -> bool {
+    p[0] >= b[0] && p[0] <= b[2] && p[1] >= b[1] && p[1] <= b[3]
+}
+
 pub(super) fn inside_polygon(poly: &[[f64; 2]], p: [f64; 2]) -> bool {
     let n = poly.len();
     let mut inside = false;
