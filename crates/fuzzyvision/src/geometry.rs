@@ -532,17 +532,24 @@ impl Homography {
         }
         let g = r.0;
         let gram = SMatrix::<f64, 9, 9>::from_fn(|i, j| g[(i.min(j), i.max(j))]);
-        let eig = gram.symmetric_eigen();
-        let ev = &eig.eigenvalues;
-        let mut idx: Vec<usize> = (0..9).collect();
-        idx.sort_by(|&i, &j| ev[i].total_cmp(&ev[j]));
-        let (l2, lmax) = (ev[idx[1]], ev[idx[8]]);
-        if lmax.is_nan() || lmax <= 0.0 || l2 <= 1e-14 * lmax {
-            return Err(GeometryError::Underdetermined(
-                "correspondences are degenerate (not in general position)",
-            ));
-        }
-        let h = eig.eigenvectors.column(idx[0]);
+        let h = match null_vector(&gram) {
+            Some(h) => h,
+            None => {
+                // near the degeneracy test's threshold, or slow to converge:
+                // the full decomposition decides
+                let eig = gram.symmetric_eigen();
+                let ev = &eig.eigenvalues;
+                let mut idx: Vec<usize> = (0..9).collect();
+                idx.sort_by(|&i, &j| ev[i].total_cmp(&ev[j]));
+                let (l2, lmax) = (ev[idx[1]], ev[idx[8]]);
+                if lmax.is_nan() || lmax <= 0.0 || l2 <= 1e-14 * lmax {
+                    return Err(GeometryError::Underdetermined(
+                        "correspondences are degenerate (not in general position)",
+                    ));
+                }
+                eig.eigenvectors.column(idx[0]).into_owned()
+            }
+        };
         let hn = Matrix3::new(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], h[8]);
         let td_inv = td
             .try_inverse()
@@ -895,6 +902,131 @@ fn check_finite_m(m: &Matrix3<f64>, what: &'static str) -> Result<()> {
 }
 
 /// Proptest strategies shared by the geometry and invariants tests.
+/// The unit eigenvector of the smallest eigenvalue of the symmetric
+/// positive semi-definite `g`: a pivoted LDLᵀ factorisation, then inverse
+/// iteration on the two-dimensional subspace its two smallest pivots point
+/// to, with the smallest Ritz vector taken in it (so a second small
+/// eigenvalue, a poorly determined homography, does not slow it down).
+/// It stops when the Ritz pair's residual is at rounding level (1e-14 of
+/// the largest diagonal entry), the test a symmetric eigensolver meets.
+/// `None` when `g` may be degenerate (the second Ritz value under 1e-12 of
+/// the largest diagonal entry: the caller's test needs the full spectrum)
+/// or the iteration does not settle — then a full eigendecomposition must
+/// decide. Measured: nalgebra's `symmetric_eigen` of the 9 × 9 Gram matrix
+/// took ~7 % of recognition's instructions; this takes a fraction.
+fn null_vector(g: &SMatrix<f64, 9, 9>) -> Option<nalgebra::SVector<f64, 9>> {
+    type V9 = nalgebra::SVector<f64, 9>;
+    let mut a = *g;
+    let mut perm: [usize; 9] = std::array::from_fn(|i| i);
+    let mut d = [0.0f64; 9];
+    for k in 0..9 {
+        let p = (k..9).max_by(|&i, &j| a[(i, i)].total_cmp(&a[(j, j)]))?;
+        if p != k {
+            a.swap_rows(p, k);
+            a.swap_columns(p, k);
+            perm.swap(p, k);
+        }
+        d[k] = a[(k, k)];
+        if k == 8 {
+            break;
+        }
+        if d[k].is_nan() || d[k] <= 0.0 {
+            return None;
+        }
+        for i in k + 1..9 {
+            a[(i, k)] /= d[k];
+        }
+        for j in k + 1..9 {
+            let f = a[(j, k)] * d[k];
+            for i in j..9 {
+                a[(i, j)] -= a[(i, k)] * f;
+                // the trailing block is kept whole: pivoting swaps across it
+                a[(j, i)] = a[(i, j)];
+            }
+        }
+    }
+    // the last pivot is the near-null one (rounding may make it ≤ 0)
+    if !d[8].is_finite() {
+        return None;
+    }
+    if d[8].abs() <= f64::MIN_POSITIVE {
+        d[8] = f64::MIN_POSITIVE;
+    }
+    // G⁻¹b through the factors (permuted coordinates throughout)
+    let solve = |b: &V9| -> V9 {
+        let mut y = *b;
+        for i in 0..9 {
+            for k in 0..i {
+                y[i] -= a[(i, k)] * y[k];
+            }
+        }
+        for (yi, di) in y.iter_mut().zip(&d) {
+            *yi /= di;
+        }
+        for i in (0..9).rev() {
+            for k in i + 1..9 {
+                y[i] -= a[(k, i)] * y[k];
+            }
+        }
+        y
+    };
+    // the permuted G, for the Ritz values
+    let gp = SMatrix::<f64, 9, 9>::from_fn(|i, j| g[(perm[i], perm[j])]);
+    // start: the null vectors of the factorisation with either of the two
+    // last pivots zero (Lᵀx = e₈, e₉)
+    let back = |k: usize| -> V9 {
+        let mut x = V9::zeros();
+        x[k] = 1.0;
+        for i in (0..k).rev() {
+            for m in i + 1..=k {
+                x[i] -= a[(m, i)] * x[m];
+            }
+        }
+        x
+    };
+    let (mut u, mut w) = (back(8), back(7));
+    for _ in 0..12 {
+        // orthonormal basis of span{u, w}
+        let u1 = u.normalize();
+        let w1 = w - u1 * u1.dot(&w);
+        let wn = w1.norm();
+        if !(u1.iter().all(|v| v.is_finite()) && wn.is_finite() && wn > 0.0) {
+            return None;
+        }
+        let w1 = w1 / wn;
+        // the 2 × 2 Rayleigh–Ritz problem
+        let (gu, gw) = (gp * u1, gp * w1);
+        let (t11, t12, t22) = (u1.dot(&gu), u1.dot(&gw), w1.dot(&gw));
+        let (mean, half) = (0.5 * (t11 + t22), 0.5 * (t11 - t22));
+        let r = half.hypot(t12);
+        if (mean + r).is_nan() || mean + r <= 1e-12 * d[0] {
+            return None;
+        }
+        // the eigenvector of the smaller Ritz value, mean − r (of the two
+        // forms, the one without cancellation)
+        let (c, s) = if half >= 0.0 {
+            (t12, -(half + r))
+        } else {
+            (half - r, t12)
+        };
+        let n = c.hypot(s);
+        let (c, s) = if n > 0.0 { (c / n, s / n) } else { (1.0, 0.0) };
+        let x = u1 * c + w1 * s;
+        // settled when (mean − r, x) is an eigenpair of a matrix within
+        // rounding of G (the residual test of any symmetric eigensolver)
+        let residual = (gu * c + gw * s - x * (mean - r)).amax();
+        if residual <= 1e-14 * d[0] {
+            let mut out = V9::zeros();
+            for (k, &pk) in perm.iter().enumerate() {
+                out[pk] = x[k];
+            }
+            return Some(out);
+        }
+        (u, w) = (solve(&x), solve(&(u1 * -s + w1 * c)));
+    }
+    None
+}
+
 /// The Gram matrix AᵀA of the rows of A folded in so far (only its upper
 /// triangle is accumulated).
 #[derive(Default)]
@@ -1055,6 +1187,60 @@ mod tests {
                 prop_assert!(conic_sampson_distance(&e.to_conic(), p).unwrap() < 1e-9);
             }
         }
+    }
+
+    #[test]
+    fn the_null_vector_is_the_smallest_eigenvector() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+        let (mut fast, mut slow) = (0, 0);
+        for case in 0..400 {
+            // a design matrix of 27 rows with a null direction, plus noise
+            // of a size that varies from none to a poorly determined one
+            let h: [f64; 9] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+            let noise = [0.0, 1e-9, 1e-4, 1e-2, 0.3][case % 5];
+            let mut g = SMatrix::<f64, 9, 9>::zeros();
+            for _ in 0..27 {
+                let mut row: [f64; 9] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+                let along = row.iter().zip(&h).map(|(r, x)| r * x).sum::<f64>()
+                    / h.iter().map(|x| x * x).sum::<f64>();
+                for (r, x) in row.iter_mut().zip(&h) {
+                    *r -= along * x - noise * rng.random_range(-1.0..1.0);
+                }
+                for i in 0..9 {
+                    for j in 0..9 {
+                        g[(i, j)] += row[i] * row[j];
+                    }
+                }
+            }
+            let eig = g.symmetric_eigen();
+            let i0 = (0..9)
+                .min_by(|&i, &j| eig.eigenvalues[i].total_cmp(&eig.eigenvalues[j]))
+                .unwrap();
+            let want = eig.eigenvectors.column(i0);
+            match null_vector(&g) {
+                Some(v) => {
+                    fast += 1;
+                    let cos = v.dot(&want).abs();
+                    assert!((1.0 - cos) < 1e-12, "case {case}: {cos}");
+                }
+                None => slow += 1,
+            }
+        }
+        assert!(fast > 300, "{fast} {slow}");
+        // a second null direction is left to the full decomposition
+        let mut g = SMatrix::<f64, 9, 9>::zeros();
+        for _ in 0..27 {
+            let mut row: [f64; 9] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+            row[0] = 0.0;
+            row[1] = 0.0;
+            for i in 0..9 {
+                for j in 0..9 {
+                    g[(i, j)] += row[i] * row[j];
+                }
+            }
+        }
+        assert!(null_vector(&g).is_none());
     }
 
     #[test]
