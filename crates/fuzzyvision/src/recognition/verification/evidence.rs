@@ -132,6 +132,15 @@ impl OrientationMap {
         for i in set {
             let (x, y) = (i % w, i / w);
             let bit = 1u16 << (bins[i] - 1);
+            if x >= 1 && y >= 1 && x + 1 < w && y + 1 < h {
+                // away from the border, the nine pixels by fixed offsets
+                for row in [i - w, i, i + w] {
+                    near[row - 1] |= bit;
+                    near[row] |= bit;
+                    near[row + 1] |= bit;
+                }
+                continue;
+            }
             for ny in y.saturating_sub(1)..(y + 2).min(h) {
                 for nx in x.saturating_sub(1)..(x + 2).min(w) {
                     near[ny * w + nx] |= bit;
