@@ -503,20 +503,7 @@ pub(super) fn textured_end(
     // the table's texture, looked at only once an end region is texture
     // (most candidates have none)
     let table_textured = || {
-        let outside: Vec<[f64; 2]> = prep
-            .sides
-            .iter()
-            .flat_map(|sd| {
-                (0..sd.range.1 - sd.range.0).map(move |k| {
-                    let a = k as f64 * sd.step;
-                    [
-                        sd.p0[0] + a * sd.t[0] + OUTSIDE_PX * sd.out[0],
-                        sd.p0[1] + a * sd.t[1] + OUTSIDE_PX * sd.out[1],
-                    ]
-                })
-            })
-            .filter_map(in_open)
-            .collect();
+        let outside: Vec<[f64; 2]> = outside_sides(prep).filter_map(in_open).collect();
         textured(&outside, TABLE_TEXTURED)
     };
     let mut table: Option<bool> = None;
@@ -525,14 +512,8 @@ pub(super) fn textured_end(
         if !e.of_elongated_part() {
             return false;
         }
-        let region: Vec<[f64; 2]> = prep
-            .interior
-            .iter()
-            .filter(|p| {
-                let a = -((p[0] - e.at[0]) * e.out[0] + (p[1] - e.at[1]) * e.out[1]);
-                (0.0..=END_REGION * e.length).contains(&a)
-            })
-            .filter_map(|&p| in_open(p))
+        let region: Vec<[f64; 2]> = end_region(prep, e, END_REGION)
+            .filter_map(in_open)
             .collect();
         if !textured(&region, MAX_TEXTURED) || !*table.get_or_insert_with(table_textured) {
             return false;
@@ -567,13 +548,8 @@ pub(super) fn table_at_end(
         .iter()
         .filter(|e| e.of_elongated_part())
         .map(|e| {
-            prep.interior
-                .iter()
-                .filter(|p| {
-                    let a = -((p[0] - e.at[0]) * e.out[0] + (p[1] - e.at[1]) * e.out[1]);
-                    (0.0..=TABLE_END_REGION * e.length).contains(&a)
-                })
-                .filter_map(|&p| in_open(p))
+            end_region(prep, e, TABLE_END_REGION)
+                .filter_map(in_open)
                 .collect::<Vec<_>>()
         })
         .filter(|r| r.len() >= MIN_END_PROBES)
@@ -581,20 +557,7 @@ pub(super) fn table_at_end(
     if regions.is_empty() {
         return false;
     }
-    let outside: Vec<[f64; 2]> = prep
-        .sides
-        .iter()
-        .flat_map(|sd| {
-            (0..sd.range.1 - sd.range.0).map(move |k| {
-                let a = k as f64 * sd.step;
-                [
-                    sd.p0[0] + a * sd.t[0] + OUTSIDE_PX * sd.out[0],
-                    sd.p0[1] + a * sd.t[1] + OUTSIDE_PX * sd.out[1],
-                ]
-            })
-        })
-        .filter_map(in_open)
-        .collect();
+    let outside: Vec<[f64; 2]> = outside_sides(prep).filter_map(in_open).collect();
     if outside.len() < MIN_END_PROBES {
         return false;
     }
@@ -616,6 +579,33 @@ pub(super) fn table_at_end(
         let n = r.len() as f64;
         count_same_material(image, &table, r) as f64 >= TABLE_AT_END * n
             && (count_same_material(image, &face, r) as f64) < FACE_AT_END * n
+    })
+}
+
+/// Probes [`OUTSIDE_PX`] outside the long sides of `prep`, one per side
+/// sample, reference frame: where the table beside the part shows.
+fn outside_sides(prep: &Prepared) -> impl Iterator<Item = [f64; 2]> + '_ {
+    prep.sides.iter().flat_map(|sd| {
+        (0..sd.range.1 - sd.range.0).map(move |k| {
+            let a = k as f64 * sd.step;
+            [
+                sd.p0[0] + a * sd.t[0] + OUTSIDE_PX * sd.out[0],
+                sd.p0[1] + a * sd.t[1] + OUTSIDE_PX * sd.out[1],
+            ]
+        })
+    })
+}
+
+/// The interior probes of `prep` within `reach` of the line's length in
+/// from the end `e`, reference frame.
+fn end_region<'a>(
+    prep: &'a Prepared,
+    e: &'a EndCheck,
+    reach: f64,
+) -> impl Iterator<Item = [f64; 2]> + 'a {
+    prep.interior.iter().copied().filter(move |p| {
+        let a = -((p[0] - e.at[0]) * e.out[0] + (p[1] - e.at[1]) * e.out[1]);
+        (0.0..=reach * e.length).contains(&a)
     })
 }
 
