@@ -496,11 +496,12 @@ impl Homography {
             .ok_or(GeometryError::Singular("conditioning"))?
             .transpose();
         // The design matrix A (three cross-product rows per correspondence)
-        // is folded row by row into a 9 × 9 triangle R with RᵀR = AᵀA: R has
-        // A's singular values and right singular vectors, and its SVD is of
-        // fixed size (measured: the SVD of the tall dynamic A took ~7 % of
-        // recognition time; this fold and a 9 × 9 SVD take a fraction).
-        let mut r = Gram9::default();
+        // is folded row by row into its 9 × 9 Gram matrix AᵀA, whose
+        // smallest eigenvector is A's smallest right singular vector
+        // (measured: the SVD of the tall dynamic A took ~7 % of recognition
+        // time; the fold and `null_vector` take a fraction). Conditioning
+        // keeps AᵀA's squared condition number harmless here.
+        let mut gram = Gram9::default();
         for (x, xp) in points {
             let x = unit(&(ts * x), "point")?;
             let xp = unit(&(td * xp), "point")?;
@@ -513,7 +514,7 @@ impl Homography {
                     row[3 * i2 + j] += xp[i1] * x[j];
                     row[3 * i1 + j] -= xp[i2] * x[j];
                 }
-                r.fold(row);
+                gram.fold(row);
             }
         }
         for (l, lp) in lines {
@@ -527,10 +528,10 @@ impl Homography {
                     row[3 * j + i2] += l[i1] * lp[j];
                     row[3 * j + i1] -= l[i2] * lp[j];
                 }
-                r.fold(row);
+                gram.fold(row);
             }
         }
-        let g = r.0;
+        let g = gram.0;
         let gram = SMatrix::<f64, 9, 9>::from_fn(|i, j| g[(i.min(j), i.max(j))]);
         let h = match null_vector(&gram) {
             Some(h) => h,
