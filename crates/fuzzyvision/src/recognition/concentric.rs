@@ -461,7 +461,7 @@ impl Pretest {
 
     /// [`Pretest::mark_impl`] compiled for AVX2.
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
+    #[target_feature(enable = "avx2")]
     unsafe fn mark_avx2(&self, run: &[[f32; 4]], keep: &mut [bool]) {
         self.mark_impl(run, keep)
     }
