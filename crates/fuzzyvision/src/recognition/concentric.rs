@@ -390,10 +390,11 @@ fn concentric_point(
         .then_some((r2, u, v))
 }
 
-/// A conservative single-precision version of [`concentric_point`]: it passes every point the exact (double-precision)
-/// tests pass, and few others, and runs branch-free over a run of points so
-/// the compiler vectorises it. Measured: without it, mispredicted branches
-/// on cluttered backgrounds made `around` ~6 % of recognition time.
+/// A conservative single-precision version of [`concentric_point`]: it
+/// passes every point the exact (double-precision) tests pass, and few
+/// others, and runs branch-free over a run of points so the compiler
+/// vectorises it. Measured: without it, mispredicted branches on cluttered
+/// backgrounds made `around` ~6 % of recognition time (~3 % with it).
 struct Pretest {
     centre: [f32; 2],
     /// u = ux·dx + uy·dy, v = vx·dx + vy·dy (normalised coordinates).
