@@ -481,13 +481,7 @@ pub(super) fn interior_probes(part: &PartModel, prims: &Primitives) -> Vec<[f64;
     if o.len() < 3 {
         return Vec::new();
     }
-    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-    for p in o {
-        x0 = x0.min(p[0]);
-        y0 = y0.min(p[1]);
-        x1 = x1.max(p[0]);
-        y1 = y1.max(p[1]);
-    }
+    let [x0, y0, x1, y1] = outline_box(o);
     let mut out = Vec::new();
     let m = INTERIOR_MARGIN;
     let mut y = y0 + 0.5 * INTERIOR_STEP;
