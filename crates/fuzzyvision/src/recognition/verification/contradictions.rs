@@ -526,15 +526,17 @@ pub(super) fn textured_end(
 }
 
 /// Whether the face of `prep` under `h` near one of its ends (the probes
-/// [`textured_end`] takes there) shows the table: the table, measured
-/// [`OUTSIDE_PX`] outside the long sides, is plain (at least
-/// [`PLAIN_TABLE`] of those probes of its majority colour) and of another
-/// material than the face, and at least [`TABLE_AT_END`] of the end
-/// region's probes are of the table's material while less than
-/// [`FACE_AT_END`] are of the face's. Nothing lies over the part there —
-/// an occluder would show its own colour — so the part does not reach
-/// there: a slat placed a hole off along a shorter stretch of one, its end
-/// over bare table.
+/// [`textured_end`] takes there) shows the table: the table beside that end,
+/// measured [`OUTSIDE_PX`] outside the long sides within [`TABLE_NEAR_END`]
+/// of the line's length from it, is plain (at least [`PLAIN_TABLE`] of those
+/// probes of its majority colour) and of another material than the face,
+/// and at least [`TABLE_AT_END`] of the end region's probes are of the
+/// table's material while less than [`FACE_AT_END`] are of the face's.
+/// Nothing lies over the part there — an occluder would show its own colour
+/// — so the part does not reach there: a slat placed a hole off along a
+/// shorter stretch of one, its end over bare table. (The table is measured
+/// beside the end, not along the whole part: other parts lying beside its
+/// middle would make the table look mixed.)
 pub(super) fn table_at_end(
     h: &Homography,
     prep: &Prepared,
@@ -543,42 +545,48 @@ pub(super) fn table_at_end(
 ) -> bool {
     let proj = projector(h.matrix());
     let in_open = |p: [f64; 2]| proj(p).filter(|&q| in_image(image, q) && !near_hidden(hidden, q));
-    let regions: Vec<Vec<[f64; 2]>> = prep
-        .ends
-        .iter()
-        .filter(|e| e.of_elongated_part())
-        .map(|e| {
-            end_region(prep, e, TABLE_END_REGION)
-                .filter_map(in_open)
-                .collect::<Vec<_>>()
-        })
-        .filter(|r| r.len() >= MIN_END_PROBES)
-        .collect();
-    if regions.is_empty() {
-        return false;
-    }
-    let outside: Vec<[f64; 2]> = outside_sides(prep).filter_map(in_open).collect();
-    if outside.len() < MIN_END_PROBES {
-        return false;
-    }
-    let Some(table) = colour::measure(image, &outside) else {
-        return false;
-    };
-    if (count_same_material(image, &table, &outside) as f64) < PLAIN_TABLE * outside.len() as f64 {
-        return false;
-    }
-    let Some(face) = face_material(h, prep, image, hidden) else {
-        return false;
-    };
-    // a face the table's colour cannot be told from it
-    let face_px = [face.hue_deg, face.saturation, face.intensity / 255.0];
-    if same_material(&table, (face_px[0], face_px[1], face_px[2]), false) {
-        return false;
-    }
-    regions.iter().any(|r| {
-        let n = r.len() as f64;
-        count_same_material(image, &table, r) as f64 >= TABLE_AT_END * n
-            && (count_same_material(image, &face, r) as f64) < FACE_AT_END * n
+    // the face's material, measured once (lazily: most ends show no table)
+    let mut fc: Option<Option<colour::ColourSample>> = None;
+    prep.ends.iter().filter(|e| e.of_elongated_part()).any(|e| {
+        let region: Vec<[f64; 2]> = end_region(prep, e, TABLE_END_REGION)
+            .filter_map(in_open)
+            .collect();
+        if region.len() < MIN_END_PROBES {
+            return false;
+        }
+        let near_end = |p: &[f64; 2]| {
+            let a = -((p[0] - e.at[0]) * e.out[0] + (p[1] - e.at[1]) * e.out[1]);
+            a <= TABLE_NEAR_END * e.length
+        };
+        let outside: Vec<[f64; 2]> = outside_sides(prep)
+            .filter(near_end)
+            .filter_map(in_open)
+            .collect();
+        if outside.len() < MIN_END_PROBES {
+            return false;
+        }
+        let Some(table) = colour::measure(image, &outside) else {
+            return false;
+        };
+        if (count_same_material(image, &table, &outside) as f64)
+            < PLAIN_TABLE * outside.len() as f64
+        {
+            return false;
+        }
+        let Some(face) = *fc.get_or_insert_with(|| face_material(h, prep, image, hidden)) else {
+            return false;
+        };
+        // a face the table's colour cannot be told from it
+        if same_material(
+            &table,
+            (face.hue_deg, face.saturation, face.intensity / 255.0),
+            false,
+        ) {
+            return false;
+        }
+        let n = region.len() as f64;
+        count_same_material(image, &table, &region) as f64 >= TABLE_AT_END * n
+            && (count_same_material(image, &face, &region) as f64) < FACE_AT_END * n
     })
 }
 
@@ -613,7 +621,10 @@ fn end_region<'a>(
 /// line's length in from the end (a 7-hole slat placed a hole off has a
 /// seventh of its length beyond the real end)…
 const TABLE_END_REGION: f64 = 0.12;
-/// …the table outside the sides is plain when this
+/// …the table is measured beside the sides within this fraction of the
+/// line's length from the end…
+const TABLE_NEAR_END: f64 = 0.4;
+/// …and is plain when this
 /// fraction of its probes is of one material…
 const PLAIN_TABLE: f64 = 0.8;
 /// …and an end region shows it on at least this fraction of its probes…

@@ -83,7 +83,8 @@
 //!    end over cloth or wood whose lines fall on its sides (on a plain
 //!    table such edges are an occluder's own structure); the face near one
 //!    of its ends (the last 12 % of the long side) showing the table — a
-//!    plain table, measured 14 px outside the long sides and of another
+//!    plain table, measured 14 px outside the long sides near that end (other
+//!    parts may lie beside its middle) and of another
 //!    material than the face — on half its probes and the face on fewer
 //!    than 35 % (`table_at_end`: nothing lies over the part there, so it
 //!    does not reach there; a slat placed a hole off along another); and a long

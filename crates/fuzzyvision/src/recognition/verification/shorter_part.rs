@@ -1189,6 +1189,20 @@ fn an_end_over_bare_table_is_no_part_of_it() {
     assert!(!at_end(&blue_slat7(&h7, 175.0, BLUE, 175.0)));
     // a red part over the end: what lies under it is not seen
     assert!(!at_end(&blue_slat7(&h7, 125.0, RED, 175.0)));
+    // other parts lying beside the slat's middle, on both sides: the table
+    // is measured beside the end, where it is bare
+    let beside_middle = paint_in(&h7, |u| {
+        if u[1].abs() > 20.0 && u[0].abs() < 60.0 {
+            RED
+        } else if u[1].abs() > 20.0 || u[0] < -175.0 || u[0] > 125.0 {
+            TABLE
+        } else if in_hole_of(7, u) {
+            TABLE
+        } else {
+            BLUE
+        }
+    });
+    assert!(at_end(&beside_middle));
     // and where that end is hidden, nothing is looked at
     let bare = blue_slat7(&h7, 125.0, TABLE, 175.0);
     let inv = h7.inverse();
