@@ -1194,9 +1194,7 @@ fn an_end_over_bare_table_is_no_part_of_it() {
     let beside_middle = paint_in(&h7, |u| {
         if u[1].abs() > 20.0 && u[0].abs() < 60.0 {
             RED
-        } else if u[1].abs() > 20.0 || u[0] < -175.0 || u[0] > 125.0 {
-            TABLE
-        } else if in_hole_of(7, u) {
+        } else if u[1].abs() > 20.0 || u[0] < -175.0 || u[0] > 125.0 || in_hole_of(7, u) {
             TABLE
         } else {
             BLUE
