@@ -125,7 +125,7 @@
 //!    [`Recognition::ambiguous`], with its rival — when a candidate that
 //!    lost its evidence to it (outlines overlapping by IoU ≥ 0.3, and not a
 //!    duplicate of it: another part, or the same part overlapping by at
-//!    most half) passes every contradiction test and has a description
+//!    most half or shifted along it by about a hole) passes every contradiction test and has a description
 //!    gain within [`RecognitionParams::ambiguity_margin`] (3 %) of the
 //!    detection's. The image then holds about as much for both: a 5-hole
 //!    slat at the seen end of a 7-hole one whose rest lies under a part
@@ -136,7 +136,10 @@
 //!    declining them all takes the false detections from 2 / 24 / 33 to 1 /
 //!    21 / 23 on the scene1 / scene2 / scene3 kinds for 9 / 20 / 30 correct
 //!    detections declined — a robot that grasps what it is told is better
-//!    told "one of these two" than the wrong one. 0 switches it off.
+//!    told "one of these two" than the wrong one. Taking the same part a
+//!    hole off along the detection for a rival too took them from 1 / 18 /
+//!    21 to 1 / 16 / 18 for 3 more correct ones declined (scene3). 0
+//!    switches it off.
 //!
 //! Hypotheses are verified best first; one is skipped as a duplicate when
 //! its initial pose puts the part's outline within a fifth of the part's
@@ -897,7 +900,13 @@ impl Recognizer {
                         continue;
                     }
                     let overlap = outline_overlap(outline, o);
-                    if overlap < PAIR_OVERLAP || (d.part == c.part && overlap > DUPLICATE_OVERLAP) {
+                    // one part in two poses a hole apart is a rival, not
+                    // one instance reported twice
+                    let shifted =
+                        dist(c.center, d.center) > SHIFTED_RIVAL * polygon_area(o).abs().sqrt();
+                    if overlap < PAIR_OVERLAP
+                        || (d.part == c.part && overlap > DUPLICATE_OVERLAP && !shifted)
+                    {
                         continue;
                     }
                     let uncontradicted =
@@ -1321,6 +1330,12 @@ pub(crate) fn detection_of(
 /// Two detections of one part whose outlines overlap by more than this
 /// (intersection over union) are one instance reported twice.
 const DUPLICATE_OVERLAP: f64 = 0.5;
+/// …unless their centres lie more than this times the square root of the
+/// outline's area apart: then they are one part in two poses (a slat placed
+/// a hole off along another — a hole spacing is 0.37 of that for a 7-hole
+/// slat, 0.57 for a 3-hole one), rivals for [`RecognitionParams::ambiguity_margin`].
+/// Measured over eleven seed sets: 0.12, 0.2 and 0.3 decline the same.
+const SHIFTED_RIVAL: f64 = 0.2;
 /// The same for a round part (see [`lone_conic`]): two rims lying flat
 /// cannot overlap at all, and the foot of one seen at a slant (its wall's
 /// bottom contour, a lone conic) lies about half a radius off it.

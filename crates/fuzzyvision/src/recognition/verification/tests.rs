@@ -5,7 +5,7 @@ use super::pose::*;
 use super::prepare::*;
 use super::*;
 use crate::geometry::Ellipse;
-use crate::recognition::configurations::{Conic, Segment};
+use crate::recognition::configurations::{Conic, Primitives, Segment};
 
 #[test]
 fn a_degenerate_homography_is_not_a_plausible_view() {
@@ -457,6 +457,46 @@ fn two_parts_the_image_cannot_tell_apart_are_declined_as_ambiguous() {
     let r = rec.recognize_features(None, &edges, &features, &always);
     assert_eq!(r.detections.len(), 1, "{:?}", r.detections);
     assert!(r.ambiguous.is_empty());
+}
+
+#[test]
+fn one_part_in_two_poses_a_hole_apart_is_declined_as_ambiguous() {
+    // four holes of a 5-hole slat between its sides, both ends hidden (no
+    // end contour, the sides stop): the slat with its hidden hole on the
+    // left or on the right explains the view equally — two poses a hole
+    // apart, overlapping by two thirds, are rivals, not one instance twice
+    let (m5, _) = synthetic::slat_model("slat5", 5);
+    let mut mb = ModelBase::new();
+    mb.upsert(m5);
+    let rec = Recognizer::new(mb);
+    let (pitch, w) = (50.0, 40.0);
+    let strip = Primitives {
+        lines: vec![
+            Segment::new([-2.0 * pitch, -w / 2.0], [2.0 * pitch, -w / 2.0]).unwrap(),
+            Segment::new([2.0 * pitch, w / 2.0], [-2.0 * pitch, w / 2.0]).unwrap(),
+        ],
+        conics: (0..4)
+            .map(|i| {
+                let x = (i as f64 - 1.5) * pitch;
+                Conic::new(Ellipse::new([x, 0.0], 7.5, 7.5, 0.0).unwrap())
+            })
+            .collect(),
+    };
+    let h = synthetic::similarity(15.0, 1.0, 320.0, 240.0);
+    let (edges, features) = synthetic::view_of(&synthetic::map_prims(&strip, &h), 640, 480);
+    let r = rec.recognize_features(None, &edges, &features, &RecognitionParams::default());
+    assert!(r.detections.is_empty(), "{:?}", r.detections);
+    assert_eq!(r.ambiguous.len(), 1, "{:?}", r.ambiguous);
+    let a = &r.ambiguous[0];
+    let apart = dist(a.detection.center, a.rival.center);
+    assert!((apart - pitch).abs() < 5.0, "{apart}");
+    // with no margin one of the two is reported
+    let always = RecognitionParams {
+        ambiguity_margin: 0.0,
+        ..RecognitionParams::default()
+    };
+    let r = rec.recognize_features(None, &edges, &features, &always);
+    assert_eq!(r.detections.len(), 1, "{:?}", r.detections);
 }
 
 #[test]
