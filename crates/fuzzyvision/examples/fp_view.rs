@@ -36,11 +36,12 @@ fn ap(m: &[f64; 9], p: [f64; 2]) -> [f64; 2] {
 /// One line of the trace's candidate `k`: part, centre, scores, outcome.
 fn print_candidate(k: usize, c: &fuzzyvision::recognition::TracedCandidate) {
     eprintln!(
-        "   cand#{k} {} at [{:.0},{:.0}] score {:.2} rescored {:.2} accepted {}{}",
+        "   cand#{k} {} at [{:.0},{:.0}] score {:.2} gain {:.0} rescored {:.2} accepted {}{}",
         c.part,
         c.center[0],
         c.center[1],
         c.score,
+        c.gain,
         c.rescored,
         c.accepted,
         c.rejected_by

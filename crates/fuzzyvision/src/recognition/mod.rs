@@ -233,6 +233,12 @@ pub struct TracedCandidate {
     pub rejected_by: Option<String>,
     /// Its `image_from_model`, row-major (as in [`Detection::homography`]).
     pub homography: [f64; 9],
+    /// Its description gain, which orders conflict resolution: edge pixels
+    /// explained, minus half the model contour predicted but unseen and not
+    /// under a part seen whole, less the support borrowed from such a
+    /// part's outline.
+    #[serde(default)]
+    pub gain: f64,
 }
 
 /// The fate of every hypothesis and candidate of one image.

@@ -931,6 +931,7 @@ impl Recognizer {
                     accepted: score >= params.accept_score,
                     rejected_by: rejected_by.map(str::to_string),
                     homography: detection_of(&self.model.parts[c.part], &c.h, 0.0, 0.0).homography,
+                    gain: c.gain,
                 });
             }
             if score >= params.accept_score {
