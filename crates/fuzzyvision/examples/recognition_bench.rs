@@ -157,6 +157,29 @@ struct Causes {
     false_pos: std::collections::BTreeMap<(String, String), usize>,
 }
 
+/// Ratio of the larger to the smaller singular value of the local affine
+/// map of `image_from_model` (row-major) at the model point that maps to
+/// image point `at`: how far a part's pose is from a similarity there.
+fn anisotropy(m: &[f64; 9], at: [f64; 2]) -> f64 {
+    let h = nalgebra::Matrix3::from_row_slice(m);
+    let Some(inv) = h.try_inverse() else {
+        return f64::NAN;
+    };
+    let p = inv * nalgebra::Vector3::new(at[0], at[1], 1.0);
+    let (x, y) = (p[0] / p[2], p[1] / p[2]);
+    let w = h[(2, 0)] * x + h[(2, 1)] * y + h[(2, 2)];
+    let u = [at[0], at[1]];
+    // d(image)/d(model) of the projective map at (x, y)
+    let j = nalgebra::Matrix2::new(
+        (h[(0, 0)] - h[(2, 0)] * u[0]) / w,
+        (h[(0, 1)] - h[(2, 1)] * u[0]) / w,
+        (h[(1, 0)] - h[(2, 0)] * u[1]) / w,
+        (h[(1, 1)] - h[(2, 1)] * u[1]) / w,
+    );
+    let sv = j.singular_values();
+    sv.max() / sv.min().max(1e-12)
+}
+
 /// Classifies the misses and false detections of one traced recognition.
 fn diagnose(c: &mut Causes, truth: &GroundTruth, r: &Recognition, known: &[String]) {
     let trace = r.trace.as_ref().expect("traced");
@@ -195,8 +218,11 @@ fn diagnose(c: &mut Causes, truth: &GroundTruth, r: &Recognition, known: &[Strin
             matched[k] = true;
             if std::env::var_os("VERBOSE_TP").is_some() {
                 eprintln!(
-                    "  TP {} score {:.2} cred {:.2}",
-                    d.part, d.score, d.credibility
+                    "  TP {} score {:.2} cred {:.2} aniso {:.3}",
+                    d.part,
+                    d.score,
+                    d.credibility,
+                    anisotropy(&d.homography, d.center)
                 );
             }
         }
@@ -278,8 +304,13 @@ fn diagnose(c: &mut Causes, truth: &GroundTruth, r: &Recognition, known: &[Strin
         };
         if std::env::var_os("VERBOSE").is_some() {
             eprintln!(
-                "  FP {} at [{:.0}, {:.0}] score {:.2} cred {:.2}: {what}",
-                d.part, d.center[0], d.center[1], d.score, d.credibility
+                "  FP {} at [{:.0}, {:.0}] score {:.2} cred {:.2} aniso {:.3}: {what}",
+                d.part,
+                d.center[0],
+                d.center[1],
+                d.score,
+                d.credibility,
+                anisotropy(&d.homography, d.center)
             );
         }
         *c.false_pos.entry((d.part.clone(), what)).or_default() += 1;

@@ -227,7 +227,8 @@ pub struct TracedCandidate {
     pub accepted: bool,
     /// Why it did not (when its rescored evidence sufficed): the test that
     /// rejected it, e.g. `"duplicate"`, `"shorter part"`, `"textured face"`,
-    /// `"side end"`, `"hole beyond end"`, `"hole seen in colour"`, or
+    /// `"side end"`, `"hole beyond end"`, `"hole seen in colour"`,
+    /// `"foreshortening"`, or
     /// `"ambiguous"` (declined, see [`RecognitionParams::ambiguity_margin`]).
     #[serde(default)]
     pub rejected_by: Option<String>,

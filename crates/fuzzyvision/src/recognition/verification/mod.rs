@@ -120,7 +120,14 @@
 //!    end, into another candidate of a longer part that holds it (80 % of
 //!    its outline) and scores at most 0.15 less, is that longer part seen
 //!    with its rest hidden (a 5-hole slat at the seen end of a 7-hole one
-//!    whose far end lies under an occluder) and gives way to it.
+//!    whose far end lies under an occluder) and gives way to it. And every
+//!    part lies on the one table, so the views of all parts are
+//!    foreshortened alike: a candidate not seen whole whose pose's
+//!    anisotropy at its centre (larger over smaller singular value of the
+//!    homography's Jacobian) differs by more than a factor 1.3 from the
+//!    median of at least three parts seen whole is a wrong fit to a few
+//!    edges (`foreshortening`: a cube or a 3-hole slat squeezed onto a slat's
+//!    end and a tyre, seen from straight above).
 //! 5. **Ambiguity**: a detection is declined — reported apart, in
 //!    [`Recognition::ambiguous`], with its rival — when a candidate that
 //!    lost its evidence to it (outlines overlapping by IoU ≥ 0.3, and not a
@@ -201,12 +208,23 @@ use evidence::{hole_support, sample_support_unclaimed, score_samples, Scratch};
 use footprint::Hider;
 use lone_conic::{lone_conic_homography, round_parts, RoundPart};
 pub use pose::MAX_ANISOTROPY;
+use pose::{anisotropy_at, plausible, polish, refine};
 pub(crate) use pose::{initial_homography, match_model_exclusive};
-use pose::{plausible, polish, refine};
 use prepare::{
     in_box, inside_polygon, outline_box, polygon_area, prepare, segment_distance, Prepared,
 };
 
+/// A candidate not seen whole whose view's anisotropy at its centre (see
+/// [`anisotropy_at`]) differs from the parts' seen whole
+/// ([`Recognizer::foreshortening`]) by more than this factor is contradicted:
+/// every part lies on the one table, so their views are foreshortened alike
+/// (across a 45° view about ±14 % between the image's edges); a pose
+/// squeezed or stretched more is a wrong fit to a few edges.
+const FORESHORTENING_RATIO: f64 = 1.3;
+/// Distinct parts seen whole needed for [`Recognizer::foreshortening`]…
+const FORESHORTENING_PARTS: usize = 3;
+/// …centres nearer than this (pixels) being one part found twice.
+const DISTINCT_CENTRES_PX: f64 = 5.0;
 /// A candidate scoring at least this is seen whole: it may occlude others.
 const WHOLE_SCORE: f64 = 0.9;
 /// A candidate scoring at least this is not polished (see [`pose::polish`]):
@@ -819,6 +837,9 @@ impl Recognizer {
         for &(i, _) in &whole {
             self.look_through(&cands[i], i, ev, &mut openings, &mut hole_windows);
         }
+        // every part lies on the one table: its view's foreshortening is the
+        // parts' seen whole
+        let foreshortening = self.foreshortening(&cands);
         // parts well seen may lie end to end with another and show their
         // holes beyond its end
         let neighbours = outlined(NEIGHBOUR_SCORE);
@@ -864,6 +885,16 @@ impl Recognizer {
             // what in the image speaks against the candidate, with what lies
             // under the detections accepted so far left out
             let contradiction = |scratch: &mut Scratch| {
+                if params.contradiction_weight > 0.0
+                    && c.score < WHOLE_SCORE
+                    && foreshortening.is_some_and(|f| {
+                        anisotropy_at(&c.h, self.model.parts[c.part].center).is_none_or(|a| {
+                            !(1.0 / FORESHORTENING_RATIO..=FORESHORTENING_RATIO).contains(&(a / f))
+                        })
+                    })
+                {
+                    return Some("foreshortening");
+                }
                 let over = Overlying {
                     whole: &whole,
                     whole_hiders: &whole_hiders,
@@ -966,6 +997,30 @@ impl Recognizer {
         }
         kept.sort_by(|a, b| b.score.total_cmp(&a.score));
         (kept, declined)
+    }
+
+    /// The anisotropy of the view (see [`anisotropy_at`]) at the centres of
+    /// the candidates seen whole, median over at least
+    /// [`FORESHORTENING_PARTS`] distinct ones; None with fewer.
+    fn foreshortening(&self, cands: &[Candidate]) -> Option<f64> {
+        let mut seen: Vec<([f64; 2], f64)> = Vec::new();
+        for c in cands.iter().filter(|c| c.score >= WHOLE_SCORE) {
+            if seen
+                .iter()
+                .any(|(p, _)| dist(*p, c.center) < DISTINCT_CENTRES_PX)
+            {
+                continue;
+            }
+            if let Some(a) = anisotropy_at(&c.h, self.model.parts[c.part].center) {
+                seen.push((c.center, a));
+            }
+        }
+        if seen.len() < FORESHORTENING_PARTS {
+            return None;
+        }
+        let mut a: Vec<f64> = seen.iter().map(|(_, a)| *a).collect();
+        a.sort_by(f64::total_cmp);
+        Some(a[a.len() / 2])
     }
 
     /// Reorders candidates in resolution order: a candidate goes before an

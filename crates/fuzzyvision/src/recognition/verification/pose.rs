@@ -37,28 +37,43 @@ pub(super) fn plausible(
     if !(scale.is_finite() && scale >= params.scale_range.0 && scale <= params.scale_range.1) {
         return None;
     }
-    let m = h.matrix();
-    for p in &part.outline {
-        let w = m[(2, 0)] * p[0] + m[(2, 1)] * p[1] + m[(2, 2)];
-        let x = (m[(0, 0)] * p[0] + m[(0, 1)] * p[1] + m[(0, 2)]) / w;
-        let y = (m[(1, 0)] * p[0] + m[(1, 1)] * p[1] + m[(1, 2)]) / w;
-        // Jacobian of the projective map at p (up to the common factor 1/w)
-        let (a, b) = (m[(0, 0)] - x * m[(2, 0)], m[(0, 1)] - x * m[(2, 1)]);
-        let (c, d) = (m[(1, 0)] - y * m[(2, 0)], m[(1, 1)] - y * m[(2, 1)]);
-        // singular values of [[a, b], [c, d]]: σ² = (t ± √(t² − 4δ²)) / 2
-        let t = a * a + b * b + c * c + d * d;
-        let det = a * d - b * c;
+    for &p in &part.outline {
         // the top face is seen from above: the map keeps the orientation
-        if det <= 0.0 {
-            return None;
-        }
-        let disc = (t * t - 4.0 * det * det).max(0.0).sqrt();
-        let (s_max2, s_min2) = (0.5 * (t + disc), 0.5 * (t - disc));
+        let (s_max2, s_min2) = squared_singular_values(h, p)?;
         if !(s_min2 > 0.0 && s_max2 <= MAX_ANISOTROPY * MAX_ANISOTROPY * s_min2) {
             return None;
         }
     }
     Some(scale)
+}
+
+/// The squared singular values (larger first) of the Jacobian of `h` at
+/// model point `p`, up to their common factor 1/w²; None when the map
+/// mirrors there (or is degenerate).
+fn squared_singular_values(h: &Homography, p: [f64; 2]) -> Option<(f64, f64)> {
+    let m = h.matrix();
+    let w = m[(2, 0)] * p[0] + m[(2, 1)] * p[1] + m[(2, 2)];
+    let x = (m[(0, 0)] * p[0] + m[(0, 1)] * p[1] + m[(0, 2)]) / w;
+    let y = (m[(1, 0)] * p[0] + m[(1, 1)] * p[1] + m[(1, 2)]) / w;
+    // Jacobian of the projective map at p (up to the common factor 1/w)
+    let (a, b) = (m[(0, 0)] - x * m[(2, 0)], m[(0, 1)] - x * m[(2, 1)]);
+    let (c, d) = (m[(1, 0)] - y * m[(2, 0)], m[(1, 1)] - y * m[(2, 1)]);
+    // singular values of [[a, b], [c, d]]: σ² = (t ± √(t² − 4δ²)) / 2
+    let t = a * a + b * b + c * c + d * d;
+    let det = a * d - b * c;
+    if det <= 0.0 {
+        return None;
+    }
+    let disc = (t * t - 4.0 * det * det).max(0.0).sqrt();
+    Some((0.5 * (t + disc), 0.5 * (t - disc)))
+}
+
+/// How far `h` is from a similarity at model point `p`: the ratio of the
+/// larger to the smaller singular value of its Jacobian there (1 seen along
+/// the plane's normal, 1/cos θ at a slant θ); None when it mirrors there.
+pub(super) fn anisotropy_at(h: &Homography, p: [f64; 2]) -> Option<f64> {
+    let (s_max2, s_min2) = squared_singular_values(h, p)?;
+    (s_min2 > 0.0).then(|| (s_max2 / s_min2).sqrt())
 }
 
 /// Area scale of `h` over the part's outline (projected area / model area), square-rooted.

@@ -500,6 +500,71 @@ fn one_part_in_two_poses_a_hole_apart_is_declined_as_ambiguous() {
 }
 
 #[test]
+fn anisotropy_is_one_for_a_similarity_and_the_stretch_otherwise() {
+    let p = [10.0, -5.0];
+    let sim = synthetic::similarity(35.0, 1.7, 300.0, 200.0);
+    assert!((anisotropy_at(&sim, p).unwrap() - 1.0).abs() < 1e-9);
+    let stretch =
+        Homography::new(Matrix3::new(2.0, 0.0, 5.0, 0.0, 1.0, 3.0, 0.0, 0.0, 1.0)).unwrap();
+    assert!((anisotropy_at(&stretch, p).unwrap() - 2.0).abs() < 1e-9);
+    let mirror =
+        Homography::new(Matrix3::new(-1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)).unwrap();
+    assert!(anisotropy_at(&mirror, p).is_none());
+}
+
+#[test]
+fn a_pose_foreshortened_unlike_the_parts_seen_whole_is_rejected() {
+    // three 3-hole slats seen whole from straight above, and a fourth one
+    // drawn stretched 1.6 times across its axis with one long side missing:
+    // no view of the one table squeezes one part that much more
+    let (m3, _) = synthetic::slat_model("slat3", 3);
+    let mut mb = ModelBase::new();
+    mb.upsert(m3);
+    let rec = Recognizer::new(mb);
+    let slat = slat_prims(3, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    let mut view = Primitives {
+        lines: Vec::new(),
+        conics: Vec::new(),
+    };
+    for (angle, x, y) in [
+        (10.0, 150.0, 100.0),
+        (-40.0, 450.0, 120.0),
+        (80.0, 150.0, 350.0),
+    ] {
+        let p = synthetic::map_prims(&slat, &synthetic::similarity(angle, 1.0, x, y));
+        view.lines.extend(p.lines);
+        view.conics.extend(p.conics);
+    }
+    let stretched = Homography::new(
+        synthetic::similarity(20.0, 1.0, 440.0, 350.0).matrix()
+            * Matrix3::new(1.0, 0.0, 0.0, 0.0, 1.6, 0.0, 0.0, 0.0, 1.0),
+    )
+    .unwrap();
+    let mut part = synthetic::map_prims(&slat, &stretched);
+    part.lines.remove(2);
+    view.lines.extend(part.lines);
+    view.conics.extend(part.conics);
+    let (edges, features) = synthetic::view_of(&view, 640, 480);
+    let traced = RecognitionParams {
+        trace: true,
+        ..RecognitionParams::default()
+    };
+    let r = rec.recognize_features(None, &edges, &features, &traced);
+    let near = |c: [f64; 2]| dist(c, [440.0, 350.0]) < 10.0;
+    assert_eq!(r.detections.len(), 3, "{:?}", r.detections);
+    assert!(r.detections.iter().all(|d| !near(d.center)));
+    let t = r.trace.expect("traced");
+    let squeezed: Vec<_> = t.candidates.iter().filter(|c| near(c.center)).collect();
+    assert!(!squeezed.is_empty(), "{:?}", t.candidates);
+    assert!(
+        squeezed
+            .iter()
+            .any(|c| c.rejected_by.as_deref() == Some("foreshortening")),
+        "{squeezed:?}"
+    );
+}
+
+#[test]
 fn a_part_the_image_singles_out_is_not_declined() {
     // a 5-hole slat inside the 7-hole one is contradicted by the slat7's
     // sides running on past its ends: no rival
