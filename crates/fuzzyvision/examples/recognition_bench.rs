@@ -22,10 +22,11 @@
 //! inflate — and the mean wall time per stage.
 //!
 //! `VERBOSE=1` in the environment lists every miss (with its cause) and
-//! every false detection (score, credibility, what it lay on) and every
-//! detection declined as ambiguous (with its rival, each right or wrong)
-//! per scene on stderr; `VERBOSE_TP=1` also lists each correct detection's score and
-//! credibility, to see whether the two overlap there. Detections declined
+//! every false detection (score, credibility, the pose's anisotropy and
+//! squeeze axis at its centre, what it lay on) and every detection declined
+//! as ambiguous (with its rival, each right or wrong) per scene on stderr;
+//! `VERBOSE_TP=1` also lists each correct detection's score, credibility,
+//! anisotropy and axis, to see whether the two overlap there. Detections declined
 //! as ambiguous (`RecognitionParams::ambiguity_margin`) are counted apart,
 //! with how many of them would have been correct; `AMBIGUITY=F` sets the
 //! margin (0: none declined).
@@ -180,6 +181,33 @@ fn anisotropy(m: &[f64; 9], at: [f64; 2]) -> f64 {
     sv.max() / sv.min().max(1e-12)
 }
 
+/// The image direction (degrees, mod 180) the local affine map of
+/// `image_from_model` at image point `at` squeezes most: its left singular
+/// vector of the smaller singular value.
+fn squeeze_axis_deg(m: &[f64; 9], at: [f64; 2]) -> f64 {
+    let h = nalgebra::Matrix3::from_row_slice(m);
+    let Some(inv) = h.try_inverse() else {
+        return f64::NAN;
+    };
+    let p = inv * nalgebra::Vector3::new(at[0], at[1], 1.0);
+    let (x, y) = (p[0] / p[2], p[1] / p[2]);
+    let w = h[(2, 0)] * x + h[(2, 1)] * y + h[(2, 2)];
+    let j = nalgebra::Matrix2::new(
+        (h[(0, 0)] - h[(2, 0)] * at[0]) / w,
+        (h[(0, 1)] - h[(2, 1)] * at[0]) / w,
+        (h[(1, 0)] - h[(2, 0)] * at[1]) / w,
+        (h[(1, 1)] - h[(2, 1)] * at[1]) / w,
+    );
+    let svd = j.svd(true, false);
+    let u = svd.u.expect("u");
+    let k = if svd.singular_values[0] < svd.singular_values[1] {
+        0
+    } else {
+        1
+    };
+    u[(1, k)].atan2(u[(0, k)]).to_degrees().rem_euclid(180.0)
+}
+
 /// Classifies the misses and false detections of one traced recognition.
 fn diagnose(c: &mut Causes, truth: &GroundTruth, r: &Recognition, known: &[String]) {
     let trace = r.trace.as_ref().expect("traced");
@@ -218,11 +246,12 @@ fn diagnose(c: &mut Causes, truth: &GroundTruth, r: &Recognition, known: &[Strin
             matched[k] = true;
             if std::env::var_os("VERBOSE_TP").is_some() {
                 eprintln!(
-                    "  TP {} score {:.2} cred {:.2} aniso {:.3}",
+                    "  TP {} score {:.2} cred {:.2} aniso {:.3} axis {:.0}",
                     d.part,
                     d.score,
                     d.credibility,
-                    anisotropy(&d.homography, d.center)
+                    anisotropy(&d.homography, d.center),
+                    squeeze_axis_deg(&d.homography, d.center)
                 );
             }
         }
@@ -304,13 +333,14 @@ fn diagnose(c: &mut Causes, truth: &GroundTruth, r: &Recognition, known: &[Strin
         };
         if std::env::var_os("VERBOSE").is_some() {
             eprintln!(
-                "  FP {} at [{:.0}, {:.0}] score {:.2} cred {:.2} aniso {:.3}: {what}",
+                "  FP {} at [{:.0}, {:.0}] score {:.2} cred {:.2} aniso {:.3} axis {:.0}: {what}",
                 d.part,
                 d.center[0],
                 d.center[1],
                 d.score,
                 d.credibility,
-                anisotropy(&d.homography, d.center)
+                anisotropy(&d.homography, d.center),
+                squeeze_axis_deg(&d.homography, d.center)
             );
         }
         *c.false_pos.entry((d.part.clone(), what)).or_default() += 1;
