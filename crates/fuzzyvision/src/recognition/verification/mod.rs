@@ -83,9 +83,9 @@
 //!    end over cloth or wood whose lines fall on its sides (on a plain
 //!    table such edges are an occluder's own structure); the face near one
 //!    of its ends (the last 12 % of the long side) showing the table — a
-//!    plain table, measured 14 px outside the long sides near that end (other
-//!    parts may lie beside its middle) and of another
-//!    material than the face — on half its probes and the face on fewer
+//!    plain table, measured 14 px outside the long sides near that end
+//!    (other parts may lie beside its middle) and of another material than
+//!    the face — on half its probes and the face on fewer
 //!    than 35 % (`table_at_end`: nothing lies over the part there, so it
 //!    does not reach there; a slat placed a hole off along another); and a long
 //!    side of an elongated part whose end stretch (≥ 15 % of it) is unseen
@@ -132,9 +132,9 @@
 //!    [`Recognition::ambiguous`], with its rival — when a candidate that
 //!    lost its evidence to it (outlines overlapping by IoU ≥ 0.3, and not a
 //!    duplicate of it: another part, or the same part overlapping by at
-//!    most half or shifted along it by about a hole) passes every contradiction test and has a description
-//!    gain within [`RecognitionParams::ambiguity_margin`] (3 %) of the
-//!    detection's. The image then holds about as much for both: a 5-hole
+//!    most half or shifted along it by about a hole) passes every
+//!    contradiction test and has a description gain within
+//!    [`RecognitionParams::ambiguity_margin`] (3 %) of the detection's. The image then holds about as much for both: a 5-hole
 //!    slat at the seen end of a 7-hole one whose rest lies under a part
 //!    (the shorter part ending exactly at the occluder, or the longer one
 //!    running on under it), a slat placed one hole off along another whose
