@@ -158,54 +158,40 @@ struct Causes {
     false_pos: std::collections::BTreeMap<(String, String), usize>,
 }
 
-/// Ratio of the larger to the smaller singular value of the local affine
-/// map of `image_from_model` (row-major) at the model point that maps to
-/// image point `at`: how far a part's pose is from a similarity there.
-fn anisotropy(m: &[f64; 9], at: [f64; 2]) -> f64 {
+/// The local affine map (Jacobian) of `image_from_model` (row-major) at the
+/// model point that maps to image point `at`.
+fn local_affine(m: &[f64; 9], at: [f64; 2]) -> Option<nalgebra::Matrix2<f64>> {
     let h = nalgebra::Matrix3::from_row_slice(m);
-    let Some(inv) = h.try_inverse() else {
-        return f64::NAN;
-    };
-    let p = inv * nalgebra::Vector3::new(at[0], at[1], 1.0);
-    let (x, y) = (p[0] / p[2], p[1] / p[2]);
-    let w = h[(2, 0)] * x + h[(2, 1)] * y + h[(2, 2)];
-    let u = [at[0], at[1]];
-    // d(image)/d(model) of the projective map at (x, y)
-    let j = nalgebra::Matrix2::new(
-        (h[(0, 0)] - h[(2, 0)] * u[0]) / w,
-        (h[(0, 1)] - h[(2, 1)] * u[0]) / w,
-        (h[(1, 0)] - h[(2, 0)] * u[1]) / w,
-        (h[(1, 1)] - h[(2, 1)] * u[1]) / w,
-    );
-    let sv = j.singular_values();
-    sv.max() / sv.min().max(1e-12)
-}
-
-/// The image direction (degrees, mod 180) the local affine map of
-/// `image_from_model` at image point `at` squeezes most: its left singular
-/// vector of the smaller singular value.
-fn squeeze_axis_deg(m: &[f64; 9], at: [f64; 2]) -> f64 {
-    let h = nalgebra::Matrix3::from_row_slice(m);
-    let Some(inv) = h.try_inverse() else {
-        return f64::NAN;
-    };
-    let p = inv * nalgebra::Vector3::new(at[0], at[1], 1.0);
-    let (x, y) = (p[0] / p[2], p[1] / p[2]);
-    let w = h[(2, 0)] * x + h[(2, 1)] * y + h[(2, 2)];
-    let j = nalgebra::Matrix2::new(
+    let p = h.try_inverse()? * nalgebra::Vector3::new(at[0], at[1], 1.0);
+    let w = h[(2, 0)] * p[0] / p[2] + h[(2, 1)] * p[1] / p[2] + h[(2, 2)];
+    Some(nalgebra::Matrix2::new(
         (h[(0, 0)] - h[(2, 0)] * at[0]) / w,
         (h[(0, 1)] - h[(2, 1)] * at[0]) / w,
         (h[(1, 0)] - h[(2, 0)] * at[1]) / w,
         (h[(1, 1)] - h[(2, 1)] * at[1]) / w,
-    );
-    let svd = j.svd(true, false);
-    let u = svd.u.expect("u");
-    let k = if svd.singular_values[0] < svd.singular_values[1] {
-        0
-    } else {
-        1
-    };
-    u[(1, k)].atan2(u[(0, k)]).to_degrees().rem_euclid(180.0)
+    ))
+}
+
+/// Ratio of the larger to the smaller singular value of [`local_affine`]:
+/// how far a part's pose is from a similarity there.
+fn anisotropy(m: &[f64; 9], at: [f64; 2]) -> f64 {
+    local_affine(m, at).map_or(f64::NAN, |j| {
+        let sv = j.singular_values();
+        sv.max() / sv.min().max(1e-12)
+    })
+}
+
+/// The image direction (degrees, mod 180) [`local_affine`] squeezes most:
+/// its left singular vector of the smaller singular value.
+fn squeeze_axis_deg(m: &[f64; 9], at: [f64; 2]) -> f64 {
+    local_affine(m, at).map_or(f64::NAN, |j| {
+        let svd = j.svd(true, false);
+        let Some(u) = svd.u else {
+            return f64::NAN;
+        };
+        let k = usize::from(svd.singular_values[0] >= svd.singular_values[1]);
+        u[(1, k)].atan2(u[(0, k)]).to_degrees().rem_euclid(180.0)
+    })
 }
 
 /// Classifies the misses and false detections of one traced recognition.
