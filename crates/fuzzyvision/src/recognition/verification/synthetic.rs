@@ -115,9 +115,15 @@ pub(crate) fn similarity(angle_deg: f64, scale: f64, tx: f64, ty: f64) -> Homogr
 /// A recogniser knowing only a 7-hole slat (learned from four exact views),
 /// and the reference view's pose.
 pub(crate) fn slat7_recognizer() -> (Recognizer, Homography) {
-    let (m7, reference) = slat7_model("slat7");
+    slat_recognizer("slat7", 7)
+}
+
+/// A recogniser knowing only a slat with `holes` holes, named `name`
+/// ([`slat_model`]), and the reference view's pose.
+pub(crate) fn slat_recognizer(name: &str, holes: usize) -> (Recognizer, Homography) {
+    let (m, reference) = slat_model(name, holes);
     let mut mb = ModelBase::new();
-    mb.upsert(m7);
+    mb.upsert(m);
     (Recognizer::new(mb), reference)
 }
 

@@ -465,10 +465,7 @@ fn one_part_in_two_poses_a_hole_apart_is_declined_as_ambiguous() {
     // end contour, the sides stop): the slat with its hidden hole on the
     // left or on the right explains the view equally — two poses a hole
     // apart, overlapping by two thirds, are rivals, not one instance twice
-    let (m5, _) = synthetic::slat_model("slat5", 5);
-    let mut mb = ModelBase::new();
-    mb.upsert(m5);
-    let rec = Recognizer::new(mb);
+    let (rec, _) = synthetic::slat_recognizer("slat5", 5);
     let (pitch, w) = (50.0, 40.0);
     let strip = Primitives {
         lines: vec![
@@ -517,10 +514,7 @@ fn a_pose_foreshortened_unlike_the_parts_seen_whole_is_rejected() {
     // three 3-hole slats seen whole from straight above, and a fourth one
     // drawn stretched 1.6 times across its axis with one long side missing:
     // no view of the one table squeezes one part that much more
-    let (m3, _) = synthetic::slat_model("slat3", 3);
-    let mut mb = ModelBase::new();
-    mb.upsert(m3);
-    let rec = Recognizer::new(mb);
+    let (rec, _) = synthetic::slat_recognizer("slat3", 3);
     let slat = slat_prims(3, 7.5, 50.0, 40.0, [0.0, 0.0]);
     let mut view = Primitives {
         lines: Vec::new(),
