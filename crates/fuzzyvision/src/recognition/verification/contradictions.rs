@@ -1100,17 +1100,23 @@ pub(super) fn beside<'a>(
 /// Intersection over union of two image polygons, estimated on a grid of
 /// 24 × 24 points over their common bounding box (0 when they do not meet).
 pub(super) fn outline_overlap(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
+    outline_overlap_nesting(a, b).0
+}
+
+/// [`outline_overlap`], and the intersection over the smaller polygon's
+/// area (1 when one lies inside the other), from the one grid.
+pub(super) fn outline_overlap_nesting(a: &[[f64; 2]], b: &[[f64; 2]]) -> (f64, f64) {
     if a.len() < 3 || b.len() < 3 {
-        return 0.0;
+        return (0.0, 0.0);
     }
     let (ba, bb) = (outline_box(a), outline_box(b));
     if ba[2] < bb[0] || bb[2] < ba[0] || ba[3] < bb[1] || bb[3] < ba[1] {
-        return 0.0;
+        return (0.0, 0.0);
     }
     let (x0, y0) = (ba[0].min(bb[0]), ba[1].min(bb[1]));
     let (x1, y1) = (ba[2].max(bb[2]), ba[3].max(bb[3]));
     const N: usize = 24;
-    let (mut both, mut either) = (0usize, 0usize);
+    let (mut both, mut either, mut in_a, mut in_b) = (0usize, 0usize, 0usize, 0usize);
     // Row by row: where each polygon's edges cross the row (the very
     // crossings `inside_polygon` computes), then a grid point is inside when
     // an odd number of them lie to its right. Measured: point by point this
@@ -1129,12 +1135,17 @@ pub(super) fn outline_overlap(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
             let (ia, ib) = (odd(&ca), odd(&cb));
             both += usize::from(ia && ib);
             either += usize::from(ia || ib);
+            in_a += usize::from(ia);
+            in_b += usize::from(ib);
         }
     }
     if either == 0 {
-        0.0
+        (0.0, 0.0)
     } else {
-        both as f64 / either as f64
+        (
+            both as f64 / either as f64,
+            both as f64 / in_a.min(in_b).max(1) as f64,
+        )
     }
 }
 

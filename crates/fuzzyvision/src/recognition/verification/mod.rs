@@ -72,7 +72,11 @@
 //!    part by more than half (intersection over union) is that instance
 //!    reported twice (a tyre's foot seen at 45° taken for a second tyre) —
 //!    for a round part (a rim) by more than a fifth: two rims lying flat do
-//!    not overlap, and a rim's foot seen at a slant lies half a radius off.
+//!    not overlap, and a rim's foot seen at a slant lies half a radius off —
+//!    or that lies within it (80 % of the smaller outline inside the
+//!    larger): two copies of one rigid part cannot lie one inside the other
+//!    (a tyre's bore and inner wall on a low-contrast table taken for a
+//!    tyre half its size).
 //!    More contradictions reject a passing candidate, with what lies
 //!    under detections accepted already or seen whole left out: its top face
 //!    full of edges (more than 40 % of the interior probes: texture — wood,
@@ -866,18 +870,11 @@ impl Recognizer {
             if score >= params.accept_score {
                 // one instance reported twice: the outlines of two detections
                 // of one part cannot mostly overlap
+                let round = self.round.iter().any(|r| r.part == c.part);
                 let duplicate = accepted_parts
                     .iter()
                     .zip(&accepted_outlines)
-                    .any(|(&p, o)| {
-                        p == c.part
-                            && outline_overlap(outline, o)
-                                > if self.round.iter().any(|r| r.part == p) {
-                                    ROUND_DUPLICATE_OVERLAP
-                                } else {
-                                    DUPLICATE_OVERLAP
-                                }
-                    });
+                    .any(|(&p, o)| p == c.part && one_instance(round, outline, o));
                 if duplicate {
                     rejected_by = Some("duplicate");
                 }
@@ -1396,6 +1393,30 @@ const SHIFTED_RIVAL: f64 = 0.2;
 /// cannot overlap at all, and the foot of one seen at a slant (its wall's
 /// bottom contour, a lone conic) lies about half a radius off it.
 const ROUND_DUPLICATE_OVERLAP: f64 = 0.2;
+
+/// Two detections of one part whose smaller outline lies inside the larger
+/// one by more than this fraction of its area are one instance reported
+/// twice, however their sizes differ: two copies of one rigid part cannot
+/// lie one within the other. (A tyre on a low-contrast table, its bore and
+/// the inner wall's foot taken for a smaller tyre's outer and inner rims,
+/// overlaps the real one by a fourth of the union.) Measured over eleven
+/// seed sets and six more: 0.7 and 0.85 give the same results.
+const NESTED_DUPLICATE: f64 = 0.8;
+
+/// Whether two detections of one part (`round`: a round part, see
+/// [`ROUND_DUPLICATE_OVERLAP`]) with outlines `a` and `b` are one instance
+/// reported twice: they overlap by more than [`DUPLICATE_OVERLAP`]
+/// (intersection over union), or one lies within the other
+/// ([`NESTED_DUPLICATE`]).
+fn one_instance(round: bool, a: &[[f64; 2]], b: &[[f64; 2]]) -> bool {
+    let (iou, nesting) = contradictions::outline_overlap_nesting(a, b);
+    let overlap = if round {
+        ROUND_DUPLICATE_OVERLAP
+    } else {
+        DUPLICATE_OVERLAP
+    };
+    iou > overlap || nesting > NESTED_DUPLICATE
+}
 
 /// A rejected hypothesis: its part, and its initial pose's centre, size and
 /// homography.

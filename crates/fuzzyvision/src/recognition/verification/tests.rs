@@ -82,6 +82,36 @@ fn outline_overlap_is_intersection_over_union() {
 }
 
 #[test]
+fn one_part_within_another_copy_of_it_is_one_instance() {
+    let disc = |r: f64, cx: f64| -> Vec<[f64; 2]> {
+        (0..32)
+            .map(|k| {
+                let a = k as f64 * std::f64::consts::TAU / 32.0;
+                [cx + r * a.cos(), r * a.sin()]
+            })
+            .collect()
+    };
+    // a tyre and its bore taken for a tyre half its size: a fourth of the
+    // union, but wholly inside
+    let (big, small) = (disc(60.0, 0.0), disc(30.0, 4.0));
+    let (iou, nesting) = outline_overlap_nesting(&big, &small);
+    assert!((iou - 0.25).abs() < 0.05, "{iou}");
+    assert!(nesting > 0.95, "{nesting}");
+    assert!(iou < DUPLICATE_OVERLAP);
+    assert!(one_instance(false, &small, &big));
+    assert!(one_instance(false, &big, &small));
+    // two slats crossing at their middles, or lying side by side, are two
+    let long = vec![[-50.0, -5.0], [50.0, -5.0], [50.0, 5.0], [-50.0, 5.0]];
+    let across: Vec<[f64; 2]> = long.iter().map(|p| [p[1], p[0]]).collect();
+    assert!(!one_instance(false, &long, &across));
+    let beside: Vec<[f64; 2]> = long.iter().map(|p| [p[0], p[1] + 10.0]).collect();
+    assert!(!one_instance(false, &long, &beside));
+    // …and the same slat shifted by a fifth of its length is one
+    let shifted: Vec<[f64; 2]> = long.iter().map(|p| [p[0] + 20.0, p[1]]).collect();
+    assert!(one_instance(false, &long, &shifted));
+}
+
+#[test]
 fn outline_overlap_counts_the_grid_points_inside_polygon_finds() {
     use rand::{Rng, SeedableRng};
     // the point-by-point definition
