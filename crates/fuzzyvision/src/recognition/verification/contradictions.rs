@@ -907,8 +907,14 @@ pub(super) fn borrowed_support(
 /// See [`borrowed_support`], pixels.
 const BORROWED_PX: f64 = 1.5;
 
-/// Reach of [`textured_end`]'s end region, fraction of the line's length.
-const END_REGION: f64 = 0.3;
+/// Reach of [`textured_end`]'s end region, fraction of the line's length:
+/// a 7-hole slat taken over a 5-hole one runs on a seventh of its length
+/// past each real end, and a region reaching much further in holds as much
+/// of the real part's face as of the table. Measured over seventeen seed
+/// sets: 0.12, 0.15 and 0.2 take 2–3 false detections fewer than 0.3 (a
+/// 7-hole slat over a 5-hole one on a tartan cloth whose stripes run along
+/// it) and find 1–2 more.
+const END_REGION: f64 = 0.15;
 /// Probes [`textured_end`] needs in an end region and outside the sides.
 const MIN_END_PROBES: usize = 8;
 /// [`textured_end`] looks at the table this far outside the part's sides

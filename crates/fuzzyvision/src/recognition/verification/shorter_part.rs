@@ -934,6 +934,13 @@ fn a_candidate_running_on_over_a_textured_table_has_a_textured_end() {
     let short = paint(75.0, TABLE);
     let cloth = lines(&|u| !on_slat(u) || u[0] > 75.0);
     assert!(textured_end(&h, prep, &cloth, &short, &nothing));
+    // a slat7 taken over a slat5 lying on the cloth: the face ends a hole
+    // before the candidate does (50 of 350 px), the cloth's stripes running
+    // on along the sides — a region reaching 0.3 of the length in holds as
+    // much face as cloth
+    let slat5 = paint(125.0, TABLE);
+    let cloth5 = lines(&|u| !on_slat(u) || u[0] > 125.0);
+    assert!(textured_end(&h, prep, &cloth5, &slat5, &nothing));
     // the face all along: the cloth's lines stop at its sides
     let whole = paint(175.0, BLUE);
     let around = lines(&|u| !on_slat(u));
