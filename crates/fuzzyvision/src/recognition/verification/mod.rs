@@ -869,7 +869,7 @@ impl Recognizer {
             let outline = &outlines[ci];
             if score >= params.accept_score {
                 // one instance reported twice: the outlines of two detections
-                // of one part cannot mostly overlap
+                // of one part cannot mostly overlap, nor one lie within the other
                 let round = self.round.iter().any(|r| r.part == c.part);
                 let duplicate = accepted_parts
                     .iter()
@@ -927,14 +927,13 @@ impl Recognizer {
                     {
                         continue;
                     }
-                    let overlap = outline_overlap(outline, o);
+                    let (overlap, nesting) = contradictions::outline_overlap_nesting(outline, o);
                     // one part in two poses a hole apart is a rival, not
                     // one instance reported twice
                     let shifted =
                         dist(c.center, d.center) > SHIFTED_RIVAL * polygon_area(o).abs().sqrt();
-                    if overlap < PAIR_OVERLAP
-                        || (d.part == c.part && overlap > DUPLICATE_OVERLAP && !shifted)
-                    {
+                    let twice = overlap > DUPLICATE_OVERLAP || nesting > NESTED_DUPLICATE;
+                    if overlap < PAIR_OVERLAP || (d.part == c.part && twice && !shifted) {
                         continue;
                     }
                     let uncontradicted =
