@@ -136,9 +136,10 @@
 //!    [`Recognition::ambiguous`], with its rival — when a candidate that
 //!    lost its evidence to it (outlines overlapping by IoU ≥ 0.3, and not a
 //!    duplicate of it: another part, or the same part overlapping by at
-//!    most half or shifted along it by about a hole) passes every
-//!    contradiction test and has a description gain within
-//!    [`RecognitionParams::ambiguity_margin`] (3 %) of the detection's. The image then holds about as much for both: a 5-hole
+//!    most half and not lying within it, or shifted along it by about a
+//!    hole) passes every contradiction test and has a description gain
+//!    within [`RecognitionParams::ambiguity_margin`] (3 %) of the
+//!    detection's. The image then holds about as much for both: a 5-hole
 //!    slat at the seen end of a 7-hole one whose rest lies under a part
 //!    (the shorter part ending exactly at the occluder, or the longer one
 //!    running on under it), a slat placed one hole off along another whose
