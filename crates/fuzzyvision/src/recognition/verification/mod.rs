@@ -48,7 +48,20 @@
 //!    and neither that material nor the part's shows just outside or
 //!    inside the extension's lines (a part as wide lying along it), the
 //!    sides running on are that part's.
-//! 4. **Conflict resolution**: candidates above threshold are taken in order
+//! 4. **Completion**: a candidate of a part that a longer part holds as a
+//!    sub-shape (a 5-hole slat in a 7-hole one, at three places; a 3-hole
+//!    slat in both) proposes the longer part in the pose each placement
+//!    gives — the candidate's refined pose composed with the placement,
+//!    found from the models alone (`completion::embeddings`) — and that
+//!    pose is verified like a hypothesis' (steps 2–3). A longer part with
+//!    its rest hidden under other parts keeps few of its configurations in
+//!    view, and their poses are often too poor for refinement to mend (a
+//!    conic pair fixes the scale across a slat only by the holes'
+//!    conjugate diameters): without it the shorter part, well posed on the
+//!    same holes, won by default. Over 22 seed sets of the benchmark this
+//!    took the false detections of the scene2 / scene3 kinds from 36 / 46
+//!    to 34 / 39, with 8 more instances found, for 3.5 % more instructions.
+//! 5. **Conflict resolution**: candidates above threshold are taken in order
 //!    of their description gain — edge pixels explained minus half the
 //!    model contour predicted but not seen (contour unseen under another
 //!    candidate seen whole, score ≥ 0.9, is occluded, not missing) — so that a part whose middle is
@@ -132,7 +145,7 @@
 //!    median of at least three parts seen whole is a wrong fit to a few
 //!    edges (`foreshortening`: a cube or a 3-hole slat squeezed onto a slat's
 //!    end and a tyre, seen from straight above).
-//! 5. **Ambiguity**: a detection is declined — reported apart, in
+//! 6. **Ambiguity**: a detection is declined — reported apart, in
 //!    [`Recognition::ambiguous`], with its rival — when a candidate that
 //!    lost its evidence to it (outlines overlapping by IoU ≥ 0.3, and not a
 //!    duplicate of it: another part, or the same part overlapping by at
@@ -167,6 +180,7 @@
 //! conics from the round part's colour antecedent alone, when the inside
 //! shows the part's face with something else lying over its middle.
 
+mod completion;
 mod contradictions;
 mod evidence;
 mod lone_conic;
@@ -327,6 +341,8 @@ pub struct Recognizer {
     parts: Vec<Prepared>,
     /// The round parts, for hypotheses from a lone conic.
     round: Vec<RoundPart>,
+    /// Per part, its placements in longer parts (see [`completion`]).
+    embeddings: Vec<Vec<completion::Embedding>>,
 }
 
 impl Recognizer {
@@ -335,11 +351,13 @@ impl Recognizer {
         let index = RuleIndex::new(&model);
         let parts: Vec<Prepared> = model.parts.iter().map(prepare).collect();
         let round = round_parts(&model, &parts);
+        let embeddings = completion::embeddings(&model);
         Recognizer {
             model,
             index,
             parts,
             round,
+            embeddings,
         }
     }
 
@@ -568,31 +586,10 @@ impl Recognizer {
         params: &RecognitionParams,
         mut trace: Option<&mut Trace>,
     ) -> (Vec<Candidate>, usize) {
-        let mut note = |hy: &Hypothesis,
-                        center: Option<[f64; 2]>,
-                        score: f64,
-                        outcome,
-                        hm: Option<[f64; 9]>| {
-            if let Some(t) = trace.as_deref_mut() {
-                t.hypotheses.push(TracedHypothesis {
-                    homography: hm,
-                    part: self.model.parts[hy.part].name.clone(),
-                    credibility: hy.credibility,
-                    center: center.unwrap_or([f64::NAN; 2]),
-                    score,
-                    outcome,
-                });
-            }
-        };
-        let mut cands: Vec<Candidate> = Vec::new();
-        let mut rejected: Vec<Rejected> = Vec::new();
-        let mut verified = 0usize;
-        let mut verified_poses: Vec<(usize, [f64; 2], Homography)> = Vec::new();
-        let mut scratch = Scratch::default();
+        let mut st = Verification::default();
         for hy in hyps {
-            let part = &self.model.parts[hy.part];
             let prep = &self.parts[hy.part];
-            let mc = &part.configurations[hy.config];
+            let mc = &self.model.parts[hy.part].configurations[hy.config];
             let h0 = match hy.lone {
                 Some(ic) => self
                     .round_of(hy)
@@ -605,127 +602,197 @@ impl Recognizer {
                     initial_homography(&prep.prims, &mc.configuration, &ev.prims, &measured)
                 }
             };
-            let Some(h0) = h0 else {
-                note(hy, None, f64::NAN, HypothesisOutcome::NoHomography, None);
-                continue;
+            let pose = Proposed {
+                part: hy.part,
+                credibility: hy.credibility,
+                completion: false,
             };
-            let Some(c0) = h0.apply_xy(part.center) else {
-                note(hy, None, f64::NAN, HypothesisOutcome::Implausible, None);
-                continue;
-            };
-            let Some(scale0) = plausible(&h0, part, prep, params) else {
-                note(hy, Some(c0), f64::NAN, HypothesisOutcome::Implausible, None);
-                continue;
-            };
-            let size0 = scale0 * prep.outline_area.sqrt();
-            // a duplicate only when it would put the part where a candidate
-            // already lies — not merely near it: a hypothesis shifted by one
-            // hole must not shadow the correct one
-            // (a candidate seen whole cannot be bettered: anything roughly in
-            // its pose is a duplicate)
-            let near_accepted = cands.iter().any(|c| {
-                c.part == hy.part
-                    && dist(c.center, c0) < 0.2 * size0
-                    && pose_distance(&c.h, &h0, &part.outline)
-                        < if c.score >= WHOLE_SCORE {
-                            DUPLICATE_POSE_WHOLE
-                        } else {
-                            DUPLICATE_POSE
-                        } * size0
-            });
-            let after_rejections =
-                rejected_around(&rejected, hy.part, &h0, c0, size0, &part.outline);
-            // a hypothesis in the pose of one verified already refines the same
-            let seen_pose = verified_poses.iter().any(|(p, c, h)| {
-                *p == hy.part
-                    && dist(*c, c0) < 0.2 * size0
-                    && pose_distance(h, &h0, &part.outline) < DUPLICATE_POSE * size0
-            });
-            if near_accepted || seen_pose || after_rejections {
-                note(hy, Some(c0), f64::NAN, HypothesisOutcome::Duplicate, None);
-                continue;
-            }
-            verified += 1;
-            verified_poses.push((hy.part, c0, h0));
-            let h = refine(h0, prep, ev, &mut scratch, |h| {
-                plausible(h, part, prep, params).is_some()
-            });
-            let (mut score, mut pixels) = self.score(&h, hy.part, ev, None, params, &mut scratch);
-            // a candidate's pose is polished on the edges themselves; the
-            // better-supported pose is kept (not when a candidate in this
-            // pose, polished already, scores as well)
-            let mut h = h;
-            let same_pose = |c: &Candidate, h: &Homography, center: [f64; 2]| {
-                c.part == hy.part
-                    && dist(c.center, center) < 0.2 * size0
-                    && pose_distance(&c.h, h, &part.outline) < DUPLICATE_POSE * size0
-            };
-            let known = |h: &Homography, score: f64| {
-                let center = h.apply_xy(part.center).unwrap_or(c0);
-                cands
-                    .iter()
-                    .any(|c| same_pose(c, h, center) && c.score >= score)
-            };
-            if (params.accept_score..POLISHED_SCORE).contains(&score)
-                && !prep.sides.is_empty()
-                && !known(&h, score)
-            {
-                if let Some(hp) = polish(&h, prep, &ev.omap)
-                    .filter(|hp| plausible(hp, part, prep, params).is_some())
-                {
-                    let (sp, pp) = self.score(&hp, hy.part, ev, None, params, &mut scratch);
-                    if sp > score {
-                        (h, score, pixels) = (hp, sp, pp);
-                    }
-                }
-            }
-            let center = h.apply_xy(part.center).unwrap_or(c0);
-            note(
-                hy,
-                Some(center),
-                score,
-                if score >= params.accept_score {
-                    HypothesisOutcome::Candidate
-                } else {
-                    HypothesisOutcome::Rejected
-                },
-                params
-                    .trace
-                    .then(|| detection_of(part, &h, 0.0, 0.0).homography),
-            );
-            if score >= params.accept_score {
-                // another hypothesis may land on an instance already found after refinement
-                // (same centre is not enough: two slats crossing at their
-                // middles share it)
-                if let Some(c) = cands.iter_mut().find(|c| same_pose(c, &h, center)) {
-                    if score > c.score {
-                        c.h = h;
-                        c.score = score;
-                        c.pixels = pixels;
-                        c.center = center;
-                    }
-                    c.credibility = c.credibility.max(hy.credibility);
-                    continue;
-                }
-                cands.push(Candidate {
-                    part: hy.part,
-                    h,
-                    score,
-                    credibility: hy.credibility,
-                    pixels,
-                    center,
-                    gain: 0.0,
-                });
-            } else {
-                rejected.push(Rejected {
-                    part: hy.part,
-                    center: c0,
-                    size: size0,
-                    h: h0,
-                });
+            self.verify_pose(ev, params, &mut st, pose, h0, &mut trace);
+        }
+        // the longer parts holding a candidate's part, in the poses its
+        // placements in them give (see `completion`)
+        let found = st.cands.len();
+        for i in 0..found {
+            for e in &self.embeddings[st.cands[i].part] {
+                let c = &st.cands[i];
+                let h0 = c.h.compose(&e.longer_from_sub.inverse());
+                let pose = Proposed {
+                    part: e.longer,
+                    credibility: c.credibility,
+                    completion: true,
+                };
+                self.verify_pose(ev, params, &mut st, pose, Some(h0), &mut trace);
             }
         }
-        (cands, verified)
+        (st.cands, st.verified)
+    }
+
+    /// Verifies part `pose.part` in initial pose `h0` unless a duplicate
+    /// (see [`Recognizer::verify`]): refinement, score, polish; a pose
+    /// scoring at least the acceptance threshold becomes a candidate (or
+    /// betters one in its pose).
+    fn verify_pose(
+        &self,
+        ev: &ImageEvidence<'_>,
+        params: &RecognitionParams,
+        st: &mut Verification,
+        pose: Proposed,
+        h0: Option<Homography>,
+        trace: &mut Option<&mut Trace>,
+    ) {
+        let part = &self.model.parts[pose.part];
+        let prep = &self.parts[pose.part];
+        let mut note = |center: Option<[f64; 2]>, score: f64, outcome, hm: Option<[f64; 9]>| {
+            if let Some(t) = trace.as_deref_mut() {
+                t.hypotheses.push(TracedHypothesis {
+                    homography: hm,
+                    part: part.name.clone(),
+                    credibility: pose.credibility,
+                    center: center.unwrap_or([f64::NAN; 2]),
+                    score,
+                    outcome,
+                });
+            }
+        };
+        let Some(h0) = h0 else {
+            note(None, f64::NAN, HypothesisOutcome::NoHomography, None);
+            return;
+        };
+        let Some(c0) = h0.apply_xy(part.center) else {
+            note(None, f64::NAN, HypothesisOutcome::Implausible, None);
+            return;
+        };
+        let Some(scale0) = plausible(&h0, part, prep, params) else {
+            note(Some(c0), f64::NAN, HypothesisOutcome::Implausible, None);
+            return;
+        };
+        let size0 = scale0 * prep.outline_area.sqrt();
+        // a duplicate only when it would put the part where a candidate
+        // already lies — not merely near it: a hypothesis shifted by one
+        // hole must not shadow the correct one
+        // (a candidate seen whole cannot be bettered: anything roughly in
+        // its pose is a duplicate)
+        // A completion's pose comes from a candidate's refined one, better
+        // founded than a hypothesis': only a candidate seen whole in it, or
+        // a completion verified already, makes it a duplicate.
+        let near_accepted = st.cands.iter().any(|c| {
+            c.part == pose.part
+                && dist(c.center, c0) < 0.2 * size0
+                && (c.score >= WHOLE_SCORE || !pose.completion)
+                && pose_distance(&c.h, &h0, &part.outline)
+                    < if c.score >= WHOLE_SCORE {
+                        DUPLICATE_POSE_WHOLE
+                    } else {
+                        DUPLICATE_POSE
+                    } * size0
+        });
+        let after_rejections = !pose.completion
+            && rejected_around(&st.rejected, pose.part, &h0, c0, size0, &part.outline);
+        // a hypothesis in the pose of one verified already refines the same
+        let poses = if pose.completion {
+            &st.completion_poses
+        } else {
+            &st.verified_poses
+        };
+        // (completions of two candidates of a symmetric part turned onto
+        // itself lie in one place: the same region is the same pose)
+        let seen_pose = poses.iter().any(|(p, c, h)| {
+            *p == pose.part
+                && dist(*c, c0) < 0.2 * size0
+                && if pose.completion {
+                    outline_distance(h, &h0, &part.outline)
+                } else {
+                    pose_distance(h, &h0, &part.outline)
+                } < DUPLICATE_POSE * size0
+        });
+        if near_accepted || seen_pose || after_rejections {
+            note(Some(c0), f64::NAN, HypothesisOutcome::Duplicate, None);
+            return;
+        }
+        st.verified += 1;
+        if pose.completion {
+            st.completion_poses.push((pose.part, c0, h0));
+        } else {
+            st.verified_poses.push((pose.part, c0, h0));
+        }
+        let scratch = &mut st.scratch;
+        let h = refine(h0, prep, ev, scratch, |h| {
+            plausible(h, part, prep, params).is_some()
+        });
+        let (mut score, mut pixels) = self.score(&h, pose.part, ev, None, params, scratch);
+        // a candidate's pose is polished on the edges themselves; the
+        // better-supported pose is kept (not when a candidate in this
+        // pose, polished already, scores as well)
+        let mut h = h;
+        let same_pose = |c: &Candidate, h: &Homography, center: [f64; 2]| {
+            c.part == pose.part
+                && dist(c.center, center) < 0.2 * size0
+                && pose_distance(&c.h, h, &part.outline) < DUPLICATE_POSE * size0
+        };
+        let cands = &mut st.cands;
+        let known = |h: &Homography, score: f64| {
+            let center = h.apply_xy(part.center).unwrap_or(c0);
+            cands
+                .iter()
+                .any(|c| same_pose(c, h, center) && c.score >= score)
+        };
+        if (params.accept_score..POLISHED_SCORE).contains(&score)
+            && !prep.sides.is_empty()
+            && !known(&h, score)
+        {
+            if let Some(hp) =
+                polish(&h, prep, &ev.omap).filter(|hp| plausible(hp, part, prep, params).is_some())
+            {
+                let (sp, pp) = self.score(&hp, pose.part, ev, None, params, scratch);
+                if sp > score {
+                    (h, score, pixels) = (hp, sp, pp);
+                }
+            }
+        }
+        let center = h.apply_xy(part.center).unwrap_or(c0);
+        note(
+            Some(center),
+            score,
+            if score >= params.accept_score {
+                HypothesisOutcome::Candidate
+            } else {
+                HypothesisOutcome::Rejected
+            },
+            params
+                .trace
+                .then(|| detection_of(part, &h, 0.0, 0.0).homography),
+        );
+        if score >= params.accept_score {
+            // another hypothesis may land on an instance already found after refinement
+            // (same centre is not enough: two slats crossing at their
+            // middles share it)
+            if let Some(c) = cands.iter_mut().find(|c| same_pose(c, &h, center)) {
+                if score > c.score {
+                    c.h = h;
+                    c.score = score;
+                    c.pixels = pixels;
+                    c.center = center;
+                }
+                c.credibility = c.credibility.max(pose.credibility);
+                return;
+            }
+            cands.push(Candidate {
+                part: pose.part,
+                h,
+                score,
+                credibility: pose.credibility,
+                pixels,
+                center,
+                gain: 0.0,
+            });
+        } else if !pose.completion {
+            st.rejected.push(Rejected {
+                part: pose.part,
+                center: c0,
+                size: size0,
+                h: h0,
+            });
+        }
     }
 
     /// Greedy conflict resolution over shared edge evidence: the accepted
@@ -1416,6 +1483,27 @@ fn one_instance(round: bool, a: &[[f64; 2]], b: &[[f64; 2]]) -> bool {
         DUPLICATE_OVERLAP
     };
     iou > overlap || nesting > NESTED_DUPLICATE
+}
+
+/// A pose to verify: a hypothesis', or a completion's (see [`completion`]).
+#[derive(Debug, Clone, Copy)]
+struct Proposed {
+    part: usize,
+    credibility: f64,
+    completion: bool,
+}
+
+/// The state of verification: the candidates so far, the rejected
+/// hypotheses, the initial poses verified (hypotheses', completions'), and
+/// how many were.
+#[derive(Default)]
+struct Verification {
+    cands: Vec<Candidate>,
+    rejected: Vec<Rejected>,
+    verified_poses: Vec<(usize, [f64; 2], Homography)>,
+    completion_poses: Vec<(usize, [f64; 2], Homography)>,
+    verified: usize,
+    scratch: Scratch,
 }
 
 /// A rejected hypothesis: its part, and its initial pose's centre, size and
