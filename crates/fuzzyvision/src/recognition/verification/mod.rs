@@ -60,7 +60,8 @@
 //!    conjugate diameters): without it the shorter part, well posed on the
 //!    same holes, won by default. Over 22 seed sets of the benchmark this
 //!    took the false detections of the scene2 / scene3 kinds from 36 / 46
-//!    to 34 / 39, with 8 more instances found, for 3.5 % more instructions.
+//!    to 34 / 39, with 8 more instances found, for 3.5 % more instructions
+//!    (on five sets measured once afterwards: 7 / 8 to 10 / 6).
 //! 5. **Conflict resolution**: candidates above threshold are taken in order
 //!    of their description gain — edge pixels explained minus half the
 //!    model contour predicted but not seen (contour unseen under another
