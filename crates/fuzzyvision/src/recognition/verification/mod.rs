@@ -138,7 +138,9 @@
 //!    end, into another candidate of a longer part that holds it (80 % of
 //!    its outline) and scores at most 0.15 less, is that longer part seen
 //!    with its rest hidden (a 5-hole slat at the seen end of a 7-hole one
-//!    whose far end lies under an occluder) and gives way to it. And every
+//!    whose far end lies under an occluder) and gives way to it — unless
+//!    the image shows a shorter part's end inside that longer one (see
+//!    above): then it ends earlier, where this one does. And every
 //!    part lies on the one table, so the views of all parts are
 //!    foreshortened alike: a candidate not seen whole whose pose's
 //!    anisotropy at its centre (larger over smaller singular value of the
@@ -918,9 +920,16 @@ impl Recognizer {
         let neighbours = outlined(NEIGHBOUR_SCORE);
         // every candidate with its score, for a longer one a candidate may
         // lie inside
-        let all: Vec<(usize, f64, Vec<[f64; 2]>)> = outlined(f64::NEG_INFINITY)
+        let all: Vec<Longer> = outlined(f64::NEG_INFINITY)
             .into_iter()
-            .map(|(i, o)| (i, cands[i].score, o))
+            .map(|(i, o)| Longer {
+                index: i,
+                part: cands[i].part,
+                h: cands[i].h,
+                score: cands[i].score,
+                outline: o,
+                shorter: std::cell::OnceCell::new(),
+            })
             .collect();
         let mut claimed = vec![false; ev.omap.width * ev.omap.height];
         let mut out: Vec<Candidate> = Vec::new();
@@ -1206,7 +1215,7 @@ impl Recognizer {
         ev: &ImageEvidence<'_>,
         over: &Overlying<'_>,
         neighbours: &[(usize, Vec<[f64; 2]>)],
-        all: &[(usize, f64, Vec<[f64; 2]>)],
+        all: &[Longer],
         claimed: &[bool],
         params: &RecognitionParams,
         scratch: &mut Scratch,
@@ -1316,16 +1325,7 @@ impl Recognizer {
             .image
             .and_then(|img| face_beyond_end(&c.h, prep, img, &hit, &hidden))
         {
-            let area = polygon_area(outline).abs();
-            let longer = all.iter().any(|(j, score, poly)| {
-                *j != ci
-                    && *score >= c.score - LONGER_MARGIN
-                    && polygon_area(poly).abs() > LONGER_AREA * area
-                    && pts.iter().all(|&q| inside_polygon(poly, q))
-                    && outline.iter().filter(|&&q| within(poly, q)).count() as f64
-                        >= LONGER_INSIDE * outline.len() as f64
-            });
-            if longer {
+            if self.longer_holding(c.score, ci, outline, &pts, all, whole, ev) {
                 return Some("face beyond end");
             }
         }
@@ -1340,6 +1340,46 @@ impl Recognizer {
         let hidden_or_beside =
             |q: [f64; 2]| hidden(q) || beside.iter().any(|poly| inside_polygon(poly, q));
         hole_seen(&hidden_or_beside)
+    }
+
+    /// Whether another candidate of `all` (not `ci`) of a longer part holds
+    /// candidate `ci` (score `score`, image outline `outline`) and the
+    /// points `pts` where its face runs on past an unseen end: an outline
+    /// larger by [`LONGER_AREA`] holding [`LONGER_INSIDE`] of this one's
+    /// vertices and every point, scoring at most [`LONGER_MARGIN`] less, and
+    /// showing no shorter part's end inside it ([`shorter_part`]; under
+    /// candidates seen whole, `whole`, the test excuses its rest). That
+    /// longer part is what the image shows, its rest hidden — unless the
+    /// image shows it ending earlier, which is this one's end.
+    #[allow(clippy::too_many_arguments)]
+    fn longer_holding(
+        &self,
+        score: f64,
+        ci: usize,
+        outline: &[[f64; 2]],
+        pts: &[[f64; 2]],
+        all: &[Longer],
+        whole: &[(usize, Vec<[f64; 2]>)],
+        ev: &ImageEvidence<'_>,
+    ) -> bool {
+        let area = polygon_area(outline).abs();
+        all.iter().any(|l| {
+            let poly = &l.outline;
+            l.index != ci
+                && l.score >= score - LONGER_MARGIN
+                && polygon_area(poly).abs() > LONGER_AREA * area
+                && pts.iter().all(|&q| inside_polygon(poly, q))
+                && outline.iter().filter(|&&q| within(poly, q)).count() as f64
+                    >= LONGER_INSIDE * outline.len() as f64
+                && !*l.shorter.get_or_init(|| {
+                    let occluded = |q: [f64; 2]| {
+                        whole
+                            .iter()
+                            .any(|(i, poly)| *i != l.index && inside_polygon(poly, q))
+                    };
+                    shorter_part(&l.h, &self.parts[l.part], &ev.omap, ev.image, &occluded)
+                })
+        })
     }
 
     /// Verification score of part `pi` under `h`; also the number of
@@ -1484,6 +1524,19 @@ fn one_instance(round: bool, a: &[[f64; 2]], b: &[[f64; 2]]) -> bool {
         DUPLICATE_OVERLAP
     };
     iou > overlap || nesting > NESTED_DUPLICATE
+}
+
+/// A candidate another may lie inside, for [`Recognizer::contradicted`]'s
+/// face-beyond-end test: its index, part, pose, score and outline, and
+/// whether the image shows a shorter part's end inside it (found once, when
+/// asked).
+struct Longer {
+    index: usize,
+    part: usize,
+    h: Homography,
+    score: f64,
+    outline: Vec<[f64; 2]>,
+    shorter: std::cell::OnceCell<bool>,
 }
 
 /// A pose to verify: a hypothesis', or a completion's (see [`completion`]).

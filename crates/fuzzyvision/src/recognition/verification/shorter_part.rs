@@ -1214,3 +1214,56 @@ fn an_end_over_bare_table_is_no_part_of_it() {
     let hidden = |q: [f64; 2]| inv.apply_xy(q).is_some_and(|u| u[0] > 100.0);
     assert!(!table_at_end(&h, prep, &bare, &hidden));
 }
+
+/// The image of the rectangle `x0…x1 × −20…20` of a slat's own frame under `h`.
+fn slat_box(h: &Homography, x0: f64, x1: f64) -> Vec<[f64; 2]> {
+    [[x0, -20.0], [x1, -20.0], [x1, 20.0], [x0, 20.0]]
+        .iter()
+        .map(|&p| h.apply_xy(p).unwrap())
+        .collect()
+}
+
+/// A longer candidate (index 1) in pose `h` for [`Recognizer::longer_holding`].
+fn longer_at(rec: &Recognizer, h: Homography, score: f64) -> Longer {
+    Longer {
+        index: 1,
+        part: 0,
+        h,
+        score,
+        outline: detection_of(&rec.model.parts[0], &h, 0.0, 0.0).outline,
+        shorter: std::cell::OnceCell::new(),
+    }
+}
+
+#[test]
+fn a_longer_candidate_showing_a_shorter_parts_end_inside_is_not_what_is_seen() {
+    // a candidate slat5 (index 0) whose face runs on past its right end
+    // into a slat7 candidate holding it: the slat7 is what is seen, its
+    // rest hidden — unless the slat7's pose shows the slat5's end inside it
+    let (rec, reference) = slat7_recognizer();
+    let params = RecognitionParams::default();
+    let h5 = similarity(10.0, 1.0, 300.0, 240.0);
+    let past_end: Vec<[f64; 2]> = [-10.0, 0.0, 10.0]
+        .iter()
+        .map(|&y| h5.apply_xy([140.0, y]).unwrap())
+        .collect();
+    // a slat5 alone, the slat7 laid over it from its left end
+    let slat5 = slat_prims(5, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    let (edges, features) = view_of(&map_prims(&slat5, &h5), 640, 480);
+    let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+    let over = shifted_pose(&h5, &reference, 50.0);
+    let outline5 = slat_box(&h5, -125.0, 125.0);
+    let all = [longer_at(&rec, over, 0.7)];
+    assert!(!rec.longer_holding(0.7, 0, &outline5, &past_end, &all, &[], &ev));
+    // a slat7 seen whole, the candidate its left 250 px
+    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    let (edges, features) = view_of(&map_prims(&slat7, &h5), 640, 480);
+    let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+    let inner = slat_box(&h5, -175.0, 75.0);
+    let past_inner: Vec<[f64; 2]> = [-10.0, 0.0, 10.0]
+        .iter()
+        .map(|&y| h5.apply_xy([100.0, y]).unwrap())
+        .collect();
+    let all = [longer_at(&rec, model_pose(&h5, &reference), 0.7)];
+    assert!(rec.longer_holding(0.7, 0, &inner, &past_inner, &all, &[], &ev));
+}
