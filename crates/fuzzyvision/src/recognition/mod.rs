@@ -166,7 +166,8 @@ pub struct Recognition {
     /// Configurations measured in the image.
     pub configurations: usize,
     /// Hypotheses that went through full verification (the rest were
-    /// duplicates of an instance already verified).
+    /// duplicates of an instance already verified), and the poses
+    /// completion proposed that did (see the verification module).
     pub verified: usize,
     /// Time per stage.
     pub timings: StageTimings,
