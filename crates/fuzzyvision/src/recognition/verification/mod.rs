@@ -571,8 +571,9 @@ impl Recognizer {
     }
 
     /// Verifies hypotheses (skipping duplicates of an instance already
-    /// verified); returns the candidates at or above the acceptance score
-    /// and how many hypotheses were verified.
+    /// verified), then the poses the candidates' completions propose (see
+    /// [`completion`]); returns the candidates at or above the acceptance
+    /// score and how many poses were verified.
     pub(crate) fn verify(
         &self,
         ev: &ImageEvidence<'_>,
@@ -672,12 +673,11 @@ impl Recognizer {
         let size0 = scale0 * prep.outline_area.sqrt();
         // a duplicate only when it would put the part where a candidate
         // already lies — not merely near it: a hypothesis shifted by one
-        // hole must not shadow the correct one
-        // (a candidate seen whole cannot be bettered: anything roughly in
-        // its pose is a duplicate)
-        // A completion's pose comes from a candidate's refined one, better
-        // founded than a hypothesis': only a candidate seen whole in it, or
-        // a completion verified already, makes it a duplicate.
+        // hole must not shadow the correct one (a candidate seen whole
+        // cannot be bettered: anything roughly in its pose is a duplicate);
+        // a completion's pose comes from a candidate's refined one, better
+        // founded than a hypothesis': only a candidate seen whole there, or
+        // a completion verified already, makes it a duplicate
         let near_accepted = st.cands.iter().any(|c| {
             c.part == pose.part
                 && dist(c.center, c0) < 0.2 * size0
