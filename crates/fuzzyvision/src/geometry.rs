@@ -72,6 +72,22 @@ pub const DEGENERACY_EPS: f64 = 1e-9;
 /// Smallest ratio `σ_min / σ_max` accepted for a matrix that must be inverted.
 pub const CONDITION_EPS: f64 = 1e-12;
 
+/// `x.rem_euclid(m)` for `m > 0`, bit for bit, without its `fmod` call
+/// when `x` lies less than one period from `[0, m)` — the usual case for an
+/// angle just computed (`x % m` is then `x` itself, exactly). `rem_euclid`
+/// is a software `fmod`, ~100 instructions, in loops run per edge point and
+/// per pixel sample.
+#[inline]
+pub fn rem_euclid_near(x: f64, m: f64) -> f64 {
+    if x >= 0.0 && x < m {
+        x
+    } else if x < 0.0 && x > -m {
+        x + m
+    } else {
+        x.rem_euclid(m)
+    }
+}
+
 /// Homogeneous point `(x, y, 1)` from pixel (or model) coordinates.
 pub fn point(x: f64, y: f64) -> Vector3<f64> {
     Vector3::new(x, y, 1.0)

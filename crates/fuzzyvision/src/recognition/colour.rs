@@ -24,6 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use super::configurations::{dist, Configuration, Primitives};
 use crate::fuzzy::circular_mean_std_deg;
+use crate::geometry::rem_euclid_near;
 
 /// Mean saturation above which the hue is used rather than the intensity.
 pub const SATURATED: f64 = 0.25;
@@ -50,14 +51,14 @@ pub fn rgb_to_hsv(rgb: [u8; 3]) -> (f64, f64, f64) {
     let h = if d <= 0.0 {
         0.0
     } else if max == r {
-        60.0 * ((g - b) / d).rem_euclid(6.0)
+        60.0 * rem_euclid_near((g - b) / d, 6.0)
     } else if max == g {
         60.0 * ((b - r) / d + 2.0)
     } else {
         60.0 * ((r - g) / d + 4.0)
     };
     let s = if max <= 0.0 { 0.0 } else { d / max };
-    (h.rem_euclid(360.0), s, max)
+    (rem_euclid_near(h, 360.0), s, max)
 }
 
 /// Samples whose hue lies within this of the median hue make the hue estimate, degrees.
@@ -88,7 +89,7 @@ pub fn measure(image: &RgbImage, points: &[[f64; 2]]) -> Option<ColourSample> {
     let hue_deg = robust_hue_deg(&hues, &sats);
     Some(ColourSample {
         hue_deg,
-        saturation: median(&mut sats.clone()),
+        saturation: median(&mut sats),
         intensity: 255.0 * median(&mut vals),
     })
 }
@@ -96,7 +97,8 @@ pub fn measure(image: &RgbImage, points: &[[f64; 2]]) -> Option<ColourSample> {
 /// Median (the mean of the two middle values for an even count), sorting `v`
 /// in place; `v` is non-empty. Also the robust statistics of learning use it.
 pub(super) fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
+    // values equal under `total_cmp` are the same bits: stability is moot
+    v.sort_unstable_by(f64::total_cmp);
     let n = v.len();
     if n % 2 == 1 {
         v[n / 2]
@@ -107,7 +109,7 @@ pub(super) fn median(v: &mut [f64]) -> f64 {
 
 /// Absolute difference of two angles on the circle, degrees in [0, 180].
 pub(super) fn angle_diff_deg(a: f64, b: f64) -> f64 {
-    let d = (a - b).rem_euclid(360.0);
+    let d = rem_euclid_near(a - b, 360.0);
     d.min(360.0 - d)
 }
 
@@ -151,7 +153,8 @@ fn weighted_circular_median_deg(hues: &[f64], weights: &[f64]) -> Option<f64> {
     if order.is_empty() {
         return None;
     }
-    order.sort_by(|&a, &b| hues[a].total_cmp(&hues[b]));
+    // as a stable sort orders them (the prefix sums' rounding depends on it)
+    order.sort_unstable_by(|&a, &b| hues[a].total_cmp(&hues[b]).then(a.cmp(&b)));
     // the positive-weight samples sorted, then again a turn later
     let m = order.len();
     let at = |k: usize| -> (f64, f64) {
@@ -180,13 +183,16 @@ fn weighted_circular_median_deg(hues: &[f64], weights: &[f64]) -> Option<f64> {
     let least = costs.iter().copied().fold(f64::INFINITY, f64::min);
     // rounding of the prefix sums (magnitudes up to 720 × the total weight)
     let slack = 1e-9 * pw[m] * 720.0;
-    let mut near: Vec<usize> = (0..m)
+    // once per distinct hue: a face of one material gives many equal hues
+    // (8-bit pixels), and each direct sum is O(n)
+    let mut near: Vec<f64> = (0..m)
         .filter(|&k| costs[k] <= least + slack)
-        .map(|k| order[k])
+        .map(|k| hues[order[k]])
         .collect();
-    near.sort_unstable();
+    near.sort_unstable_by(f64::total_cmp);
+    near.dedup_by(|a, b| a.total_cmp(b).is_eq());
     near.into_iter()
-        .map(|i| (direct(hues[i]), hues[i]))
+        .map(|h| (direct(h), h))
         .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)))
         .map(|(_, h)| h)
 }

@@ -75,28 +75,34 @@ impl PointGrid {
             (cx < nx && cy < ny).then(|| (cy * nx + cx) as u32)
         };
         // two passes over the chains (count per cell, then place), in chain
-        // order within each cell, with no intermediate list
-        let points = || {
-            edges
-                .chains
-                .iter()
-                .flat_map(|c| &c.points)
-                .filter(|p| p.gx.is_finite() && p.gy.is_finite())
-                .filter_map(|p| cell_of(p.x, p.y).map(|k| (k, p)))
-        };
+        // order within each cell, with no intermediate list (plain loops: an
+        // iterator chain here compiled to half again the instructions in
+        // some builds, as inlining went)
         let mut start = vec![0u32; nx * ny + 1];
-        for (k, _) in points() {
-            start[k as usize + 1] += 1;
+        for c in &edges.chains {
+            for p in &c.points {
+                if p.gx.is_finite() && p.gy.is_finite() {
+                    if let Some(k) = cell_of(p.x, p.y) {
+                        start[k as usize + 1] += 1;
+                    }
+                }
+            }
         }
         for k in 0..nx * ny {
             start[k + 1] += start[k];
         }
         let mut fill = start.clone();
         let mut pts = vec![[0f32; 4]; start[nx * ny] as usize];
-        for (k, p) in points() {
-            let f = &mut fill[k as usize];
-            pts[*f as usize] = [p.x, p.y, p.gx, p.gy];
-            *f += 1;
+        for c in &edges.chains {
+            for p in &c.points {
+                if p.gx.is_finite() && p.gy.is_finite() {
+                    if let Some(k) = cell_of(p.x, p.y) {
+                        let f = &mut fill[k as usize];
+                        pts[*f as usize] = [p.x, p.y, p.gx, p.gy];
+                        *f += 1;
+                    }
+                }
+            }
         }
         PointGrid { pts, start, nx, ny }
     }

@@ -15,7 +15,7 @@
 //! taking every conic of the shorter part onto a conic of the longer one of
 //! the same size, with the shorter part's outline inside the longer's.
 
-use super::contradictions::outline_distance;
+use super::contradictions::outlines_within;
 use super::prepare::{inside_polygon, polygon_area, segment_distance};
 use crate::geometry::{Ellipse, Homography};
 use crate::recognition::configurations::dist;
@@ -132,11 +132,12 @@ pub(super) fn embeddings(model: &ModelBase) -> Vec<Vec<Embedding>> {
                         let inv = s.inverse();
                         let known = out.iter().any(|e| {
                             e.longer == li
-                                && outline_distance(
+                                && outlines_within(
                                     &e.longer_from_sub.inverse(),
                                     &inv,
                                     &longer.outline,
-                                ) < SAME_PLACEMENT * sub_size
+                                    SAME_PLACEMENT * sub_size,
+                                )
                         });
                         if !known {
                             out.push(Embedding {

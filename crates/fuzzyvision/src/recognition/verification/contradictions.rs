@@ -1180,11 +1180,80 @@ pub(super) fn pose_distance(a: &Homography, b: &Homography, outline: &[[f64; 2]]
         .fold(0.0, f64::max)
 }
 
+/// Whether the outline `outline` lies under `a` and under `b` within
+/// `limit` pixels of itself, as regions: every mapped vertex of either lies
+/// nearer than `limit` to the other's mapped boundary (a vertex that cannot
+/// be mapped is infinitely far). A symmetric part turned onto itself (a nut
+/// by 60°, a slat by 180°) lies where it lay.
+///
+/// The same answer as `outline_distance(a, b, outline) < limit` (the test
+/// below keeps that definition; they may differ only by rounding, for a
+/// distance within an ulp of the limit) at a fraction of the cost: poses
+/// whose vertices lie within `limit` of one another are settled at once;
+/// otherwise a vertex is settled at the first boundary segment nearer than
+/// `limit`, the search starting at the segments next to the vertex itself,
+/// and the first vertex too far settles the answer. Measured: the exhaustive distance was 4.7 % of recognition
+/// on the scene2 kind, as duplicate tests compare thousands of poses.
+pub(super) fn outlines_within(
+    a: &Homography,
+    b: &Homography,
+    outline: &[[f64; 2]],
+    limit: f64,
+) -> bool {
+    let n = outline.len();
+    if n == 0 {
+        return 0.0 < limit;
+    }
+    let map = |h: &Homography| -> Option<Vec<[f64; 2]>> {
+        outline.iter().map(|&p| h.apply_xy(p)).collect()
+    };
+    let (Some(pa), Some(pb)) = (map(a), map(b)) else {
+        return false;
+    };
+    // squared distances, no `hypot` (no distance is below a limit ≤ 0)
+    if limit.is_nan() || limit <= 0.0 {
+        return false;
+    }
+    let limit2 = limit * limit;
+    // alike poses, the usual case: each vertex lies within `limit` of its
+    // own image under the other pose, a point of the other's boundary
+    let d2 = |p: [f64; 2], q: [f64; 2]| (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2);
+    if pa.iter().zip(&pb).all(|(&p, &q)| d2(p, q) < limit2) {
+        return true;
+    }
+    let near = |q: [f64; 2], i: usize, poly: &[[f64; 2]]| {
+        // segments i, i − 1, i + 1, i − 2, … : those of vertex i first
+        (0..n).any(|k| {
+            let j = if k % 2 == 0 {
+                (i + k / 2) % n
+            } else {
+                (i + n - k.div_ceil(2) % n) % n
+            };
+            segment_distance_squared(poly[j], poly[(j + 1) % n], q) < limit2
+        })
+    };
+    pa.iter().enumerate().all(|(i, &q)| near(q, i, &pb))
+        && pb.iter().enumerate().all(|(i, &q)| near(q, i, &pa))
+}
+
+/// The squared distance of `p` from the segment `a`–`b` ([`segment_distance`] squared).
+fn segment_distance_squared(a: [f64; 2], b: [f64; 2], p: [f64; 2]) -> f64 {
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let l2 = d[0] * d[0] + d[1] * d[1];
+    let t = if l2 > 0.0 {
+        (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let (ex, ey) = (p[0] - a[0] - t * d[0], p[1] - a[1] - t * d[1]);
+    ex * ex + ey * ey
+}
+
 /// How far apart the outline `outline` lies under `a` and under `b`, as
 /// regions: the largest distance of a mapped vertex of either from the
 /// other's mapped boundary, pixels (infinite when a vertex cannot be
-/// mapped). A symmetric part turned onto itself (a nut by 60°, a slat by
-/// 180°) lies where it lay.
+/// mapped); the definition [`outlines_within`] answers against a limit.
+#[cfg(test)]
 pub(super) fn outline_distance(a: &Homography, b: &Homography, outline: &[[f64; 2]]) -> f64 {
     let map = |h: &Homography| -> Option<Vec<[f64; 2]>> {
         outline.iter().map(|&p| h.apply_xy(p)).collect()

@@ -220,7 +220,7 @@ use crate::geometry::Homography;
 use contradictions::{
     beside, borrowed_support, face_beyond_end, face_evidence, face_is_other_part_inside,
     hole_beyond_end, hole_windows_of, missing_through_hole, missing_through_opening,
-    next_hole_seen, openings_of, other_face_beyond_ends, outline_distance, outline_overlap,
+    next_hole_seen, openings_of, other_face_beyond_ends, outline_overlap, outlines_within,
     pose_distance, shorter_part, table_at_end, textured_end, two_materials, unexplained_side_end,
     unseen_samples, HoleWindow, Opening,
 };
@@ -703,10 +703,10 @@ impl Recognizer {
             *p == pose.part
                 && dist(*c, c0) < 0.2 * size0
                 && if pose.completion {
-                    outline_distance(h, &h0, &part.outline)
+                    outlines_within(h, &h0, &part.outline, DUPLICATE_POSE * size0)
                 } else {
-                    pose_distance(h, &h0, &part.outline)
-                } < DUPLICATE_POSE * size0
+                    pose_distance(h, &h0, &part.outline) < DUPLICATE_POSE * size0
+                }
         });
         if near_accepted || seen_pose || after_rejections {
             note(Some(c0), f64::NAN, HypothesisOutcome::Duplicate, None);
@@ -1574,7 +1574,7 @@ struct Rejected {
 /// [`MAX_REJECTED_AROUND`] rejected ones of the part around its place
 /// (centres within 0.1 of the size) in roughly its pose (the outline lying
 /// within [`REJECTED_POSE`] of the size of where it lies,
-/// [`outline_distance`]), and is skipped.
+/// [`outlines_within`]), and is skipped.
 fn rejected_around(
     rejected: &[Rejected],
     part: usize,
@@ -1588,7 +1588,7 @@ fn rejected_around(
         .filter(|r| {
             r.part == part
                 && dist(r.center, c0) < 0.1 * r.size.max(size0)
-                && outline_distance(&r.h, h0, outline) < REJECTED_POSE * size0
+                && outlines_within(&r.h, h0, outline, REJECTED_POSE * size0)
         })
         .count()
         >= MAX_REJECTED_AROUND

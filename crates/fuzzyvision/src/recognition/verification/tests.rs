@@ -634,3 +634,70 @@ fn line_runs_and_end_extensions_each_lie_on_one_line() {
     assert_eq!(next, prep.extensions.len());
     assert!(!prep.ends.is_empty());
 }
+
+#[test]
+fn outlines_within_answers_as_the_outline_distance_does() {
+    let part = super::super::model_base::tests::toy_part("toy");
+    let outline = &part.outline;
+    // a small deterministic generator: poses near one another and far apart,
+    // some with perspective, and the part turned onto itself
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut checked = (0, 0);
+    for _ in 0..300 {
+        let a = synthetic::similarity(360.0 * next(), 0.5 + 2.0 * next(), 300.0, 200.0);
+        let spread = [0.5, 3.0, 20.0, 100.0][(4.0 * next()) as usize % 4];
+        let m = a.matrix()
+            * Matrix3::new(
+                1.0 + 0.01 * spread * (next() - 0.5),
+                0.01 * spread * (next() - 0.5),
+                spread * (next() - 0.5),
+                0.01 * spread * (next() - 0.5),
+                1.0 + 0.01 * spread * (next() - 0.5),
+                spread * (next() - 0.5),
+                1e-4 * spread * (next() - 0.5),
+                1e-4 * spread * (next() - 0.5),
+                1.0,
+            );
+        let b = if next() < 0.1 {
+            // turned by 180° about the model origin
+            Homography::new(
+                a.matrix() * Matrix3::new(-1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1.0),
+            )
+            .unwrap()
+        } else {
+            Homography::new(m).unwrap()
+        };
+        let d = outline_distance(&a, &b, outline);
+        // (limits off the distance by more than rounding: see the docs)
+        for limit in [
+            0.0,
+            0.5 * d,
+            d * (1.0 - 1e-9),
+            d * (1.0 + 1e-9),
+            2.0 * d + 1.0,
+            f64::INFINITY,
+        ] {
+            assert_eq!(
+                outlines_within(&a, &b, outline, limit),
+                d < limit,
+                "distance {d}, limit {limit}"
+            );
+            checked.0 += usize::from(d < limit);
+            checked.1 += 1;
+        }
+    }
+    // both answers were put to the test
+    assert!(
+        checked.0 > 300 && checked.0 < checked.1 - 300,
+        "{checked:?}"
+    );
+    // no outline: nothing lies apart
+    let id = Homography::new(Matrix3::identity()).unwrap();
+    assert!(outlines_within(&id, &id, &[], 1.0) && !outlines_within(&id, &id, &[], 0.0));
+}
