@@ -1191,49 +1191,74 @@ pub(super) fn pose_distance(a: &Homography, b: &Homography, outline: &[[f64; 2]]
 /// distance within an ulp of the limit) at a fraction of the cost: poses
 /// whose vertices lie within `limit` of one another are settled at once;
 /// otherwise a vertex is settled at the first boundary segment nearer than
-/// `limit`, the search starting at the segments next to the vertex itself,
-/// and the first vertex too far settles the answer. Measured: the exhaustive distance was 4.7 % of recognition
-/// on the scene2 kind, as duplicate tests compare thousands of poses.
+/// `limit`, the search starting next to where the vertex before it was
+/// settled, and the first vertex too far settles the answer. Measured: the
+/// exhaustive distance was 4.7 % of recognition on the scene2 kind, as
+/// duplicate tests compare thousands of poses.
 pub(super) fn outlines_within(
     a: &Homography,
     b: &Homography,
     outline: &[[f64; 2]],
     limit: f64,
 ) -> bool {
+    // the mapped outlines on the stack when short (part outlines are
+    // polygons of a few vertices; a heap allocation cost more than the test)
+    const ON_STACK: usize = 32;
     let n = outline.len();
     if n == 0 {
         return 0.0 < limit;
     }
-    let map = |h: &Homography| -> Option<Vec<[f64; 2]>> {
-        outline.iter().map(|&p| h.apply_xy(p)).collect()
-    };
-    let (Some(pa), Some(pb)) = (map(a), map(b)) else {
-        return false;
-    };
     // squared distances, no `hypot` (no distance is below a limit ≤ 0)
     if limit.is_nan() || limit <= 0.0 {
+        return false;
+    }
+    let map = |h: &Homography, out: &mut [[f64; 2]]| -> bool {
+        outline
+            .iter()
+            .zip(out.iter_mut())
+            .all(|(&p, o)| h.apply_xy(p).map(|q| *o = q).is_some())
+    };
+    let mut stack = [[0.0; 2]; 2 * ON_STACK];
+    let mut heap = Vec::new();
+    let buf: &mut [[f64; 2]] = if n <= ON_STACK {
+        &mut stack[..2 * n]
+    } else {
+        heap.resize(2 * n, [0.0; 2]);
+        &mut heap
+    };
+    let (pa, pb) = buf.split_at_mut(n);
+    if !(map(a, pa) && map(b, pb)) {
         return false;
     }
     let limit2 = limit * limit;
     // alike poses, the usual case: each vertex lies within `limit` of its
     // own image under the other pose, a point of the other's boundary
     let d2 = |p: [f64; 2], q: [f64; 2]| (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2);
-    if pa.iter().zip(&pb).all(|(&p, &q)| d2(p, q) < limit2) {
+    if pa.iter().zip(pb.iter()).all(|(&p, &q)| d2(p, q) < limit2) {
         return true;
     }
-    let near = |q: [f64; 2], i: usize, poly: &[[f64; 2]]| {
-        // segments i, i − 1, i + 1, i − 2, … : those of vertex i first
-        (0..n).any(|k| {
-            let j = if k % 2 == 0 {
-                (i + k / 2) % n
-            } else {
-                (i + n - k.div_ceil(2) % n) % n
-            };
-            segment_distance_squared(poly[j], poly[(j + 1) % n], q) < limit2
+    // every vertex of `pts` near a segment of `poly`: the search for vertex
+    // i starts at the segment the vertex before it was near, shifted by one
+    // (segments i + s, i + s − 1, i + s + 1, …), so a part turned onto
+    // itself (a slat by 180°) finds it at once as well
+    let all_near = |pts: &[[f64; 2]], poly: &[[f64; 2]]| {
+        let mut shift = 0;
+        pts.iter().enumerate().all(|(i, &q)| {
+            (0..n).any(|k| {
+                let j = if k % 2 == 0 {
+                    (i + shift + k / 2) % n
+                } else {
+                    (i + shift + n - k.div_ceil(2) % n) % n
+                };
+                let hit = segment_distance_squared(poly[j], poly[(j + 1) % n], q) < limit2;
+                if hit {
+                    shift = (j + n - i) % n;
+                }
+                hit
+            })
         })
     };
-    pa.iter().enumerate().all(|(i, &q)| near(q, i, &pb))
-        && pb.iter().enumerate().all(|(i, &q)| near(q, i, &pa))
+    all_near(pa, pb) && all_near(pb, pa)
 }
 
 /// The squared distance of `p` from the segment `a`–`b` ([`segment_distance`] squared).
