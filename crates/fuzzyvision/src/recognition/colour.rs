@@ -94,16 +94,20 @@ pub fn measure(image: &RgbImage, points: &[[f64; 2]]) -> Option<ColourSample> {
     })
 }
 
-/// Median (the mean of the two middle values for an even count), sorting `v`
-/// in place; `v` is non-empty. Also the robust statistics of learning use it.
+/// Median (the mean of the two middle values for an even count),
+/// reordering `v` in place; `v` is non-empty. Also the robust statistics of
+/// learning use it. A selection, not a sort: linear time, the same values
+/// (face colours are measured on hundreds of probes).
 pub(super) fn median(v: &mut [f64]) -> f64 {
-    // values equal under `total_cmp` are the same bits: stability is moot
-    v.sort_unstable_by(f64::total_cmp);
     let n = v.len();
+    let (below, mid, _) = v.select_nth_unstable_by(n / 2, f64::total_cmp);
+    let mid = *mid;
     if n % 2 == 1 {
-        v[n / 2]
+        mid
     } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
+        // the largest of the lower half is the other middle value
+        let lower = below.iter().copied().max_by(f64::total_cmp).unwrap_or(mid);
+        0.5 * (lower + mid)
     }
 }
 
@@ -313,6 +317,31 @@ mod tests {
     use super::super::configurations::{tests::slat_prims, Conic};
     use super::*;
     use crate::geometry::Ellipse;
+
+    #[test]
+    fn the_median_is_the_sorted_middle() {
+        let sorted_median = |v: &[f64]| {
+            let mut s = v.to_vec();
+            s.sort_by(f64::total_cmp);
+            let n = s.len();
+            if n % 2 == 1 {
+                s[n / 2]
+            } else {
+                0.5 * (s[n / 2 - 1] + s[n / 2])
+            }
+        };
+        let mut x = 0.3f64;
+        for n in 1..40 {
+            // repeated values too, as 8-bit pixels give
+            let v: Vec<f64> = (0..n)
+                .map(|_| {
+                    x = (x * 3.7 + 0.11).fract();
+                    (x * 7.0).round() / 7.0
+                })
+                .collect();
+            assert_eq!(median(&mut v.clone()), sorted_median(&v), "{v:?}");
+        }
+    }
 
     #[test]
     fn hsv_of_primaries() {
