@@ -547,8 +547,7 @@ impl Homography {
                 gram.fold(row);
             }
         }
-        let g = gram.0;
-        let gram = SMatrix::<f64, 9, 9>::from_fn(|i, j| g[(i.min(j), i.max(j))]);
+        let gram = gram.symmetric();
         let h = match null_vector(&gram) {
             Some(h) => h,
             None => {
@@ -918,7 +917,6 @@ fn check_finite_m(m: &Matrix3<f64>, what: &'static str) -> Result<()> {
     }
 }
 
-/// Proptest strategies shared by the geometry and invariants tests.
 /// The unit eigenvector of the smallest eigenvalue of the symmetric
 /// positive semi-definite `g`: a pivoted LDLᵀ factorisation, then inverse
 /// iteration on the two-dimensional subspace its two smallest pivots point
@@ -1045,12 +1043,14 @@ fn null_vector(g: &SMatrix<f64, 9, 9>) -> Option<nalgebra::SVector<f64, 9>> {
 }
 
 /// The Gram matrix AᵀA of the rows of A folded in so far (only its upper
-/// triangle is accumulated).
+/// triangle is accumulated), for a least-squares null vector of A — the
+/// DLTs here and pose polishing's.
 #[derive(Default)]
-struct Gram9(SMatrix<f64, 9, 9>);
+pub(crate) struct Gram9(SMatrix<f64, 9, 9>);
 
 impl Gram9 {
-    fn fold(&mut self, row: [f64; 9]) {
+    /// Adds row `row` of A.
+    pub(crate) fn fold(&mut self, row: [f64; 9]) {
         for i in 0..9 {
             if row[i] != 0.0 {
                 for j in i..9 {
@@ -1059,8 +1059,32 @@ impl Gram9 {
             }
         }
     }
+
+    /// The whole symmetric AᵀA.
+    fn symmetric(&self) -> SMatrix<f64, 9, 9> {
+        let g = &self.0;
+        SMatrix::<f64, 9, 9>::from_fn(|i, j| g[(i.min(j), i.max(j))])
+    }
+
+    /// The unit eigenvector of AᵀA's least eigenvalue (A's least right
+    /// singular vector): [`null_vector`], or a full symmetric
+    /// eigendecomposition where that declines. `None` if it has NaNs.
+    pub(crate) fn least_eigenvector(&self) -> Option<nalgebra::SVector<f64, 9>> {
+        let g = self.symmetric();
+        if let Some(v) = null_vector(&g) {
+            return Some(v);
+        }
+        let eig = g.symmetric_eigen();
+        let (k, _) = eig
+            .eigenvalues
+            .iter()
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(b.1))?;
+        Some(eig.eigenvectors.column(k).into_owned())
+    }
 }
 
+/// Proptest strategies shared by the geometry and invariants tests.
 #[cfg(test)]
 pub(crate) mod strategies {
     use super::Homography;

@@ -7,7 +7,7 @@ use super::evidence::{
     fast_atan2, orientation_bin, projector, round_i64, ImageEvidence, OrientationMap, Scratch,
 };
 use super::prepare::{polygon_area, Prepared};
-use crate::geometry::Homography;
+use crate::geometry::{Gram9, Homography};
 use crate::recognition::configurations::{dist, Configuration, Conic, Primitives, Segment};
 use crate::recognition::model_base::PartModel;
 use crate::recognition::RecognitionParams;
@@ -739,20 +739,15 @@ fn point_line_dlt(pairs: &[([f64; 2], [f64; 3])]) -> Option<Homography> {
     // the feet of the lines (nearest points to the origin)
     let ti = cond(&mut pairs.iter().map(|(_, l)| [-l[2] * l[0], -l[2] * l[1]]));
     let ti_inv_t = ti.try_inverse()?.transpose();
-    let mut ata = nalgebra::SMatrix::<f64, 9, 9>::zeros();
+    // (the least eigenvector by inverse iteration where it converges:
+    // nalgebra's full eigendecomposition was 1.3 % of recognition here)
+    let mut ata = Gram9::default();
     for (p, l) in pairs {
         let pt = tm * Vector3::new(p[0], p[1], 1.0);
         let lt = ti_inv_t * Vector3::new(l[0], l[1], l[2]);
-        let row = nalgebra::SVector::<f64, 9>::from_fn(|k, _| lt[k / 3] * pt[k % 3]);
-        ata += row * row.transpose();
+        ata.fold(std::array::from_fn(|k| lt[k / 3] * pt[k % 3]));
     }
-    let eig = nalgebra::SymmetricEigen::new(ata);
-    let (kmin, _) = eig
-        .eigenvalues
-        .iter()
-        .enumerate()
-        .min_by(|a, b| a.1.total_cmp(b.1))?;
-    let v = eig.eigenvectors.column(kmin);
+    let v = ata.least_eigenvector()?;
     let hn = Matrix3::from_fn(|r, c| v[3 * r + c]);
     Homography::new(ti.try_inverse()? * hn * tm).ok()
 }
