@@ -34,6 +34,11 @@ const DIRECTION_PARTS: usize = 2;
 struct Sampled {
     samples: Vec<([f64; 2], u8)>,
     lines: Vec<([f64; 2], f64)>,
+    /// Per sample, per line (row-major): the sample's signed distance
+    /// outside the line, so a shift `v` moves it by the line's `normal · v`
+    /// — one addition per line and shifted sample, not a dot product
+    /// (the search tries hundreds of shifts of each sample).
+    outside_by: Vec<f64>,
 }
 
 impl Sampled {
@@ -65,7 +70,19 @@ impl Sampled {
                 ([a[0] + t * dx, a[1] + t * dy], bin)
             }));
         }
-        Sampled { samples, lines }
+        let outside_by = samples
+            .iter()
+            .flat_map(|(p, _)| {
+                lines
+                    .iter()
+                    .map(move |&(nrm, c)| nrm[0] * p[0] + nrm[1] * p[1] - c)
+            })
+            .collect();
+        Sampled {
+            samples,
+            lines,
+            outside_by,
+        }
     }
 
     /// Fraction of the samples shifted by `v` falling [`OUTSIDE_PX`] outside
@@ -75,12 +92,16 @@ impl Sampled {
     /// shifted along itself hardly leaves itself).
     fn support(&self, v: [f64; 2], omap: &OrientationMap) -> Option<f64> {
         let (mut kept, mut hit) = (0usize, 0usize);
-        for &(p, bin) in &self.samples {
+        // outside line l when its distance there, moved by nrm · v, reaches OUTSIDE_PX
+        let need: Vec<f64> = self
+            .lines
+            .iter()
+            .map(|&(nrm, _)| OUTSIDE_PX - (nrm[0] * v[0] + nrm[1] * v[1]))
+            .collect();
+        let per_sample = need.len().max(1);
+        for (&(p, bin), by) in self.samples.iter().zip(self.outside_by.chunks(per_sample)) {
             let q = [p[0] + v[0], p[1] + v[1]];
-            let outside = self
-                .lines
-                .iter()
-                .any(|&(nrm, c)| nrm[0] * q[0] + nrm[1] * q[1] - c >= OUTSIDE_PX);
+            let outside = by.iter().zip(&need).any(|(d, n)| d >= n);
             if outside {
                 kept += 1;
                 hit += usize::from(omap.support(q[0], q[1], bin, None));
