@@ -125,7 +125,10 @@ fn robust_hue_deg(hues: &[f64], sats: &[f64]) -> f64 {
     let Some(med) = weighted_circular_median_deg(hues, sats) else {
         return 0.0;
     };
-    let (mut ih, mut iw) = (Vec::new(), Vec::new());
+    let (mut ih, mut iw) = (
+        Vec::with_capacity(hues.len()),
+        Vec::with_capacity(hues.len()),
+    );
     for (&x, &s) in hues.iter().zip(sats) {
         if angle_diff_deg(x, med) <= HUE_INLIER_DEG {
             ih.push(x);
@@ -153,7 +156,8 @@ fn weighted_circular_median_deg(hues: &[f64], weights: &[f64]) -> Option<f64> {
             .sum()
     };
     let n = hues.len();
-    let mut order: Vec<usize> = (0..n).filter(|&i| weights[i] > 0.0).collect();
+    let mut order: Vec<usize> = Vec::with_capacity(n);
+    order.extend((0..n).filter(|&i| weights[i] > 0.0));
     if order.is_empty() {
         return None;
     }
