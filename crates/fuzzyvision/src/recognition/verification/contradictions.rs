@@ -8,8 +8,8 @@ use super::evidence::{
     fast_atan2, orientation_bin, projector, ImageEvidence, OrientationMap, END_CONTOUR_UNSUPPORTED,
 };
 use super::prepare::{
-    in_box, inside_polygon, outline_box, segment_distance, EndCheck, Prepared, HOLE_RING,
-    HOLE_WINDOW, SAMPLE_STEP,
+    in_box, inside_polygon, outline_box, segment_distance, segment_distance_squared, EndCheck,
+    Prepared, HOLE_RING, HOLE_WINDOW, SAMPLE_STEP,
 };
 use crate::geometry::Homography;
 use crate::recognition::colour;
@@ -1259,19 +1259,6 @@ pub(super) fn outlines_within(
         })
     };
     all_near(pa, pb) && all_near(pb, pa)
-}
-
-/// The squared distance of `p` from the segment `a`–`b` ([`segment_distance`] squared).
-fn segment_distance_squared(a: [f64; 2], b: [f64; 2], p: [f64; 2]) -> f64 {
-    let d = [b[0] - a[0], b[1] - a[1]];
-    let l2 = d[0] * d[0] + d[1] * d[1];
-    let t = if l2 > 0.0 {
-        (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    let (ex, ey) = (p[0] - a[0] - t * d[0], p[1] - a[1] - t * d[1]);
-    ex * ex + ey * ey
 }
 
 /// How far apart the outline `outline` lies under `a` and under `b`, as

@@ -1,7 +1,7 @@
 //! Parts prepared for verification: contour samples, hole rings, end and
 //! side checks, interior probes, and the polygon helpers they use.
 
-use crate::recognition::configurations::{dist, Conic, Primitives};
+use crate::recognition::configurations::{Conic, Primitives};
 use crate::recognition::model_base::PartModel;
 
 /// Sample spacing along model contours, reference pixels.
@@ -462,7 +462,14 @@ pub(super) fn inside_polygon(poly: &[[f64; 2]], p: [f64; 2]) -> bool {
     inside
 }
 
+/// Distance of `p` from the segment `a`–`b`.
 pub(super) fn segment_distance(a: [f64; 2], b: [f64; 2], p: [f64; 2]) -> f64 {
+    // the same bits as `dist` to the nearest point
+    segment_distance_squared(a, b, p).sqrt()
+}
+
+/// [`segment_distance`] squared (for comparisons against a limit, no root).
+pub(super) fn segment_distance_squared(a: [f64; 2], b: [f64; 2], p: [f64; 2]) -> f64 {
     let d = [b[0] - a[0], b[1] - a[1]];
     let l2 = d[0] * d[0] + d[1] * d[1];
     let t = if l2 > 0.0 {
@@ -470,7 +477,8 @@ pub(super) fn segment_distance(a: [f64; 2], b: [f64; 2], p: [f64; 2]) -> f64 {
     } else {
         0.0
     };
-    dist(p, [a[0] + t * d[0], a[1] + t * d[1]])
+    let q = [a[0] + t * d[0], a[1] + t * d[1]];
+    (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)
 }
 
 /// A grid of points on the part's top face: inside the outline, at least
