@@ -324,6 +324,7 @@ mod tests {
 
     #[test]
     fn the_median_is_the_sorted_middle() {
+        // the sorting definition, kept here as the reference
         let sorted_median = |v: &[f64]| {
             let mut s = v.to_vec();
             s.sort_by(f64::total_cmp);
