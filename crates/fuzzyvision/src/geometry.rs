@@ -1068,19 +1068,18 @@ impl Gram9 {
 
     /// The unit eigenvector of AᵀA's least eigenvalue (A's least right
     /// singular vector): [`null_vector`], or a full symmetric
-    /// eigendecomposition where that declines. `None` if it has NaNs.
-    pub(crate) fn least_eigenvector(&self) -> Option<nalgebra::SVector<f64, 9>> {
+    /// eigendecomposition where that declines.
+    pub(crate) fn least_eigenvector(&self) -> nalgebra::SVector<f64, 9> {
         let g = self.symmetric();
         if let Some(v) = null_vector(&g) {
-            return Some(v);
+            return v;
         }
         let eig = g.symmetric_eigen();
-        let (k, _) = eig
-            .eigenvalues
-            .iter()
-            .enumerate()
-            .min_by(|a, b| a.1.total_cmp(b.1))?;
-        Some(eig.eigenvectors.column(k).into_owned())
+        // nine eigenvalues: the least exists (total order, NaNs included)
+        let k = (0..9)
+            .min_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]))
+            .unwrap_or(0);
+        eig.eigenvectors.column(k).into_owned()
     }
 }
 

@@ -1248,7 +1248,7 @@ pub(super) fn outlines_within(
                 let j = if k % 2 == 0 {
                     (i + shift + k / 2) % n
                 } else {
-                    (i + shift + n - k.div_ceil(2) % n) % n
+                    (i + shift + n - k.div_ceil(2)) % n
                 };
                 let hit = segment_distance_squared(poly[j], poly[(j + 1) % n], q) < limit2;
                 if hit {

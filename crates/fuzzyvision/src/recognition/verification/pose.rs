@@ -747,7 +747,7 @@ fn point_line_dlt(pairs: &[([f64; 2], [f64; 3])]) -> Option<Homography> {
         let lt = ti_inv_t * Vector3::new(l[0], l[1], l[2]);
         ata.fold(std::array::from_fn(|k| lt[k / 3] * pt[k % 3]));
     }
-    let v = ata.least_eigenvector()?;
+    let v = ata.least_eigenvector();
     let hn = Matrix3::from_fn(|r, c| v[3 * r + c]);
     Homography::new(ti.try_inverse()? * hn * tm).ok()
 }
