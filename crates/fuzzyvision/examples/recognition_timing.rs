@@ -12,7 +12,9 @@
 //! (default 1000) and the repetitions per image (default 3). Per image the
 //! fastest repetition counts (the least disturbed by other processes); the
 //! figures are the median and mean over images, and the edges + features
-//! time (measured once per image) is given alongside. The digest covers the
+//! time (measured once per image) is given alongside, as are the
+//! hypotheses and the verified ones (those not skipped as duplicates) per
+//! image. The digest covers the
 //! hypotheses, verified and rule-evaluation counts and every detection's
 //! part, credibility, score and homography, bit for bit.
 
@@ -59,6 +61,7 @@ fn main() {
         }
     };
     let (mut rec_ms, mut feat_ms) = (Vec::new(), Vec::new());
+    let (mut hypotheses, mut verified) = (0usize, 0usize);
     for (name, seed) in &names {
         let scene = Scene::preset(name, *seed).unwrap_or_else(|e| fail(&e.to_string()));
         let rendered = render_scene(&scene).unwrap_or_else(|e| fail(&e.to_string()));
@@ -73,6 +76,8 @@ fn main() {
             let r = rec.recognize_features(Some(&rendered.image), &edges, &features, &params);
             best = best.min(thread_cpu_ms() - t);
             if rep == 0 {
+                hypotheses += r.hypotheses;
+                verified += r.verified;
                 eat(r.hypotheses as u64);
                 eat(r.verified as u64);
                 eat(r.rule_evaluations as u64);
@@ -93,8 +98,11 @@ fn main() {
     };
     let (rec_med, rec_mean) = stats(&mut rec_ms);
     let (feat_med, feat_mean) = stats(&mut feat_ms);
+    let per_image = |n: usize| n as f64 / names.len() as f64;
     println!(
-        "{kind} (seeds {seed0}.., preset included): indexing + verification median {rec_med:.2} ms/img (mean {rec_mean:.2}); edges + features median {feat_med:.2} (mean {feat_mean:.2}); thread CPU, best of {reps}; digest {digest:016x}"
+        "{kind} (seeds {seed0}.., preset included): indexing + verification median {rec_med:.2} ms/img (mean {rec_mean:.2}); edges + features median {feat_med:.2} (mean {feat_mean:.2}); thread CPU, best of {reps}; per image {:.0} hypotheses, {:.0} verified; digest {digest:016x}",
+        per_image(hypotheses),
+        per_image(verified),
     );
 }
 

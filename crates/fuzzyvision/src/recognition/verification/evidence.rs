@@ -479,13 +479,19 @@ impl<'a> ImageEvidence<'a> {
 
 #[derive(Default)]
 pub(super) struct Scratch {
-    /// Distinct edge pixels supporting the last scored pose.
+    /// Distinct edge pixels supporting the last scored pose (listed only
+    /// when its score before end contradictions reaches the acceptance
+    /// threshold: no caller reads them otherwise).
     pub(super) hits: Vec<u32>,
     /// Per pixel: in `hits` (all false between scorings), so `hits` stays
     /// distinct without a sort.
     seen: Vec<bool>,
     pub(super) ids: Vec<u32>,
     sample_hit: Vec<bool>,
+    /// Where the supported samples of the last scored pose project, and
+    /// their normals' bins: their pixels are claimed only once the pose is
+    /// known to be accepted.
+    supported_at: Vec<([f64; 2], u8)>,
     ext_hit: Vec<bool>,
     /// The ends (indices into `Prepared::ends`) that contradicted the last
     /// scored pose, and its score without that contradiction.
@@ -537,8 +543,8 @@ pub(super) fn score_samples(
         at(s).is_some_and(|(a, bin)| omap.support(a[0], a[1], bin, claimed))
     };
     scratch.hits.clear();
+    scratch.supported_at.clear();
     scratch.contradicted_ends.clear();
-    scratch.seen.resize(omap.bins.len(), false);
     let mut supported = 0usize;
     scratch.sample_hit.clear();
     let n = prep.samples.len().max(1) as f64;
@@ -554,8 +560,7 @@ pub(super) fn score_samples(
     let mut run_bin: Option<u8> = None;
     for (k, s) in prep.samples.iter().enumerate() {
         if ((supported + total - k) as f64) < accept_score * n {
-            scratch.unmark_hits();
-            return ((supported + total - k) as f64 / n, scratch.hits.len());
+            return ((supported + total - k) as f64 / n, 0);
         }
         let projected = if k < prep.line_samples {
             if runs.peek().is_some_and(|r| r.0 == k) {
@@ -575,10 +580,9 @@ pub(super) fn score_samples(
         };
         let hit = projected.is_some_and(|(a, bin)| omap.support(a[0], a[1], bin, claimed));
         scratch.sample_hit.push(hit);
-        if let (true, Some((a, bin))) = (hit, projected) {
+        if let (true, Some(at)) = (hit, projected) {
             supported += 1;
-            // claim every compatible pixel around the sample
-            omap.support_all(a[0], a[1], bin, &mut scratch.hits, &mut scratch.seen);
+            scratch.supported_at.push(at);
         }
     }
     let mut contradicted = 0usize;
@@ -620,9 +624,19 @@ pub(super) fn score_samples(
         }
         end_contradicted = !scratch.contradicted_ends.is_empty();
     }
-    scratch.unmark_hits();
     let mut score = (supported as f64 - contradiction_weight * contradicted as f64) / n;
     scratch.uncontradicted = score;
+    // the supporting pixels matter only for a pose that may be accepted
+    // (most verified poses are not; claiming theirs was 2 % of the
+    // instructions of indexing + verification)
+    if score >= accept_score {
+        scratch.seen.resize(omap.bins.len(), false);
+        for &(a, bin) in &scratch.supported_at {
+            // claim every compatible pixel around the sample
+            omap.support_all(a[0], a[1], bin, &mut scratch.hits, &mut scratch.seen);
+        }
+        scratch.unmark_hits();
+    }
     if end_contradicted {
         score = score.min(0.0);
     }
