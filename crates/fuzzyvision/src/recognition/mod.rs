@@ -205,7 +205,8 @@ pub struct TracedHypothesis {
     pub credibility: f64,
     /// Centre of the part under the initial homography, pixels (NaN without one).
     pub center: [f64; 2],
-    /// Verification score (NaN when not verified).
+    /// Verification score (NaN when not verified; for a pose rejected
+    /// early, an upper bound or an estimate below the acceptance threshold).
     pub score: f64,
     /// What became of it.
     pub outcome: HypothesisOutcome,

@@ -108,7 +108,7 @@ fn a_short_slat_is_not_found_inside_a_longer_one() {
     // the model frame is its reference view's; map it onto the slat7's middle
     let reference = hs[m.reference_view];
     let h = Homography::new(h7.matrix() * reference.matrix().try_inverse().unwrap()).unwrap();
-    let (score, _) = rec.score(&h, 0, &ev, None, &params, &mut Scratch::default());
+    let (score, _) = rec.score(&h, 0, &ev, ScoreOn::Every, &params, &mut Scratch::default());
     assert!(score < params.accept_score, "{score} ({})", m.name);
     // a real slat3 in the same place is still found
     let (e3, f3) = view_of(&map_prims(&slat3, &h7), 640, 480);

@@ -488,6 +488,9 @@ pub(super) struct Scratch {
     seen: Vec<bool>,
     pub(super) ids: Vec<u32>,
     sample_hit: Vec<bool>,
+    /// Per line sample, its line's normal bin under the last scored pose
+    /// (0: none).
+    line_bins: Vec<u8>,
     /// Where the supported samples of the last scored pose project, and
     /// their normals' bins: their pixels are claimed only once the pose is
     /// known to be accepted.
@@ -523,15 +526,58 @@ pub(super) fn projector(m: &Matrix3<f64>) -> impl Fn([f64; 2]) -> Option<[f64; 2
     }
 }
 
+/// The edge pixels a pose is scored on ([`score_samples`]).
+#[derive(Clone, Copy)]
+pub(super) enum ScoreOn<'a> {
+    /// Every edge pixel, and a pose far from acceptance is settled on a
+    /// sample of its contour (see [`SCREEN_SUPPORT`]): verification, where
+    /// most poses are.
+    Screened,
+    /// Every edge pixel, every pose scored in full.
+    Every,
+    /// The edge pixels not claimed (by the detections accepted so far).
+    Unclaimed(&'a [bool]),
+}
+
+impl<'a> ScoreOn<'a> {
+    fn claimed(self) -> Option<&'a [bool]> {
+        match self {
+            ScoreOn::Unclaimed(c) => Some(c),
+            ScoreOn::Screened | ScoreOn::Every => None,
+        }
+    }
+}
+
+/// [`score_samples`] looks at every this many model contour samples
+/// first…
+const SCREEN_STRIDE: usize = 8;
+/// …and, under [`ScoreOn::Screened`], stops when less than this fraction of
+/// them is supported: the pose is rejected, its score estimated from them.
+/// The samples run along the contour, so those taken first are spread
+/// evenly over it. Measured on the random2 and random3 kinds, 20 scenes
+/// each (22 000 poses verified): of the poses accepted, the least supported
+/// eighth was 0.41 and 0.36; half the poses rejected fall below 0.3. Every
+/// detection is the same over the 27 seed sets of the benchmark, and
+/// indexing + verification takes 2.2 % fewer instructions (random2).
+const SCREEN_SUPPORT: f64 = 0.3;
+
+/// Verification score of `prep` under `h`: the fraction of its contour
+/// samples with edge support (on `on`'s pixels) less `contradiction_weight`
+/// times the fraction of end extensions supported (at most 0 when an end is
+/// contradicted; see [`Scratch::contradicted_ends`]), and the number of
+/// distinct supporting edge pixels (see [`Scratch::hits`]). A pose
+/// that cannot reach `accept_score` may be settled early: its score is then
+/// an upper bound below it (or, screened, an estimate).
 pub(super) fn score_samples(
     h: &Homography,
     prep: &Prepared,
     omap: &OrientationMap,
-    claimed: Option<&[bool]>,
+    on: ScoreOn<'_>,
     contradiction_weight: f64,
     accept_score: f64,
     scratch: &mut Scratch,
 ) -> (f64, usize) {
+    let claimed = on.claimed();
     let proj = projector(h.matrix());
     let at = |s: &Sample| -> Option<([f64; 2], u8)> {
         let a = proj(s.p)?;
@@ -545,44 +591,66 @@ pub(super) fn score_samples(
     scratch.hits.clear();
     scratch.supported_at.clear();
     scratch.contradicted_ends.clear();
-    let mut supported = 0usize;
-    scratch.sample_hit.clear();
-    let n = prep.samples.len().max(1) as f64;
-    // the score only falls from here (extensions subtract), so once even
-    // every remaining sample supported could not reach `accept_score`, stop:
-    // the hypothesis is rejected either way (the value returned is then an
-    // upper bound below the threshold)
     let total = prep.samples.len();
+    let n = total.max(1) as f64;
     // a model line's samples project onto one image line: its normal's bin
-    // is taken once, at its first sample (the others differ only by
-    // rounding), which saves a projection and an atan2 per line sample
-    let mut runs = prep.line_runs.iter().peekable();
-    let mut run_bin: Option<u8> = None;
-    for (k, s) in prep.samples.iter().enumerate() {
-        if ((supported + total - k) as f64) < accept_score * n {
-            return ((supported + total - k) as f64 / n, 0);
+    // is taken once, at its first sample that projects (the others differ
+    // only by rounding), which saves a projection and an atan2 per line
+    // sample; 0 (no bin) before it
+    scratch.line_bins.clear();
+    scratch.line_bins.resize(prep.line_samples, 0);
+    for &(a, b) in &prep.line_runs {
+        if let Some((j, bin)) = (a..b).find_map(|j| at(&prep.samples[j]).map(|(_, bin)| (j, bin))) {
+            scratch.line_bins[j..b].fill(bin);
         }
+    }
+    scratch.sample_hit.clear();
+    scratch.sample_hit.resize(total, false);
+    let (line_bins, sample_hit, supported_at) = (
+        &scratch.line_bins,
+        &mut scratch.sample_hit,
+        &mut scratch.supported_at,
+    );
+    let mut visit = |k: usize| -> usize {
+        let s = &prep.samples[k];
         let projected = if k < prep.line_samples {
-            if runs.peek().is_some_and(|r| r.0 == k) {
-                runs.next();
-                run_bin = None;
-            }
-            match run_bin {
-                Some(bin) => proj(s.p).map(|a| (a, bin)),
-                None => {
-                    let first = at(s);
-                    run_bin = first.map(|(_, bin)| bin);
-                    first
-                }
+            match line_bins[k] {
+                0 => None,
+                bin => proj(s.p).map(|a| (a, bin)),
             }
         } else {
             at(s)
         };
-        let hit = projected.is_some_and(|(a, bin)| omap.support(a[0], a[1], bin, claimed));
-        scratch.sample_hit.push(hit);
-        if let (true, Some(at)) = (hit, projected) {
-            supported += 1;
-            scratch.supported_at.push(at);
+        match projected.filter(|&(a, bin)| omap.support(a[0], a[1], bin, claimed)) {
+            Some(at) => {
+                sample_hit[k] = true;
+                supported_at.push(at);
+                1
+            }
+            None => 0,
+        }
+    };
+    // every SCREEN_STRIDE-th sample first…
+    let (mut supported, mut looked) = (0usize, 0usize);
+    for k in (0..total).step_by(SCREEN_STRIDE) {
+        supported += visit(k);
+        looked += 1;
+    }
+    if matches!(on, ScoreOn::Screened) && (supported as f64) < SCREEN_SUPPORT * looked as f64 {
+        return (supported as f64 / looked.max(1) as f64, 0);
+    }
+    // …then the others, a stride at a time. The score only falls from
+    // here (extensions subtract), so once even every remaining sample
+    // supported could not reach `accept_score`, stop: the hypothesis is
+    // rejected either way (the value returned is then an upper bound below
+    // the threshold)
+    for base in (0..total).step_by(SCREEN_STRIDE) {
+        if ((supported + total - looked) as f64) < accept_score * n {
+            return ((supported + total - looked) as f64 / n, 0);
+        }
+        for k in base + 1..(base + SCREEN_STRIDE).min(total) {
+            supported += visit(k);
+            looked += 1;
         }
     }
     let mut contradicted = 0usize;

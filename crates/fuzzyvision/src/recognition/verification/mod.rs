@@ -226,7 +226,7 @@ use contradictions::{
 };
 pub(crate) use evidence::ImageEvidence;
 pub use evidence::OrientationMap;
-use evidence::{hole_support, sample_support_unclaimed, score_samples, Scratch};
+use evidence::{hole_support, sample_support_unclaimed, score_samples, ScoreOn, Scratch};
 use footprint::Hider;
 use lone_conic::{lone_conic_homography, round_parts, RoundPart};
 pub use pose::MAX_ANISOTROPY;
@@ -460,13 +460,13 @@ impl Recognizer {
             .map_err(|e| RecognitionError::Stage(format!("feature extraction: {e}")))?;
         let ev = ImageEvidence::new(Some(image), &edges, &features, &params.grouping);
         let mut scratch = Scratch::default();
-        let (s0, _) = self.score(&h, pi, &ev, None, params, &mut scratch);
+        let (s0, _) = self.score(&h, pi, &ev, ScoreOn::Every, params, &mut scratch);
         let part = &self.model.parts[pi];
         let prep = &self.parts[pi];
         let r = refine(h, prep, &ev, &mut scratch, |h| {
             plausible(h, part, prep, params).is_some()
         });
-        let (s1, _) = self.score(&r, pi, &ev, None, params, &mut scratch);
+        let (s1, _) = self.score(&r, pi, &ev, ScoreOn::Every, params, &mut scratch);
         Ok(Some((s0, s1, detection_of(part, &r, 0.0, 0.0).homography)))
     }
 
@@ -722,7 +722,8 @@ impl Recognizer {
         let h = refine(h0, prep, ev, scratch, |h| {
             plausible(h, part, prep, params).is_some()
         });
-        let (mut score, mut pixels) = self.score(&h, pose.part, ev, None, params, scratch);
+        let (mut score, mut pixels) =
+            self.score(&h, pose.part, ev, ScoreOn::Screened, params, scratch);
         // a candidate's pose is polished on the edges themselves; the
         // better-supported pose is kept (not when a candidate in this
         // pose, polished already, scores as well)
@@ -746,7 +747,7 @@ impl Recognizer {
             if let Some(hp) =
                 polish(&h, prep, &ev.omap).filter(|hp| plausible(hp, part, prep, params).is_some())
             {
-                let (sp, pp) = self.score(&hp, pose.part, ev, None, params, scratch);
+                let (sp, pp) = self.score(&hp, pose.part, ev, ScoreOn::Every, params, scratch);
                 if sp > score {
                     (h, score, pixels) = (hp, sp, pp);
                 }
@@ -942,7 +943,14 @@ impl Recognizer {
         let mut rivals: Vec<Option<Candidate>> = Vec::new();
         let mut traced_at: Vec<usize> = Vec::new();
         for (ci, mut c) in cands.into_iter().enumerate() {
-            let (mut score, _) = self.score(&c.h, c.part, ev, Some(&claimed), params, &mut scratch);
+            let (mut score, _) = self.score(
+                &c.h,
+                c.part,
+                ev,
+                ScoreOn::Unclaimed(&claimed),
+                params,
+                &mut scratch,
+            );
             let mut rejected_by = None;
             let outline = &outlines[ci];
             if score >= params.accept_score {
@@ -1393,7 +1401,7 @@ impl Recognizer {
         h: &Homography,
         pi: usize,
         ev: &ImageEvidence<'_>,
-        claimed: Option<&[bool]>,
+        on: ScoreOn<'_>,
         params: &RecognitionParams,
         scratch: &mut Scratch,
     ) -> (f64, usize) {
@@ -1402,7 +1410,7 @@ impl Recognizer {
             h,
             prep,
             &ev.omap,
-            claimed,
+            on,
             params.contradiction_weight,
             params.accept_score,
             scratch,

@@ -26,7 +26,7 @@ fn a_slat5_is_not_taken_for_a_slat7_running_on_into_nothing() {
     let h =
         Homography::new(h5.matrix() * shift.matrix() * reference.matrix().try_inverse().unwrap())
             .unwrap();
-    let (score, _) = rec.score(&h, 0, &ev, None, &params, &mut Scratch::default());
+    let (score, _) = rec.score(&h, 0, &ev, ScoreOn::Every, &params, &mut Scratch::default());
     assert!(score >= params.accept_score, "{score}");
     assert!(shorter_part(&h, &rec.parts[0], &ev.omap, None, &|_| false));
     let r = rec.recognize_features(None, &edges, &features, &params);
@@ -327,7 +327,7 @@ fn a_slat_seen_whole_with_a_neighbour_end_to_end_is_still_found() {
     let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
     let prep = &rec.parts[0];
     let h = model_pose(&h7, &reference);
-    let (score, _) = rec.score(&h, 0, &ev, None, &params, &mut Scratch::default());
+    let (score, _) = rec.score(&h, 0, &ev, ScoreOn::Every, &params, &mut Scratch::default());
     assert!(score >= WHOLE_SCORE, "{score}");
     // the next hole does show beyond the unseen end
     let hit = sample_support(&h, prep, &ev.omap);
@@ -366,7 +366,7 @@ fn a_slat_one_hole_off_along_itself_sees_its_next_hole() {
     let mut ids = Vec::new();
     for dx in [-50.0, 50.0] {
         let h = pose(dx);
-        let (score, _) = rec.score(&h, 0, &ev, None, &params, &mut Scratch::default());
+        let (score, _) = rec.score(&h, 0, &ev, ScoreOn::Every, &params, &mut Scratch::default());
         assert!(score >= params.accept_score, "{dx}: {score}");
         let hit = sample_support(&h, prep, &ev.omap);
         assert!(

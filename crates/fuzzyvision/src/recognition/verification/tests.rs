@@ -416,7 +416,7 @@ fn polishing_moves_a_pose_a_little_off_onto_the_edges() {
     let off = Homography::new(h7.matrix() * nudge.matrix() * from_reference).unwrap();
     let outline = &rec.model.parts[0].outline;
     let score = |h: &Homography| {
-        rec.score(h, 0, &ev, None, &params, &mut Scratch::default())
+        rec.score(h, 0, &ev, ScoreOn::Every, &params, &mut Scratch::default())
             .0
     };
     let polished = polish(&off, &rec.parts[0], &ev.omap).expect("enough matches");
@@ -432,6 +432,49 @@ fn polishing_moves_a_pose_a_little_off_onto_the_edges() {
         score(&off),
         score(&polished)
     );
+}
+
+#[test]
+fn screening_settles_only_poses_far_from_acceptance() {
+    // a slat7 drawn exactly, scored in its pose, shifted a little (part of
+    // its contour still on edges) and moved off the slat: the score counts
+    // every sample once whatever the order they are looked at in, and a
+    // screened score differs only for a pose its first samples show far
+    // from acceptance
+    let (rec, reference) = synthetic::slat7_recognizer();
+    let params = RecognitionParams::default();
+    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    let h7 = synthetic::similarity(10.0, 1.0, 320.0, 240.0);
+    let (edges, features) = synthetic::view_of(&synthetic::map_prims(&slat7, &h7), 640, 480);
+    let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
+    let from_reference = reference.matrix().try_inverse().unwrap();
+    let posed = |dx: f64, dy: f64| {
+        let shift = synthetic::similarity(0.0, 1.0, dx, dy);
+        Homography::new(shift.matrix() * h7.matrix() * from_reference).unwrap()
+    };
+    let score = |h: &Homography, on: ScoreOn<'_>| {
+        rec.score(h, 0, &ev, on, &params, &mut Scratch::default()).0
+    };
+    let supported_fraction = |h: &Homography| {
+        let hit = sample_support(h, &rec.parts[0], &ev.omap);
+        hit.iter().filter(|&&x| x).count() as f64 / hit.len() as f64
+    };
+    let on_it = posed(0.0, 0.0);
+    assert!(score(&on_it, ScoreOn::Every) > 0.95);
+    assert_eq!(score(&on_it, ScoreOn::Every), supported_fraction(&on_it));
+    assert_eq!(
+        score(&on_it, ScoreOn::Screened),
+        score(&on_it, ScoreOn::Every)
+    );
+    // half a hole's pitch across the slat: only the sides' ends still fit
+    let across = posed(0.0, 4.0);
+    let every = score(&across, ScoreOn::Every);
+    assert!(every < params.accept_score, "{every}");
+    assert!(score(&across, ScoreOn::Screened) < params.accept_score);
+    // far off: nothing supports it, and the screen says so
+    let off = posed(200.0, 150.0);
+    assert_eq!(supported_fraction(&off), 0.0);
+    assert_eq!(score(&off, ScoreOn::Screened), 0.0);
 }
 
 /// A 7-hole slat seen alone, turned and a little enlarged.
