@@ -51,7 +51,8 @@ const WINDOW_REL: f64 = 0.03;
 const WINDOW_PX: f64 = 0.8;
 /// At most this many of the added conics are searched around in turn.
 const MAX_SECOND_GENERATION: usize = 64;
-/// Cell of the edge-point grid, pixels.
+/// Cell of the edge-point grid, pixels (a power of two: `PointGrid::new`
+/// divides by it in single precision).
 const CELL: f64 = 8.0;
 
 /// Edge points (x, y, gx, gy) bucketed by cell (counting sort: one allocation).
@@ -66,12 +67,19 @@ impl PointGrid {
     pub(super) fn new(edges: &Edges) -> PointGrid {
         let nx = (edges.width as f64 / CELL).ceil().max(1.0) as usize;
         let ny = (edges.height as f64 / CELL).ceil().max(1.0) as usize;
-        // the cell of a point (for x, y ≥ 0 truncation is the floor)
+        // the cell of a point (for x, y ≥ 0 truncation is the floor; a
+        // division by a power of two is exact in single precision too, and
+        // a float-to-signed conversion takes fewer instructions on x86-64
+        // than one to unsigned; a huge coordinate saturates past the grid)
+        let inv_cell = (1.0 / CELL) as f32;
         let cell_of = |x: f32, y: f32| -> Option<u32> {
             if !(x >= 0.0 && y >= 0.0) {
                 return None;
             }
-            let (cx, cy) = ((x as f64 / CELL) as usize, (y as f64 / CELL) as usize);
+            let (cx, cy) = (
+                (x * inv_cell) as i32 as usize,
+                (y * inv_cell) as i32 as usize,
+            );
             (cx < nx && cy < ny).then(|| (cy * nx + cx) as u32)
         };
         // two passes over the chains (count per cell, then place), in chain
