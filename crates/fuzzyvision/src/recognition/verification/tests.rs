@@ -399,21 +399,29 @@ fn rejections_around_a_place_in_other_poses_do_not_shadow_a_hypothesis() {
     ));
 }
 
+/// A 7-hole slat drawn exactly in a 640 × 480 view, turned by 10° about
+/// (320, 240): its recognizer, the view's edges and features, the drawing's
+/// pose (slat to image) and the model's frame to the slat's.
+fn a_slat7_drawn_exactly() -> (Recognizer, Edges, Features, Matrix3<f64>, Matrix3<f64>) {
+    let (rec, reference) = synthetic::slat7_recognizer();
+    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
+    let h7 = synthetic::similarity(10.0, 1.0, 320.0, 240.0);
+    let (edges, features) = synthetic::view_of(&synthetic::map_prims(&slat7, &h7), 640, 480);
+    let from_reference = reference.matrix().try_inverse().unwrap();
+    (rec, edges, features, *h7.matrix(), from_reference)
+}
+
 #[test]
 fn polishing_moves_a_pose_a_little_off_onto_the_edges() {
     // a slat7 drawn exactly, and its pose turned by 1°, scaled by 1 % and
     // shifted 2.5 px along the slat: the far end's contour falls off its
     // edges; polishing on the edges brings the pose back onto the slat
-    let (rec, reference) = synthetic::slat7_recognizer();
+    let (rec, edges, features, h7, from_reference) = a_slat7_drawn_exactly();
     let params = RecognitionParams::default();
-    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
-    let h7 = synthetic::similarity(10.0, 1.0, 320.0, 240.0);
-    let (edges, features) = synthetic::view_of(&synthetic::map_prims(&slat7, &h7), 640, 480);
     let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
-    let from_reference = reference.matrix().try_inverse().unwrap();
-    let truth = Homography::new(h7.matrix() * from_reference).unwrap();
+    let truth = Homography::new(h7 * from_reference).unwrap();
     let nudge = synthetic::similarity(1.0, 1.01, 2.5, 0.0);
-    let off = Homography::new(h7.matrix() * nudge.matrix() * from_reference).unwrap();
+    let off = Homography::new(h7 * nudge.matrix() * from_reference).unwrap();
     let outline = &rec.model.parts[0].outline;
     let score = |h: &Homography| {
         rec.score(h, 0, &ev, ScoreOn::Every, &params, &mut Scratch::default())
@@ -441,16 +449,12 @@ fn screening_settles_only_poses_far_from_acceptance() {
     // every sample once whatever the order they are looked at in, and a
     // screened score differs only for a pose its first samples show far
     // from acceptance
-    let (rec, reference) = synthetic::slat7_recognizer();
+    let (rec, edges, features, h7, from_reference) = a_slat7_drawn_exactly();
     let params = RecognitionParams::default();
-    let slat7 = slat_prims(7, 7.5, 50.0, 40.0, [0.0, 0.0]);
-    let h7 = synthetic::similarity(10.0, 1.0, 320.0, 240.0);
-    let (edges, features) = synthetic::view_of(&synthetic::map_prims(&slat7, &h7), 640, 480);
     let ev = ImageEvidence::new(None, &edges, &features, &params.grouping);
-    let from_reference = reference.matrix().try_inverse().unwrap();
     let posed = |dx: f64, dy: f64| {
         let shift = synthetic::similarity(0.0, 1.0, dx, dy);
-        Homography::new(shift.matrix() * h7.matrix() * from_reference).unwrap()
+        Homography::new(shift.matrix() * h7 * from_reference).unwrap()
     };
     let score = |h: &Homography, on: ScoreOn<'_>| {
         rec.score(h, 0, &ev, on, &params, &mut Scratch::default()).0
