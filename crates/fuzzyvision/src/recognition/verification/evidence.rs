@@ -492,8 +492,9 @@ pub(super) struct Scratch {
     /// (0: none).
     line_bins: Vec<u8>,
     /// Where the supported samples of the last scored pose project, and
-    /// their normals' bins: their pixels are claimed only once the pose is
-    /// known to be accepted.
+    /// their normals' bins: their pixels are claimed only once the pose may
+    /// be accepted (its score before end contradictions reaches the
+    /// threshold).
     supported_at: Vec<([f64; 2], u8)>,
     ext_hit: Vec<bool>,
     /// The ends (indices into `Prepared::ends`) that contradicted the last
