@@ -105,6 +105,34 @@ pub(super) fn round_i64(x: f64) -> i64 {
     }
 }
 
+/// The index of the pixel nearest `(x, y)` (`x.round()`, `y.round()`: half
+/// away from zero) in a `width` × `height` image when it is an interior
+/// pixel (not on the border); None otherwise, and for NaN.
+///
+/// The same pixel as [`round_i64`] gives, decided on the coordinates
+/// themselves: `round(x) ∈ [1, width − 2]` exactly when
+/// `x ∈ [0.5, width − 1.5)`, and there `x + 0.5` is computed exactly (for
+/// `0.5 ≤ x < 2⁵¹` its ulp divides 0.5, and a carry into the next binade
+/// never crosses an integer), so truncating it is the rounding. Measured:
+/// the saturating float-to-integer conversions of [`round_i64`] here were
+/// ~4 % of the instructions of indexing + verification.
+#[inline]
+pub(super) fn interior_index(x: f64, y: f64, width: usize, height: usize) -> Option<usize> {
+    let inside = |v: f64, n: usize| v >= 0.5 && v < n as f64 - 1.5;
+    if !(inside(x, width) && inside(y, height)) {
+        return None;
+    }
+    // SAFETY: both are finite with 1 ≤ v + 0.5 < n − 1 ≤ u32::MAX (image
+    // sides are u32), so the truncation fits a u32
+    let (xi, yi) = unsafe {
+        (
+            (x + 0.5).to_int_unchecked::<u32>() as usize,
+            (y + 0.5).to_int_unchecked::<u32>() as usize,
+        )
+    };
+    Some(yi * width + xi)
+}
+
 impl OrientationMap {
     /// From edge points `(x, y, gx, gy)`.
     pub fn from_points(
@@ -170,14 +198,12 @@ impl OrientationMap {
     /// Every compatible edge pixel within one pixel of `(x, y)` (for
     /// claiming) not marked in `seen` yet: appended to `out` and marked.
     fn support_all(&self, x: f64, y: f64, bin: u8, out: &mut Vec<u32>, seen: &mut [bool]) {
-        let (xi, yi) = (round_i64(x), round_i64(y));
-        if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
+        let Some(c) = interior_index(x, y, self.width, self.height) else {
             return;
-        }
+        };
         let b = bin as i32;
-        for dy in [-1i64, 0, 1] {
-            for dx in [-1i64, 0, 1] {
-                let i = (yi + dy) as usize * self.width + (xi + dx) as usize;
+        for row in [c - self.width, c, c + self.width] {
+            for i in row - 1..=row + 1 {
                 let e = self.bins[i] as i32;
                 if e == 0 {
                     continue;
@@ -217,11 +243,7 @@ impl OrientationMap {
     /// the image border or outside.
     #[inline]
     fn near_at(&self, x: f64, y: f64) -> u16 {
-        let (xi, yi) = (round_i64(x), round_i64(y));
-        if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
-            return 0;
-        }
-        self.near[yi as usize * self.width + xi as usize]
+        interior_index(x, y, self.width, self.height).map_or(0, |i| self.near[i])
     }
 
     /// Whether any edge pixel lies within one pixel of `(x, y)`.
@@ -229,15 +251,13 @@ impl OrientationMap {
         self.near_at(x, y) != 0
     }
 
-    /// Whether the pixel at `(xi, yi)` is an edge pixel whose orientation is
-    /// within one bin of `bin` (image border excluded).
-    pub(super) fn compatible_at(&self, xi: i64, yi: i64, bin: u8) -> bool {
-        if xi < 1 || yi < 1 || xi >= self.width as i64 - 1 || yi >= self.height as i64 - 1 {
-            return false;
-        }
-        let e = self.bins[yi as usize * self.width + xi as usize] as i32;
-        let d = (e - bin as i32).rem_euclid(BINS);
-        e != 0 && (d <= 1 || d >= BINS - 1)
+    /// Whether the pixel nearest `(x, y)` is an edge pixel whose orientation
+    /// is within one bin of `bin` (image border excluded).
+    pub(super) fn compatible_at(&self, x: f64, y: f64, bin: u8) -> bool {
+        interior_index(x, y, self.width, self.height).is_some_and(|i| {
+            let e = self.bins[i];
+            e != 0 && compatible_mask(bin) & 1 << (e - 1) != 0
+        })
     }
 
     /// Number of edge pixels.
@@ -249,17 +269,18 @@ impl OrientationMap {
     /// orientation within one bin of `bin`.
     pub(super) fn support(&self, x: f64, y: f64, bin: u8, claimed: Option<&[bool]>) -> bool {
         let mask = compatible_mask(bin);
-        if self.near_at(x, y) & mask == 0 {
+        let Some(c) = interior_index(x, y, self.width, self.height) else {
+            return false;
+        };
+        if self.near[c] & mask == 0 {
             return false;
         }
         let Some(claimed) = claimed else {
             return true;
         };
-        // near_at was non-zero: (x, y) rounds to an interior pixel
-        let (xi, yi) = (round_i64(x) as usize, round_i64(y) as usize);
-        (yi - 1..=yi + 1).any(|y| {
-            (xi - 1..=xi + 1).any(|x| {
-                let i = y * self.width + x;
+        let w = self.width;
+        [c - w, c, c + w].into_iter().any(|row| {
+            (row - 1..=row + 1).any(|i| {
                 let e = self.bins[i];
                 e != 0 && mask & 1 << (e - 1) != 0 && !claimed[i]
             })

@@ -4,7 +4,7 @@
 use nalgebra::{Matrix3, Vector3};
 
 use super::evidence::{
-    fast_atan2, orientation_bin, projector, round_i64, ImageEvidence, OrientationMap, Scratch,
+    fast_atan2, orientation_bin, projector, ImageEvidence, OrientationMap, Scratch,
 };
 use super::prepare::{polygon_area, Prepared};
 use crate::geometry::{Gram9, Homography};
@@ -661,8 +661,7 @@ pub(super) fn polish(
                     -0.5 * f64::from(k / 2)
                 };
                 let q = [a[0] + d * n[0], a[1] + d * n[1]];
-                omap.compatible_at(round_i64(q[0]), round_i64(q[1]), bin)
-                    .then_some(q)
+                omap.compatible_at(q[0], q[1], bin).then_some(q)
             });
             if let Some(q) = found {
                 pairs.push((s.p, [n[0], n[1], -(n[0] * q[0] + n[1] * q[1])]));

@@ -218,6 +218,39 @@ fn orientation_bin_and_round_match_the_library_functions() {
 }
 
 #[test]
+fn interior_index_is_the_rounded_interior_pixel() {
+    use rand::{Rng, SeedableRng};
+    // what `round_i64` and a border test give, on the rounding boundaries
+    // (each half-integer and its neighbours one ulp either side, where
+    // `x + 0.5` could carry), the image's edges, and random points
+    let (w, h) = (640usize, 480usize);
+    let reference = |x: f64, y: f64| {
+        let (xi, yi) = (round_i64(x), round_i64(y));
+        (xi >= 1 && yi >= 1 && xi < w as i64 - 1 && yi < h as i64 - 1)
+            .then(|| yi as usize * w + xi as usize)
+    };
+    let mut coords: Vec<f64> = vec![f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -0.0, 1e300];
+    for k in -4..(2 * w as i64 + 4) {
+        let b = k as f64 * 0.5;
+        let up = f64::from_bits(b.to_bits().wrapping_add(1));
+        let down = if b == 0.0 {
+            -f64::MIN_POSITIVE
+        } else {
+            f64::from_bits(b.to_bits() - 1)
+        };
+        coords.extend([b, up, down]);
+    }
+    let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+    coords.extend((0..20_000).map(|_| rng.random_range(-3.0..w as f64 + 3.0)));
+    for (k, &x) in coords.iter().enumerate() {
+        let y = coords[(k * 7919) % coords.len()];
+        for (x, y) in [(x, y), (x, 240.25), (320.75, x)] {
+            assert_eq!(interior_index(x, y, w, h), reference(x, y), "({x}, {y})");
+        }
+    }
+}
+
+#[test]
 fn fast_atan2_is_within_its_bound() {
     for k in 0..3600 {
         let a = (k as f64 / 10.0 - 180.0).to_radians();
