@@ -201,16 +201,12 @@ impl OrientationMap {
         let Some(c) = interior_index(x, y, self.width, self.height) else {
             return;
         };
-        let b = bin as i32;
+        let mask = compatible_mask(bin);
         for row in [c - self.width, c, c + self.width] {
-            for i in row - 1..=row + 1 {
-                let e = self.bins[i] as i32;
-                if e == 0 {
-                    continue;
-                }
-                let d = (e - b).rem_euclid(BINS);
-                if (d <= 1 || d >= BINS - 1) && !seen[i] {
-                    seen[i] = true;
+            let cells = self.bins[row - 1..=row + 1].iter();
+            for ((e, s), i) in cells.zip(&mut seen[row - 1..=row + 1]).zip(row - 1..) {
+                if *e != 0 && mask & 1 << (e - 1) != 0 && !*s {
+                    *s = true;
                     out.push(i as u32);
                 }
             }
