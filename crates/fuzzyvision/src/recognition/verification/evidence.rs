@@ -91,8 +91,9 @@ pub(super) fn orientation_bin(angle_rad: f64) -> u8 {
 }
 
 /// `x.round() as i64` (half away from zero, saturating, NaN → 0) without
-/// the libm call `f64::round` is on baseline x86-64: `x − trunc(x)` is exact.
-#[inline]
+/// the libm call `f64::round` is on baseline x86-64: `x − trunc(x)` is exact
+/// (the reference the pixel lookups are tested against).
+#[cfg(test)]
 pub(super) fn round_i64(x: f64) -> i64 {
     let t = x as i64;
     let f = x - t as f64;
@@ -109,12 +110,12 @@ pub(super) fn round_i64(x: f64) -> i64 {
 /// away from zero) in a `width` × `height` image when it is an interior
 /// pixel (not on the border); None otherwise, and for NaN.
 ///
-/// The same pixel as [`round_i64`] gives, decided on the coordinates
+/// The same pixel as rounding each coordinate gives, decided on the coordinates
 /// themselves: `round(x) ∈ [1, width − 2]` exactly when
 /// `x ∈ [0.5, width − 1.5)`, and there `x + 0.5` is computed exactly (for
 /// `0.5 ≤ x < 2⁵¹` its ulp divides 0.5, and a carry into the next binade
 /// never crosses an integer), so truncating it is the rounding. Measured:
-/// the saturating float-to-integer conversions of [`round_i64`] here were
+/// the saturating float-to-integer conversions of rounding first here were
 /// ~4 % of the instructions of indexing + verification.
 #[inline]
 pub(super) fn interior_index(x: f64, y: f64, width: usize, height: usize) -> Option<usize> {
@@ -133,6 +134,30 @@ pub(super) fn interior_index(x: f64, y: f64, width: usize, height: usize) -> Opt
     Some(yi * width + xi)
 }
 
+/// The pixel `(column, row)` nearest the single-precision point `(x, y)`
+/// (`round`, half away from zero) when it lies in a `width` × `height`
+/// image; None otherwise, and for NaN. Decided on the coordinates, as
+/// [`interior_index`]: `round(v) ∈ [0, n − 1]` exactly when
+/// `v ∈ (−0.5, n − 0.5)`, and a single-precision `v` plus 0.5 is exact in
+/// double precision (|v| < 2²⁸ here), so truncating it is the rounding.
+#[inline]
+pub(super) fn pixel_of(x: f32, y: f32, width: usize, height: usize) -> Option<(usize, usize)> {
+    let (x, y) = (f64::from(x), f64::from(y));
+    let inside = |v: f64, n: usize| v > -0.5 && v < n as f64 - 0.5;
+    if !(inside(x, width) && inside(y, height)) {
+        return None;
+    }
+    // SAFETY: both are finite with 0 < v + 0.5 < n ≤ u32::MAX (image sides
+    // are u32), so the truncation fits a u32
+    let (xi, yi) = unsafe {
+        (
+            (x + 0.5).to_int_unchecked::<u32>(),
+            (y + 0.5).to_int_unchecked::<u32>(),
+        )
+    };
+    Some((xi as usize, yi as usize))
+}
+
 impl OrientationMap {
     /// From edge points `(x, y, gx, gy)`.
     pub fn from_points(
@@ -144,21 +169,19 @@ impl OrientationMap {
         let mut bins = vec![0u8; w * h];
         let mut set = Vec::new();
         for (x, y, gx, gy) in points {
-            let (xi, yi) = (round_i64(x as f64), round_i64(y as f64));
-            if xi < 0 || yi < 0 || xi >= w as i64 || yi >= h as i64 {
+            let Some((xi, yi)) = pixel_of(x, y, w, h) else {
                 continue;
-            }
+            };
             if gx == 0.0 && gy == 0.0 {
                 continue;
             }
-            let i = yi as usize * w + xi as usize;
+            let i = yi * w + xi;
             bins[i] = orientation_bin(fast_atan2(gy as f64, gx as f64));
-            set.push(i);
+            set.push((i, xi, yi));
         }
         // from the final bins (a pixel written twice keeps its last bin)
         let mut near = vec![0u16; w * h];
-        for i in set {
-            let (x, y) = (i % w, i / w);
+        for (i, x, y) in set {
             let bit = 1u16 << (bins[i] - 1);
             if x >= 1 && y >= 1 && x + 1 < w && y + 1 < h {
                 // away from the border, the nine pixels by fixed offsets

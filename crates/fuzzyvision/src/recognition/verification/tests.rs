@@ -251,6 +251,34 @@ fn interior_index_is_the_rounded_interior_pixel() {
 }
 
 #[test]
+fn pixel_of_is_the_rounded_pixel_of_a_single_precision_point() {
+    use rand::{Rng, SeedableRng};
+    let (w, h) = (64usize, 48usize);
+    // (NaN, which rounding takes to 0, lies nowhere)
+    let reference = |x: f32, y: f32| {
+        if x.is_nan() || y.is_nan() {
+            return None;
+        }
+        let (xi, yi) = (round_i64(f64::from(x)), round_i64(f64::from(y)));
+        (xi >= 0 && yi >= 0 && xi < w as i64 && yi < h as i64).then_some((xi as usize, yi as usize))
+    };
+    let mut coords: Vec<f32> = vec![f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -0.0, 1e30];
+    for k in -4..(2 * w as i32 + 4) {
+        // each half-integer and its single-precision neighbours
+        let b = k as f32 * 0.5;
+        coords.extend([b, b.next_up(), b.next_down()]);
+    }
+    let mut rng = rand::rngs::StdRng::seed_from_u64(12);
+    coords.extend((0..20_000).map(|_| rng.random_range(-3.0..w as f32 + 3.0)));
+    for (k, &x) in coords.iter().enumerate() {
+        let y = coords[(k * 7919) % coords.len()];
+        for (x, y) in [(x, y), (x, 20.25), (30.75, x)] {
+            assert_eq!(pixel_of(x, y, w, h), reference(x, y), "({x}, {y})");
+        }
+    }
+}
+
+#[test]
 fn fast_atan2_is_within_its_bound() {
     for k in 0..3600 {
         let a = (k as f64 / 10.0 - 180.0).to_radians();
