@@ -235,8 +235,15 @@ pub(super) struct Hider {
     wall_angle: Option<f64>,
     /// The outline's bounding box grown by [`WALL_MAX_PX`]: x0, y0, x1, y1.
     reach: [f64; 4],
-    footprint: OnceCell<Vec<[f64; 2]>>,
+    /// What it hides ([`footprint`]) and that polygon's bounding box grown
+    /// by [`BOX_SLACK_PX`].
+    footprint: OnceCell<(Vec<[f64; 2]>, [f64; 4])>,
 }
+
+/// Slack of a footprint's bounding box: a point farther outside it than
+/// this is outside the polygon whatever the rounding of the crossing test
+/// (which is only worth running inside the box: the reach is 30 px wide).
+const BOX_SLACK_PX: f64 = 1e-6;
 
 impl Hider {
     /// A part with image outline `outline` (convex) in an image whose walls
@@ -266,13 +273,23 @@ impl Hider {
         if q[0] < x0 || q[0] > x1 || q[1] < y0 || q[1] > y1 {
             return false;
         }
-        let f = self.footprint.get_or_init(|| {
+        let (f, [x0, y0, x1, y1]) = self.footprint.get_or_init(|| {
             let wall = self
                 .wall_angle
                 .and_then(|a| wall_shift(&self.outline, a, omap));
-            footprint(&self.outline, wall)
+            let f = footprint(&self.outline, wall);
+            let mut b = [f64::MAX, f64::MAX, f64::MIN, f64::MIN];
+            for p in &f {
+                b = [
+                    b[0].min(p[0] - BOX_SLACK_PX),
+                    b[1].min(p[1] - BOX_SLACK_PX),
+                    b[2].max(p[0] + BOX_SLACK_PX),
+                    b[3].max(p[1] + BOX_SLACK_PX),
+                ];
+            }
+            (f, b)
         });
-        inside_polygon(f, q)
+        q[0] >= *x0 && q[0] <= *x1 && q[1] >= *y0 && q[1] <= *y1 && inside_polygon(f, q)
     }
 }
 
