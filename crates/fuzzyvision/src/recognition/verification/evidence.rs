@@ -26,6 +26,8 @@ pub struct OrientationMap {
     /// hundreds of thousands of times per image, become one load and a mask
     /// instead of nine (measured: scene2 verification about 8 % faster).
     near: Vec<u16>,
+    /// [`interior_limits`] of the image.
+    limits: [f64; 2],
 }
 
 /// The bits of [`OrientationMap::near`] for the bins `bin + lo ..= bin + hi`
@@ -106,25 +108,33 @@ pub(super) fn round_i64(x: f64) -> i64 {
     }
 }
 
+/// `[width − 1.5, height − 1.5]`: an interior pixel's coordinates lie
+/// below these (an unsigned-to-float conversion is several instructions
+/// on x86-64, so the orientation map keeps them).
+fn interior_limits(width: usize, height: usize) -> [f64; 2] {
+    [width as f64 - 1.5, height as f64 - 1.5]
+}
+
 /// The index of the pixel nearest `(x, y)` (`x.round()`, `y.round()`: half
-/// away from zero) in a `width` × `height` image when it is an interior
-/// pixel (not on the border); None otherwise, and for NaN.
+/// away from zero) in an image `width` wide with [`interior_limits`]
+/// `limits` (of its u32 sides: the conversion below relies on it) when it
+/// is an interior pixel (not on the border); None otherwise, and for NaN.
 ///
-/// The same pixel as rounding each coordinate gives, decided on the coordinates
-/// themselves: `round(x) ∈ [1, width − 2]` exactly when
+/// The same pixel as rounding each coordinate gives, decided on the
+/// coordinates themselves: `round(x) ∈ [1, width − 2]` exactly when
 /// `x ∈ [0.5, width − 1.5)`, and there `x + 0.5` is computed exactly (for
 /// `0.5 ≤ x < 2⁵¹` its ulp divides 0.5, and a carry into the next binade
 /// never crosses an integer), so truncating it is the rounding. Measured:
 /// the saturating float-to-integer conversions of rounding first here were
 /// ~4 % of the instructions of indexing + verification.
 #[inline]
-pub(super) fn interior_index(x: f64, y: f64, width: usize, height: usize) -> Option<usize> {
-    let inside = |v: f64, n: usize| v >= 0.5 && v < n as f64 - 1.5;
-    if !(inside(x, width) && inside(y, height)) {
+fn interior_index(x: f64, y: f64, width: usize, limits: [f64; 2]) -> Option<usize> {
+    if !(x >= 0.5 && x < limits[0] && y >= 0.5 && y < limits[1]) {
         return None;
     }
-    // SAFETY: both are finite with 1 ≤ v + 0.5 < n − 1 ≤ u32::MAX (image
-    // sides are u32), so the truncation fits a u32
+    // SAFETY: both are finite with 1 ≤ v + 0.5 < n − 1 ≤ u32::MAX (the
+    // limits are an image's, whose sides are u32), so the truncation fits
+    // a u32
     let (xi, yi) = unsafe {
         (
             (x + 0.5).to_int_unchecked::<u32>() as usize,
@@ -139,16 +149,17 @@ pub(super) fn interior_index(x: f64, y: f64, width: usize, height: usize) -> Opt
 /// image; None otherwise, and for NaN. Decided on the coordinates, as
 /// [`interior_index`]: `round(v) ∈ [0, n − 1]` exactly when
 /// `v ∈ (−0.5, n − 0.5)`, and a single-precision `v` plus 0.5 is exact in
-/// double precision (|v| < 2²⁸ here), so truncating it is the rounding.
+/// double precision (or, for |v| < 2⁻²⁹, rounds to no integer), so
+/// truncating it is the rounding.
 #[inline]
-pub(super) fn pixel_of(x: f32, y: f32, width: usize, height: usize) -> Option<(usize, usize)> {
+pub(super) fn pixel_of(x: f32, y: f32, width: u32, height: u32) -> Option<(usize, usize)> {
     let (x, y) = (f64::from(x), f64::from(y));
-    let inside = |v: f64, n: usize| v > -0.5 && v < n as f64 - 0.5;
+    let inside = |v: f64, n: u32| v > -0.5 && v < f64::from(n) - 0.5;
     if !(inside(x, width) && inside(y, height)) {
         return None;
     }
-    // SAFETY: both are finite with 0 < v + 0.5 < n ≤ u32::MAX (image sides
-    // are u32), so the truncation fits a u32
+    // SAFETY: both are finite with 0 < v + 0.5 < n ≤ u32::MAX, so the
+    // truncation fits a u32
     let (xi, yi) = unsafe {
         (
             (x + 0.5).to_int_unchecked::<u32>(),
@@ -169,7 +180,7 @@ impl OrientationMap {
         let mut bins = vec![0u8; w * h];
         let mut set = Vec::new();
         for (x, y, gx, gy) in points {
-            let Some((xi, yi)) = pixel_of(x, y, w, h) else {
+            let Some((xi, yi)) = pixel_of(x, y, width, height) else {
                 continue;
             };
             if gx == 0.0 && gy == 0.0 {
@@ -203,6 +214,7 @@ impl OrientationMap {
             height: h,
             bins,
             near,
+            limits: interior_limits(w, h),
         }
     }
 
@@ -221,7 +233,7 @@ impl OrientationMap {
     /// Every compatible edge pixel within one pixel of `(x, y)` (for
     /// claiming) not marked in `seen` yet: appended to `out` and marked.
     fn support_all(&self, x: f64, y: f64, bin: u8, out: &mut Vec<u32>, seen: &mut [bool]) {
-        let Some(c) = interior_index(x, y, self.width, self.height) else {
+        let Some(c) = self.interior(x, y) else {
             return;
         };
         let mask = compatible_mask(bin);
@@ -262,7 +274,7 @@ impl OrientationMap {
     /// the image border or outside.
     #[inline]
     fn near_at(&self, x: f64, y: f64) -> u16 {
-        interior_index(x, y, self.width, self.height).map_or(0, |i| self.near[i])
+        self.interior(x, y).map_or(0, |i| self.near[i])
     }
 
     /// Whether any edge pixel lies within one pixel of `(x, y)`.
@@ -273,10 +285,16 @@ impl OrientationMap {
     /// Whether the pixel nearest `(x, y)` is an edge pixel whose orientation
     /// is within one bin of `bin` (image border excluded).
     pub(super) fn compatible_at(&self, x: f64, y: f64, bin: u8) -> bool {
-        interior_index(x, y, self.width, self.height).is_some_and(|i| {
+        self.interior(x, y).is_some_and(|i| {
             let e = self.bins[i];
             e != 0 && compatible_mask(bin) & 1 << (e - 1) != 0
         })
+    }
+
+    /// The index of the interior pixel nearest `(x, y)`, see [`interior_index`].
+    #[inline]
+    pub(super) fn interior(&self, x: f64, y: f64) -> Option<usize> {
+        interior_index(x, y, self.width, self.limits)
     }
 
     /// Number of edge pixels.
@@ -288,7 +306,7 @@ impl OrientationMap {
     /// orientation within one bin of `bin`.
     pub(super) fn support(&self, x: f64, y: f64, bin: u8, claimed: Option<&[bool]>) -> bool {
         let mask = compatible_mask(bin);
-        let Some(c) = interior_index(x, y, self.width, self.height) else {
+        let Some(c) = self.interior(x, y) else {
             return false;
         };
         if self.near[c] & mask == 0 {

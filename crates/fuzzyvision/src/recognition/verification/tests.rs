@@ -218,12 +218,13 @@ fn orientation_bin_and_round_match_the_library_functions() {
 }
 
 #[test]
-fn interior_index_is_the_rounded_interior_pixel() {
+fn the_interior_pixel_is_the_rounded_interior_pixel() {
     use rand::{Rng, SeedableRng};
     // what `round_i64` and a border test give, on the rounding boundaries
     // (each half-integer and its neighbours one ulp either side, where
     // `x + 0.5` could carry), the image's edges, and random points
     let (w, h) = (640usize, 480usize);
+    let omap = OrientationMap::from_points(w as u32, h as u32, []);
     let reference = |x: f64, y: f64| {
         let (xi, yi) = (round_i64(x), round_i64(y));
         (xi >= 1 && yi >= 1 && xi < w as i64 - 1 && yi < h as i64 - 1)
@@ -245,7 +246,7 @@ fn interior_index_is_the_rounded_interior_pixel() {
     for (k, &x) in coords.iter().enumerate() {
         let y = coords[(k * 7919) % coords.len()];
         for (x, y) in [(x, y), (x, 240.25), (320.75, x)] {
-            assert_eq!(interior_index(x, y, w, h), reference(x, y), "({x}, {y})");
+            assert_eq!(omap.interior(x, y), reference(x, y), "({x}, {y})");
         }
     }
 }
@@ -273,7 +274,11 @@ fn pixel_of_is_the_rounded_pixel_of_a_single_precision_point() {
     for (k, &x) in coords.iter().enumerate() {
         let y = coords[(k * 7919) % coords.len()];
         for (x, y) in [(x, y), (x, 20.25), (30.75, x)] {
-            assert_eq!(pixel_of(x, y, w, h), reference(x, y), "({x}, {y})");
+            assert_eq!(
+                pixel_of(x, y, w as u32, h as u32),
+                reference(x, y),
+                "({x}, {y})"
+            );
         }
     }
 }
