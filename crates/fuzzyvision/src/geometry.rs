@@ -88,6 +88,20 @@ pub fn rem_euclid_near(x: f64, m: f64) -> f64 {
     }
 }
 
+/// `x.floor() as i32` (saturating, NaN → 0) without `floor`, which is a
+/// software routine (~20 instructions and a call) on baseline x86-64: the
+/// truncation, one less below a negative non-integer. Grid cells are
+/// looked up this way millions of times per image.
+#[inline]
+pub fn floor_i32(x: f64) -> i32 {
+    let t = x as i32;
+    if f64::from(t) > x {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
+}
+
 /// Homogeneous point `(x, y, 1)` from pixel (or model) coordinates.
 pub fn point(x: f64, y: f64) -> Vector3<f64> {
     Vector3::new(x, y, 1.0)
@@ -1135,6 +1149,38 @@ mod tests {
             rng_seed: RngSeed::Fixed(0x0006_e0e7),
             failure_persistence: None,
             ..Config::default()
+        }
+    }
+
+    #[test]
+    fn floor_i32_is_the_saturated_floor() {
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+            2_147_483_647.0,
+            2_147_483_647.5,
+            2_147_483_648.0,
+            -2_147_483_648.0,
+            -2_147_483_648.5,
+            -2_147_483_649.0,
+            1e300,
+            -1e300,
+        ];
+        for k in -100..100 {
+            // integers, halves and their neighbours one ulp either side
+            let b = k as f64 * 0.5;
+            xs.extend([b, b.next_up(), b.next_down()]);
+        }
+        for (k, x) in xs.into_iter().enumerate() {
+            let y = x * 1.0001_f64.powi(k as i32 % 7);
+            for v in [x, y] {
+                assert_eq!(floor_i32(v), v.floor() as i32, "{v}");
+            }
         }
     }
 

@@ -11,6 +11,7 @@
 //! cover more than [`MAX_CELLS_PER_RULE`] cells are kept in a short list that
 //! every query evaluates.
 
+use crate::geometry::floor_i32;
 use std::collections::HashMap;
 
 use super::configurations::ConfigKind;
@@ -48,7 +49,7 @@ pub struct RuleIndex {
 }
 
 fn cell_of(u: f64) -> i32 {
-    (u.asinh() / CELL_WIDTH).floor().clamp(-1e6, 1e6) as i32
+    floor_i32(u.asinh() / CELL_WIDTH).clamp(-1_000_000, 1_000_000)
 }
 
 impl RuleIndex {

@@ -9,7 +9,7 @@ use nalgebra::Matrix3;
 use super::prepare::{Prepared, Sample};
 use crate::edges::Edges;
 use crate::features::Features;
-use crate::geometry::Homography;
+use crate::geometry::{floor_i32, Homography};
 use crate::recognition::configurations::{dist, group, group_two_lines, Measured, Primitives};
 
 /// Orientation bins over 180° in the edge orientation map.
@@ -413,7 +413,7 @@ pub(super) struct FeatureGrid {
 impl FeatureGrid {
     fn new(prims: &Primitives) -> FeatureGrid {
         let cell = 32.0;
-        let key = |p: [f64; 2]| ((p[0] / cell).floor() as i32, (p[1] / cell).floor() as i32);
+        let key = |p: [f64; 2]| (floor_i32(p[0] / cell), floor_i32(p[1] / cell));
         // a line once in every cell it passes
         let mut line_keys: Vec<((i32, i32), u32)> = Vec::new();
         for (i, l) in prims.lines.iter().enumerate() {
@@ -457,10 +457,7 @@ impl FeatureGrid {
     }
 
     fn key(&self, p: [f64; 2]) -> (i32, i32) {
-        (
-            (p[0] / self.cell).floor() as i32,
-            (p[1] / self.cell).floor() as i32,
-        )
+        (floor_i32(p[0] / self.cell), floor_i32(p[1] / self.cell))
     }
 
     pub(super) fn conics_near(&self, p: [f64; 2], out: &mut Vec<u32>) {
