@@ -893,9 +893,11 @@ fn conditioning<'a>(
     let n = pts.len() as f64;
     let cx = pts.iter().map(|p| p[0]).sum::<f64>() / n;
     let cy = pts.iter().map(|p| p[1]).sum::<f64>() / n;
+    // (a plain square root: a conditioning scale needs no `hypot`, whose
+    // care against overflow costs a libm call per point)
     let md = pts
         .iter()
-        .map(|p| (p[0] - cx).hypot(p[1] - cy))
+        .map(|p| ((p[0] - cx).powi(2) + (p[1] - cy).powi(2)).sqrt())
         .sum::<f64>()
         / n;
     let s = if md > 1e-12 && md.is_finite() {

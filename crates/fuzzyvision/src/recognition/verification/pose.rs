@@ -726,7 +726,12 @@ fn point_line_dlt(pairs: &[([f64; 2], [f64; 3])]) -> Option<Homography> {
             v.iter().map(|p| p[0]).sum::<f64>() / n,
             v.iter().map(|p| p[1]).sum::<f64>() / n,
         );
-        let md = v.iter().map(|p| (p[0] - cx).hypot(p[1] - cy)).sum::<f64>() / n;
+        // (a plain square root: see `geometry`'s conditioning)
+        let md = v
+            .iter()
+            .map(|p| ((p[0] - cx).powi(2) + (p[1] - cy).powi(2)).sqrt())
+            .sum::<f64>()
+            / n;
         let k = if md > 1e-12 {
             std::f64::consts::SQRT_2 / md
         } else {
