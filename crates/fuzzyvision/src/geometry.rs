@@ -1061,16 +1061,69 @@ fn null_vector(g: &SMatrix<f64, 9, 9>) -> Option<nalgebra::SVector<f64, 9>> {
 /// The Gram matrix AᵀA of the rows of A folded in so far (only its upper
 /// triangle is accumulated), for a least-squares null vector of A — the
 /// DLTs here and pose polishing's.
-#[derive(Default)]
-pub(crate) struct Gram9(SMatrix<f64, 9, 9>);
+///
+/// Row-major, each row padded to 12 so that the fold runs in blocks of four
+/// columns (those holding the upper triangle; the entries left of the
+/// diagonal in a block are never read): compiled for AVX2 where the CPU has
+/// it, one vector operation a block. Each entry sums the same products in
+/// the same order either way (measured: the scalar fold was 2.3 % of the
+/// instructions of indexing + verification).
+pub(crate) struct Gram9([[f64; 12]; 9]);
+
+impl Default for Gram9 {
+    fn default() -> Self {
+        Gram9([[0.0; 12]; 9])
+    }
+}
 
 impl Gram9 {
     /// Adds row `row` of A.
+    #[inline]
     pub(crate) fn fold(&mut self, row: [f64; 9]) {
+        let mut padded = [0.0; 12];
+        padded[..9].copy_from_slice(&row);
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2, checked just above.
+                return unsafe { self.fold_avx2(&padded) };
+            }
+        }
+        self.fold_impl(&padded)
+    }
+
+    /// [`Gram9::fold_impl`] in AVX2: a block of four columns per vector
+    /// multiply and add (not fused: the same roundings as the scalar fold).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn fold_avx2(&mut self, row: &[f64; 12]) {
+        use std::arch::x86_64::{
+            _mm256_add_pd, _mm256_loadu_pd, _mm256_mul_pd, _mm256_set1_pd, _mm256_storeu_pd,
+        };
+        for i in 0..9 {
+            let r = row[i];
+            if r == 0.0 {
+                continue;
+            }
+            let rv = _mm256_set1_pd(r);
+            let g = &mut self.0[i];
+            for b in (i / 4 * 4..12).step_by(4) {
+                // SAFETY: b + 4 ≤ 12, within both rows of 12
+                let (gp, rp) = (g.as_mut_ptr().add(b), row.as_ptr().add(b));
+                _mm256_storeu_pd(
+                    gp,
+                    _mm256_add_pd(_mm256_loadu_pd(gp), _mm256_mul_pd(rv, _mm256_loadu_pd(rp))),
+                );
+            }
+        }
+    }
+
+    /// The scalar fold: the upper triangle, entry by entry.
+    fn fold_impl(&mut self, row: &[f64; 12]) {
         for i in 0..9 {
             if row[i] != 0.0 {
                 for j in i..9 {
-                    self.0[(i, j)] += row[i] * row[j];
+                    self.0[i][j] += row[i] * row[j];
                 }
             }
         }
@@ -1079,7 +1132,7 @@ impl Gram9 {
     /// The whole symmetric AᵀA.
     fn symmetric(&self) -> SMatrix<f64, 9, 9> {
         let g = &self.0;
-        SMatrix::<f64, 9, 9>::from_fn(|i, j| g[(i.min(j), i.max(j))])
+        SMatrix::<f64, 9, 9>::from_fn(|i, j| g[i.min(j)][i.max(j)])
     }
 
     /// The unit eigenvector of AᵀA's least eigenvalue (A's least right
@@ -1151,6 +1204,33 @@ mod tests {
             rng_seed: RngSeed::Fixed(0x0006_e0e7),
             failure_persistence: None,
             ..Config::default()
+        }
+    }
+
+    #[test]
+    fn the_vector_fold_of_a_gram_matrix_is_the_scalar_one_bit_for_bit() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        let (mut fast, mut plain) = (Gram9::default(), Gram9::default());
+        for k in 0..500 {
+            let mut row: [f64; 9] = std::array::from_fn(|_| rng.random_range(-1e3..1e3));
+            // DLT rows have zero blocks
+            for j in 0..3 {
+                row[3 * (k % 3) + j] = 0.0;
+            }
+            fast.fold(row);
+            let mut padded = [0.0; 12];
+            padded[..9].copy_from_slice(&row);
+            plain.fold_impl(&padded);
+        }
+        for i in 0..9 {
+            for j in i..9 {
+                assert_eq!(
+                    fast.0[i][j].to_bits(),
+                    plain.0[i][j].to_bits(),
+                    "({i}, {j})"
+                );
+            }
         }
     }
 
