@@ -39,6 +39,9 @@ struct Sampled {
     /// — one addition per line and shifted sample, not a dot product
     /// (the search tries hundreds of shifts of each sample).
     outside_by: Vec<f64>,
+    /// Entries per sample in `outside_by`: the lines, padded with −∞ to a
+    /// multiple of four.
+    stride: usize,
 }
 
 impl Sampled {
@@ -70,18 +73,22 @@ impl Sampled {
                 ([a[0] + t * dx, a[1] + t * dy], bin)
             }));
         }
+        // padded to whole blocks of four lines with −∞ (never outside)
+        let stride = lines.len().div_ceil(4) * 4;
         let outside_by = samples
             .iter()
             .flat_map(|(p, _)| {
-                lines
+                let by = lines
                     .iter()
-                    .map(move |&(nrm, c)| nrm[0] * p[0] + nrm[1] * p[1] - c)
+                    .map(move |&(nrm, c)| nrm[0] * p[0] + nrm[1] * p[1] - c);
+                by.chain(std::iter::repeat(f64::NEG_INFINITY)).take(stride)
             })
             .collect();
         Sampled {
             samples,
             lines,
             outside_by,
+            stride,
         }
     }
 
@@ -90,24 +97,78 @@ impl Sampled {
     /// sample's orientation supports; None when fewer than [`MIN_SHIFTED`],
     /// or than a quarter of the samples, fall there (an elongated outline
     /// shifted along itself hardly leaves itself).
-    fn support(&self, v: [f64; 2], omap: &OrientationMap) -> Option<f64> {
+    fn support(&self, v: [f64; 2], omap: &OrientationMap, need: &mut Vec<f64>) -> Option<f64> {
+        if self.lines.is_empty() {
+            return None;
+        }
+        // outside line l when its distance there, moved by nrm · v, reaches
+        // OUTSIDE_PX (the padding's −∞ never does)
+        need.clear();
+        need.extend(
+            self.lines
+                .iter()
+                .map(|&(nrm, _)| OUTSIDE_PX - (nrm[0] * v[0] + nrm[1] * v[1])),
+        );
+        need.resize(self.stride, 0.0);
+        #[cfg(target_arch = "x86_64")]
+        let (kept, hit) = if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            unsafe { self.count_avx2(v, omap, need) }
+        } else {
+            self.count(v, omap, need)
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let (kept, hit) = self.count(v, omap, need);
+        (kept >= MIN_SHIFTED.max(self.samples.len() / 4)).then(|| hit as f64 / kept as f64)
+    }
+
+    /// The samples shifted by `v` outside the outline (some line's
+    /// `outside_by ≥ need`), and of them those an edge supports.
+    fn count(&self, v: [f64; 2], omap: &OrientationMap, need: &[f64]) -> (usize, usize) {
         let (mut kept, mut hit) = (0usize, 0usize);
-        // outside line l when its distance there, moved by nrm · v, reaches OUTSIDE_PX
-        let need: Vec<f64> = self
-            .lines
+        for (&(p, bin), by) in self
+            .samples
             .iter()
-            .map(|&(nrm, _)| OUTSIDE_PX - (nrm[0] * v[0] + nrm[1] * v[1]))
-            .collect();
-        let per_sample = need.len().max(1);
-        for (&(p, bin), by) in self.samples.iter().zip(self.outside_by.chunks(per_sample)) {
-            let q = [p[0] + v[0], p[1] + v[1]];
-            let outside = by.iter().zip(&need).any(|(d, n)| d >= n);
-            if outside {
+            .zip(self.outside_by.chunks_exact(self.stride))
+        {
+            if by.iter().zip(need).any(|(d, n)| d >= n) {
                 kept += 1;
-                hit += usize::from(omap.support(q[0], q[1], bin, None));
+                hit += usize::from(omap.support(p[0] + v[0], p[1] + v[1], bin, None));
             }
         }
-        (kept >= MIN_SHIFTED.max(self.samples.len() / 4)).then(|| hit as f64 / kept as f64)
+        (kept, hit)
+    }
+
+    /// [`Sampled::count`] with the outside test four lines per AVX2
+    /// comparison (the same `≥`, ordered: NaN is never outside). Measured:
+    /// the scalar test was ~2 % of the instructions of indexing +
+    /// verification.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn count_avx2(
+        &self,
+        v: [f64; 2],
+        omap: &OrientationMap,
+        need: &[f64],
+    ) -> (usize, usize) {
+        use std::arch::x86_64::{_mm256_cmp_pd, _mm256_loadu_pd, _mm256_movemask_pd, _CMP_GE_OQ};
+        let (mut kept, mut hit) = (0usize, 0usize);
+        for (&(p, bin), by) in self
+            .samples
+            .iter()
+            .zip(self.outside_by.chunks_exact(self.stride))
+        {
+            let outside = by.chunks_exact(4).zip(need.chunks_exact(4)).any(|(d, n)| {
+                // SAFETY: both blocks hold four values
+                let (d, n) = (_mm256_loadu_pd(d.as_ptr()), _mm256_loadu_pd(n.as_ptr()));
+                _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(d, n)) != 0
+            });
+            if outside {
+                kept += 1;
+                hit += usize::from(omap.support(p[0] + v[0], p[1] + v[1], bin, None));
+            }
+        }
+        (kept, hit)
     }
 
     /// The best supported shift (at least [`WALL_SUPPORTED`]) among those in
@@ -116,12 +177,13 @@ impl Sampled {
     /// wall). With its support.
     fn best_shift(&self, angles: &[f64], omap: &OrientationMap) -> Option<(f64, [f64; 2])> {
         let mut best: Option<(f64, [f64; 2])> = None;
+        let mut need = Vec::with_capacity(self.stride);
         for &a in angles {
             let (s, c) = a.sin_cos();
             let mut r = WALL_MIN_PX;
             while r <= WALL_MAX_PX {
                 let v = [r * c, r * s];
-                if let Some(f) = self.support(v, omap) {
+                if let Some(f) = self.support(v, omap, &mut need) {
                     let key = f + 0.002 * r;
                     if f >= WALL_SUPPORTED && best.is_none_or(|(bk, _)| key > bk) {
                         best = Some((key, v));
@@ -350,6 +412,45 @@ mod tests {
             OrientationMap::from_points(400, 300, circle_edges([200.0, 150.0], 40.0, |_| true));
         assert_eq!(wall_direction(&[&outline], &flat), None);
         assert_eq!(wall_shift(&outline, down, &flat), None);
+    }
+
+    #[test]
+    fn the_vector_outside_test_counts_as_the_scalar_one() {
+        // a 24-gon (24 lines: six blocks) and a pentagon (one padded block)
+        let (disc_outline, omap) = tall_disc();
+        let pentagon: Vec<[f64; 2]> = (0..5)
+            .map(|k| {
+                let a = k as f64 * std::f64::consts::TAU / 5.0;
+                [200.0 + 40.0 * a.cos(), 150.0 + 40.0 * a.sin()]
+            })
+            .collect();
+        for outline in [disc_outline, pentagon] {
+            let sampled = Sampled::new(&outline);
+            let (mut need, mut leaving) = (Vec::new(), 0);
+            for k in 0..64 {
+                let (s, c) = (k as f64 * 0.7).sin_cos();
+                let r = 3.0 + (k % 13) as f64 * 2.5;
+                let v = [r * c, r * s];
+                need.clear();
+                need.extend(
+                    sampled
+                        .lines
+                        .iter()
+                        .map(|&(nrm, _)| OUTSIDE_PX - (nrm[0] * v[0] + nrm[1] * v[1])),
+                );
+                need.resize(sampled.stride, 0.0);
+                let plain = sampled.count(v, &omap, &need);
+                leaving += usize::from(plain.0 > 0);
+                #[cfg(target_arch = "x86_64")]
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU supports AVX2, checked just above.
+                    let fast = unsafe { sampled.count_avx2(v, &omap, &need) };
+                    assert_eq!(fast, plain, "{v:?}");
+                }
+            }
+            // (most shifts take samples outside: the test is not empty)
+            assert!(leaving > 48, "{leaving}");
+        }
     }
 
     #[test]
