@@ -67,20 +67,26 @@ impl PointGrid {
     pub(super) fn new(edges: &Edges) -> PointGrid {
         let nx = (edges.width as f64 / CELL).ceil().max(1.0) as usize;
         let ny = (edges.height as f64 / CELL).ceil().max(1.0) as usize;
-        // the cell of a point (for x, y ≥ 0 truncation is the floor; a
-        // division by a power of two is exact in single precision too, and
-        // a float-to-signed conversion takes fewer instructions on x86-64
-        // than one to unsigned; a huge coordinate saturates past the grid)
+        // the cell of a point: for 0 ≤ x < nx · CELL truncation is the
+        // floor and lands in the grid (a division by a power of two is
+        // exact in single precision too), so the range is tested on the
+        // coordinates and the conversion needs no saturation (each costs
+        // several instructions on x86-64)
         let inv_cell = (1.0 / CELL) as f32;
+        let (x_end, y_end) = ((nx as f64 * CELL) as f32, (ny as f64 * CELL) as f32);
         let cell_of = |x: f32, y: f32| -> Option<u32> {
-            if !(x >= 0.0 && y >= 0.0) {
+            if !(x >= 0.0 && x < x_end && y >= 0.0 && y < y_end) {
                 return None;
             }
-            let (cx, cy) = (
-                (x * inv_cell) as i32 as usize,
-                (y * inv_cell) as i32 as usize,
-            );
-            (cx < nx && cy < ny).then(|| (cy * nx + cx) as u32)
+            // SAFETY: 0 ≤ x / CELL < nx and 0 ≤ y / CELL < ny, finite and
+            // within u32 (the sides are u32)
+            let (cx, cy) = unsafe {
+                (
+                    (x * inv_cell).to_int_unchecked::<u32>() as usize,
+                    (y * inv_cell).to_int_unchecked::<u32>() as usize,
+                )
+            };
+            Some((cy * nx + cx) as u32)
         };
         // two passes over the chains (count per cell, then place), in chain
         // order within each cell, with no intermediate list (plain loops: an
