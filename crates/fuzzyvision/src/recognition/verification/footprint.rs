@@ -6,7 +6,7 @@
 use std::cell::OnceCell;
 
 use super::evidence::{fast_atan2, orientation_bin, OrientationMap};
-use super::prepare::{inside_polygon, polygon_area};
+use super::prepare::{inside_polygon, outline_box, polygon_area};
 use crate::recognition::acquisition::convex_hull;
 
 /// Directions tried for the wall's shift.
@@ -307,19 +307,18 @@ pub(super) struct Hider {
 /// (which is only worth running inside the box: the reach is 30 px wide).
 const BOX_SLACK_PX: f64 = 1e-6;
 
+/// The bounding box of `poly` ([`outline_box`]) grown by `margin` on every
+/// side: x0, y0, x1, y1.
+fn grown_box(poly: &[[f64; 2]], margin: f64) -> [f64; 4] {
+    let b = outline_box(poly);
+    [b[0] - margin, b[1] - margin, b[2] + margin, b[3] + margin]
+}
+
 impl Hider {
     /// A part with image outline `outline` (convex) in an image whose walls
     /// run in direction `wall_angle` (see [`wall_direction`]).
     pub(super) fn new(outline: Vec<[f64; 2]>, wall_angle: Option<f64>) -> Hider {
-        let mut reach = [f64::MAX, f64::MAX, f64::MIN, f64::MIN];
-        for p in &outline {
-            reach = [
-                reach[0].min(p[0] - WALL_MAX_PX),
-                reach[1].min(p[1] - WALL_MAX_PX),
-                reach[2].max(p[0] + WALL_MAX_PX),
-                reach[3].max(p[1] + WALL_MAX_PX),
-            ];
-        }
+        let reach = grown_box(&outline, WALL_MAX_PX);
         Hider {
             outline,
             wall_angle,
@@ -340,15 +339,7 @@ impl Hider {
                 .wall_angle
                 .and_then(|a| wall_shift(&self.outline, a, omap));
             let f = footprint(&self.outline, wall);
-            let mut b = [f64::MAX, f64::MAX, f64::MIN, f64::MIN];
-            for p in &f {
-                b = [
-                    b[0].min(p[0] - BOX_SLACK_PX),
-                    b[1].min(p[1] - BOX_SLACK_PX),
-                    b[2].max(p[0] + BOX_SLACK_PX),
-                    b[3].max(p[1] + BOX_SLACK_PX),
-                ];
-            }
+            let b = grown_box(&f, BOX_SLACK_PX);
             (f, b)
         });
         q[0] >= *x0 && q[0] <= *x1 && q[1] >= *y0 && q[1] <= *y1 && inside_polygon(f, q)
