@@ -6,7 +6,7 @@
 use std::cell::OnceCell;
 
 use super::evidence::{fast_atan2, orientation_bin, OrientationMap};
-use super::prepare::{inside_polygon, outline_box, polygon_area};
+use super::prepare::{in_box, inside_polygon, outline_box, polygon_area};
 use crate::recognition::acquisition::convex_hull;
 
 /// Directions tried for the wall's shift.
@@ -125,18 +125,7 @@ impl Sampled {
     /// The samples shifted by `v` outside the outline (some line's
     /// `outside_by ≥ need`), and of them those an edge supports.
     fn count(&self, v: [f64; 2], omap: &OrientationMap, need: &[f64]) -> (usize, usize) {
-        let (mut kept, mut hit) = (0usize, 0usize);
-        for (&(p, bin), by) in self
-            .samples
-            .iter()
-            .zip(self.outside_by.chunks_exact(self.stride))
-        {
-            if by.iter().zip(need).any(|(d, n)| d >= n) {
-                kept += 1;
-                hit += usize::from(omap.support(p[0] + v[0], p[1] + v[1], bin, None));
-            }
-        }
-        (kept, hit)
+        self.count_by(v, omap, need, |by| by.iter().zip(need).any(|(d, n)| d >= n))
     }
 
     /// [`Sampled::count`] with the outside test four lines per AVX2
@@ -152,18 +141,30 @@ impl Sampled {
         need: &[f64],
     ) -> (usize, usize) {
         use std::arch::x86_64::{_mm256_cmp_pd, _mm256_loadu_pd, _mm256_movemask_pd, _CMP_GE_OQ};
-        let (mut kept, mut hit) = (0usize, 0usize);
-        for (&(p, bin), by) in self
-            .samples
-            .iter()
-            .zip(self.outside_by.chunks_exact(self.stride))
-        {
-            let outside = by.chunks_exact(4).zip(need.chunks_exact(4)).any(|(d, n)| {
+        self.count_by(v, omap, need, |by| {
+            by.chunks_exact(4).zip(need.chunks_exact(4)).any(|(d, n)| {
                 // SAFETY: both blocks hold four values
                 let (d, n) = (_mm256_loadu_pd(d.as_ptr()), _mm256_loadu_pd(n.as_ptr()));
                 _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(d, n)) != 0
-            });
-            if outside {
+            })
+        })
+    }
+
+    /// The count of [`Sampled::count`], the outside test of a sample's
+    /// `outside_by` given.
+    #[inline(always)]
+    fn count_by(
+        &self,
+        v: [f64; 2],
+        omap: &OrientationMap,
+        need: &[f64],
+        outside: impl Fn(&[f64]) -> bool,
+    ) -> (usize, usize) {
+        debug_assert_eq!(need.len(), self.stride);
+        let (mut kept, mut hit) = (0usize, 0usize);
+        let rows = self.outside_by.chunks_exact(self.stride);
+        for (&(p, bin), by) in self.samples.iter().zip(rows) {
+            if outside(by) {
                 kept += 1;
                 hit += usize::from(omap.support(p[0] + v[0], p[1] + v[1], bin, None));
             }
@@ -330,11 +331,10 @@ impl Hider {
     /// Whether image point `q` lies in what the part hides: its top face or
     /// its wall ([`footprint`], the wall found in `omap`).
     pub(super) fn hides(&self, q: [f64; 2], omap: &OrientationMap) -> bool {
-        let [x0, y0, x1, y1] = self.reach;
-        if q[0] < x0 || q[0] > x1 || q[1] < y0 || q[1] > y1 {
+        if !in_box(&self.reach, q) {
             return false;
         }
-        let (f, [x0, y0, x1, y1]) = self.footprint.get_or_init(|| {
+        let (f, b) = self.footprint.get_or_init(|| {
             let wall = self
                 .wall_angle
                 .and_then(|a| wall_shift(&self.outline, a, omap));
@@ -342,7 +342,7 @@ impl Hider {
             let b = grown_box(&f, BOX_SLACK_PX);
             (f, b)
         });
-        q[0] >= *x0 && q[0] <= *x1 && q[1] >= *y0 && q[1] <= *y1 && inside_polygon(f, q)
+        in_box(b, q) && inside_polygon(f, q)
     }
 }
 
